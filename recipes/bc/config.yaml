@@ -19,6 +19,7 @@ hidden_sizes: [256, 256]
 normalize_obs: true      # frozen statistics from the training demos, shared by env and demos
 val_fraction: 0.2        # fraction of episodes held out for best-on-validation selection
 val_interval: 500
+select_metric: auto       # auto (action_mse for continuous, loss_bc for discrete) | loss_bc | action_mse
 # evaluation
 eval_interval: 2500
 eval_episodes: 5

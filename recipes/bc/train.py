@@ -86,6 +86,7 @@ def main(argv: list[str] | None = None) -> dict:
         state=state,
         best_actor=best_actor,
         val_interval=cfg.val_interval,
+        select_metric=cfg.select_metric,
         callback=on_validation,
         generator=gen,
     )
@@ -102,6 +103,7 @@ def main(argv: list[str] | None = None) -> dict:
         "demo_transitions": int(train.shape[0]),
         "steps": state.step,
         "best_step": state.best_step,
+        "select_metric": cfg.select_metric,
         "best_val_loss": state.best_val_loss if val is not None else None,
         "final_return_mean": res.mean_return,
         "final_return_std": res.std_return,

@@ -25,6 +25,7 @@ entropy_coeff: 1.0e-3
 l2_coeff: 0.0
 val_fraction: 0.2          # fraction of episodes held out for best-on-validation selection
 val_interval: 250
+select_metric: auto       # auto (action_mse for continuous, loss_bc for discrete) | loss_bc | action_mse
 # evaluation: success rate per command
 eval_interval: 500
 eval_episodes: 20          # per command, during training

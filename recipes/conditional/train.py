@@ -96,6 +96,7 @@ def main(argv: list[str] | None = None) -> dict:
         state=state,
         best_actor=best_actor,
         val_interval=cfg.val_interval,
+        select_metric=cfg.select_metric,
         callback=on_validation,
         generator=gen,
     )
@@ -114,6 +115,7 @@ def main(argv: list[str] | None = None) -> dict:
         "demo_transitions": int(train.shape[0]),
         "steps": state.step,
         "best_step": state.best_step,
+        "select_metric": cfg.select_metric,
         "best_val_loss": state.best_val_loss if val is not None else None,
         "success_per_command": rates,
         "success_mean": mean,

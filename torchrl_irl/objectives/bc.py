@@ -187,7 +187,8 @@ class BehaviorCloningLoss(LossModule):
                         entropy = dist.entropy()
                     except NotImplementedError:
                         entropy = -dist.log_prob(dist.rsample())
-                    out["action_mse"] = (dist.deterministic_sample - expert_action).pow(2).mean().detach()
+                    sq = (dist.deterministic_sample - expert_action).pow(2).reshape(*batch, -1).sum(-1)
+                    out["action_mse"] = sq.mean().detach()
                 log_prob = log_prob.reshape(batch)
                 entropy = entropy.reshape(batch)
                 loss_bc = -log_prob

@@ -17,7 +17,7 @@ from torchrl_irl.objectives.bc import BehaviorCloningLoss
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["BCState", "split_episodes", "train_bc"]
+__all__ = ["BCState", "split_episodes", "train_bc", "validation_metrics"]
 
 
 def split_episodes(
@@ -41,7 +41,10 @@ def split_episodes(
 
 @dataclass
 class BCState:
-    """Progress of a BC run (checkpointed): step counter and the best validation loss so far."""
+    """Progress of a BC run (checkpointed): step counter and the best validation value so far.
+
+    ``best_val_loss`` holds the selection metric's best value (``loss_bc`` or ``action_mse``, lower is better).
+    """
 
     step: int = 0
     best_val_loss: float = float("inf")
@@ -57,15 +60,42 @@ class BCState:
         self.best_step = int(state["best_step"])
 
 
+SELECT_METRICS = ("auto", "loss_bc", "action_mse")
+
+
 @torch.no_grad()
-def validation_loss(loss: BehaviorCloningLoss, demos: TensorDictBase, chunk: int = 8192) -> float:
-    """Mean ``loss_bc`` over a whole set (the selection criterion)."""
-    total, n = 0.0, 0
+def validation_metrics(loss: BehaviorCloningLoss, demos: TensorDictBase, chunk: int = 8192) -> dict[str, float]:
+    """Means over a whole set of ``loss_bc`` and, for continuous actions, ``action_mse`` (deterministic action)."""
+    totals: dict[str, float] = {}
+    n = 0
     for part in demos.split(chunk):
         out = loss(part)
-        total += float(out["loss_bc"]) * part.shape[0] if loss.reduction == "mean" else float(out["loss_bc"].sum())
-        n += part.shape[0]
-    return total / max(n, 1)
+        rows = part.shape[0]
+        lb = out["loss_bc"]
+        total = float(lb) * rows if loss.reduction == "mean" else float(lb.sum())
+        totals["loss_bc"] = totals.get("loss_bc", 0.0) + total
+        if "action_mse" in out.keys():
+            totals["action_mse"] = totals.get("action_mse", 0.0) + float(out["action_mse"]) * rows
+        n += rows
+    return {k: v / max(n, 1) for k, v in totals.items()}
+
+
+def validation_loss(loss: BehaviorCloningLoss, demos: TensorDictBase, chunk: int = 8192) -> float:
+    """Mean ``loss_bc`` over a whole set."""
+    return validation_metrics(loss, demos, chunk)["loss_bc"]
+
+
+def _resolve_select_metric(select_metric: str, metrics: dict[str, float]) -> str:
+    if select_metric not in SELECT_METRICS:
+        raise ValueError(f"select_metric: expected one of {SELECT_METRICS}, got {select_metric!r}.")
+    if select_metric == "auto":
+        return "action_mse" if "action_mse" in metrics else "loss_bc"
+    if select_metric not in metrics:
+        raise ValueError(
+            f"select_metric: {select_metric!r} is not computed for this policy (have {sorted(metrics)}); "
+            "action_mse exists only for continuous actions. Use select_metric='loss_bc' or 'auto'."
+        )
+    return select_metric
 
 
 def train_bc(
@@ -79,17 +109,26 @@ def train_bc(
     state: BCState,
     best_actor: torch.nn.Module,
     val_interval: int = 500,
+    select_metric: str = "auto",
     callback: Callable[[int, dict], None] | None = None,
     generator: torch.Generator | None = None,
     progress: bool = True,
 ) -> BCState:
     """Run BC from ``state.step`` to ``num_steps`` gradient steps.
 
-    Every ``val_interval`` steps the validation loss is computed; the actor with the lowest one is copied into
-    ``best_actor`` (with no validation set, the last actor is kept). ``callback(step, metrics)`` is called at
+    Every ``val_interval`` steps the validation metrics are computed; the actor with the lowest
+    ``select_metric`` is copied into ``best_actor`` (with no validation set, the last actor is kept).
+    ``select_metric="auto"`` selects on the deterministic action's squared error for continuous actions and on
+    ``loss_bc`` (cross-entropy) for discrete ones: a held-out NLL also rewards a well-calibrated variance, which
+    the deterministic evaluation never uses. ``callback(step, metrics)`` is called at
     each validation (the recipe logs and checkpoints there).
     """
     check_batch_size(train, batch_size, key="batch_size")
+    if val is not None and val.shape[0] == 0:
+        raise ValueError(
+            "val: the validation set is empty (0 rows, expected >= 1). Pass val=None to keep the last actor, "
+            "or hold out whole episodes with split_episodes()."
+        )
     n = train.shape[0]
     pbar = tqdm(total=num_steps, initial=state.step, desc="bc", disable=not progress)
     actor = loss.actor_network
@@ -108,8 +147,9 @@ def train_bc(
             metrics = {"train/loss_bc": sum(running) / len(running), "train/entropy": float(out["entropy"])}
             running.clear()
             if val is not None:
-                v = validation_loss(loss, val)
-                metrics["validation/loss_bc"] = v
+                vm = validation_metrics(loss, val)
+                metrics.update({f"validation/{k}": x for k, x in vm.items()})
+                v = vm[_resolve_select_metric(select_metric, vm)]
                 if v < state.best_val_loss:
                     state.best_val_loss, state.best_step = v, state.step
                     best_actor.load_state_dict(copy.deepcopy(actor.state_dict()))
