@@ -18,22 +18,21 @@ import sys
 from pathlib import Path
 
 import torch
-from torchrl.objectives.value import GAE
 
-from torchrl_irl.data import load_expert_demos, load_metadata, select_episodes, subsample, validate_demos
-from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
-from torchrl_irl.eval import evaluate, normalized_score
-from torchrl_irl.networks import is_discrete, make_actor, make_value
+from torchrl_irl.data import load_expert_demos, load_metadata, select_episodes, subsample
+from torchrl_irl.envs import NORM_KEY, make_env
 from torchrl_irl.objectives.gail import GAILDiscriminatorLoss
 from torchrl_irl.rewards.networks import make_discriminator
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything, write_summary
-from torchrl_irl.trainers.adversarial import (
-    AdversarialState,
-    AdversarialTrainer,
-    DiscriminatorUpdate,
-    build_collector,
-    build_policy_update,
+from torchrl_irl.trainers.adversarial import DiscriminatorUpdate
+from torchrl_irl.trainers.adversarial_recipe import (
+    adversarial_summary,
+    make_actor_critic,
+    prepare_demos,
+    reward_model_action_args,
+    run_adversarial,
+    set_log_std,
 )
 
 logger = logging.getLogger("recipes.gail")
@@ -54,40 +53,24 @@ def main(argv: list[str] | None = None) -> dict:
     demos = select_episodes(load_expert_demos(cfg.env, root=cfg.demo_root), cfg.num_demos)
     demos = subsample(demos, cfg.subsample_every, generator=torch.Generator().manual_seed(cfg.seed))
     probe_env = make_env(cfg.env)
-    validate_demos(demos, env=probe_env, source=f"{cfg.env} demos", batch_size=cfg.discriminator_batch_size)
-    demos = demos.exclude(("next", "reward"))
-    obs_norm = ObsNormStats.from_observations(demos["observation"])
-    obs_norm.apply(demos)  # observation_norm, root and next: the same statistics as the agent's env
+    demos, obs_norm = prepare_demos(demos, cfg.env, probe_env, batch_size=cfg.discriminator_batch_size)
 
     # -- networks: the policy, the value function and the discriminator read observation_norm -------------------
     action_spec = probe_env.action_spec_unbatched
     obs_dim = probe_env.observation_spec["observation"].shape[-1]
-    actor = make_actor(
-        action_spec,
-        obs_dim,
-        hidden_sizes=tuple(cfg.hidden_sizes),
-        activation=cfg.activation,
-        in_key=NORM_KEY,
-        state_dependent_scale=False,
-    )
-    with torch.no_grad():
-        for name, param in actor.named_parameters():
-            if name.endswith("log_std"):
-                param.fill_(cfg.init_log_std)
-    critic = make_value(obs_dim, hidden_sizes=tuple(cfg.hidden_sizes), in_key=NORM_KEY)
-    discrete = is_discrete(action_spec)
-    n_actions = int(action_spec.space.n) if discrete else None
-    one_hot = discrete and action_spec.shape[-1:] == (n_actions,)
+    actor, critic = make_actor_critic(cfg, action_spec, obs_dim)
+    set_log_std(actor, cfg.init_log_std)
+    action_dim, num_discrete = reward_model_action_args(action_spec)
     discriminator = make_discriminator(
         obs_dim,
-        n_actions if one_hot else (None if discrete else action_spec.shape[-1]),
+        action_dim,
         inputs=cfg.discriminator_inputs,
-        num_discrete_actions=n_actions if discrete and not one_hot else None,
+        num_discrete_actions=num_discrete,
         hidden_sizes=tuple(cfg.discriminator_hidden_sizes),
         observation_key=NORM_KEY,
     )
 
-    # -- losses, learned reward, advantages ------------------------------------------------------------------
+    # -- the discriminator's loss and update, and the learned reward -------------------------------------------
     disc_generator = torch.Generator().manual_seed(cfg.seed + 1)
     policy_generator = torch.Generator().manual_seed(cfg.seed + 2)
     disc_loss = GAILDiscriminatorLoss(
@@ -101,122 +84,30 @@ def main(argv: list[str] | None = None) -> dict:
     disc_optim = torch.optim.Adam(disc_loss.parameters(), lr=cfg.discriminator_lr)
     disc_update = DiscriminatorUpdate(disc_loss, disc_optim, num_updates=cfg.num_discriminator_updates)
     reward = LearnedReward(discriminator, form=cfg.reward_form, normalize=cfg.reward_normalize, clip=cfg.reward_clip)
-    gae = GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False)
-    policy_update, policy_components = build_policy_update(
-        cfg.policy_optimizer, actor, critic, cfg, generator=policy_generator
+
+    # -- the shared loop: collect → discriminator → relabel → GAE → policy; then the final evaluation ---------
+    result = run_adversarial(
+        cfg,
+        run,
+        actor=actor,
+        critic=critic,
+        obs_norm=obs_norm,
+        demos=demos,
+        meta=meta,
+        update=disc_update,
+        reward=reward,
+        policy_generator=policy_generator,
+        components={
+            "discriminator": discriminator,
+            "discriminator_optim": disc_optim,
+            "discriminator_update": disc_update,
+            "reward_transform": reward,
+            "discriminator_generator": GeneratorState(disc_generator),
+        },
     )
-
-    # -- collector and checkpoints (everything a bitwise resume needs; global RNG included) -------------------
-    state = AdversarialState()
-    lean = cfg.collector == "lean"
-    collector = None
-    if lean:
-        collector = build_collector(
-            "lean",
-            cfg.env,
-            actor,
-            obs_norm=obs_norm,
-            num_envs=cfg.num_envs,
-            frames_per_batch=cfg.frames_per_batch,
-            total_frames=cfg.total_frames,
-            seed=cfg.seed,
-        )
-    components = {
-        "actor": actor,
-        "critic": critic,
-        "discriminator": discriminator,
-        "discriminator_optim": disc_optim,
-        "discriminator_update": disc_update,
-        "reward_transform": reward,
-        "discriminator_generator": GeneratorState(disc_generator),
-        "policy_generator": GeneratorState(policy_generator),
-        "obs_norm": ObsNormStats.from_state_dict(obs_norm.state_dict()),
-        "state": state,
-        **policy_components,
-    }
-    if lean:
-        components["collector"] = collector
-    ckpt = run.checkpointer(cfg.checkpoint_interval, **components)
-    if not (
-        torch.equal(components["obs_norm"].loc, obs_norm.loc)
-        and torch.equal(components["obs_norm"].scale, obs_norm.scale)
-    ):
-        raise ValueError(
-            "resume: the checkpoint's observation statistics differ from those of the demos selected now "
-            "(env, num_demos, subsample_every or demo_root changed?); resume with the same settings."
-        )
-    if not lean:
-        if state.frames:
-            logger.warning("collector=torchrl: resuming restarts the episodes in progress (not a bitwise resume).")
-        collector = build_collector(
-            "torchrl",
-            cfg.env,
-            actor,
-            obs_norm=obs_norm,
-            num_envs=cfg.num_envs,
-            frames_per_batch=cfg.frames_per_batch,
-            total_frames=max(cfg.total_frames - state.frames, 0),
-            seed=cfg.seed + state.frames,
-        )
-
-    # -- the adversarial loop ---------------------------------------------------------------------------------
-    expert_r, random_r = meta["expert_return_mean"], meta["random_return_mean"]
-    eval_env = make_env(cfg.env, seed=cfg.seed + 10_000, obs_norm=obs_norm)
-
-    def eval_fn() -> dict[str, float]:
-        res = evaluate(actor, eval_env, num_episodes=cfg.eval_episodes, seed=cfg.seed + 10_000)
-        return {
-            "eval/return": res.mean_return,
-            "eval/normalized_score": normalized_score(res.mean_return, expert_r, random_r),
-        }
-
-    trainer = AdversarialTrainer(
-        collector,
-        expert_demos=demos,
-        discriminator_update=disc_update,
-        reward_transform=reward,
-        value_estimator=gae,
-        policy_update=policy_update,
-        state=state,
-        allow_variable_horizon=cfg.allow_variable_horizon,
-        eval_fn=eval_fn,
-        eval_interval=cfg.eval_interval,
-        log_fn=run.log,
-        checkpoint_fn=ckpt.save,
-        progress=cfg.progress,
-        total_frames=cfg.total_frames,
-    )
-    trainer.train()
-    collector.shutdown()
-    ckpt.save(state.frames, force=True)
-
-    # -- final evaluation (deterministic policy, env reward) and summary --------------------------------------
-    res = evaluate(actor, eval_env, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 20_000)
-    score = normalized_score(res.mean_return, expert_r, random_r)
-    run.log({"final/return": res.mean_return, "final/normalized_score": score}, state.frames)
-    summary = {
-        "algo": "gail",
-        "env": cfg.env,
-        "seed": cfg.seed,
-        "policy_optimizer": cfg.policy_optimizer,
-        "num_demos": cfg.num_demos,
-        "demo_transitions": int(demos.shape[0]),
-        "env_steps": state.frames,
-        "batches": state.batches,
-        "final_eval_return": res.mean_return,
-        "final_eval_return_std": res.std_return,
-        "final_eval_episodes": cfg.final_eval_episodes,
-        "normalized_score": score,
-        "expert_return_mean": expert_r,
-        "random_return_mean": random_r,
-        "eval_curve": state.eval_curve,
-        "wall_time_s": state.wall_time_s,
-        "env_steps_per_s": state.frames / max(state.wall_time_s, 1e-9),
-        "stage_seconds": state.stage_seconds,
-        "stage_cpu_seconds": state.stage_cpu_seconds,
-        "saw_termination": state.saw_termination,
-        "command": "python recipes/gail/train.py " + " ".join(argv),
-    }
+    res, state = result.final, result.state
+    run.log({"final/return": res.mean_return, "final/normalized_score": result.normalized_score}, state.frames)
+    summary = adversarial_summary(cfg, "gail", argv, demos, result)
     write_summary(run.run_dir, summary)
     run.close()
     logger.info(
@@ -224,7 +115,7 @@ def main(argv: list[str] | None = None) -> dict:
         cfg.env,
         res.mean_return,
         res.std_return,
-        score,
+        result.normalized_score,
         state.frames,
         state.wall_time_s,
     )

@@ -1,0 +1,255 @@
+"""What the GAIL, AIRL and GCL recipes share: demo preparation, actor/critic, and the run around the loop.
+
+Each recipe builds only what makes it that algorithm (its reward model, its loss and update, its reward
+transform) and hands them to :func:`run_adversarial`, which owns the rest: the policy optimiser and GAE, the
+collector, the checkpointer (everything a bitwise resume needs), the observation-statistics check on resume,
+:class:`~torchrl_irl.trainers.adversarial.AdversarialTrainer`, and the final deterministic evaluation on the
+env reward. :func:`adversarial_summary` writes the summary fields they have in common.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule
+from torchrl.data import TensorSpec
+from torchrl.envs import EnvBase
+from torchrl.objectives.value import GAE
+
+from torchrl_irl.data import validate_demos
+from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
+from torchrl_irl.eval import EvalResult, evaluate, normalized_score
+from torchrl_irl.networks import is_discrete, make_actor, make_value
+from torchrl_irl.trainers.adversarial import (
+    AdversarialState,
+    AdversarialTrainer,
+    build_collector,
+    build_policy_update,
+)
+from torchrl_irl.trainers.common import GeneratorState, RunContext
+
+logger = logging.getLogger(__name__)
+
+__all__ = [
+    "AdversarialRunResult",
+    "adversarial_summary",
+    "make_actor_critic",
+    "prepare_demos",
+    "reward_model_action_args",
+    "run_adversarial",
+    "set_log_std",
+]
+
+
+def prepare_demos(
+    demos: TensorDictBase, env_id: str, probe_env: EnvBase, *, batch_size: int
+) -> tuple[TensorDictBase, ObsNormStats]:
+    """Validate ``demos`` against the env, drop their env reward (an IRL learner never reads it), and fit the
+    frozen observation normaliser the agent's env and the demos share; ``observation_norm`` is written in place.
+    """
+    validate_demos(demos, env=probe_env, source=f"{env_id} demos", batch_size=batch_size)
+    demos = demos.exclude(("next", "reward"))
+    obs_norm = ObsNormStats.from_observations(demos["observation"])
+    obs_norm.apply(demos)  # observation_norm, root and next: the same statistics as the agent's env
+    return demos, obs_norm
+
+
+def set_log_std(actor: torch.nn.Module, value: float) -> None:
+    """Fill the state-independent log-std parameters of ``actor`` with ``value`` (the initial exploration)."""
+    with torch.no_grad():
+        for name, param in actor.named_parameters():
+            if name.endswith("log_std"):
+                param.fill_(value)
+
+
+def make_actor_critic(cfg: Any, action_spec: TensorSpec, obs_dim: int) -> tuple[Any, TensorDictModule]:
+    """The policy (state-independent log-std) and value network, both reading ``observation_norm``.
+
+    ``cfg`` provides ``hidden_sizes`` and ``activation``.
+    """
+    actor = make_actor(
+        action_spec,
+        obs_dim,
+        hidden_sizes=tuple(cfg.hidden_sizes),
+        activation=cfg.activation,
+        in_key=NORM_KEY,
+        state_dependent_scale=False,
+    )
+    critic = make_value(obs_dim, hidden_sizes=tuple(cfg.hidden_sizes), in_key=NORM_KEY)
+    return actor, critic
+
+
+def reward_model_action_args(action_spec: TensorSpec) -> tuple[int | None, int | None]:
+    """``(action_dim, num_discrete_actions)`` for a reward model reading ``action``.
+
+    Continuous: ``(dim, None)``; one-hot discrete: ``(n, None)`` (the one-hot vector is read as it is);
+    integer-coded discrete: ``(None, n)`` (embedded as one-hot by the model).
+    """
+    if not is_discrete(action_spec):
+        return action_spec.shape[-1], None
+    n = int(action_spec.space.n)
+    if action_spec.shape[-1:] == (n,):
+        return n, None
+    return None, n
+
+
+@dataclass
+class AdversarialRunResult:
+    """What :func:`run_adversarial` leaves: the loop's state and the final evaluation."""
+
+    state: AdversarialState
+    final: EvalResult
+    normalized_score: float
+    expert_return: float
+    random_return: float
+    frames_at_start: int
+
+
+def run_adversarial(
+    cfg: Any,
+    run: RunContext,
+    *,
+    actor: Any,
+    critic: TensorDictModule,
+    obs_norm: ObsNormStats,
+    demos: TensorDictBase,
+    meta: dict,
+    update: Any,
+    reward: Any,
+    policy_generator: torch.Generator,
+    components: dict[str, Any],
+    on_torchrl_resume: Callable[[], None] | None = None,
+) -> AdversarialRunResult:
+    """Build the policy optimiser, collector and checkpointer, run the adversarial loop, evaluate.
+
+    Args:
+        cfg: the recipe config (``env``, ``seed``, ``policy_optimizer`` and its fields, ``gamma``,
+            ``gae_lambda``, ``collector``, ``num_envs``, ``frames_per_batch``, ``total_frames``,
+            ``checkpoint_interval``, ``eval_interval``, ``eval_episodes``, ``final_eval_episodes``,
+            ``allow_variable_horizon``, ``progress``).
+        run: the run directory, logger and checkpointer factory.
+        actor, critic: the policy and value network.
+        obs_norm: the frozen statistics shared by the env and the demos; a resumed run must restore the same.
+        demos: the expert demonstrations (no env reward).
+        meta: the expert's metadata (``expert_return_mean``, ``random_return_mean``).
+        update: the reward model's update (``discriminator_update`` of the trainer).
+        reward: the learned-reward transform.
+        policy_generator: the policy optimiser's minibatch generator (checkpointed).
+        components: the algorithm's own checkpoint components (reward model, its optimiser, generators...).
+        on_torchrl_resume: called when ``collector=torchrl`` resumes (episodes in progress restart).
+    """
+    policy_update, policy_components = build_policy_update(
+        cfg.policy_optimizer, actor, critic, cfg, generator=policy_generator
+    )
+    gae = GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False)
+    state = AdversarialState()
+    lean = cfg.collector == "lean"
+
+    def collector_for(kind: str, total: int, seed: int) -> Any:
+        return build_collector(
+            kind,
+            cfg.env,
+            actor,
+            obs_norm=obs_norm,
+            num_envs=cfg.num_envs,
+            frames_per_batch=cfg.frames_per_batch,
+            total_frames=total,
+            seed=seed,
+        )
+
+    collector = collector_for("lean", cfg.total_frames, cfg.seed) if lean else None
+    saved_norm = ObsNormStats.from_state_dict(obs_norm.state_dict())
+    everything = {
+        "actor": actor,
+        "critic": critic,
+        **components,
+        "policy_generator": GeneratorState(policy_generator),
+        "obs_norm": saved_norm,
+        "state": state,
+        **policy_components,
+    }
+    if lean:
+        everything["collector"] = collector
+    ckpt = run.checkpointer(cfg.checkpoint_interval, **everything)  # restores in place on resume=true
+    if not (torch.equal(saved_norm.loc, obs_norm.loc) and torch.equal(saved_norm.scale, obs_norm.scale)):
+        raise ValueError(
+            "resume: the checkpoint's observation statistics differ from those of the demos selected now "
+            "(env, num_demos, subsample_every or demo_root changed?); resume with the same settings."
+        )
+    if not lean:
+        if state.frames:
+            logger.warning("collector=torchrl: resuming restarts the episodes in progress (not a bitwise resume).")
+            if on_torchrl_resume is not None:
+                on_torchrl_resume()
+        collector = collector_for("torchrl", max(cfg.total_frames - state.frames, 0), cfg.seed + state.frames)
+    frames_at_start = state.frames
+
+    expert_r, random_r = meta["expert_return_mean"], meta["random_return_mean"]
+    eval_env = make_env(cfg.env, seed=cfg.seed + 10_000, obs_norm=obs_norm)
+
+    def eval_fn() -> dict[str, float]:
+        res = evaluate(actor, eval_env, num_episodes=cfg.eval_episodes, seed=cfg.seed + 10_000)
+        return {
+            "eval/return": res.mean_return,
+            "eval/normalized_score": normalized_score(res.mean_return, expert_r, random_r),
+        }
+
+    trainer = AdversarialTrainer(
+        collector,
+        expert_demos=demos,
+        discriminator_update=update,
+        reward_transform=reward,
+        value_estimator=gae,
+        policy_update=policy_update,
+        state=state,
+        allow_variable_horizon=cfg.allow_variable_horizon,
+        eval_fn=eval_fn,
+        eval_interval=cfg.eval_interval,
+        log_fn=run.log,
+        checkpoint_fn=ckpt.save,
+        progress=cfg.progress,
+        total_frames=cfg.total_frames,
+    )
+    trainer.train()
+    collector.shutdown()
+    ckpt.save(state.frames, force=True)
+
+    final = evaluate(actor, eval_env, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 20_000)
+    score = normalized_score(final.mean_return, expert_r, random_r)
+    return AdversarialRunResult(state, final, score, expert_r, random_r, frames_at_start)
+
+
+def adversarial_summary(
+    cfg: Any, algo: str, argv: Sequence[str], demos: TensorDictBase, result: AdversarialRunResult
+) -> dict[str, Any]:
+    """The summary.json fields every adversarial recipe writes (the recipe adds its own)."""
+    state = result.state
+    return {
+        "algo": algo,
+        "env": cfg.env,
+        "seed": cfg.seed,
+        "policy_optimizer": cfg.policy_optimizer,
+        "num_demos": cfg.num_demos,
+        "demo_transitions": int(demos.shape[0]),
+        "env_steps": state.frames,
+        "env_steps_this_session": state.frames - result.frames_at_start,
+        "batches": state.batches,
+        "final_eval_return": result.final.mean_return,
+        "final_eval_return_std": result.final.std_return,
+        "final_eval_episodes": cfg.final_eval_episodes,
+        "normalized_score": result.normalized_score,
+        "expert_return_mean": result.expert_return,
+        "random_return_mean": result.random_return,
+        "eval_curve": state.eval_curve,
+        "wall_time_s": state.wall_time_s,
+        "env_steps_per_s": state.frames / max(state.wall_time_s, 1e-9),
+        "stage_seconds": state.stage_seconds,
+        "stage_cpu_seconds": state.stage_cpu_seconds,
+        "saw_termination": state.saw_termination,
+        "command": f"python recipes/{algo}/train.py " + " ".join(argv),
+    }
