@@ -63,6 +63,9 @@ class _Cache:
 
     def run(self, recipe, name: str, overrides: list[str]) -> dict:
         key = f"{name} " + " ".join(o for o in overrides if not o.startswith("log_dir="))
+        # BC summaries from before best-on-validation selected on action MSE (no "select_metric") are stale.
+        if key in self.runs and name == "bc" and "select_metric" not in self.runs[key]:
+            del self.runs[key]
         if key not in self.runs:
             with tempfile.TemporaryDirectory() as tmp:
                 self.runs[key] = recipe.main([*overrides, f"log_dir={tmp}"])

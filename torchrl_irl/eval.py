@@ -6,13 +6,14 @@ import logging
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
+import numpy as np
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["EvalResult", "evaluate", "normalized_score"]
+__all__ = ["BatchedEvaluator", "EvalResult", "evaluate", "evaluate_batched", "normalized_score"]
 
 
 @dataclass
@@ -70,3 +71,138 @@ def evaluate(
         returns=returns,
         lengths=lengths,
     )
+
+
+def _episode_seed(seed: int, episode: int) -> int:
+    # Independent reset seeds per (evaluation seed, episode index).
+    return int(np.random.SeedSequence([int(seed), int(episode)]).generate_state(1)[0])
+
+
+class BatchedEvaluator:
+    """Deterministic evaluation of all episodes in lock-step: one policy call per step for every live episode.
+
+    For gymnasium ids it steps ``gymnasium.make(env_id)`` envs directly (the same env ``make_env`` wraps, time
+    limit included) and feeds the policy a TensorDict with the float32 ``observation`` and, with ``obs_norm``,
+    ``observation_norm`` -- what the policy reads in ``make_env(env_id, obs_norm=obs_norm)``. An episode ends on
+    termination or truncation (or ``max_steps``) and leaves the batch. The per-step cost of TorchRL's env
+    wrappers, transforms and a batch-1 policy call is paid once per step for all episodes instead of once per
+    episode step: on HalfCheetah-v5 with 10 episodes it is several times faster than :func:`evaluate`
+    (``tests/test_eval.py`` checks the returns against a step-by-step reference).
+
+    Episode ``k`` of a call with ``seed`` resets with a seed drawn from ``(seed, k)``; ``seed=None`` leaves
+    resets unseeded. dm-control ids (and any id that is not gymnasium's) fall back to :func:`evaluate` on
+    ``make_env``.
+
+    Args:
+        env_id: the env id, as for :func:`torchrl_irl.envs.make_env`.
+        obs_norm: the frozen observation statistics the policy was trained with, or ``None``.
+        max_steps: cap on an episode's length (the env's own time limit applies first).
+    """
+
+    def __init__(self, env_id: str, *, obs_norm=None, max_steps: int = 1000) -> None:
+        from torchrl_irl.envs import parse_env_id
+
+        self.env_id = env_id
+        self.obs_norm = obs_norm
+        self.max_steps = max_steps
+        self.gym = parse_env_id(env_id)[0] == "gym"
+        self._envs: list = []
+        self._fallback: EnvBase | None = None
+
+    def _gym_envs(self, n: int) -> list:
+        import gymnasium as gym
+
+        while len(self._envs) < n:
+            self._envs.append(gym.make(self.env_id))
+        return self._envs[:n]
+
+    @torch.no_grad()
+    def __call__(
+        self,
+        policy: Callable[[TensorDictBase], TensorDictBase],
+        *,
+        num_episodes: int = 10,
+        seed: int | None = None,
+        exploration: ExplorationType = ExplorationType.DETERMINISTIC,
+    ) -> EvalResult:
+        if num_episodes < 1:
+            raise ValueError(f"num_episodes: expected >= 1, got {num_episodes}.")
+        if policy is None:
+            raise ValueError("policy: BatchedEvaluator needs a policy; use evaluate(None, env) for a random one.")
+        if not self.gym:
+            if self._fallback is None:
+                from torchrl_irl.envs import make_env
+
+                self._fallback = make_env(self.env_id, obs_norm=self.obs_norm)
+            return evaluate(
+                policy,
+                self._fallback,
+                num_episodes=num_episodes,
+                max_steps=self.max_steps,
+                seed=seed,
+                exploration=exploration,
+            )
+        from gymnasium.spaces import Discrete
+
+        from torchrl_irl.envs import NORM_KEY
+
+        envs = self._gym_envs(num_episodes)
+        discrete = isinstance(envs[0].action_space, Discrete)
+        obs = []
+        for k, env in enumerate(envs):
+            o, _ = env.reset(seed=None if seed is None else _episode_seed(seed, k))
+            obs.append(o)
+        returns = np.zeros(num_episodes)
+        lengths = np.zeros(num_episodes, dtype=np.int64)
+        live = list(range(num_episodes))
+        with set_exploration_type(exploration):
+            while live:
+                x = torch.as_tensor(np.stack([obs[i] for i in live]), dtype=torch.float32)
+                td = TensorDict({"observation": x}, batch_size=[len(live)])
+                if self.obs_norm is not None:
+                    td[NORM_KEY] = (x - self.obs_norm.loc) / self.obs_norm.scale
+                action = policy(td)["action"]
+                if discrete:
+                    action = action.argmax(-1) if action.ndim > 1 else action  # one-hot -> index
+                action = action.numpy()
+                still = []
+                for j, i in enumerate(live):
+                    o, r, terminated, truncated, _ = envs[i].step(action[j])
+                    obs[i] = o
+                    returns[i] += float(r)
+                    lengths[i] += 1
+                    if not (terminated or truncated or lengths[i] >= self.max_steps):
+                        still.append(i)
+                live = still
+        t = torch.as_tensor(returns)
+        return EvalResult(
+            mean_return=float(t.mean()),
+            std_return=float(t.std(unbiased=False)) if num_episodes > 1 else 0.0,
+            returns=returns.tolist(),
+            lengths=lengths.tolist(),
+        )
+
+    def close(self) -> None:
+        for env in self._envs:
+            env.close()
+        self._envs.clear()
+        if self._fallback is not None:
+            self._fallback.close()
+            self._fallback = None
+
+
+def evaluate_batched(
+    policy: Callable[[TensorDictBase], TensorDictBase],
+    env_id: str,
+    *,
+    obs_norm=None,
+    num_episodes: int = 10,
+    max_steps: int = 1000,
+    seed: int | None = None,
+) -> EvalResult:
+    """One-off :class:`BatchedEvaluator` call (recipes keep an evaluator to reuse its envs)."""
+    evaluator = BatchedEvaluator(env_id, obs_norm=obs_norm, max_steps=max_steps)
+    try:
+        return evaluator(policy, num_episodes=num_episodes, seed=seed)
+    finally:
+        evaluator.close()

@@ -16,7 +16,7 @@ import torch
 
 from torchrl_irl.data import load_expert_demos, load_metadata, select_episodes, subsample, validate_demos
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
-from torchrl_irl.eval import evaluate, normalized_score
+from torchrl_irl.eval import BatchedEvaluator, normalized_score
 from torchrl_irl.networks import make_actor
 from torchrl_irl.objectives import BehaviorCloningLoss
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything, write_summary
@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> dict:
         obs_norm.apply(train)
         if val is not None:
             obs_norm.apply(val)
-    eval_env = make_env(cfg.env, seed=cfg.seed + 1000, obs_norm=obs_norm)
+    evaluator = BatchedEvaluator(cfg.env, obs_norm=obs_norm)  # all episodes in lock-step
 
     obs_dim = probe_env.observation_spec["observation"].shape[-1]
     actor = make_actor(probe_env.action_spec, obs_dim, hidden_sizes=tuple(cfg.hidden_sizes), in_key=in_key)
@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     def on_validation(step: int, metrics: dict) -> None:
         if step % cfg.eval_interval == 0:
-            res = evaluate(actor, eval_env, num_episodes=cfg.eval_episodes)
+            res = evaluator(actor, num_episodes=cfg.eval_episodes, seed=cfg.seed + 1000)
             metrics["eval/return"] = res.mean_return
             metrics["eval/normalized_score"] = normalized_score(res.mean_return, expert_r, random_r)
         run.log(metrics, step)
@@ -92,7 +92,8 @@ def main(argv: list[str] | None = None) -> dict:
     )
     ckpt.save(state.step, force=True)
 
-    res = evaluate(best_actor, eval_env, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 2000)
+    res = evaluator(best_actor, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 2000)
+    evaluator.close()
     score = normalized_score(res.mean_return, expert_r, random_r)
     run.log({"final/return": res.mean_return, "final/normalized_score": score}, state.step)
     summary = {

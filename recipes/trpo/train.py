@@ -24,7 +24,7 @@ from torchrl.objectives.value import GAE
 from tqdm import tqdm
 
 from torchrl_irl.envs import make_env
-from torchrl_irl.eval import evaluate
+from torchrl_irl.eval import BatchedEvaluator
 from torchrl_irl.networks import make_actor, make_value
 from torchrl_irl.objectives.trpo import TRPOLoss
 from torchrl_irl.trainers import RunContext, load_config, seed_everything, write_summary
@@ -48,7 +48,7 @@ def main(argv: list[str]) -> dict:
     else:
         env = SerialEnv(cfg.num_envs, lambda: make_env(cfg.env))
         env.set_seed(cfg.seed)
-    eval_env = make_env(cfg.env, seed=cfg.seed + 10_000)
+    evaluator = BatchedEvaluator(cfg.env)  # all episodes in lock-step
     obs_dim = env.observation_spec["observation"].shape[-1]
 
     # -- networks and loss --------------------------------------------------------------------------------------
@@ -139,7 +139,7 @@ def main(argv: list[str]) -> dict:
                 pbar.set_postfix(ret=f"{metrics['train/episode_return']:.0f}", kl=f"{metrics['trpo/kl']:.4f}")
             if progress["frames"] >= next_eval:
                 next_eval += cfg.eval_interval
-                res = evaluate(actor, eval_env, num_episodes=cfg.eval_episodes, seed=cfg.seed + 10_000)
+                res = evaluator(actor, num_episodes=cfg.eval_episodes, seed=cfg.seed + 10_000)
                 metrics["eval/return"] = res.mean_return
                 progress["eval_curve"].append([progress["frames"], res.mean_return])
                 logger.info(
@@ -161,7 +161,8 @@ def main(argv: list[str]) -> dict:
     ckpt.save(progress["frames"], force=True)
 
     # -- final evaluation and summary ---------------------------------------------------------------------------
-    res = evaluate(actor, eval_env, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 20_000)
+    res = evaluator(actor, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 20_000)
+    evaluator.close()
     wall = start_wall + run.elapsed()
     summary = {
         "env": cfg.env,

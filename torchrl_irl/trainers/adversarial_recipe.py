@@ -22,8 +22,8 @@ from torchrl.envs import EnvBase
 from torchrl.objectives.value import GAE
 
 from torchrl_irl.data import validate_demos
-from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
-from torchrl_irl.eval import EvalResult, evaluate, normalized_score
+from torchrl_irl.envs import NORM_KEY, ObsNormStats
+from torchrl_irl.eval import BatchedEvaluator, EvalResult, normalized_score
 from torchrl_irl.networks import is_discrete, make_actor, make_value
 from torchrl_irl.trainers.adversarial import (
     AdversarialState,
@@ -190,10 +190,10 @@ def run_adversarial(
     frames_at_start = state.frames
 
     expert_r, random_r = meta["expert_return_mean"], meta["random_return_mean"]
-    eval_env = make_env(cfg.env, seed=cfg.seed + 10_000, obs_norm=obs_norm)
+    evaluator = BatchedEvaluator(cfg.env, obs_norm=obs_norm)  # all episodes in lock-step
 
     def eval_fn() -> dict[str, float]:
-        res = evaluate(actor, eval_env, num_episodes=cfg.eval_episodes, seed=cfg.seed + 10_000)
+        res = evaluator(actor, num_episodes=cfg.eval_episodes, seed=cfg.seed + 10_000)
         return {
             "eval/return": res.mean_return,
             "eval/normalized_score": normalized_score(res.mean_return, expert_r, random_r),
@@ -219,7 +219,8 @@ def run_adversarial(
     collector.shutdown()
     ckpt.save(state.frames, force=True)
 
-    final = evaluate(actor, eval_env, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 20_000)
+    final = evaluator(actor, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 20_000)
+    evaluator.close()
     score = normalized_score(final.mean_return, expert_r, random_r)
     return AdversarialRunResult(state, final, score, expert_r, random_r, frames_at_start)
 
