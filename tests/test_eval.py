@@ -77,3 +77,13 @@ def test_bad_arguments_raise():
         ev(actor, num_episodes=0)
     with pytest.raises(ValueError, match="policy"):
         ev(None, num_episodes=1)
+
+
+def test_dm_control_falls_back_to_rollouts():
+    env = make_env("dm_control/cheetah-run")
+    actor = make_actor(env.action_spec, env.observation_spec["observation"].shape[-1], hidden_sizes=(8,))
+    ev = BatchedEvaluator("dm_control/cheetah-run", max_steps=20)
+    res = ev(actor, num_episodes=2, seed=0)
+    assert res.lengths == [20, 20]
+    assert all(r == r for r in res.returns)  # finite, not NaN
+    ev.close()
