@@ -28,6 +28,7 @@ from torchrl_irl.eval import BatchedEvaluator
 from torchrl_irl.networks import make_actor, make_value
 from torchrl_irl.objectives.trpo import TRPOLoss
 from torchrl_irl.trainers import RunContext, load_config, seed_everything, write_summary
+from torchrl_irl.trainers.adversarial_recipe import set_log_std
 
 logger = logging.getLogger("recipes.trpo")
 
@@ -59,10 +60,7 @@ def main(argv: list[str]) -> dict:
         activation=cfg.activation,
         state_dependent_scale=False,
     )
-    with torch.no_grad():
-        for name, param in actor.named_parameters():
-            if name.endswith("log_std"):
-                param.fill_(cfg.init_log_std)
+    set_log_std(actor, cfg.init_log_std)
     critic = make_value(obs_dim, hidden_sizes=tuple(cfg.hidden_sizes))
     loss = TRPOLoss(
         actor,
