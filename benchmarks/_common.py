@@ -46,8 +46,14 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, torch {torch.__version__}, {platform.system()}"
 
 
+_START_COMMIT = commit()  # the code a benchmark runs is the code at its start
+
+
 def stamp() -> str:
-    return f"commit `{commit()}`, machine: {machine()}"
+    """``commit `<sha>`, machine: ...``: the commit the benchmark started from (and HEAD, if it moved since)."""
+    now = commit()
+    moved = f" (HEAD at the end: `{now}`)" if now != _START_COMMIT else ""
+    return f"commit `{_START_COMMIT}`{moved}, machine: {machine()}"
 
 
 def mean_std(xs: list[float]) -> str:
