@@ -8,6 +8,16 @@ import torch
 torch.set_num_threads(int(os.environ.get("TORCHRL_IRL_TEST_THREADS", "1")))
 
 
+@pytest.fixture()
+def one_thread():
+    """Exactly one torch thread for the test (the tabular passes are many small ops: extra threads only add
+    scheduling latency on shared cores), whatever TORCHRL_IRL_TEST_THREADS says."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 @pytest.fixture(scope="session")
 def pendulum_random_demos():
     """Three random-policy Pendulum episodes in the demo format (fast to make, valid structure)."""

@@ -25,13 +25,7 @@ from torchrl_irl.tabular import (
     value_iteration,
 )
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def expert_demos(mdp: FiniteMDP, n: int, seed: int = 0):

@@ -23,14 +23,7 @@ from torchrl_irl.tabular import (
     uniform_policy,
 )
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    # the tabular passes are many small ops; extra threads only add scheduling latency on shared cores
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def random_dense(s: int, a: int, *, density: float = 0.5, seed: int = 0) -> torch.Tensor:
