@@ -25,6 +25,7 @@ def main() -> None:
     p.add_argument("--demos", nargs="+", type=int, default=[4, 11, 25])
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     p.add_argument("--num-steps", type=int, default=10000)
+    p.add_argument("--name", default="bc", help="results file stem: benchmarks/results/<name>.md/_raw.json")
     args = p.parse_args()
     bc = load_recipe("bc")
     rows, raw = [], []
@@ -52,11 +53,13 @@ def main() -> None:
                 scores.append(s["normalized_score"])
                 returns.append(s["final_return_mean"])
                 raw.append(s)
-            rows.append(f"| {env} | {n} | {mean_std(scores)} | {mean_std(returns)} | {len(args.seeds)} |")
+            rows.append(
+                f"| {env} | {n} | {args.num_steps} | {mean_std(scores)} | {mean_std(returns)} | {len(args.seeds)} |"
+            )
     table = "\n".join(
         [
-            "| env | demos | expert-normalised score | return | seeds |",
-            "|---|---|---|---|---|",
+            "| env | demos | gradient steps | expert-normalised score | return | seeds |",
+            "|---|---|---|---|---|---|",
             *rows,
         ]
     )
@@ -64,11 +67,13 @@ def main() -> None:
         f"### Behavioural cloning ({args.num_steps} gradient steps, 20% of episodes held out for validation)\n\n"
         f"{table}\n\n{stamp()}; total wall time {time.perf_counter() - t0:.0f} s.\n"
         f"Command: `python benchmarks/bc.py --envs {' '.join(args.envs)} --demos {' '.join(map(str, args.demos))} "
-        f"--seeds {' '.join(map(str, args.seeds))} --num-steps {args.num_steps}`\n"
+        f"--seeds {' '.join(map(str, args.seeds))} --num-steps {args.num_steps}"
+        + (f" --name {args.name}" if args.name != "bc" else "")
+        + "`\n"
     )
     print(text)  # noqa: T201 - benchmarks report on stdout
-    write_result("bc.md", text)
-    write_result("bc_raw.json", json.dumps(raw, indent=1, default=float))
+    write_result(f"{args.name}.md", text)
+    write_result(f"{args.name}_raw.json", json.dumps(raw, indent=1, default=float))
 
 
 if __name__ == "__main__":
