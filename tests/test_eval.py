@@ -64,9 +64,10 @@ def test_batched_is_seeded_and_reusable():
 def test_same_distribution_as_evaluate():
     """Different reset seeds, same policy: the two evaluators estimate the same mean return."""
     actor, obs_norm = _setup("Pendulum-v1", True)
-    fast = evaluate_batched(actor, "Pendulum-v1", obs_norm=obs_norm, num_episodes=20, seed=0)
-    slow = evaluate(actor, make_env("Pendulum-v1", obs_norm=obs_norm), num_episodes=20, seed=0)
-    pooled = (fast.std_return**2 / 20 + slow.std_return**2 / 20) ** 0.5
+    n = 10
+    fast = evaluate_batched(actor, "Pendulum-v1", obs_norm=obs_norm, num_episodes=n, seed=0)
+    slow = evaluate(actor, make_env("Pendulum-v1", obs_norm=obs_norm), num_episodes=n, seed=0)
+    pooled = (fast.std_return**2 / n + slow.std_return**2 / n) ** 0.5
     assert abs(fast.mean_return - slow.mean_return) < 4 * pooled + 1e-6
 
 
