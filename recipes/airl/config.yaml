@@ -25,7 +25,7 @@ normalize_advantage: true
 loss_critic_type: l2
 policy_optimizer: trpo   # trpo (torchrl_irl TRPOLoss, as the GAIL paper) | ppo (torchrl ClipPPOLoss)
 # PPO (ClipPPOLoss arguments + the minibatch loop)
-lr: 1.0e-3
+lr: 3.0e-4
 clip_epsilon: 0.2
 critic_coeff: 0.5
 ppo_epochs: 10
