@@ -125,11 +125,23 @@ def main() -> None:
     p.add_argument(
         "--name", default="adversarial", help="results file stem: benchmarks/results/<name>.md/.png/_raw.json"
     )
+    p.add_argument(
+        "--reuse",
+        action="store_true",
+        help="keep the runs already in <name>_raw.json (all of them enter the table) and skip those in the grid",
+    )
     args = p.parse_args()
     shipped = available_experts()
     recipes = {algo: load_recipe(algo) for algo in args.algos}
     groups: dict[tuple, list[dict]] = defaultdict(list)
     raw = []
+    raw_path = RESULTS / f"{args.name}_raw.json"
+    if args.reuse and raw_path.exists():
+        raw = json.loads(raw_path.read_text())
+        for s in raw:
+            groups[(s["algo"], s["policy_optimizer"], s["env"], s["num_demos"])].append(s)
+    done = {(s["algo"], s["policy_optimizer"], s["env"], s["num_demos"], s["seed"]) for s in raw}
+    reused = len(raw)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         log_root = Path(args.log_dir or tmp)
@@ -141,6 +153,8 @@ def main() -> None:
                 for optimizer in args.optimizers:
                     for demos in args.demos:
                         for seed in args.seeds:
+                            if (algo, optimizer, env, demos, seed) in done:
+                                continue
                             argv = overrides(env, algo, optimizer, demos, seed, args)
                             run_name = f"{algo}_{optimizer}_{env}_{demos}demos_seed{seed}"
                             argv += [f"log_dir={log_root}", f"run_name={run_name}"]
@@ -148,8 +162,9 @@ def main() -> None:
                             summary = recipes[algo].main(argv)
                             groups[(algo, optimizer, env, demos)].append(summary)
                             raw.append(summary)
+                            write_result(raw_path.name, json.dumps(raw, indent=1, default=float))
     rows = []
-    for (algo, optimizer, env, demos), summaries in groups.items():
+    for (algo, optimizer, env, demos), summaries in sorted(groups.items(), key=lambda kv: (kv[0][2], -kv[0][3])):
         scores = [s["normalized_score"] for s in summaries]
         reach = first_reaching(seed_mean_curve(summaries), 0.9)
         wall = [s["wall_time_s"] for s in summaries]
@@ -175,6 +190,7 @@ def main() -> None:
         f"--eval-interval {args.eval_interval}"
         + (f" --extra {' '.join(args.extra)}" if args.extra else "")
         + (f" --name {args.name}" if args.name != "adversarial" else "")
+        + (" --reuse" if args.reuse else "")
     )
     per_env = "; ".join(f"{env}: `{' '.join(ENV_OVERRIDES.get(env, [])) or '(recipe defaults)'}`" for env in args.envs)
     text = (
@@ -184,7 +200,9 @@ def main() -> None:
         f"evaluations.\n\n{table}\n\n"
         + (f"![learning curves]({png.name})\n\n" if png else "")
         + f"Per-env overrides: {per_env}.\n\n{stamp()}; total wall time {time.perf_counter() - t0:.0f} s.\n"
-        f"Command: `{command}`\n"
+        f"Command: `{command}`"
+        + (f" (with {reused} earlier runs kept from `{raw_path.name}`)" if reused else "")
+        + "\n"
     )
     print(text)  # noqa: T201 - benchmarks report on stdout
     write_result(f"{args.name}.md", text)
