@@ -178,6 +178,7 @@ def main() -> None:
         f"--total-frames {args.total_frames} --lcr-weight {args.lcr_weight} --mono-weight {args.mono_weight} "
         f"--policy-optimizer {args.policy_optimizer} --jobs {args.jobs}"
         + (f" --extra {' '.join(args.extra)}" if args.extra else "")
+        + (f" --out {args.out}" if args.out != "gcl.md" else "")
     )
     text = (
         f"### Guided Cost Learning vs GAIL ({args.total_frames} env steps each, {args.policy_optimizer.upper()} "
