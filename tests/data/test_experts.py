@@ -59,3 +59,8 @@ def test_shipped_metadata_and_demos(env_id):
 def test_missing_expert_has_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match=r"no shipped expert.*python recipes/expert/train.py env=Nope-v0"):
         load_metadata("Nope-v0", root=tmp_path)
+
+
+def test_every_required_expert_is_shipped():
+    missing = sorted(set(REQUIRED) - set(SHIPPED))
+    assert not missing, f"experts not shipped: {missing} (python recipes/expert/train.py env=<id>)"

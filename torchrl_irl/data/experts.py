@@ -144,10 +144,10 @@ def _versions() -> dict[str, str]:
         "python": platform.python_version(),
     }
     try:
-        import dm_control
+        from importlib.metadata import PackageNotFoundError, version
 
-        out["dm_control"] = getattr(dm_control, "__version__", "unknown")
-    except ImportError:
+        out["dm_control"] = version("dm-control")
+    except PackageNotFoundError:
         pass
     return out
 
