@@ -28,10 +28,10 @@ from torchrl_irl.envs import NORM_KEY, make_env
 from torchrl_irl.objectives.airl import AIRLDiscriminatorLoss
 from torchrl_irl.rewards.networks import AIRLRewardNet
 from torchrl_irl.rewards.transform import LearnedReward
-from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything, write_summary
+from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything
 from torchrl_irl.trainers.adversarial import DiscriminatorUpdate
 from torchrl_irl.trainers.adversarial_recipe import (
-    adversarial_summary,
+    finish_adversarial,
     make_actor_critic,
     prepare_demos,
     reward_model_action_args,
@@ -121,21 +121,7 @@ def main(argv: list[str] | None = None) -> dict:
             "discriminator_generator": GeneratorState(disc_generator),
         },
     )
-    res, state = result.final, result.state
-    run.log({"final/return": res.mean_return, "final/normalized_score": result.normalized_score}, state.frames)
-    summary = {**adversarial_summary(cfg, "airl", argv, demos, result), "state_only": cfg.state_only}
-    write_summary(run.run_dir, summary)
-    run.close()
-    logger.info(
-        "AIRL %s: return %.1f ± %.1f, normalised score %.3f, %d env steps in %.0f s",
-        cfg.env,
-        res.mean_return,
-        res.std_return,
-        result.normalized_score,
-        state.frames,
-        state.wall_time_s,
-    )
-    return summary
+    return finish_adversarial(cfg, run, "airl", argv, demos, result, summary={"state_only": cfg.state_only})
 
 
 if __name__ == "__main__":

@@ -30,9 +30,9 @@ from torchrl_irl.metrics import collect_random_transitions, reward_fn_from_modul
 from torchrl_irl.objectives.gcl import GCLCostLoss
 from torchrl_irl.rewards.cost import GCL_REWARD_KEY, CostNetwork, CostReward
 from torchrl_irl.rewards.transform import LearnedReward
-from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything, write_summary
+from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything
 from torchrl_irl.trainers.adversarial_recipe import (
-    adversarial_summary,
+    finish_adversarial,
     make_actor_critic,
     prepare_demos,
     reward_model_action_args,
@@ -177,7 +177,6 @@ def main(argv: list[str] | None = None) -> dict:
         # the carried-over steps belong to episodes the new collector does not continue
         on_torchrl_resume=assembler.reset,
     )
-    res, state, score = result.final, result.state, result.normalized_score
 
     # -- final evaluation (deterministic policy, env reward), reward recovery, summary ---------------------------
     sources = {}
@@ -193,38 +192,27 @@ def main(argv: list[str] | None = None) -> dict:
         if cfg.allow_variable_horizon:  # episode returns over the same H steps as the cost loss's trajectories
             absorbing = {"absorbing_reward": -float(cost.absorbing_cost), "horizon": horizon}
         recovery = reward_recovery(reward_fn_from_module(cost, "cost", transform=lambda c: -c), sources, **absorbing)
-    run.log(
-        {
-            "final/return": res.mean_return,
-            "final/normalized_score": score,
-            **{f"reward_recovery/{k}": v for k, v in recovery.items()},
+    summary = finish_adversarial(
+        cfg,
+        run,
+        "gcl",
+        argv,
+        demos,
+        result,
+        metrics={f"reward_recovery/{k}": v for k, v in recovery.items()},
+        summary={
+            "horizon": horizon,
+            "lcr_weight": cfg.lcr_weight,
+            "mono_weight": cfg.mono_weight,
+            "proposal": cfg.proposal,
+            "demo_density": cfg.demo_density,
+            "entropy_weight": cfg.entropy_weight,
+            "sample_trajectories": len(bank),
+            "sampling_policies": bank.num_policies,
+            "reward_correlation": recovery,
         },
-        state.frames,
     )
-    summary = {
-        **adversarial_summary(cfg, "gcl", argv, demos, result),
-        "horizon": horizon,
-        "lcr_weight": cfg.lcr_weight,
-        "mono_weight": cfg.mono_weight,
-        "proposal": cfg.proposal,
-        "demo_density": cfg.demo_density,
-        "entropy_weight": cfg.entropy_weight,
-        "sample_trajectories": len(bank),
-        "sampling_policies": bank.num_policies,
-        "reward_correlation": recovery,
-    }
-    write_summary(run.run_dir, summary)
-    run.close()
-    logger.info(
-        "GCL %s: return %.1f ± %.1f, normalised score %.3f, reward corr (pearson, all) %.3f, %d env steps in %.0f s",
-        cfg.env,
-        res.mean_return,
-        res.std_return,
-        score,
-        recovery.get("all/pearson", math.nan),
-        state.frames,
-        state.wall_time_s,
-    )
+    logger.info("GCL reward correlation (pearson, all): %.3f", recovery.get("all/pearson", math.nan))
     return summary
 
 

@@ -31,13 +31,14 @@ from torchrl_irl.trainers.adversarial import (
     build_collector,
     build_policy_update,
 )
-from torchrl_irl.trainers.common import GeneratorState, RunContext
+from torchrl_irl.trainers.common import GeneratorState, RunContext, write_summary
 
 logger = logging.getLogger(__name__)
 
 __all__ = [
     "AdversarialRunResult",
     "adversarial_summary",
+    "finish_adversarial",
     "make_actor_critic",
     "prepare_demos",
     "reward_model_action_args",
@@ -254,3 +255,34 @@ def adversarial_summary(
         "saw_termination": state.saw_termination,
         "command": f"python recipes/{algo}/train.py " + " ".join(argv),
     }
+
+
+def finish_adversarial(
+    cfg: Any,
+    run: RunContext,
+    algo: str,
+    argv: Sequence[str],
+    demos: TensorDictBase,
+    result: AdversarialRunResult,
+    *,
+    metrics: dict[str, float] | None = None,
+    summary: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Log the final evaluation (+ ``metrics``), write summary.json (common fields + ``summary``), close the run."""
+    res, state = result.final, result.state
+    final = {"final/return": res.mean_return, "final/normalized_score": result.normalized_score}
+    run.log({**final, **(metrics or {})}, state.frames)
+    out = {**adversarial_summary(cfg, algo, argv, demos, result), **(summary or {})}
+    write_summary(run.run_dir, out)
+    run.close()
+    logger.info(
+        "%s %s: return %.1f ± %.1f, normalised score %.3f, %d env steps in %.0f s",
+        algo.upper(),
+        cfg.env,
+        res.mean_return,
+        res.std_return,
+        result.normalized_score,
+        state.frames,
+        state.wall_time_s,
+    )
+    return out
