@@ -74,7 +74,8 @@ def evaluate(
 
 
 def _episode_seed(seed: int, episode: int) -> int:
-    # Independent reset seeds per (evaluation seed, episode index).
+    # Independent reset seeds per (run seed, episode index): runs with seeds 0 and 1 never share an episode.
+    # Shared by BatchedEvaluator and the lean collector (torchrl_irl.trainers.adversarial).
     return int(np.random.SeedSequence([int(seed), int(episode)]).generate_state(1)[0])
 
 

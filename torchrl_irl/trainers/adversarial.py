@@ -57,6 +57,7 @@ from torchrl.objectives import ClipPPOLoss
 from tqdm import tqdm
 
 from torchrl_irl.envs import NORM_KEY, ObsNormStats
+from torchrl_irl.eval import _episode_seed
 from torchrl_irl.objectives.trpo import TRPOLoss, analytic_entropy
 from torchrl_irl.rewards.transform import LearnedReward
 
@@ -266,11 +267,6 @@ class TensorActor:
 # ----------------------------------------------------------------------------------------------------------------
 # Lean collection for gymnasium envs
 # ----------------------------------------------------------------------------------------------------------------
-
-
-def _episode_seed(seed: int, episode: int) -> int:
-    # Independent streams per (run seed, episode index): runs with seeds 0 and 1 never share an episode.
-    return int(np.random.SeedSequence([int(seed), int(episode)]).generate_state(1)[0])
 
 
 class GymVectorCollector:

@@ -4,7 +4,7 @@ Each recipe builds only what makes it that algorithm (its reward model, its loss
 transform) and hands them to :func:`run_adversarial`, which owns the rest: the policy optimiser and GAE, the
 collector, the checkpointer (everything a bitwise resume needs), the observation-statistics check on resume,
 :class:`~torchrl_irl.trainers.adversarial.AdversarialTrainer`, and the final deterministic evaluation on the
-env reward. :func:`adversarial_summary` writes the summary fields they have in common.
+env reward. :func:`finish_adversarial` logs the final evaluation and writes summary.json.
 """
 
 from __future__ import annotations
@@ -37,7 +37,6 @@ logger = logging.getLogger(__name__)
 
 __all__ = [
     "AdversarialRunResult",
-    "adversarial_summary",
     "finish_adversarial",
     "make_actor_critic",
     "prepare_demos",
@@ -226,37 +225,6 @@ def run_adversarial(
     return AdversarialRunResult(state, final, score, expert_r, random_r, frames_at_start)
 
 
-def adversarial_summary(
-    cfg: Any, algo: str, argv: Sequence[str], demos: TensorDictBase, result: AdversarialRunResult
-) -> dict[str, Any]:
-    """The summary.json fields every adversarial recipe writes (the recipe adds its own)."""
-    state = result.state
-    return {
-        "algo": algo,
-        "env": cfg.env,
-        "seed": cfg.seed,
-        "policy_optimizer": cfg.policy_optimizer,
-        "num_demos": cfg.num_demos,
-        "demo_transitions": int(demos.shape[0]),
-        "env_steps": state.frames,
-        "env_steps_this_session": state.frames - result.frames_at_start,
-        "batches": state.batches,
-        "final_eval_return": result.final.mean_return,
-        "final_eval_return_std": result.final.std_return,
-        "final_eval_episodes": cfg.final_eval_episodes,
-        "normalized_score": result.normalized_score,
-        "expert_return_mean": result.expert_return,
-        "random_return_mean": result.random_return,
-        "eval_curve": state.eval_curve,
-        "wall_time_s": state.wall_time_s,
-        "env_steps_per_s": state.frames / max(state.wall_time_s, 1e-9),
-        "stage_seconds": state.stage_seconds,
-        "stage_cpu_seconds": state.stage_cpu_seconds,
-        "saw_termination": state.saw_termination,
-        "command": f"python recipes/{algo}/train.py " + " ".join(argv),
-    }
-
-
 def finish_adversarial(
     cfg: Any,
     run: RunContext,
@@ -272,7 +240,31 @@ def finish_adversarial(
     res, state = result.final, result.state
     final = {"final/return": res.mean_return, "final/normalized_score": result.normalized_score}
     run.log({**final, **(metrics or {})}, state.frames)
-    out = {**adversarial_summary(cfg, algo, argv, demos, result), **(summary or {})}
+    out = {
+        "algo": algo,
+        "env": cfg.env,
+        "seed": cfg.seed,
+        "policy_optimizer": cfg.policy_optimizer,
+        "num_demos": cfg.num_demos,
+        "demo_transitions": int(demos.shape[0]),
+        "env_steps": state.frames,
+        "env_steps_this_session": state.frames - result.frames_at_start,
+        "batches": state.batches,
+        "final_eval_return": res.mean_return,
+        "final_eval_return_std": res.std_return,
+        "final_eval_episodes": cfg.final_eval_episodes,
+        "normalized_score": result.normalized_score,
+        "expert_return_mean": result.expert_return,
+        "random_return_mean": result.random_return,
+        "eval_curve": state.eval_curve,
+        "wall_time_s": state.wall_time_s,
+        "env_steps_per_s": state.frames / max(state.wall_time_s, 1e-9),
+        "stage_seconds": state.stage_seconds,
+        "stage_cpu_seconds": state.stage_cpu_seconds,
+        "saw_termination": state.saw_termination,
+        "command": f"python recipes/{algo}/train.py " + " ".join(argv),
+        **(summary or {}),
+    }
     write_summary(run.run_dir, out)
     run.close()
     logger.info(

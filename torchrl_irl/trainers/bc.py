@@ -80,11 +80,6 @@ def validation_metrics(loss: BehaviorCloningLoss, demos: TensorDictBase, chunk: 
     return {k: v / max(n, 1) for k, v in totals.items()}
 
 
-def validation_loss(loss: BehaviorCloningLoss, demos: TensorDictBase, chunk: int = 8192) -> float:
-    """Mean ``loss_bc`` over a whole set."""
-    return validation_metrics(loss, demos, chunk)["loss_bc"]
-
-
 def _resolve_select_metric(select_metric: str, metrics: dict[str, float]) -> str:
     if select_metric not in SELECT_METRICS:
         raise ValueError(f"select_metric: expected one of {SELECT_METRICS}, got {select_metric!r}.")
