@@ -55,6 +55,7 @@ reward_form: gail        # gail: -log(1-D) > 0 | log_d: log D < 0
 reward_normalize: standard   # none | standard | scale
 reward_clip: null
 allow_variable_horizon: false  # see torchrl_irl.trainers.adversarial (survival bias under terminations)
+absorbing_state: true          # with allow_variable_horizon: price the steps after a termination (torchrl_irl.rewards.absorbing)
 # evaluation (deterministic policy, true env reward, expert-normalised score)
 eval_interval: 20480
 eval_episodes: 5

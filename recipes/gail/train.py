@@ -28,6 +28,7 @@ from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_e
 from torchrl_irl.trainers.adversarial import DiscriminatorUpdate
 from torchrl_irl.trainers.adversarial_recipe import (
     finish_adversarial,
+    make_absorbing_state,
     make_actor_critic,
     prepare_demos,
     reward_model_action_args,
@@ -51,6 +52,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     # -- demonstrations: first N episodes, validated; the expert's env reward is dropped, never read ------------
     demos = select_episodes(load_expert_demos(cfg.env, root=cfg.demo_root), cfg.num_demos)
+    absorbing = make_absorbing_state(cfg, demos)  # None unless allow_variable_horizon and absorbing_state
     demos = subsample(demos, cfg.subsample_every, generator=torch.Generator().manual_seed(cfg.seed))
     probe_env = make_env(cfg.env)
     demos, obs_norm = prepare_demos(demos, cfg.env, probe_env, batch_size=cfg.discriminator_batch_size)
@@ -83,7 +85,13 @@ def main(argv: list[str] | None = None) -> dict:
     )
     disc_optim = torch.optim.Adam(disc_loss.parameters(), lr=cfg.discriminator_lr)
     disc_update = DiscriminatorUpdate(disc_loss, disc_optim, num_updates=cfg.num_discriminator_updates)
-    reward = LearnedReward(discriminator, form=cfg.reward_form, normalize=cfg.reward_normalize, clip=cfg.reward_clip)
+    reward = LearnedReward(
+        discriminator,
+        form=cfg.reward_form,
+        normalize=cfg.reward_normalize,
+        clip=cfg.reward_clip,
+        absorbing=absorbing,
+    )
 
     # -- the shared loop: collect → discriminator → relabel → GAE → policy; then the final evaluation ---------
     result = run_adversarial(

@@ -16,6 +16,7 @@ from tensordict.utils import NestedKey
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
+from torchrl_irl.rewards.absorbing import AbsorbingState
 from torchrl_irl.rewards.networks import LOGITS_KEY
 
 __all__ = ["REWARD_FORMS", "LearnedReward", "learned_reward"]
@@ -99,6 +100,15 @@ class LearnedReward(Transform):
     statistics of the raw learned reward (Chan et al.'s parallel update), saved in ``state_dict`` and
     frozen with :meth:`freeze` (e.g. for evaluation). ``clip`` bounds the normalised reward.
 
+    Variable horizons (``absorbing``, forms ``gail``, ``log_d``, ``airl``): with an
+    :class:`~torchrl_irl.rewards.absorbing.AbsorbingState` every real step's logit gets its
+    ``real_logit_offset`` and a terminating transition also receives the reward of the absorbing steps that
+    follow it up to the horizon, ``r_abs·Σ_{k=1}^{H−L} γ^k``, with ``r_abs`` the form applied to
+    ``absorbing_logit`` and normalised (not counted in the statistics) and clipped like one step. That is the
+    padded-occupancy discriminator of Kostrikov et al. (2019), in closed form (see
+    :mod:`torchrl_irl.rewards.absorbing`). The absorbing state is a submodule: its counts are saved in this
+    transform's ``state_dict``.
+
     Works in three places (the network's weights are shared, not copied, so discriminator updates are seen at
     once; keep the env in the training process):
 
@@ -130,6 +140,8 @@ class LearnedReward(Transform):
         env_reward_key: where the env's reward is moved. Default ``("next", "env_reward")``.
         normalize: ``"none"`` (default), ``"standard"`` or ``"scale"``.
         clip: if set, the (normalised) reward is clamped to ``[−clip, clip]``.
+        absorbing: an :class:`~torchrl_irl.rewards.absorbing.AbsorbingState` (variable horizons, above); its
+            counts are updated by the trainer (``observe_agent`` once per batch), not here.
 
     Keys read: the network's ``in_keys`` (+ ``log_prob_key`` or the actor's ``in_keys`` and ``action_key``
     for ``"airl"``), ``reward_key``. Keys written: ``reward_key``, ``env_reward_key``.
@@ -163,6 +175,7 @@ class LearnedReward(Transform):
         env_reward_key: NestedKey = ("next", "env_reward"),
         normalize: Literal["none", "standard", "scale"] = "none",
         clip: float | None = None,
+        absorbing: AbsorbingState | None = None,
     ) -> None:
         if form not in REWARD_FORMS:
             raise ValueError(f"form: expected one of {REWARD_FORMS}, got {form!r}.")
@@ -181,6 +194,17 @@ class LearnedReward(Transform):
             from torchrl_irl.objectives.airl import check_stochastic_actor
 
             check_stochastic_actor(actor, who="LearnedReward(form='airl')")
+        if absorbing is not None:
+            if not isinstance(absorbing, AbsorbingState):
+                raise TypeError(
+                    f"absorbing: expected a torchrl_irl.rewards.absorbing.AbsorbingState or None, got "
+                    f"{type(absorbing).__name__}."
+                )
+            if form not in ("gail", "log_d", "airl"):
+                raise ValueError(
+                    f"absorbing: the absorbing state corrects a discriminator logit (forms 'gail', 'log_d', 'airl'), "
+                    f"got form={form!r}, whose value is not a logit. Use form='airl' for AIRL, or absorbing=None."
+                )
         self._reward_sub = _sub(reward_key, "reward_key")
         self._env_reward_sub = _sub(env_reward_key, "env_reward_key")
         net_in = [k if isinstance(k, str) else tuple(k) for k in reward_network.in_keys]
@@ -197,12 +221,16 @@ class LearnedReward(Transform):
         self.env_reward_key = ("next", *self._env_reward_sub)
         self.normalize = normalize
         self.clip = clip
+        self.absorbing = absorbing
         needed = list(net_in)
         if form == "airl":
             if actor is not None:
                 needed += [k if isinstance(k, str) else tuple(k) for k in actor.in_keys] + [action_key]
             else:
                 needed.append(log_prob_key)
+        if absorbing is not None:
+            key = absorbing.terminated_key
+            needed.append(key if isinstance(key, str) else tuple(key))
         self._needed = list(dict.fromkeys(needed))
         # Running statistics of the raw learned reward (float64: counts reach millions).
         self.register_buffer("reward_mean", torch.zeros((), dtype=torch.float64))
@@ -247,9 +275,9 @@ class LearnedReward(Transform):
             self.reward_var.copy_(m2 / tot)
         self.reward_count.copy_(tot)
 
-    def _normalise(self, r: torch.Tensor) -> torch.Tensor:
+    def _normalise(self, r: torch.Tensor, *, update: bool = True) -> torch.Tensor:
         if self.normalize != "none":
-            if not bool(self.frozen):
+            if update and not bool(self.frozen):
                 self._update_stats(r)
             std = self.reward_var.sqrt().clamp_min(1e-8).to(r.dtype)
             if self.normalize == "standard":
@@ -293,14 +321,29 @@ class LearnedReward(Transform):
                 )
             else:
                 log_prob = tensordict.get(self.log_prob_key)
+        offset = self.absorbing.real_logit_offset if self.absorbing is not None else 0.0
+        if offset and self.form != "airl":
+            value = value + offset
         reward = learned_reward(value, self.form, log_prob)
+        if offset and self.form == "airl":  # the AIRL reward is the logit itself
+            reward = reward + offset
         batch = tensordict.batch_size
         if reward.numel() != batch.numel():
             raise ValueError(
                 f"LearnedReward: expected one reward per transition (batch {tuple(batch)}), got {tuple(reward.shape)}."
             )
-        reward = reward.reshape(*batch, 1).to(torch.float32)
-        return self._normalise(reward)
+        reward = self._normalise(reward.reshape(*batch, 1).to(torch.float32))
+        if self.absorbing is not None:
+            reward = reward + self._absorbing_tail(tensordict, reward)
+        return reward
+
+    def _absorbing_tail(self, tensordict: TensorDictBase, reward: torch.Tensor) -> torch.Tensor:
+        """The discounted reward of the absorbing steps after each terminating transition (0 elsewhere)."""
+        steps = self.absorbing.absorbing_steps(tensordict).reshape(reward.shape)
+        logit = torch.full((), self.absorbing.absorbing_logit, dtype=reward.dtype)
+        per_step = learned_reward(logit, "f" if self.form == "airl" else self.form)
+        per_step = self._normalise(per_step.reshape(1), update=False).reshape(())
+        return (per_step.to(torch.float64) * self.absorbing.discounted_tail(steps)).to(reward.dtype)
 
     def _write(self, next_td: TensorDictBase, reward: torch.Tensor) -> None:
         env_reward = next_td.get(self._reward_sub, None)
@@ -358,5 +401,5 @@ class LearnedReward(Transform):
     def __repr__(self) -> str:
         return (
             f"{type(self).__name__}(form={self.form!r}, in_key={self.in_key!r}, normalize={self.normalize!r}, "
-            f"reward_key={self.reward_key}, env_reward_key={self.env_reward_key})"
+            f"reward_key={self.reward_key}, env_reward_key={self.env_reward_key}, absorbing={self.absorbing})"
         )

@@ -1040,6 +1040,7 @@ class AdversarialTrainer:
         timer.reset()
         t_start = time.perf_counter() - st.wall_time_s
         iterator = iter(self.collector)
+        absorbing = self.reward_transform.absorbing
         while True:
             t_iter = time.perf_counter()
             with timer("collect"):
@@ -1057,6 +1058,9 @@ class AdversarialTrainer:
             ):
                 st.saw_termination = True
             with timer("discriminator"):
+                if absorbing is not None:  # the absorbing state's occupancy counts: once per batch
+                    absorbing.observe_agent(batch)
+                    metrics.update(absorbing.metrics())
                 metrics.update(self.discriminator_update(self.expert_demos, batch))
             with timer("relabel"):
                 batch = self.reward_transform(batch)

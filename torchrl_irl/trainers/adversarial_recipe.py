@@ -25,6 +25,7 @@ from torchrl_irl.data import validate_demos
 from torchrl_irl.envs import NORM_KEY, ObsNormStats
 from torchrl_irl.eval import BatchedEvaluator, EvalResult, normalized_score
 from torchrl_irl.networks import is_discrete, make_actor, make_value
+from torchrl_irl.rewards.absorbing import AbsorbingState
 from torchrl_irl.trainers.adversarial import (
     AdversarialState,
     AdversarialTrainer,
@@ -38,12 +39,31 @@ logger = logging.getLogger(__name__)
 __all__ = [
     "AdversarialRunResult",
     "finish_adversarial",
+    "make_absorbing_state",
     "make_actor_critic",
     "prepare_demos",
     "reward_model_action_args",
     "run_adversarial",
     "set_log_std",
 ]
+
+
+def make_absorbing_state(cfg: Any, episodes: TensorDictBase) -> AbsorbingState | None:
+    """The absorbing state of a variable-horizon run (``allow_variable_horizon`` and ``absorbing_state``), else None.
+
+    ``episodes`` are the selected demo episodes, whole (before ``subsample_every``): the expert's absorbing
+    fraction is counted on them. The horizon is the env's time limit, the discount the policy optimiser's.
+    """
+    if not (cfg.allow_variable_horizon and cfg.absorbing_state):
+        return None
+    from torchrl_irl.trainers.gcl import env_horizon
+
+    absorbing = AbsorbingState(env_horizon(cfg.env), discount=cfg.gamma)
+    absorbing.observe_expert(episodes)
+    logger.info(
+        "absorbing state: horizon %d, expert absorbing fraction %.4f", absorbing.horizon, absorbing.expert_fraction
+    )
+    return absorbing
 
 
 def prepare_demos(
@@ -262,6 +282,8 @@ def finish_adversarial(
         "stage_seconds": state.stage_seconds,
         "stage_cpu_seconds": state.stage_cpu_seconds,
         "saw_termination": state.saw_termination,
+        "allow_variable_horizon": bool(cfg.get("allow_variable_horizon", False)),
+        "absorbing_state": bool(cfg.get("allow_variable_horizon", False) and cfg.get("absorbing_state", False)),
         "command": f"python recipes/{algo}/train.py " + " ".join(argv),
         **(summary or {}),
     }
