@@ -10,8 +10,9 @@ imitation's benchmark 10M). Envs without a shipped expert are skipped with a war
 
 Each run is one recipe command (``recipes/<algo>/train.py``) with the overrides printed in the table's
 footnote; MuJoCo runs use gamma 0.99 (the recipes' defaults are tuned for Pendulum-v1). Hopper terminates, so
-its runs set ``allow_variable_horizon=true reward_normalize=scale`` (the survival incentive of a positive
-reward is accepted there: the expert survives too; see torchrl_irl.trainers.adversarial).
+its runs set ``allow_variable_horizon=true reward_normalize=scale``; the recipes' ``absorbing_state=true``
+then prices the steps after a fall (torchrl_irl.rewards.absorbing) instead of leaving the sign of the reward to
+decide whether falling pays.
 
 Writes ``benchmarks/results/adversarial.md`` (table: final expert-normalised score, mean ± std over seeds,
 the first env-step count at which the seed-mean evaluation curve reaches 0.9, wall-clock, env steps/s; stamped

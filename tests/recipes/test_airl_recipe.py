@@ -47,3 +47,37 @@ def test_airl_never_reads_the_expert_env_reward(recipe, tmp_path):
     scalars = read_scalars(tmp_path / RUN)
     for tag in ("discriminator/loss_discriminator", "reward/learned_mean", "policy/loss_objective"):
         assert scalars[tag] and all(math.isfinite(v) for _, v in scalars[tag]), tag
+
+
+@pytest.mark.skipif("Hopper-v5" not in available_experts(), reason="Hopper-v5 expert not shipped")
+def test_airl_absorbing_state_on_a_terminating_env(recipe, tmp_path):
+    """Hopper terminates: with allow_variable_horizon the absorbing state is counted once per batch,
+    checkpointed with the reward transform, and a resumed run continues its counts."""
+    import torch
+
+    from torchrl_irl.data import load_expert_demos, select_episodes
+    from torchrl_irl.rewards.absorbing import AbsorbingState
+
+    mod = recipe("airl")
+    args = [*AIRL_TINY, "env=Hopper-v5", "allow_variable_horizon=true", "reward_normalize=scale", "gamma=0.99"]
+    straight = tmp_path / "straight"
+    summary = mod.main([*args, "total_frames=512", f"log_dir={straight}"])
+    assert summary["absorbing_state"] is True and summary["saw_termination"] is True
+    run = "airl_Hopper-v5_seed0"
+    saved = read_component(straight / run, "reward_transform")
+    assert float(saved["absorbing.agent_real"]) == pytest.approx(256 * 0.9 + 256)  # two batches, decay 0.9
+    assert float(saved["absorbing.agent_absorbing"]) > 0  # an untrained hopper falls
+    expected = AbsorbingState(1000)
+    expected.observe_expert(select_episodes(load_expert_demos("Hopper-v5"), 2))
+    assert torch.equal(saved["absorbing.expert_real"], expected.expert_real)
+    assert torch.equal(saved["absorbing.expert_absorbing"], expected.expert_absorbing)
+    scalars = read_scalars(straight / run)
+    assert all(math.isfinite(v) for _, v in scalars["absorbing/absorbing_logit"])
+    assert all(math.isfinite(v) for _, v in scalars["reward/learned_mean"])
+
+    split = tmp_path / "split"
+    mod.main([*args, "total_frames=256", f"log_dir={split}"])
+    mod.main([*args, "total_frames=512", "resume=true", f"log_dir={split}"])
+    resumed = read_component(split / run, "reward_transform")
+    for key in ("absorbing.agent_real", "absorbing.agent_absorbing", "reward_var"):
+        assert torch.equal(resumed[key], saved[key]), key

@@ -34,7 +34,10 @@ Note:
     normalisation flips between the two as its mean moves (Kostrikov et al. 2019, arXiv:1809.02925; imitation's
     "variable horizon" pitfall). :class:`AdversarialTrainer` therefore raises on the first termination it sees
     (in the demos or in a batch) unless ``allow_variable_horizon=True``; the recipes expose it as
-    ``allow_variable_horizon=`` and recommend ``reward_normalize=scale`` (keeps the sign) with it. Time-limit
+    ``allow_variable_horizon=``. The cure is an absorbing state after each termination whose reward the
+    discriminator learns like any other (Kostrikov et al.'s remedy): give ``LearnedReward`` an
+    :class:`~torchrl_irl.rewards.absorbing.AbsorbingState` (the recipes do, ``absorbing_state=true``) and the
+    trainer counts its occupancy on every batch (``observe_agent``, before the discriminator step). Time-limit
     truncations are not terminations: GAE bootstraps through them and AIRL keeps ``h(s')``.
 """
 
@@ -902,8 +905,8 @@ def check_fixed_horizon(terminated: torch.Tensor, *, where: str, allow_variable_
             f"{where} holds terminated episodes: this env has a variable horizon. The sign of a learned reward "
             "then acts as a survival incentive the expert never showed (GAIL's -log(1-D) > 0 pays for staying "
             "alive, log D < 0 for dying early, a 'standard' running normalisation switches between them). Set "
-            "allow_variable_horizon=true if that incentive is acceptable for the task (e.g. Hopper, where the "
-            "expert survives too), preferably with reward_normalize=scale, which keeps the sign."
+            "allow_variable_horizon=true and price the steps after a termination with an absorbing state "
+            "(LearnedReward(absorbing=AbsorbingState(horizon)); the recipes' absorbing_state=true does it)."
         )
     return has
 
