@@ -29,7 +29,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-from _common import RESULTS, load_recipe, mean_std, stamp, write_result
+from _common import _START_COMMIT, RESULTS, load_recipe, mean_std, stamp, write_result
 
 from torchrl_irl.data import available_experts
 
@@ -161,6 +161,7 @@ def main() -> None:
                             argv += [f"log_dir={log_root}", f"run_name={run_name}"]
                             logger.warning("running %s", run_name)
                             summary = recipes[algo].main(argv)
+                            summary["bench_commit"] = _START_COMMIT  # the code this run ran
                             groups[(algo, optimizer, env, demos)].append(summary)
                             raw.append(summary)
                             write_result(raw_path.name, json.dumps(raw, indent=1, default=float))
@@ -193,6 +194,17 @@ def main() -> None:
         + (f" --name {args.name}" if args.name != "adversarial" else "")
         + (" --reuse" if args.reuse else "")
     )
+    commits = defaultdict(int)
+    for s in raw:
+        commits[s.get("bench_commit", "not recorded")] += 1
+    runs_from = ", ".join(f"`{c}` ({n})" for c, n in commits.items())
+    variable = [s for s in raw if s.get("saw_termination")]
+    absorbing = (
+        f" Terminating envs: absorbing state (`torchrl_irl.rewards.AbsorbingState`) on in "
+        f"{sum(bool(s.get('absorbing_state')) for s in variable)} of {len(variable)} runs."
+        if variable
+        else ""
+    )
     per_env = "; ".join(f"{env}: `{' '.join(ENV_OVERRIDES.get(env, [])) or '(recipe defaults)'}`" for env in args.envs)
     text = (
         "### Adversarial imitation (GAIL, AIRL)\n\n"
@@ -200,7 +212,8 @@ def main() -> None:
         "expert-normalised: 0 random, 1 expert), mean ± std over seeds. Wall-clock and env steps/s include "
         f"evaluations.\n\n{table}\n\n"
         + (f"![learning curves]({png.name})\n\n" if png else "")
-        + f"Per-env overrides: {per_env}.\n\n{stamp()}; total wall time {time.perf_counter() - t0:.0f} s.\n"
+        + f"Per-env overrides: {per_env}.{absorbing}\n\nRuns by commit: {runs_from}.\n\n"
+        f"{stamp()}; total wall time {time.perf_counter() - t0:.0f} s.\n"
         f"Command: `{command}`"
         + (f" (with {reused} earlier runs kept from `{raw_path.name}`)" if reused else "")
         + "\n"
