@@ -124,7 +124,15 @@ def main(argv: list[str] | None = None) -> dict:
             "discriminator_generator": GeneratorState(disc_generator),
         },
     )
-    return finish_adversarial(cfg, run, "airl", argv, demos, result, summary={"state_only": cfg.state_only})
+    return finish_adversarial(
+        cfg,
+        run,
+        "airl",
+        argv,
+        demos,
+        result,
+        summary={"state_only": cfg.state_only, "absorbing_state": absorbing is not None},
+    )
 
 
 if __name__ == "__main__":

@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> dict:
             "discriminator_generator": GeneratorState(disc_generator),
         },
     )
-    return finish_adversarial(cfg, run, "gail", argv, demos, result)
+    return finish_adversarial(cfg, run, "gail", argv, demos, result, summary={"absorbing_state": absorbing is not None})
 
 
 if __name__ == "__main__":

@@ -283,7 +283,6 @@ def finish_adversarial(
         "stage_cpu_seconds": state.stage_cpu_seconds,
         "saw_termination": state.saw_termination,
         "allow_variable_horizon": bool(cfg.get("allow_variable_horizon", False)),
-        "absorbing_state": bool(cfg.get("allow_variable_horizon", False) and cfg.get("absorbing_state", False)),
         "command": f"python recipes/{algo}/train.py " + " ".join(argv),
         **(summary or {}),
     }
