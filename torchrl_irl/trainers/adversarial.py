@@ -1043,7 +1043,7 @@ class AdversarialTrainer:
         timer.reset()
         t_start = time.perf_counter() - st.wall_time_s
         iterator = iter(self.collector)
-        absorbing = self.reward_transform.absorbing
+        absorbing = getattr(self.reward_transform, "absorbing", None)
         while True:
             t_iter = time.perf_counter()
             with timer("collect"):
