@@ -208,7 +208,9 @@ def main() -> None:
     per_env = "; ".join(f"{env}: `{' '.join(ENV_OVERRIDES.get(env, [])) or '(recipe defaults)'}`" for env in args.envs)
     text = (
         f"### Adversarial imitation (GAIL, AIRL): {', '.join(sorted({k[2] for k in groups}))}, "
-        f"{' / '.join(sorted({str(s['env_steps']) for s in raw}))} env steps per run\n\n"
+        f"{' / '.join(sorted({str(s['env_steps']) for s in raw}))} env steps per run"
+        + (f", with `{' '.join(args.extra)}`" if args.extra else "")
+        + "\n\n"
         "Final score: deterministic evaluation on the env reward after the last batch (`final_eval_episodes`, "
         "expert-normalised: 0 random, 1 expert), mean ± std over seeds. Wall-clock and env steps/s include "
         f"evaluations.\n\n{table}\n\n"
