@@ -26,7 +26,7 @@ import json
 import logging
 import tempfile
 import time
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 
 from _common import _START_COMMIT, RESULTS, load_recipe, mean_std, stamp, write_result
@@ -194,9 +194,7 @@ def main() -> None:
         + (f" --name {args.name}" if args.name != "adversarial" else "")
         + (" --reuse" if args.reuse else "")
     )
-    commits = defaultdict(int)
-    for s in raw:
-        commits[s.get("bench_commit", "not recorded")] += 1
+    commits = Counter(s.get("bench_commit", "not recorded") for s in raw)
     runs_from = ", ".join(f"`{c}` ({n})" for c, n in commits.items())
     variable = [s for s in raw if s.get("saw_termination")]
     absorbing = (

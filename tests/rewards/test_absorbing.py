@@ -78,7 +78,6 @@ def test_fractions_pseudo_counts_and_decay():
 
 def test_corrections_are_the_padded_occupancy_discriminator():
     """l(x) + real_logit_offset and absorbing_logit equal log ρ_E/ρ_A of the occupancies padded to H."""
-    torch.manual_seed(0)
     horizon, reps = 6, 2000  # many copies: the half pseudo-step is negligible
     spec_e = [(6, False, [0, 1, 1, 2, 2, 2]), (4, True, [0, 1, 2, 2])]
     spec_a = [(2, True, [0, 0]), (6, False, [0, 0, 1, 1, 2, 2]), (3, True, [0, 1, 0])]

@@ -41,7 +41,16 @@ from torch import nn
 
 from torchrl_irl.data.demos import STEP_KEY
 
-__all__ = ["AbsorbingState"]
+__all__ = ["AbsorbingState", "discounted_sum"]
+
+
+def discounted_sum(steps: torch.Tensor, discount: float) -> torch.Tensor:
+    """``Σ_{k=1}^{m} γ^k`` for ``m = steps`` (``m`` when ``γ = 1``), float64: the discounted count of the absorbing
+    steps after a termination (shared with :class:`~torchrl_irl.rewards.cost.CostReward`)."""
+    m = steps.to(torch.float64)
+    if discount == 1.0:
+        return m
+    return discount * (1.0 - discount**m) / (1.0 - discount)
 
 
 class AbsorbingState(nn.Module):
@@ -187,12 +196,8 @@ class AbsorbingState(nn.Module):
         return math.log1p(-self.expert_fraction) - math.log1p(-self.agent_fraction)
 
     def discounted_tail(self, steps: torch.Tensor) -> torch.Tensor:
-        """``Σ_{k=1}^{m} γ^k`` for ``m = steps`` absorbing steps (``m`` when ``γ = 1``), float64."""
-        m = steps.to(torch.float64)
-        if self.discount == 1.0:
-            return m
-        g = self.discount
-        return g * (1.0 - g**m) / (1.0 - g)
+        """``Σ_{k=1}^{m} γ^k`` for ``m = steps`` absorbing steps, with this state's discount (:func:`discounted_sum`)."""
+        return discounted_sum(steps, self.discount)
 
     def metrics(self) -> dict[str, float]:
         """What to log: the two fractions and the two corrections."""

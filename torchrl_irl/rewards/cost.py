@@ -28,6 +28,7 @@ from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.modules import MLP
 
+from torchrl_irl.rewards.absorbing import discounted_sum
 from torchrl_irl.rewards.networks import ConcatMLP, _activation
 
 __all__ = ["COST_KEY", "GCL_REWARD_KEY", "CostNetwork", "CostReward"]
@@ -289,11 +290,7 @@ class CostReward(TensorDictModuleBase):
 
     def absorbing_tail(self, steps_done: torch.Tensor) -> torch.Tensor:
         """``Σ_{k=1}^{H−L} γ^k`` for episodes that terminated after ``L = steps_done`` steps (0 when ``L ≥ H``)."""
-        remaining = (self.horizon - steps_done.to(torch.float64)).clamp_min(0.0)
-        if self.discount == 1.0:
-            return remaining
-        g = self.discount
-        return g * (1.0 - g**remaining) / (1.0 - g)
+        return discounted_sum((self.horizon - steps_done.to(torch.float64)).clamp_min(0.0), self.discount)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         cost_in = tensordict.select(*self.cost_network.in_keys)

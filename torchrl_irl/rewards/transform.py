@@ -228,9 +228,6 @@ class LearnedReward(Transform):
                 needed += [k if isinstance(k, str) else tuple(k) for k in actor.in_keys] + [action_key]
             else:
                 needed.append(log_prob_key)
-        if absorbing is not None:
-            key = absorbing.terminated_key
-            needed.append(key if isinstance(key, str) else tuple(key))
         self._needed = list(dict.fromkeys(needed))
         # Running statistics of the raw learned reward (float64: counts reach millions).
         self.register_buffer("reward_mean", torch.zeros((), dtype=torch.float64))
@@ -321,12 +318,9 @@ class LearnedReward(Transform):
                 )
             else:
                 log_prob = tensordict.get(self.log_prob_key)
-        offset = self.absorbing.real_logit_offset if self.absorbing is not None else 0.0
-        if offset and self.form != "airl":
-            value = value + offset
+        if self.absorbing is not None:  # every form it accepts is a function of the logit, AIRL's f − log π too
+            value = value + self.absorbing.real_logit_offset
         reward = learned_reward(value, self.form, log_prob)
-        if offset and self.form == "airl":  # the AIRL reward is the logit itself
-            reward = reward + offset
         batch = tensordict.batch_size
         if reward.numel() != batch.numel():
             raise ValueError(

@@ -33,6 +33,7 @@ from torchrl_irl.trainers.adversarial import (
     build_policy_update,
 )
 from torchrl_irl.trainers.common import GeneratorState, RunContext, write_summary
+from torchrl_irl.trainers.gcl import env_horizon
 
 logger = logging.getLogger(__name__)
 
@@ -56,8 +57,6 @@ def make_absorbing_state(cfg: Any, episodes: TensorDictBase) -> AbsorbingState |
     """
     if not (cfg.allow_variable_horizon and cfg.absorbing_state):
         return None
-    from torchrl_irl.trainers.gcl import env_horizon
-
     absorbing = AbsorbingState(env_horizon(cfg.env), discount=cfg.gamma)
     absorbing.observe_expert(episodes)
     logger.info(
