@@ -31,3 +31,14 @@ def pendulum_random_demos():
 @pytest.fixture()
 def demos(pendulum_random_demos):
     return pendulum_random_demos.clone()
+
+
+@pytest.fixture(autouse=True)
+def _release_run_dirs():
+    """Recipes run in-process: release the run-directory locks a failed ``main()`` left held."""
+    yield
+    import sys
+
+    common = sys.modules.get("torchrl_irl.trainers.common")
+    if common is not None:
+        common.release_runs()

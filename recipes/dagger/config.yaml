@@ -45,3 +45,5 @@ run_name: null
 checkpoint_dir: null
 checkpoint_interval: 1     # rounds between checkpoints
 resume: false
+overwrite: false         # resume=false into a run directory holding a run: move it aside (never deleted)
+resume_override: []      # keys allowed to differ from the checkpoint's config on resume (recorded)

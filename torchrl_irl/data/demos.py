@@ -30,6 +30,8 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 from tqdm import tqdm
 
+from torchrl_irl.integrity import load_memmap_safe, read_json, verify_manifest, write_manifest
+
 logger = logging.getLogger(__name__)
 
 EPISODE_KEY = "episode"
@@ -129,7 +131,10 @@ def episode_returns(demos: TensorDictBase) -> torch.Tensor:
 
 
 def save_demos(demos: TensorDictBase, path: str | os.PathLike, *, spec: dict | None = None) -> Path:
-    """Write ``demos`` as a TensorDict memmap directory, atomically (a crash leaves the old copy intact)."""
+    """Write ``demos`` as a TensorDict memmap directory, atomically (a crash leaves the old copy intact).
+
+    An ``integrity.json`` beside ``data/`` records every file's size and SHA-256; :func:`load_demos` checks it.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.stage-"))
@@ -137,6 +142,7 @@ def save_demos(demos: TensorDictBase, path: str | os.PathLike, *, spec: dict | N
         demos.detach().cpu().memmap_(stage / "data")
         if spec is not None:
             (stage / SPEC_FILE).write_text(json.dumps(spec, indent=2, sort_keys=True))
+        write_manifest(stage)  # sizes + SHA-256 of every file, checked by load_demos
         if path.exists():
             old = path.with_name(f".{path.name}.old")
             if old.exists():
@@ -157,6 +163,14 @@ def load_demos(path: str | os.PathLike, *, validate: bool = True) -> TensorDict:
 
     With ``validate=True`` the structural checks of :func:`~torchrl_irl.data.validate_demos` that need no env
     run at load time (keys, shapes, dtypes, finiteness, episode boundaries).
+
+    Every file is first checked against the set's ``integrity.json`` (sizes and SHA-256), then the memmaps are
+    read with pickle refused and copied into RAM (the files stay untouched).
+
+    Raises:
+        FileNotFoundError: no set at ``path``.
+        IntegrityError: a file is truncated, altered, missing or planted, holds pickled content, or its JSON
+            metadata is garbage; the message names the file.
     """
     path = Path(path)
     data = path / "data"
@@ -165,7 +179,13 @@ def load_demos(path: str | os.PathLike, *, validate: bool = True) -> TensorDict:
             f"demos: no demonstration set at {path} (expected a memmap directory {data}). "
             "Write one with torchrl_irl.data.save_demos or recipes/expert/train.py."
         )
-    td = TensorDict.load_memmap(data).clone()  # into RAM; the files stay untouched
+    fix = (
+        f"Do not train on it: restore {path} (a shipped set: git checkout assets/; re-export an expert with "
+        "recipes/expert/train.py) or save your demos again with torchrl_irl.data.save_demos. Only for a set you "
+        f"trust and that predates the manifests: torchrl_irl.integrity.write_manifest({str(path)!r})."
+    )
+    verify_manifest(path, fix=fix)
+    td = load_memmap_safe(data, fix=fix)
     if validate:
         from torchrl_irl.data.validate import validate_demos
 
@@ -175,7 +195,7 @@ def load_demos(path: str | os.PathLike, *, validate: bool = True) -> TensorDict:
 
 def load_demo_spec(path: str | os.PathLike) -> dict | None:
     f = Path(path) / SPEC_FILE
-    return json.loads(f.read_text()) if f.exists() else None
+    return read_json(f, what="demo spec", fix="Restore it or save the demos again.") if f.exists() else None
 
 
 def select_episodes(demos: TensorDictBase, n: int) -> TensorDictBase:

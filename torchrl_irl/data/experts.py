@@ -21,6 +21,7 @@ from torchrl.modules import ProbabilisticActor
 
 from torchrl_irl.data.demos import collect_demos, episode_returns, load_demos, save_demos
 from torchrl_irl.envs import make_env
+from torchrl_irl.integrity import read_json, verify_manifest, write_manifest
 
 logger = logging.getLogger(__name__)
 
@@ -55,9 +56,14 @@ def available_experts(root: str | os.PathLike | None = None) -> list[str]:
     base = Path(root or assets_dir())
     if not base.exists():
         return []
-    return sorted(
-        json.loads((d / METADATA_FILE).read_text())["env_id"] for d in base.iterdir() if (d / METADATA_FILE).exists()
-    )
+    return sorted(_read_metadata(d / METADATA_FILE)["env_id"] for d in base.iterdir() if (d / METADATA_FILE).exists())
+
+
+def _read_metadata(path: Path) -> dict[str, Any]:
+    meta = read_json(path, what="expert metadata", fix="Restore it (git checkout assets/) or re-export the expert.")
+    if not isinstance(meta, dict) or "env_id" not in meta:
+        raise ValueError(f"expert metadata {path}: expected a JSON object with 'env_id', got {type(meta).__name__}.")
+    return meta
 
 
 def load_metadata(env_id: str, root: str | os.PathLike | None = None) -> dict[str, Any]:
@@ -67,7 +73,7 @@ def load_metadata(env_id: str, root: str | os.PathLike | None = None) -> dict[st
             f"env={env_id!r}: no shipped expert at {path.parent}. Shipped: {available_experts(root)}. "
             f"Train one with: python recipes/expert/train.py env={env_id}"
         )
-    return json.loads(path.read_text())
+    return _read_metadata(path)
 
 
 def spec_summary(env) -> dict[str, Any]:
@@ -117,7 +123,13 @@ def load_expert(env_id: str, *, root: str | os.PathLike | None = None, env=None)
                 f"{meta['spec'][key]}. Make the env with torchrl_irl.envs.make_env({env_id!r})."
             )
     actor = _build_actor(meta, env)
-    state = torch.load(expert_dir(env_id, root) / WEIGHTS_FILE, map_location="cpu", weights_only=True)
+    folder = expert_dir(env_id, root)
+    verify_manifest(
+        folder,
+        ignore=(DEMOS_DIR,),
+        fix=f"Restore {folder} (shipped: git checkout assets/) or re-export with recipes/expert/train.py env={env_id}.",
+    )
+    state = torch.load(folder / WEIGHTS_FILE, map_location="cpu", weights_only=True)
     actor.load_state_dict(state)
     actor.eval().requires_grad_(False)
     return actor
@@ -206,6 +218,7 @@ def export_expert(
     with os.fdopen(fd, "w") as f:
         json.dump(meta, f, indent=2)
     os.replace(tmp, out / METADATA_FILE)
+    write_manifest(out, ignore=(DEMOS_DIR,))  # demos/ has its own
     logger.info(
         "exported expert %s: return %.1f ± %.1f (random %.1f)", env_id, res.mean_return, res.std_return, rnd.mean_return
     )

@@ -1,0 +1,168 @@
+"""Files the library reads back: per-file sizes and SHA-256 hashes, pickle-free TensorDict loading, named JSON errors.
+
+Every directory the library writes and later trusts (a demonstration set, each checkpoint component) carries
+an ``integrity.json`` listing each of its files with its size and SHA-256 digest. Loading checks that list
+first: a missing, extra, resized or altered file stops the load with an :class:`IntegrityError` naming the
+file and the fix, before a single byte of it is interpreted. TensorDict memmaps are then opened with
+``allow_pickle=False`` so that a pickled non-tensor leaf is refused rather than executed, whatever the
+manifest says (the hashes detect corruption; refusing pickle is what keeps planted code from running).
+
+Example:
+    >>> import tempfile, torch
+    >>> from pathlib import Path
+    >>> from tensordict import TensorDict
+    >>> from torchrl_irl.integrity import load_memmap_safe, verify_manifest, write_manifest
+    >>> d = Path(tempfile.mkdtemp())
+    >>> _ = TensorDict({"x": torch.arange(3)}, batch_size=[3]).memmap_(d / "data")
+    >>> _ = write_manifest(d)
+    >>> verify_manifest(d, fix="re-save it")
+    >>> load_memmap_safe(d / "data")["x"].tolist()
+    [0, 1, 2]
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDict
+
+__all__ = [
+    "MANIFEST_FILE",
+    "IntegrityError",
+    "file_sha256",
+    "load_memmap_safe",
+    "read_json",
+    "verify_manifest",
+    "write_manifest",
+]
+
+MANIFEST_FILE = "integrity.json"
+_FORMAT = "torchrl_irl.integrity"
+_CHUNK = 1 << 20
+
+
+class IntegrityError(ValueError):
+    """A file the library wrote no longer holds what it wrote (truncated, altered, missing, planted, garbage)."""
+
+
+def read_json(path: str | os.PathLike, *, what: str = "JSON file", fix: str = "") -> Any:
+    """``json.load`` of ``path`` with an error naming the file when it is not UTF-8 JSON."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_bytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise IntegrityError(f"{what} {path} is not valid JSON ({type(err).__name__}: {err}). {fix}".rstrip()) from err
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(_CHUNK):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _files(root: Path, ignore: Iterable[str] = ()) -> list[str]:
+    skip = set(ignore)
+    return sorted(
+        p.relative_to(root).as_posix()
+        for p in root.rglob("*")
+        if p.is_file() and p.name != MANIFEST_FILE and p.relative_to(root).parts[0] not in skip
+    )
+
+
+def write_manifest(root: str | os.PathLike, *, ignore: Iterable[str] = ()) -> Path:
+    """Write ``root/integrity.json``: size and SHA-256 of every file below ``root`` (atomically).
+
+    ``ignore``: top-level names below ``root`` left out (a sub-directory with its own manifest).
+    """
+    root = Path(root)
+    names = _files(root, ignore)
+    entries = {name: {"size": (root / name).stat().st_size, "sha256": file_sha256(root / name)} for name in names}
+    text = json.dumps({"format": _FORMAT, "version": 1, "files": entries}, indent=1, sort_keys=True) + "\n"
+    fd, tmp = tempfile.mkstemp(dir=root, prefix=f".{MANIFEST_FILE}.")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, root / MANIFEST_FILE)
+    return root / MANIFEST_FILE
+
+
+def verify_manifest(root: str | os.PathLike, *, fix: str, ignore: Iterable[str] = ()) -> None:
+    """Check every file below ``root`` against ``root/integrity.json``.
+
+    Args:
+        root: the directory written together with its manifest.
+
+    Keyword Args:
+        fix: what the user should do when the check fails (ends every error message).
+        ignore: top-level names below ``root`` not checked here (a sub-directory with its own manifest).
+
+    Raises:
+        IntegrityError: the manifest is missing or garbage; a listed file is missing, has another size or
+            another hash; a file that the manifest does not list is present (nothing unlisted is read).
+    """
+    root = Path(root)
+    path = root / MANIFEST_FILE
+    if not path.is_file():
+        raise IntegrityError(f"{root}: no {MANIFEST_FILE} (sizes and hashes of its files) to check it against. {fix}")
+    manifest = read_json(path, what="integrity manifest", fix=fix)
+    entries = manifest.get("files") if isinstance(manifest, dict) else None
+    if manifest.get("format") != _FORMAT or not isinstance(entries, dict):
+        raise IntegrityError(f"integrity manifest {path}: expected format {_FORMAT!r} with a 'files' table. {fix}")
+    extra = sorted(set(_files(root, ignore)) - set(entries))
+    if extra:
+        raise IntegrityError(
+            f"{root}: file(s) {extra} are not in {MANIFEST_FILE} (not written by this library; planted or left "
+            f"over). Nothing was loaded. {fix}"
+        )
+    for name, entry in sorted(entries.items()):
+        f = root / name
+        if not f.is_file():
+            raise IntegrityError(f"{f}: listed in {MANIFEST_FILE} but missing. {fix}")
+        size = f.stat().st_size
+        if size != entry.get("size"):
+            raise IntegrityError(
+                f"{f}: expected {entry.get('size')} bytes, found {size} (truncated or extended). {fix}"
+            )
+        if file_sha256(f) != entry.get("sha256"):
+            raise IntegrityError(f"{f}: SHA-256 differs from {MANIFEST_FILE} (the bytes were altered). {fix}")
+
+
+def load_memmap_safe(path: str | os.PathLike, *, fix: str = "") -> TensorDict:
+    """Load a TensorDict memmap directory into memory, refusing pickled leaves and files of the wrong size.
+
+    The memmaps are opened read-only (a leaf whose ``meta.json`` shape exceeds its file is an error, never a
+    zero-filled extension of the file), then cloned into RAM.
+
+    Raises:
+        IntegrityError: a pickled non-tensor leaf, unreadable metadata, or a leaf inconsistent with its file.
+    """
+    path = Path(path)
+    for meta in sorted(path.rglob("meta.json")):
+        read_json(meta, what="TensorDict metadata", fix=fix)
+    pickles = sorted(p.relative_to(path).as_posix() for p in path.rglob("*.pickle"))
+    if pickles:
+        raise IntegrityError(
+            f"{path}: refusing pickled content {pickles} (unpickling can run arbitrary code); only tensor leaves "
+            f"are accepted. {fix}".rstrip()
+        )
+    try:
+        td = TensorDict.load_memmap(path, allow_pickle=False, mode="r")
+    except RuntimeError as err:
+        if "pickle" in str(err).lower():
+            raise IntegrityError(f"{path}: refusing pickled content ({err}). {fix}".rstrip()) from err
+        raise IntegrityError(f"{path}: unreadable TensorDict memmap ({err}). {fix}".rstrip()) from err
+    except (ValueError, OSError, TypeError, KeyError) as err:
+        raise IntegrityError(f"{path}: unreadable TensorDict memmap ({type(err).__name__}: {err}). {fix}") from err
+    out = td.clone()
+    for key, value in out.items(include_nested=True, leaves_only=True):
+        if not isinstance(value, torch.Tensor):
+            raise IntegrityError(f"{path}: leaf {key!r} is a {type(value).__name__}, not a tensor. {fix}".rstrip())
+    return out

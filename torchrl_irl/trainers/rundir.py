@@ -1,0 +1,286 @@
+"""Run-directory safety and trustworthy checkpoints, shared by every recipe through :class:`RunContext`.
+
+* :class:`RunDirLock`: one ``fcntl.flock`` per run directory (released by the kernel when the process dies);
+  a second run into the same directory fails at once, naming the holder's PID.
+* :func:`clean_checkpoint_leftovers`: ``.stage-*`` / ``.delete-*`` / ``.archive-*`` temporaries of an
+  interrupted :mod:`torchrl.checkpoint` write are removed (under the lock, so no writer is alive), and a
+  ``.backup-*`` whose checkpoint is gone is put back.
+* :class:`VerifiedAdapter`: wraps TorchRL's checkpoint adapters; each component directory gets an
+  ``integrity.json`` (sizes + SHA-256) at save, checked at load, and TensorDict payloads are opened with pickle
+  refused. :func:`intact_checkpoints` walks the rotation newest first and skips (and moves aside) a corrupted
+  checkpoint, logging it, so a resume falls back to the previous intact one.
+* :func:`config_differences`: the keys that would change the result of a resumed run.
+* :class:`GracefulStop`: raised (exit code 0) at the next checkpoint after SIGTERM/SIGINT.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import logging
+import os
+import shutil
+import time
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+from torchrl.checkpoint import (
+    Checkpoint,
+    CheckpointAdapter,
+    CheckpointError,
+    DumpLoadCheckpointAdapter,
+    JSONCheckpointAdapter,
+    StateDictCheckpointAdapter,
+)
+
+from torchrl_irl.integrity import IntegrityError, load_memmap_safe, verify_manifest, write_manifest
+
+logger = logging.getLogger(__name__)
+
+__all__ = [
+    "FREE_KEYS",
+    "GROWABLE_KEYS",
+    "GracefulStop",
+    "RunDirError",
+    "RunDirLock",
+    "VerifiedAdapter",
+    "clean_checkpoint_leftovers",
+    "config_differences",
+    "intact_checkpoints",
+    "verify_checkpoint",
+]
+
+LOCK_FILE = ".lock"
+PREFIX = "checkpoint-"
+# keys that never change what a run computes
+FREE_KEYS = frozenset(
+    {"log_dir", "run_name", "checkpoint_dir", "resume", "overwrite", "resume_override", "progress", "device"}
+)
+# budgets: a resumed run may go further (never back)
+GROWABLE_KEYS = frozenset(
+    {
+        "total_frames",
+        "num_steps",
+        "num_iterations",
+        "num_rounds",
+        "eval_interval",
+        "checkpoint_interval",
+        "val_interval",
+        "final_eval_episodes",
+    }
+)
+
+
+class RunDirError(RuntimeError):
+    """The run directory cannot be used as asked (locked by another run, holds another run, leftovers)."""
+
+
+class GracefulStop(SystemExit):
+    """Raised at the first checkpoint after SIGTERM/SIGINT, once that checkpoint is written (exit code 0)."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(0)
+        self.message = message
+
+    def __str__(self) -> str:
+        return self.message
+
+
+class RunDirLock:
+    """An exclusive ``flock`` on ``<directory>/.lock`` holding the owner's PID.
+
+    Raises:
+        RunDirError: another live process holds the lock (its PID is in the message).
+    """
+
+    def __init__(self, directory: Path) -> None:
+        self.path = Path(directory) / LOCK_FILE
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(fd, 64).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            raise RunDirError(
+                f"run directory {self.path.parent} is in use by another run (PID {holder}, lock {self.path}). "
+                "Wait for it to finish, stop it, or use another run_name=/log_dir=."
+            ) from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        os.fsync(fd)
+        self._fd: int | None = fd
+
+    def release(self) -> None:
+        if self._fd is not None:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+    def __del__(self) -> None:
+        self.release()
+
+
+def clean_checkpoint_leftovers(directory: Path) -> list[str]:
+    """Remove the temporaries of interrupted checkpoint writes and prunes; restore an orphaned backup.
+
+    Call it only while holding the run directory's lock (no writer can be alive). Returns what was done.
+    """
+    done: list[str] = []
+    directory = Path(directory)
+    if not directory.is_dir():
+        return done
+    for path in sorted(directory.iterdir()):
+        name = path.name
+        if not name.startswith("."):
+            continue
+        if ".backup-" in name:
+            original = directory / name[1:].split(".backup-")[0]
+            if not original.exists():
+                os.replace(path, original)  # killed between the two renames of a publish: the backup is the copy
+                done.append(f"restored {original.name} from {name}")
+                continue
+        if any(tag in name for tag in (".stage-", ".delete-", ".archive-", ".backup-")):
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path)
+            else:
+                path.unlink(missing_ok=True)
+            done.append(f"removed {name}")
+    if done:
+        logger.warning("checkpoints %s: cleaned leftovers of an interrupted write: %s", directory, "; ".join(done))
+    return done
+
+
+class VerifiedAdapter(CheckpointAdapter):
+    """A TorchRL checkpoint adapter that hashes its component's files at save and checks them before loading.
+
+    It keeps the wrapped adapter's ``adapter_id`` and ``format_version`` (the manifest stays TorchRL's).
+    Loading refuses a component directory whose ``integrity.json`` does not match, that holds pickle files,
+    or whose TensorDict payload holds a pickled leaf.
+    """
+
+    def __init__(self, inner: CheckpointAdapter) -> None:
+        self.inner = inner
+        self.adapter_id = inner.adapter_id
+        self.format_version = inner.format_version
+
+    @classmethod
+    def for_component(cls, value: Any) -> VerifiedAdapter:
+        """Wrap the adapter :class:`torchrl.checkpoint.Checkpoint` would infer for ``value``."""
+        if callable(getattr(value, "dump", None)) and callable(getattr(value, "load", None)):
+            return cls(DumpLoadCheckpointAdapter())
+        if callable(getattr(value, "state_dict", None)) and callable(getattr(value, "load_state_dict", None)):
+            return cls(StateDictCheckpointAdapter())
+        return cls(JSONCheckpointAdapter())
+
+    def save(self, component: Any, path: Path, *, args: tuple[Any, ...], kwargs: Mapping[str, Any]) -> Any:
+        out = self.inner.save(component, path, args=args, kwargs=kwargs)
+        Path(path).mkdir(parents=True, exist_ok=True)
+        write_manifest(path)
+        return out
+
+    def load(self, component: Any, path: Path, **kwargs: Any) -> Any:
+        verify_component(path)
+        return self.inner.load(component, path, **kwargs)
+
+    def _detach_from_load_path(self, component: Any) -> None:
+        self.inner._detach_from_load_path(component)
+
+
+_FIX = "The checkpoint is not used; resume falls back to an older intact one, or start afresh (overwrite=true)."
+
+
+def verify_component(path: Path) -> None:
+    """Sizes and hashes of one component directory, then its TensorDict payloads opened with pickle refused."""
+    path = Path(path)
+    pickles = sorted(p.relative_to(path).as_posix() for p in path.rglob("*") if p.suffix in (".pickle", ".pkl"))
+    if pickles:
+        raise IntegrityError(f"checkpoint component {path}: refusing pickled content {pickles}. {_FIX}")
+    verify_manifest(path, fix=_FIX)
+    metas = sorted(path.rglob("meta.json"))
+    for meta in metas:
+        if not (meta.parent.parent / "meta.json").exists():  # the root of a TensorDict memmap
+            load_memmap_safe(meta.parent, fix=_FIX)
+
+
+def verify_checkpoint(path: Path) -> None:
+    """Check every component of a checkpoint directory (manifest readable, each component intact).
+
+    Raises:
+        IntegrityError: the first problem found, naming the file.
+    """
+    path = Path(path)
+    try:
+        manifest = Checkpoint.manifest(path)
+    except (CheckpointError, OSError, ValueError, TypeError) as err:
+        raise IntegrityError(f"checkpoint {path}: unreadable manifest ({err}). {_FIX}") from err
+    for name, record in manifest["components"].items():
+        comp = path / record["path"]
+        if not comp.is_dir():
+            raise IntegrityError(f"checkpoint {path}: component {name!r} directory {comp} is missing. {_FIX}")
+        verify_component(comp)
+
+
+def intact_checkpoints(directory: Path, *, move_aside: bool = True) -> list[Path]:
+    """The checkpoints of a rotation directory that pass :func:`verify_checkpoint`, newest first.
+
+    Walking from the newest, a corrupted checkpoint is logged and (``move_aside``) renamed
+    ``corrupt-<name>-<time>`` (never deleted, and no longer picked by the rotation) until an intact one is found;
+    older ones are returned unchecked-for-now behind it (each is verified again when loaded).
+    """
+    directory = Path(directory)
+    if not directory.is_dir():
+        return []
+    candidates = sorted(
+        (p for p in directory.iterdir() if p.name.startswith(PREFIX) and p.name[len(PREFIX) :].isdigit()),
+        key=lambda p: int(p.name[len(PREFIX) :]),
+        reverse=True,
+    )
+    for i, path in enumerate(candidates):
+        try:
+            verify_checkpoint(path)
+        except IntegrityError as err:
+            logger.warning("checkpoint %s is corrupted, falling back to the previous one: %s", path.name, err)
+            if move_aside:
+                aside = path.with_name(f"corrupt-{path.name}-{time.strftime('%Y%m%d-%H%M%S')}")
+                os.replace(path, aside)
+                logger.warning("moved the corrupted checkpoint aside to %s", aside)
+            continue
+        return candidates[i:]
+    return []
+
+
+def saved_config(checkpoint: Path) -> dict[str, Any] | None:
+    """The merged config stored in a checkpoint's manifest metadata (``None`` for older checkpoints)."""
+    value = Checkpoint.manifest(checkpoint).get("metadata", {}).get("config")
+    return value if isinstance(value, dict) else None
+
+
+def config_differences(
+    saved: Mapping[str, Any], now: Mapping[str, Any], *, allowed: Iterable[str] = ()
+) -> tuple[dict[str, tuple[Any, Any]], dict[str, tuple[Any, Any]]]:
+    """``(refused, allowed_changes)``: keys whose values differ between a checkpoint's config and this run's.
+
+    Free keys (paths, progress bars) never count; budget keys may grow; ``allowed`` keys (``resume_override``)
+    may change and are reported in ``allowed_changes``.
+    """
+    allowed = set(allowed)
+    refused: dict[str, tuple[Any, Any]] = {}
+    changes: dict[str, tuple[Any, Any]] = {}
+    for key in sorted(set(saved) | set(now)):
+        if key in FREE_KEYS:
+            continue
+        a, b = saved.get(key, "<absent>"), now.get(key, "<absent>")
+        if a == b:
+            continue
+        if key in allowed:
+            changes[key] = (a, b)
+        elif key in GROWABLE_KEYS and isinstance(a, (int, float)) and isinstance(b, (int, float)) and b >= a:
+            continue
+        else:
+            refused[key] = (a, b)
+    return refused, changes
