@@ -17,8 +17,12 @@ policy) → final deterministic evaluation on the env reward → summary.json.
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
+    from torchrl_irl.cli import preflight
+
+    preflight(__file__)
+
 import logging
-import sys
 from pathlib import Path
 
 import torch
@@ -28,7 +32,7 @@ from torchrl_irl.envs import NORM_KEY, make_env
 from torchrl_irl.objectives.airl import AIRLDiscriminatorLoss
 from torchrl_irl.rewards.networks import AIRLRewardNet
 from torchrl_irl.rewards.transform import LearnedReward
-from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything
+from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything
 from torchrl_irl.trainers.adversarial import DiscriminatorUpdate
 from torchrl_irl.trainers.adversarial_recipe import (
     finish_adversarial,
@@ -136,5 +140,4 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    main(sys.argv[1:])
+    run_cli(main)

@@ -8,8 +8,12 @@ Reads top to bottom: config → demos (validated, split by episode) → shared o
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
+    from torchrl_irl.cli import preflight
+
+    preflight(__file__)
+
 import logging
-import sys
 from pathlib import Path
 
 import torch
@@ -19,7 +23,7 @@ from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
 from torchrl_irl.eval import BatchedEvaluator, normalized_score
 from torchrl_irl.networks import make_actor
 from torchrl_irl.objectives import BehaviorCloningLoss
-from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything, write_summary
+from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.bc import BCState, split_episodes, train_bc
 
 logger = logging.getLogger("recipes.bc")
@@ -121,5 +125,4 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    main(sys.argv[1:])
+    run_cli(main)

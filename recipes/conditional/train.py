@@ -13,8 +13,12 @@ policy → BC loss → training with best-on-validation selection → success ra
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
+    from torchrl_irl.cli import preflight
+
+    preflight(__file__)
+
 import logging
-import sys
 from pathlib import Path
 
 import torch
@@ -30,7 +34,7 @@ from torchrl_irl.conditional import (
 )
 from torchrl_irl.data import validate_demos
 from torchrl_irl.objectives import BehaviorCloningLoss
-from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything, write_summary
+from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.bc import BCState, split_episodes, train_bc
 
 logger = logging.getLogger("recipes.conditional")
@@ -130,5 +134,4 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    main(sys.argv[1:])
+    run_cli(main)

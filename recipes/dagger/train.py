@@ -14,8 +14,12 @@ checkpointer → rounds (logged per round) → final evaluation → summary.json
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
+    from torchrl_irl.cli import preflight
+
+    preflight(__file__)
+
 import logging
-import sys
 from functools import partial
 from pathlib import Path
 
@@ -44,7 +48,7 @@ from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
 from torchrl_irl.eval import normalized_score
 from torchrl_irl.networks import is_discrete, make_actor
 from torchrl_irl.objectives import BehaviorCloningLoss
-from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything, write_summary
+from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.dagger import DAggerState, PolicyArchive, agreement_rate, train_dagger, validate_policy
 
 logger = logging.getLogger("recipes.dagger")
@@ -334,5 +338,4 @@ def _normalised(actor, obs_norm: ObsNormStats):
 
 
 if __name__ == "__main__":
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    main(sys.argv[1:])
+    run_cli(main)

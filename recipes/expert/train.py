@@ -9,8 +9,12 @@ memmap) and ``metadata.json`` (returns, versions, seed, frames, command, wall ti
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
+    from torchrl_irl.cli import preflight
+
+    preflight(__file__)
+
 import logging
-import sys
 from pathlib import Path
 
 import torch
@@ -26,7 +30,7 @@ from torchrl_irl.data.experts import export_expert
 from torchrl_irl.envs import make_env
 from torchrl_irl.eval import evaluate
 from torchrl_irl.networks import is_discrete, make_actor, make_qvalue, make_value
-from torchrl_irl.trainers import RunContext, load_config, seed_everything
+from torchrl_irl.trainers import RunContext, load_config, run_cli, seed_everything
 
 logger = logging.getLogger("recipes.expert")
 
@@ -164,5 +168,4 @@ def main(argv: list[str]) -> dict:
 
 
 if __name__ == "__main__":
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    main(sys.argv[1:])
+    run_cli(main)

@@ -15,9 +15,13 @@ correlation on held-out expert and random episodes → summary.json.
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
+    from torchrl_irl.cli import preflight
+
+    preflight(__file__)
+
 import logging
 import math
-import sys
 from pathlib import Path
 
 import torch
@@ -30,7 +34,7 @@ from torchrl_irl.metrics import collect_random_transitions, reward_fn_from_modul
 from torchrl_irl.objectives.gcl import GCLCostLoss
 from torchrl_irl.rewards.cost import GCL_REWARD_KEY, CostNetwork, CostReward
 from torchrl_irl.rewards.transform import LearnedReward
-from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything
+from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything
 from torchrl_irl.trainers.adversarial_recipe import (
     finish_adversarial,
     make_actor_critic,
@@ -217,5 +221,4 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    main(sys.argv[1:])
+    run_cli(main)

@@ -14,8 +14,12 @@ heat maps and the demos' state visitation) and ``evd_curve.png``.
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
+    from torchrl_irl.cli import preflight
+
+    preflight(__file__)
+
 import logging
-import sys
 from pathlib import Path
 
 import torch
@@ -40,7 +44,7 @@ from torchrl_irl.tabular import (
     uniform_policy,
     value_iteration,
 )
-from torchrl_irl.trainers import RunContext, load_config, seed_everything, write_summary
+from torchrl_irl.trainers import RunContext, load_config, run_cli, seed_everything, write_summary
 
 logger = logging.getLogger("recipes.maxent")
 
@@ -297,5 +301,4 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    main(sys.argv[1:])
+    run_cli(main)

@@ -11,8 +11,12 @@ episode that was running when the run stopped is not resumed: collection restart
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
+    from torchrl_irl.cli import preflight
+
+    preflight(__file__)
+
 import logging
-import sys
 import time
 from pathlib import Path
 
@@ -27,7 +31,7 @@ from torchrl_irl.envs import make_env
 from torchrl_irl.eval import BatchedEvaluator
 from torchrl_irl.networks import make_actor, make_value
 from torchrl_irl.objectives.trpo import TRPOLoss
-from torchrl_irl.trainers import RunContext, load_config, seed_everything, write_summary
+from torchrl_irl.trainers import RunContext, load_config, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.adversarial_recipe import set_log_std
 
 logger = logging.getLogger("recipes.trpo")
@@ -185,5 +189,4 @@ def main(argv: list[str]) -> dict:
 
 
 if __name__ == "__main__":
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    main(sys.argv[1:])
+    run_cli(main)

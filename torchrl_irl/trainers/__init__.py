@@ -2,10 +2,24 @@
 
 from torchrl_irl.trainers.common import (
     GeneratorState,
+    GracefulStop,
     RunContext,
+    RunDirError,
     load_config,
+    release_runs,
+    run_cli,
     seed_everything,
     write_summary,
 )
 
-__all__ = ["GeneratorState", "RunContext", "load_config", "seed_everything", "write_summary"]
+__all__ = [
+    "GeneratorState",
+    "GracefulStop",
+    "RunContext",
+    "RunDirError",
+    "load_config",
+    "release_runs",
+    "run_cli",
+    "seed_everything",
+    "write_summary",
+]

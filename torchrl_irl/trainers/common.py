@@ -25,7 +25,7 @@ import tempfile
 import threading
 import time
 import weakref
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +34,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torchrl.checkpoint import RunCheckpointer
 
+from torchrl_irl.cli import fail
 from torchrl_irl.config_schema import ConfigError, ConfigSchema
 from torchrl_irl.trainers.rundir import (
     LOCK_FILE,
@@ -56,6 +57,7 @@ __all__ = [
     "RunDirError",
     "load_config",
     "release_runs",
+    "run_cli",
     "seed_everything",
     "write_summary",
 ]
@@ -377,3 +379,23 @@ class _StoppableCheckpointer(RunCheckpointer):
             path = self._save(step, force=True) or path or self.rotation.latest()
             raise self._run.graceful_stop(step, path)
         return path
+
+
+def run_cli(main: Callable[[list[str]], Any], argv: Sequence[str] | None = None) -> None:
+    """Run a recipe's ``main`` as a command: user errors print one line and exit 2 (``--debug``: traceback).
+
+    A graceful stop (SIGTERM/SIGINT) exits 0 after its checkpoint; the line saying how to resume is logged.
+    A run directory created by a run that failed before its first checkpoint is removed.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    try:
+        main(argv)
+    except GracefulStop:
+        release_runs()
+        raise
+    except (ValueError, FileNotFoundError, RunDirError) as err:
+        release_runs(failed=True)
+        fail(err, debug=debug)

@@ -1,0 +1,80 @@
+"""The recipes' command line, answered before the heavy imports: ``--help``, override checks, ``--debug``.
+
+Each ``recipes/<algo>/train.py`` starts with::
+
+    if __name__ == "__main__":
+        from torchrl_irl.cli import preflight
+
+        preflight(__file__)
+
+which imports only OmegaConf and YAML (and gymnasium's registry for an ``env=`` override), so ``--help`` and a
+bad override (``total_frames=abc``, ``resume=maybe``, an env id gymnasium does not know) get their answer in
+about a second rather than after torch and TorchRL load. Errors print one line and exit 2; ``--debug`` shows
+the traceback instead. :func:`torchrl_irl.trainers.common.run_cli` does the same for errors found later.
+"""
+
+from __future__ import annotations
+
+import difflib
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from torchrl_irl.config_schema import ConfigError, ConfigSchema
+
+__all__ = ["EXIT_USAGE", "check_env_id", "fail", "preflight"]
+
+EXIT_USAGE = 2
+DM_CONTROL_PREFIX = "dm_control/"
+
+
+def fail(err: BaseException, *, debug: bool) -> None:
+    """One line on stderr and exit 2 (``debug``: re-raise, full traceback)."""
+    if debug:
+        raise err
+    sys.stderr.write(f"error: {err}\n(add --debug for the traceback)\n")
+    raise SystemExit(EXIT_USAGE)
+
+
+def check_env_id(env_id: str) -> None:
+    """Refuse an env id that neither gymnasium nor the dm-control naming knows, with the closest ids.
+
+    Raises:
+        ConfigError: the id is unknown.
+    """
+    if env_id.startswith(DM_CONTROL_PREFIX):
+        if "-" not in env_id[len(DM_CONTROL_PREFIX) :]:
+            raise ConfigError(f"env={env_id}: expected dm_control/<domain>-<task>, e.g. env=dm_control/cheetah-run.")
+        return
+    import gymnasium
+
+    ids = list(gymnasium.envs.registry)
+    if env_id in ids:
+        return
+    close = difflib.get_close_matches(env_id, ids, n=3)
+    hint = f" Closest gymnasium ids: {', '.join(close)}." if close else ""
+    raise ConfigError(
+        f"env={env_id}: gymnasium does not know this id (not registered).{hint} "
+        "dm-control tasks are written dm_control/<domain>-<task>."
+    )
+
+
+def preflight(recipe_file: str, argv: Sequence[str] | None = None) -> None:
+    """Answer ``--help`` (exit 0) or a bad override (one line, exit 2) before the recipe imports anything heavy."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    recipe = Path(recipe_file).resolve()
+    schema = ConfigSchema.from_yaml(recipe.with_name("config.yaml"))
+    if "--help" in argv or "-h" in argv:
+        sys.stdout.write(schema.help(f"recipes/{recipe.parent.name}/train.py"))
+        raise SystemExit(0)
+    debug = "--debug" in argv
+    try:
+        overrides = schema.parse_overrides([a for a in argv if a != "--debug"])
+        default_env = schema.keys["env"].default if "env" in schema.keys else None
+        if "env" in overrides and isinstance(default_env, str):
+            import gymnasium
+
+            if default_env in gymnasium.envs.registry or default_env.startswith(DM_CONTROL_PREFIX):
+                check_env_id(overrides["env"])
+    except ConfigError as err:
+        fail(err, debug=debug)
