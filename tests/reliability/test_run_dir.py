@@ -1,0 +1,211 @@
+"""Issue 13, run directories: lock, fresh-over-finished, resume config check, graceful SIGTERM stop."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.recipes._adversarial import assert_same, read_component
+from tests.reliability.conftest import GAIL_TINY
+from torchrl_irl.config_schema import ConfigError
+from torchrl_irl.trainers import GracefulStop, RunDirError
+from torchrl_irl.trainers.rundir import RunDirLock
+
+RUN = "gail_Pendulum-v1_seed0"
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_second_run_into_a_locked_run_dir_fails_at_once_naming_the_pid(gail_run, tmp_path, recipe_module):
+    log_dir, args = gail_run(tmp_path)
+    holder = RunDirLock(log_dir / RUN)
+    try:
+        t0 = time.perf_counter()
+        with pytest.raises(RunDirError, match=f"in use by another run \\(PID {os.getpid()}"):
+            recipe_module("gail").main([*args, "total_frames=768", "resume=true"])
+        assert time.perf_counter() - t0 < 10
+    finally:
+        holder.release()
+
+
+def test_lock_is_released_when_the_holder_dies(tmp_path):
+    code = f"from torchrl_irl.trainers.rundir import RunDirLock; RunDirLock({str(tmp_path)!r}); import os; os._exit(0)"
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    RunDirLock(tmp_path).release()  # no error: the dead holder's lock is gone
+
+
+def test_fresh_run_into_a_finished_run_refuses_then_overwrite_moves_it_aside(gail_run, tmp_path, recipe_module):
+    log_dir, args = gail_run(tmp_path)
+    old_summary = (log_dir / RUN / "summary.json").read_text()
+    with pytest.raises(RunDirError, match="already holds a run.*resume=true.*overwrite=true"):
+        recipe_module("gail").main([*args, "total_frames=256"])
+    assert (log_dir / RUN / "summary.json").read_text() == old_summary  # untouched
+    summary = recipe_module("gail").main([*args, "total_frames=256", "overwrite=true"])
+    assert summary["env_steps"] == 256
+    (aside,) = log_dir.glob(f"{RUN}.old-*")
+    assert (aside / "summary.json").read_text() == old_summary  # moved, not deleted
+    assert len(list((aside / "checkpoints").glob("checkpoint-*"))) == 2
+
+
+@pytest.mark.parametrize("change", ["seed=1", "max_kl=0.05", "critic_lr=0.01", "env=CartPole-v1"])
+def test_resume_with_result_changing_keys_refuses_listing_them(gail_run, tmp_path, recipe_module, change):
+    log_dir, args = gail_run(tmp_path)
+    (log_dir / RUN / "config.yaml").write_text("marker\n")
+    key = change.split("=")[0]
+    with pytest.raises(ConfigError, match=f"other settings that change the result \\({key}: checkpoint"):
+        recipe_module("gail").main([*args, f"run_name={RUN}", change, "total_frames=768", "resume=true"])
+    assert (log_dir / RUN / "config.yaml").read_text() == "marker\n"  # config.yaml not overwritten
+
+
+def test_resume_override_allows_a_deliberate_change_and_records_it(gail_run, tmp_path, recipe_module):
+    log_dir, args = gail_run(tmp_path)
+    summary = recipe_module("gail").main(
+        [*args, "max_kl=0.05", "resume_override=[max_kl]", "total_frames=768", "resume=true"]
+    )
+    saved = json.loads((log_dir / RUN / "summary.json").read_text())
+    assert saved["resume_overrides"] == {"max_kl": {"checkpoint": 0.02, "now": 0.05}}
+    assert summary["env_steps"] == 768
+
+
+def test_budget_keys_may_grow_on_resume(gail_run, tmp_path, recipe_module):
+    log_dir, args = gail_run(tmp_path)
+    summary = recipe_module("gail").main(
+        [*args, "total_frames=768", "eval_interval=1024", "checkpoint_interval=512", "resume=true"]
+    )
+    assert summary["env_steps"] == 768
+
+
+def test_resume_maybe_is_refused_before_anything_is_built(tmp_path, recipe_module):
+    with pytest.raises(ConfigError, match="resume=maybe: expected a boolean: true or false"):
+        recipe_module("gail").main([*GAIL_TINY, "resume=maybe", f"log_dir={tmp_path}"])
+    assert not any(tmp_path.iterdir())
+
+
+def _sigterm_after_first_checkpoint(ckpt_dir: Path) -> threading.Thread:
+    def watch() -> None:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not list(ckpt_dir.glob("checkpoint-*")):
+            time.sleep(0.01)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    thread = threading.Thread(target=watch, daemon=True)
+    thread.start()
+    return thread
+
+
+def test_sigterm_mid_run_checkpoints_and_resumes_bitwise(tmp_path, recipe_module):
+    """SIGTERM while training: a checkpoint at the next safe point, GracefulStop (exit 0); resuming gives the
+    same parameters, optimisers and RNG, bit for bit, as an uninterrupted run."""
+    mod = recipe_module("gail")
+    args = [*GAIL_TINY, "policy_optimizer=ppo", "total_frames=1024"]
+    mod.main([*args, f"log_dir={tmp_path / 'straight'}"])
+    stopped = tmp_path / "stopped"
+    thread = _sigterm_after_first_checkpoint(stopped / RUN / "checkpoints")
+    with pytest.raises(GracefulStop, match="stopped on SIGTERM at step .*Resume with: .*resume=true") as stop:
+        mod.main([*args, f"log_dir={stopped}"])
+    thread.join()
+    assert stop.value.code == 0
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # handlers restored
+    resumed = mod.main([*args, "resume=true", f"log_dir={stopped}"])
+    assert resumed["env_steps"] == 1024 and resumed["env_steps_this_session"] < 1024
+    for name in ("actor", "critic", "discriminator", "discriminator_optim", "rng", "collector", "reward_transform"):
+        assert_same(read_component(tmp_path / "straight" / RUN, name), read_component(stopped / RUN, name), name)
+
+
+def test_sigterm_to_the_recipe_process_exits_0_with_the_resume_line(tmp_path):
+    cmd = [
+        sys.executable,
+        str(ROOT / "recipes/gail/train.py"),
+        *GAIL_TINY,
+        "total_frames=100000",
+        f"log_dir={tmp_path}",
+    ]
+    proc = subprocess.Popen(
+        cmd, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)}, stderr=subprocess.PIPE, text=True
+    )
+    ckpt_dir = tmp_path / RUN / "checkpoints"
+    deadline = time.monotonic() + 180
+    while time.monotonic() < deadline and not list(ckpt_dir.glob("checkpoint-*")) and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err[-2000:]
+    assert "Resume with: python" in err and "resume=true" in err
+    assert "Traceback" not in err
+
+
+def test_cli_help_lists_every_key_with_type_default_and_comment():
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "recipes/gail/train.py"), "--help"],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        timeout=60,
+    )
+    assert out.returncode == 0
+    from omegaconf import OmegaConf
+
+    for key in OmegaConf.load(ROOT / "recipes/gail/config.yaml"):
+        assert f"  {key} " in out.stdout, key
+    assert "policy_optimizer" in out.stdout and "trpo | ppo" in out.stdout
+    assert "# first N shipped episodes" in out.stdout
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("total_frames=abc", "total_frames=abc: expected an integer"),
+        ("total_frames=-5", "total_frames=-5: out of range"),
+        ("seed=1.5", "seed=1.5: expected an integer"),
+        ("hidden_sizes=abc", "hidden_sizes=abc: expected a list"),
+        ("resume=maybe", "resume=maybe: expected a boolean"),
+        ("env=HalfCheeta-v5", "gymnasium does not know this id.*HalfCheetah-v5"),
+        ("num_demo=3", "unknown config key.*Did you mean num_demos"),
+        ("--helpme", "expected key=value"),
+    ],
+)
+def test_cli_user_errors_print_one_line_and_exit_2_before_heavy_imports(tmp_path, override, message):
+    import re
+
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "recipes/gail/train.py"), override, f"log_dir={tmp_path}"],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        timeout=60,
+    )
+    assert out.returncode == 2
+    assert re.search(message, out.stderr.splitlines()[0]), out.stderr
+    assert "Traceback" not in out.stderr
+    assert not any(tmp_path.iterdir())  # no run directory
+
+
+def test_cli_debug_shows_the_traceback(tmp_path):
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "recipes/gail/train.py"), "seed=1.5", "--debug"],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        timeout=60,
+    )
+    assert out.returncode != 0 and "Traceback" in out.stderr and "ConfigError" in out.stderr
+
+
+def test_cli_missing_expert_exits_2_and_leaves_no_run_dir(tmp_path):
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "recipes/gail/train.py"), "env=Ant-v5", f"log_dir={tmp_path}", "progress=false"],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        timeout=180,
+    )
+    assert out.returncode == 2, out.stderr[-2000:]
+    assert "no shipped expert" in out.stderr and "Traceback" not in out.stderr
+    assert not (tmp_path / "gail_Ant-v5_seed0").exists()
