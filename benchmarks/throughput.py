@@ -38,13 +38,9 @@ from torchrl_irl.networks import make_actor, make_value
 from torchrl_irl.objectives.gail import GAILDiscriminatorLoss
 from torchrl_irl.rewards.networks import make_discriminator
 from torchrl_irl.rewards.transform import LearnedReward
-from torchrl_irl.trainers.adversarial import (
-    STAGES,
-    AdversarialTrainer,
-    DiscriminatorUpdate,
-    build_collector,
-    build_policy_update,
-)
+from torchrl_irl.trainers.adversarial import STAGES, AdversarialTrainer
+from torchrl_irl.trainers.adversarial_recipe import build_collector, build_policy_update
+from torchrl_irl.trainers.updates import DiscriminatorUpdate
 
 logger = logging.getLogger("benchmarks.throughput")
 
@@ -145,9 +141,11 @@ def run_mode(mode: str, env_id: str, iterations: int, seed: int = 0, compile: bo
     )
     trainer = AdversarialTrainer(
         collector,
-        expert_demos=demos,
-        discriminator_update=DiscriminatorUpdate(
-            disc_loss, torch.optim.Adam(disc.parameters(), lr=3e-4), num_updates=cfg.num_discriminator_updates
+        reward_update=DiscriminatorUpdate(
+            disc_loss,
+            torch.optim.Adam(disc.parameters(), lr=3e-4),
+            expert=demos,
+            num_updates=cfg.num_discriminator_updates,
         ),
         reward_transform=LearnedReward(disc, form="gail", normalize="standard"),
         value_estimator=GAE(gamma=0.99, lmbda=0.95, value_network=critic, average_gae=False),

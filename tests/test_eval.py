@@ -6,8 +6,8 @@ import pytest
 import torch
 from torchrl.envs import ExplorationType, set_exploration_type
 
-from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
-from torchrl_irl.eval import BatchedEvaluator, _episode_seed, evaluate, evaluate_batched
+from torchrl_irl.envs import NORM_KEY, ObsNormStats, episode_seed, make_env
+from torchrl_irl.eval import BatchedEvaluator, evaluate, evaluate_batched
 from torchrl_irl.networks import make_actor
 
 
@@ -44,7 +44,7 @@ def test_batched_returns_match_torchrl_rollouts(env_id, normalize):
     actor, obs_norm = _setup(env_id, normalize)
     res = evaluate_batched(actor, env_id, obs_norm=obs_norm, num_episodes=3, seed=7)
     for k in range(3):
-        ret, length = _torchrl_episode(actor, env_id, obs_norm, _episode_seed(7, k))
+        ret, length = _torchrl_episode(actor, env_id, obs_norm, episode_seed(7, k))
         assert res.lengths[k] == length
         assert res.returns[k] == pytest.approx(ret, rel=1e-4, abs=1e-3)
     assert res.mean_return == pytest.approx(sum(res.returns) / 3)

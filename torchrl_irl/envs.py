@@ -17,6 +17,7 @@ import logging
 import os
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.envs import (
@@ -34,7 +35,15 @@ logger = logging.getLogger(__name__)
 DM_CONTROL_PREFIX = "dm_control/"
 NORM_KEY = "observation_norm"
 
-__all__ = ["DM_CONTROL_PREFIX", "NORM_KEY", "ObsNormStats", "make_env", "parse_env_id"]
+__all__ = [
+    "DM_CONTROL_PREFIX",
+    "NORM_KEY",
+    "ObsNormStats",
+    "env_horizon",
+    "episode_seed",
+    "make_env",
+    "parse_env_id",
+]
 
 
 def parse_env_id(env_id: str) -> tuple[str, str | None]:
@@ -175,3 +184,40 @@ def make_env(
     if seed is not None:
         env.set_seed(seed)
     return env
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """The reset seed of episode ``episode`` of a run seeded ``seed``: independent per (run seed, episode index).
+
+    Runs with seeds 0 and 1 never share an episode. The lean collector and ``BatchedEvaluator`` seed their
+    episodes with it.
+    """
+    return int(np.random.SeedSequence([int(seed), int(episode)]).generate_state(1)[0])
+
+
+def env_horizon(env_id: str, horizon: int | None = None) -> int:
+    """The trajectory horizon ``H``: ``horizon`` if given, else the env's time limit.
+
+    Raises:
+        ValueError: ``horizon`` exceeds the env's time limit (episodes would be truncated before ``H``), or the
+            env has no registered limit and ``horizon`` is not given.
+    """
+    limit = None
+    if parse_env_id(env_id)[0] == "gym":
+        import gymnasium as gym
+
+        limit = gym.spec(env_id).max_episode_steps
+    else:
+        limit = 1000  # dm-control's default 1000-step episodes
+    if horizon is None:
+        if limit is None:
+            raise ValueError(f"horizon: {env_id!r} has no registered time limit; set horizon=<steps>.")
+        return int(limit)
+    if horizon < 1:
+        raise ValueError(f"horizon: expected a positive number of steps or null (the env's time limit), got {horizon}.")
+    if limit is not None and horizon > limit:
+        raise ValueError(
+            f"horizon: {horizon} exceeds the time limit of {env_id!r} ({limit} steps); every episode would be "
+            f"truncated before the horizon. Use horizon <= {limit} or null."
+        )
+    return int(horizon)

@@ -11,6 +11,8 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 
+from torchrl_irl.envs import NORM_KEY, episode_seed, make_env, parse_env_id
+
 logger = logging.getLogger(__name__)
 
 __all__ = ["BatchedEvaluator", "EvalResult", "evaluate", "evaluate_batched", "normalized_score"]
@@ -73,12 +75,6 @@ def evaluate(
     )
 
 
-def _episode_seed(seed: int, episode: int) -> int:
-    # Independent reset seeds per (run seed, episode index): runs with seeds 0 and 1 never share an episode.
-    # Shared by BatchedEvaluator and the lean collector (torchrl_irl.trainers.adversarial).
-    return int(np.random.SeedSequence([int(seed), int(episode)]).generate_state(1)[0])
-
-
 class BatchedEvaluator:
     """Deterministic evaluation of all episodes in lock-step: one policy call per step for every live episode.
 
@@ -101,8 +97,6 @@ class BatchedEvaluator:
     """
 
     def __init__(self, env_id: str, *, obs_norm=None, max_steps: int = 1000) -> None:
-        from torchrl_irl.envs import parse_env_id
-
         self.env_id = env_id
         self.obs_norm = obs_norm
         self.max_steps = max_steps
@@ -132,8 +126,6 @@ class BatchedEvaluator:
             raise ValueError("policy: BatchedEvaluator needs a policy; use evaluate(None, env) for a random one.")
         if not self.gym:
             if self._fallback is None:
-                from torchrl_irl.envs import make_env
-
                 self._fallback = make_env(self.env_id, obs_norm=self.obs_norm)
             return evaluate(
                 policy,
@@ -145,13 +137,11 @@ class BatchedEvaluator:
             )
         from gymnasium.spaces import Discrete
 
-        from torchrl_irl.envs import NORM_KEY
-
         envs = self._gym_envs(num_episodes)
         discrete = isinstance(envs[0].action_space, Discrete)
         obs = []
         for k, env in enumerate(envs):
-            o, _ = env.reset(seed=None if seed is None else _episode_seed(seed, k))
+            o, _ = env.reset(seed=None if seed is None else episode_seed(seed, k))
             obs.append(o)
         returns = np.zeros(num_episodes)
         lengths = np.zeros(num_episodes, dtype=np.int64)

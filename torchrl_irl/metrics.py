@@ -27,7 +27,8 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
 
-from torchrl_irl.data.demos import EPISODE_KEY
+from torchrl_irl.data.demos import EPISODE_KEY, collect_demos
+from torchrl_irl.envs import make_env, parse_env_id
 
 logger = logging.getLogger(__name__)
 
@@ -136,14 +137,10 @@ def collect_random_transitions(env: str | Any, num_episodes: int, *, seed: int) 
         ``("next", "observation" | "reward" | "done" | "terminated" | "truncated")``, as
         :func:`~torchrl_irl.data.collect_demos` writes them.
     """
-    from torchrl_irl.data.demos import collect_demos
-
     if num_episodes < 1:
         raise ValueError(f"num_episodes: expected >= 1, got {num_episodes}.")
     if isinstance(env, str):
         import gymnasium as gym
-
-        from torchrl_irl.envs import make_env, parse_env_id
 
         if parse_env_id(env)[0] == "gym" and isinstance(gym.spec(env), gym.envs.registration.EnvSpec):
             genv = gym.make(env)

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 
 import torch
 from tensordict.nn import NormalParamExtractor, TensorDictModule
+from tensordict.nn.distributions import AddStateIndependentNormalScale
 from torch import nn
 from torchrl.data import Categorical, OneHot, TensorSpec
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
@@ -77,7 +78,8 @@ def make_actor(
     else:
         net = nn.Sequential(
             MLP(in_features=obs_dim, out_features=n_out, num_cells=list(hidden_sizes), activation_class=act),
-            _StateIndependentScale(n_out),
+            # a learned log-std vector (the PPO/TRPO convention), broadcast over the batch: scale = exp(θ)
+            AddStateIndependentNormalScale(n_out, scale_mapping="exp"),
         )
     module = TensorDictModule(net, in_keys=[in_key], out_keys=["loc", "scale"])
     return ProbabilisticActor(
@@ -88,17 +90,6 @@ def make_actor(
         distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
         return_log_prob=True,
     )
-
-
-class _StateIndependentScale(nn.Module):
-    """Learned log-std vector (the PPO/TRPO convention), broadcast over the batch."""
-
-    def __init__(self, n: int, init_log_std: float = 0.0) -> None:
-        super().__init__()
-        self.log_std = nn.Parameter(torch.full((n,), init_log_std))
-
-    def forward(self, loc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return loc, self.log_std.exp().expand_as(loc)
 
 
 def make_qvalue(

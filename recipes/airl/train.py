@@ -29,7 +29,6 @@ from torchrl_irl.objectives.airl import AIRLDiscriminatorLoss
 from torchrl_irl.rewards.networks import AIRLRewardNet
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything
-from torchrl_irl.trainers.adversarial import DiscriminatorUpdate
 from torchrl_irl.trainers.adversarial_recipe import (
     finish_adversarial,
     make_absorbing_state,
@@ -39,6 +38,7 @@ from torchrl_irl.trainers.adversarial_recipe import (
     run_adversarial,
     set_log_std,
 )
+from torchrl_irl.trainers.updates import DiscriminatorUpdate
 
 logger = logging.getLogger("recipes.airl")
 
@@ -92,7 +92,9 @@ def main(argv: list[str] | None = None) -> dict:
         generator=disc_generator,
     )
     disc_optim = torch.optim.Adam(disc_loss.parameters(), lr=cfg.discriminator_lr)
-    disc_update = DiscriminatorUpdate(disc_loss, disc_optim, num_updates=cfg.num_discriminator_updates)
+    disc_update = DiscriminatorUpdate(
+        disc_loss, disc_optim, expert=demos, num_updates=cfg.num_discriminator_updates, absorbing=absorbing
+    )
     # The policy's reward is the discriminator's logit f − log π(a|s), log π recomputed with the current actor.
     reward = LearnedReward(
         reward_net,

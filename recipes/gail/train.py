@@ -25,7 +25,6 @@ from torchrl_irl.objectives.gail import GAILDiscriminatorLoss
 from torchrl_irl.rewards.networks import make_discriminator
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything
-from torchrl_irl.trainers.adversarial import DiscriminatorUpdate
 from torchrl_irl.trainers.adversarial_recipe import (
     finish_adversarial,
     make_absorbing_state,
@@ -35,6 +34,7 @@ from torchrl_irl.trainers.adversarial_recipe import (
     run_adversarial,
     set_log_std,
 )
+from torchrl_irl.trainers.updates import DiscriminatorUpdate
 
 logger = logging.getLogger("recipes.gail")
 
@@ -84,7 +84,9 @@ def main(argv: list[str] | None = None) -> dict:
         generator=disc_generator,
     )
     disc_optim = torch.optim.Adam(disc_loss.parameters(), lr=cfg.discriminator_lr)
-    disc_update = DiscriminatorUpdate(disc_loss, disc_optim, num_updates=cfg.num_discriminator_updates)
+    disc_update = DiscriminatorUpdate(
+        disc_loss, disc_optim, expert=demos, num_updates=cfg.num_discriminator_updates, absorbing=absorbing
+    )
     reward = LearnedReward(
         discriminator,
         form=cfg.reward_form,

@@ -24,10 +24,11 @@ import torch
 
 from torchrl_irl.data import load_expert_demos, load_metadata, num_episodes, select_episodes
 from torchrl_irl.data.demos import EPISODE_KEY
-from torchrl_irl.data.trajectories import SampleBank, TrajectoryAssembler, episodes_to_trajectories
-from torchrl_irl.envs import NORM_KEY, make_env
+from torchrl_irl.data.trajectories import TrajectoryAssembler, episodes_to_trajectories
+from torchrl_irl.envs import NORM_KEY, env_horizon, make_env
 from torchrl_irl.metrics import collect_random_transitions, reward_fn_from_module, reward_recovery
 from torchrl_irl.objectives.gcl import GCLCostLoss
+from torchrl_irl.objectives.gcl_samples import SampleBank
 from torchrl_irl.rewards.cost import GCL_REWARD_KEY, CostNetwork, CostReward
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything
@@ -39,7 +40,7 @@ from torchrl_irl.trainers.adversarial_recipe import (
     run_adversarial,
     set_log_std,
 )
-from torchrl_irl.trainers.gcl import FitFlag, GCLCostUpdate, env_horizon, fit_demo_density
+from torchrl_irl.trainers.gcl import FitFlag, GCLCostUpdate, fit_demo_density
 
 logger = logging.getLogger("recipes.gcl")
 

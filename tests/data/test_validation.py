@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from torchrl_irl.data import DemoValidationError, infer_truncation, validate_demos
-from torchrl_irl.data.experts import spec_summary
+from torchrl_irl.data.validate import spec_summary
 from torchrl_irl.envs import make_env
 
 

@@ -10,8 +10,9 @@ from torchrl.data import Bounded, Categorical
 from torchrl.modules import ProbabilisticActor
 from torchrl.modules.distributions import Delta, TanhDelta
 
+from torchrl_irl.modules import policy_log_prob
 from torchrl_irl.networks import make_actor
-from torchrl_irl.objectives.airl import AIRLDiscriminatorLoss, policy_log_prob
+from torchrl_irl.objectives.airl import AIRLDiscriminatorLoss
 from torchrl_irl.rewards.networks import AIRLRewardNet
 
 OBS, ACT = 3, 1

@@ -11,13 +11,7 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
 
-from torchrl_irl.data.trajectories import (
-    SampleBank,
-    TrajectoryAssembler,
-    TrajectoryInfo,
-    episodes_to_trajectories,
-    trajectory_log_prob,
-)
+from torchrl_irl.data.trajectories import TrajectoryAssembler, TrajectoryInfo, episodes_to_trajectories
 from torchrl_irl.objectives.gcl import (
     GCLCostLoss,
     effective_sample_size,
@@ -27,6 +21,7 @@ from torchrl_irl.objectives.gcl import (
     mono_penalty,
     trajectory_cost,
 )
+from torchrl_irl.objectives.gcl_samples import SampleBank, trajectory_log_prob
 from torchrl_irl.rewards.cost import GCL_REWARD_KEY, CostNetwork, CostReward
 from torchrl_irl.rewards.transform import LearnedReward
 

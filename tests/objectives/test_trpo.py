@@ -15,14 +15,9 @@ from torchrl.data import Bounded, OneHot
 from torchrl.envs import ExplorationType, set_exploration_type
 
 import torchrl_irl.objectives.trpo as trpo_module
+from torchrl_irl.modules import analytic_kl
 from torchrl_irl.networks import make_actor, make_value
-from torchrl_irl.objectives.trpo import (
-    TRPOLoss,
-    analytic_kl,
-    conjugate_gradient,
-    fisher_vector_product,
-    flat_grad,
-)
+from torchrl_irl.objectives.trpo import TRPOLoss, conjugate_gradient, fisher_vector_product, flat_grad
 
 OBS_DIM = 3
 

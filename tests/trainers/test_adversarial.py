@@ -10,16 +10,12 @@ from tensordict import TensorDict
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
-from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
+from torchrl_irl.collectors import GymVectorCollector
+from torchrl_irl.envs import NORM_KEY, ObsNormStats, episode_seed, make_env
+from torchrl_irl.modules import TensorActor
 from torchrl_irl.networks import make_actor, make_value
-from torchrl_irl.trainers.adversarial import (
-    AdversarialTrainer,
-    GymVectorCollector,
-    PPOUpdate,
-    TensorActor,
-    _episode_seed,
-    check_fixed_horizon,
-)
+from torchrl_irl.trainers.adversarial import check_fixed_horizon
+from torchrl_irl.trainers.updates import DiscriminatorUpdate, PPOUpdate
 
 OBS_NORM = ObsNormStats(loc=torch.tensor([0.1, -0.2, 0.3]), scale=torch.tensor([0.7, 0.8, 2.0]))
 
@@ -76,7 +72,7 @@ def test_lean_collector_is_ted_with_truncation_and_matches_gym():
     torch.testing.assert_close(both[NORM_KEY], (both["observation"] - OBS_NORM.loc) / OBS_NORM.scale)
     # Env 0, episodes 0 and 2 of the run (envs reset in order: 0, 1 at start, then 0 again at step 200).
     env = gym.make("Pendulum-v1")
-    obs, _ = env.reset(seed=_episode_seed(3, 0))
+    obs, _ = env.reset(seed=episode_seed(3, 0))
     total = 0.0
     for t in range(200):
         assert np.array_equal(both["observation"][0, t].numpy(), np.asarray(obs, dtype=np.float32)), t
@@ -85,7 +81,7 @@ def test_lean_collector_is_ted_with_truncation_and_matches_gym():
         assert both["next", "reward"][0, t, 0].item() == pytest.approx(r, abs=1e-5)
         assert np.array_equal(both["next", "observation"][0, t].numpy(), np.asarray(obs, dtype=np.float32))
     assert both["next", "episode_reward"][0, 199, 0].item() == pytest.approx(total, rel=1e-5)
-    obs, _ = env.reset(seed=_episode_seed(3, 2))
+    obs, _ = env.reset(seed=episode_seed(3, 2))
     assert np.array_equal(both["observation"][0, 200].numpy(), np.asarray(obs, dtype=np.float32))
 
 
@@ -177,18 +173,11 @@ def test_variable_horizon_is_refused_unless_allowed():
     assert check_fixed_horizon(terminated, where="x", allow_variable_horizon=True) is True
 
 
-def test_trainer_drops_the_expert_env_reward(demos):
-    trainer = AdversarialTrainer(
-        [],
-        expert_demos=demos,
-        discriminator_update=None,
-        reward_transform=None,
-        value_estimator=None,
-        policy_update=None,
-        progress=False,
-    )
-    assert ("next", "reward") not in trainer.expert_demos.keys(True)
-    assert ("next", "observation") in trainer.expert_demos.keys(True)
+def test_discriminator_update_drops_the_expert_env_reward(demos):
+    update = DiscriminatorUpdate(torch.nn.Linear(1, 1), None, expert=demos, num_updates=0)
+    assert ("next", "reward") in demos.keys(True)
+    assert ("next", "reward") not in update.expert.keys(True)
+    assert ("next", "observation") in update.expert.keys(True)
 
 
 @pytest.mark.parametrize("bounds", [(-2.0, 2.0), (-1.0, 1.0)])
@@ -232,7 +221,7 @@ def test_ppo_gradient_clip_is_torch_clip_grad_norm():
 
 
 def test_non_finite_guard_skips_then_raises():
-    from torchrl_irl.trainers.adversarial import NonFiniteGuard
+    from torchrl_irl.trainers.updates import NonFiniteGuard
 
     guard = NonFiniteGuard("x", max_consecutive=2)
     assert guard.ok(torch.tensor(1.0))

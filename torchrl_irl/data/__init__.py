@@ -23,7 +23,13 @@ from torchrl_irl.data.experts import (
     load_metadata,
 )
 from torchrl_irl.data.registry import register as _register
-from torchrl_irl.data.validate import DemoValidationError, check_batch_size, infer_truncation, validate_demos
+from torchrl_irl.data.validate import (
+    DemoValidationError,
+    check_batch_size,
+    infer_truncation,
+    spec_summary,
+    validate_demos,
+)
 
 _register()
 
@@ -48,6 +54,7 @@ __all__ = [
     "num_episodes",
     "save_demos",
     "select_episodes",
+    "spec_summary",
     "subsample",
     "validate_demos",
 ]

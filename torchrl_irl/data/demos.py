@@ -27,25 +27,16 @@ from pathlib import Path
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data.replay_buffers import RandomSampler
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 from tqdm import tqdm
 
+from torchrl_irl.data.keys import DEMO_KEYS, EPISODE_KEY, SPEC_FILE, STEP_KEY
+from torchrl_irl.data.validate import check_batch_size, validate_demos
+
 logger = logging.getLogger(__name__)
 
-EPISODE_KEY = "episode"
-STEP_KEY = "step"
-DEMO_KEYS = (
-    "observation",
-    "action",
-    EPISODE_KEY,
-    STEP_KEY,
-    ("next", "observation"),
-    ("next", "reward"),
-    ("next", "done"),
-    ("next", "terminated"),
-    ("next", "truncated"),
-)
-SPEC_FILE = "demo_spec.json"
 
 __all__ = [
     "DEMO_KEYS",
@@ -167,8 +158,6 @@ def load_demos(path: str | os.PathLike, *, validate: bool = True) -> TensorDict:
         )
     td = TensorDict.load_memmap(data).clone()  # into RAM; the files stay untouched
     if validate:
-        from torchrl_irl.data.validate import validate_demos
-
         validate_demos(td, source=str(path))
     return td
 
@@ -229,11 +218,6 @@ def demo_replay_buffer(
     Raises:
         DemoValidationError: ``batch_size`` exceeds the number of transitions.
     """
-    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-    from torchrl.data.replay_buffers import RandomSampler
-
-    from torchrl_irl.data.validate import check_batch_size
-
     check_batch_size(demos, batch_size)
     demos = demos.clone()
     if obs_norm is not None:

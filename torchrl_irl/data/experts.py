@@ -20,7 +20,10 @@ import torch
 from torchrl.modules import ProbabilisticActor
 
 from torchrl_irl.data.demos import collect_demos, episode_returns, load_demos, save_demos
+from torchrl_irl.data.validate import spec_summary
 from torchrl_irl.envs import make_env
+from torchrl_irl.eval import evaluate
+from torchrl_irl.networks import make_actor
 
 logger = logging.getLogger(__name__)
 
@@ -70,29 +73,7 @@ def load_metadata(env_id: str, root: str | os.PathLike | None = None) -> dict[st
     return json.loads(path.read_text())
 
 
-def spec_summary(env) -> dict[str, Any]:
-    """A JSON summary of an env's observation and action specs (stored with experts and demos)."""
-    from torchrl_irl.networks import is_discrete
-
-    action_spec = env.action_spec
-    out: dict[str, Any] = {
-        "observation_shape": list(env.observation_spec["observation"].shape),
-        "action_shape": list(action_spec.shape),
-        "action_dtype": str(action_spec.dtype).replace("torch.", ""),
-        "discrete": bool(is_discrete(action_spec)),
-        "action_spec": type(action_spec).__name__,
-    }
-    if out["discrete"]:
-        out["num_actions"] = int(action_spec.space.n)
-    else:
-        out["action_low"] = action_spec.space.low.tolist()
-        out["action_high"] = action_spec.space.high.tolist()
-    return out
-
-
 def _build_actor(meta: dict[str, Any], env) -> ProbabilisticActor:
-    from torchrl_irl.networks import make_actor
-
     arch = meta["arch"]
     obs_dim = int(meta["spec"]["observation_shape"][-1])
     return make_actor(env.action_spec, obs_dim, hidden_sizes=tuple(arch["hidden_sizes"]), in_key=arch["in_key"])
@@ -167,8 +148,6 @@ def export_expert(
     num_demo_episodes: int = 25,
 ) -> dict[str, Any]:
     """Evaluate ``actor``, collect demos, and write weights + demos + metadata for ``env_id``."""
-    from torchrl_irl.eval import evaluate
-
     out = expert_dir(env_id, export_dir)
     out.mkdir(parents=True, exist_ok=True)
     env = make_env(env_id, seed=seed + 20_000)

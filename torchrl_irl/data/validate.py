@@ -12,11 +12,12 @@ from typing import Any
 import torch
 from tensordict import TensorDictBase
 
-from torchrl_irl.data.demos import EPISODE_KEY, STEP_KEY
+from torchrl_irl.data.keys import EPISODE_KEY, STEP_KEY
+from torchrl_irl.networks import is_discrete
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["DemoValidationError", "check_batch_size", "infer_truncation", "validate_demos"]
+__all__ = ["DemoValidationError", "check_batch_size", "infer_truncation", "spec_summary", "validate_demos"]
 
 _REQUIRED = (
     "observation",
@@ -46,6 +47,24 @@ def _lossless_float32(x: torch.Tensor) -> bool:
         y = x.to(torch.float32)
         return bool(torch.equal(y.to(x.dtype), x)) if x.numel() else True
     return False
+
+
+def spec_summary(env) -> dict[str, Any]:
+    """A JSON summary of an env's observation and action specs (stored with experts and demos)."""
+    action_spec = env.action_spec
+    out: dict[str, Any] = {
+        "observation_shape": list(env.observation_spec["observation"].shape),
+        "action_shape": list(action_spec.shape),
+        "action_dtype": str(action_spec.dtype).replace("torch.", ""),
+        "discrete": bool(is_discrete(action_spec)),
+        "action_spec": type(action_spec).__name__,
+    }
+    if out["discrete"]:
+        out["num_actions"] = int(action_spec.space.n)
+    else:
+        out["action_low"] = action_spec.space.low.tolist()
+        out["action_high"] = action_spec.space.high.tolist()
+    return out
 
 
 def infer_truncation(demos: TensorDictBase, max_episode_steps: int) -> TensorDictBase:
@@ -105,8 +124,6 @@ def validate_demos(
         DemoValidationError: a :class:`ValueError` naming the key, the expected and actual values and the fix.
     """
     if env is not None:
-        from torchrl_irl.data.experts import spec_summary
-
         spec = spec_summary(env)
     if demos.batch_dims != 1:
         raise DemoValidationError(

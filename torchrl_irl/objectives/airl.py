@@ -10,113 +10,13 @@ import torch
 from tensordict import TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from tensordict.utils import NestedKey
-from torchrl.modules.distributions import Delta, TanhDelta, TanhNormal
 
+from torchrl_irl.modules import check_stochastic_actor, policy_log_prob
 from torchrl_irl.objectives.gail import _AdversarialDiscriminatorLoss
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["AIRLDiscriminatorLoss", "check_stochastic_actor", "policy_log_prob"]
-
-_DETERMINISTIC = (Delta, TanhDelta)
-
-
-def check_stochastic_actor(actor: object, *, who: str = "AIRL") -> None:
-    """Raise unless ``actor`` is a probabilistic TensorDict module whose distribution has a density.
-
-    AIRL's discriminator ``D = exp(f) / (exp(f) + π(a|s))`` needs ``log π(a|s)``: a deterministic policy (a
-    plain ``TensorDictModule``, or a ``Delta`` / ``TanhDelta`` actor) has none.
-
-    Raises:
-        TypeError: naming what was given and how to get a stochastic actor.
-    """
-    fix = (
-        "Use a stochastic actor such as torchrl_irl.networks.make_actor(...) (a ProbabilisticActor with a "
-        "TanhNormal or categorical distribution)."
-    )
-    if not isinstance(actor, TensorDictModuleBase) or not hasattr(actor, "get_dist"):
-        raise TypeError(
-            f"{who}: the policy must be probabilistic (AIRL's logit is f(s,a,s') − log π(a|s)), got a "
-            f"{type(actor).__name__} without get_dist, i.e. a deterministic policy. {fix}"
-        )
-    for module in actor.modules():
-        dist_cls = getattr(module, "distribution_class", None)
-        if isinstance(dist_cls, type) and issubclass(dist_cls, _DETERMINISTIC):
-            raise TypeError(
-                f"{who}: the policy's distribution is {dist_cls.__name__}, a deterministic policy with no density, "
-                f"so log π(a|s) is undefined (AIRL's logit is f(s,a,s') − log π(a|s)). {fix}"
-            )
-
-
-def policy_log_prob(
-    actor: TensorDictModuleBase,
-    tensordict: TensorDictBase,
-    *,
-    action_key: NestedKey = "action",
-    action_bound_eps: float = 1e-6,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """``log π(a|s)`` of the actions in ``tensordict`` under the actor's *current* distribution.
-
-    For a tanh-squashed Gaussian an action on the bound has ``log π = −∞`` (the inverse tanh diverges); such
-    actions -- common in expert demos -- are clamped to within ``action_bound_eps·(high − low)`` of the bound
-    first, and reported.
-
-    Args:
-        actor: a probabilistic actor (``get_dist``), e.g. :func:`torchrl_irl.networks.make_actor`.
-        tensordict: holds the actor's ``in_keys`` and ``action_key``; any batch shape. Not modified.
-
-    Keyword Args:
-        action_key: where the actions are.
-        action_bound_eps: relative distance to the tanh bounds actions are clamped to.
-
-    Returns:
-        ``(log_prob, clamped)``, both of the batch shape: the log-probabilities (with the actor's autograd
-        graph, wrap the call in ``torch.no_grad()`` if unwanted) and a bool mask of the clamped actions.
-
-    Examples:
-        >>> import torch
-        >>> from tensordict import TensorDict
-        >>> from torchrl_irl.envs import make_env
-        >>> from torchrl_irl.networks import make_actor
-        >>> actor = make_actor(make_env("Pendulum-v1").action_spec, 3, hidden_sizes=(16,))
-        >>> td = TensorDict({"observation": torch.randn(4, 3), "action": torch.tensor([[2.0], [0.0], [-2.0], [1.0]])}, [4])
-        >>> log_prob, clamped = policy_log_prob(actor, td)
-        >>> bool(log_prob.isfinite().all()), clamped.tolist()
-        (True, [True, False, True, False])
-    """
-    batch = tensordict.batch_size
-    missing = [k for k in actor.in_keys if k not in tensordict.keys(True)]
-    if missing:
-        raise KeyError(
-            f"policy_log_prob: the actor reads {list(actor.in_keys)} but {missing} are missing from the data "
-            f"(keys: {sorted(map(str, tensordict.keys(True, True)))}). Give expert demos the same observation keys "
-            "as the agent's (e.g. ObsNormStats.apply(demos) for 'observation_norm')."
-        )
-    action = tensordict.get(action_key, None)
-    if action is None:
-        raise KeyError(f"policy_log_prob: no action under {action_key!r}; pass action_key=... or set_keys(action=...).")
-    dist = actor.get_dist(tensordict.select(*actor.in_keys).copy())
-    clamped = torch.zeros(batch, dtype=torch.bool, device=action.device)
-    if isinstance(dist, TanhNormal) and action.is_floating_point():
-        low, high = dist.low.to(action), dist.high.to(action)
-        margin = action_bound_eps * (high - low)
-        lo, hi = low + margin, high - margin
-        outside = (action < lo) | (action > hi)
-        clamped = outside.reshape(*batch, -1).any(-1)
-        action = torch.maximum(torch.minimum(action, hi), lo)
-    # An integer-index action stored as [*batch, 1] for a categorical policy must lose its trailing 1, or
-    # log_prob broadcasts it against the batch.
-    expected_ndim = len(dist.batch_shape) + len(dist.event_shape)
-    while action.ndim > expected_ndim and action.shape[-1] == 1:
-        action = action.squeeze(-1)
-    log_prob = dist.log_prob(action)
-    if log_prob.numel() != batch.numel():
-        raise ValueError(
-            f"policy_log_prob: expected one log-probability per transition (batch {tuple(batch)}), got shape "
-            f"{tuple(log_prob.shape)} for actions of shape {tuple(action.shape)}; check the action layout against "
-            "the actor's distribution."
-        )
-    return log_prob.reshape(batch), clamped
+__all__ = ["AIRLDiscriminatorLoss"]
 
 
 class AIRLDiscriminatorLoss(_AdversarialDiscriminatorLoss):

@@ -17,6 +17,7 @@ from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
+from torchrl.objectives.utils import _reduce  # TorchRL's own reduction helper (none/mean/sum)
 
 from torchrl_irl.rewards.networks import LOGITS_KEY
 
@@ -85,14 +86,6 @@ def binary_entropy_from_logits(logits: torch.Tensor) -> torch.Tensor:
     ``H = σ(l)·softplus(−l) + σ(−l)·softplus(l)``: finite, with finite gradients, for any logit.
     """
     return torch.sigmoid(logits) * F.softplus(-logits) + torch.sigmoid(-logits) * F.softplus(logits)
-
-
-def _reduce(x: torch.Tensor, reduction: str) -> torch.Tensor:
-    if reduction == "mean":
-        return x.mean()
-    if reduction == "sum":
-        return x.sum()
-    return x
 
 
 def _prefixed(prefix: NestedKey, key: NestedKey) -> tuple[str, ...]:

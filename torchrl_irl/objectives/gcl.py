@@ -29,7 +29,7 @@ Note:
     below (the demo costs cannot run to −∞ alone). Every background trajectory then needs ``log q`` under the
     distribution the *appended* batch was drawn from: the mixture of the sampling policies and of a density of
     the demonstrations. The loss reads that value from ``log_q`` in both groups; computing it is the job of
-    :class:`~torchrl_irl.data.trajectories.SampleBank` (the mixture over all past policies, and a rough demo
+    :class:`~torchrl_irl.objectives.gcl_samples.SampleBank` (the mixture over all past policies, and a rough demo
     density fitted by behavioural cloning -- the expert's own density is unknown).
 
     **Horizons.** All trajectories are compared over the same horizon ``H`` (the env's time limit): a time-limit
@@ -51,6 +51,7 @@ from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
+from torchrl.objectives.utils import _reduce  # TorchRL's own reduction helper (none/mean/sum)
 
 from torchrl_irl.rewards.cost import COST_KEY
 
@@ -170,14 +171,6 @@ def mono_penalty(step_cost: torch.Tensor, mask: torch.Tensor | None = None, offs
     excess = torch.relu(step_cost[:, 1:] - step_cost[:, :-1] - offset)
     valid = _pair_mask(mask, step_cost.shape, 1).to(excess.device)
     return torch.where(valid, excess.pow(2), torch.zeros_like(excess)).sum(-1)
-
-
-def _reduce(x: torch.Tensor, reduction: str) -> torch.Tensor:
-    if reduction == "mean":
-        return x.mean()
-    if reduction == "sum":
-        return x.sum()
-    return x
 
 
 # ----------------------------------------------------------------------------------------------------------------

@@ -76,13 +76,13 @@ from torch import distributions as D
 from torchrl.objectives.common import LossModule
 from torchrl.objectives.utils import distance_loss
 
+from torchrl_irl.modules import analytic_entropy, analytic_kl
+
 logger = logging.getLogger(__name__)
 
 __all__ = [
     "ConjugateGradientResult",
     "TRPOLoss",
-    "analytic_entropy",
-    "analytic_kl",
     "conjugate_gradient",
     "fisher_vector_product",
     "flat_grad",
@@ -214,53 +214,6 @@ def conjugate_gradient(
     return ConjugateGradientResult(x, rdotr, iters)
 
 
-def _strip_transforms(dist: D.Distribution) -> D.Distribution:
-    while isinstance(dist, D.TransformedDistribution):
-        dist = dist.base_dist
-    return dist
-
-
-def analytic_kl(p: D.Distribution, q: D.Distribution) -> torch.Tensor:
-    """Per-sample analytic :math:`D_{KL}(p \\| q)`, through invertible output transforms such as tanh.
-
-    Note:
-        KL divergence is invariant under a shared invertible map: if :math:`a = f(u)` with the same bijection
-        :math:`f` under both distributions, the Jacobian terms cancel in :math:`\\log p(a) - \\log q(a)` and
-        :math:`D_{KL}(f_\\# p \\| f_\\# q) = D_{KL}(p \\| q)`. Two :class:`~torchrl.modules.TanhNormal`\\ s from the
-        same actor (same tanh and the same affine rescaling to the action bounds) therefore have exactly the KL of
-        their base Gaussians, in closed form. This function strips the transforms of both arguments, so it must
-        only be given two distributions built by the same actor.
-
-    Raises:
-        TypeError: if only one of the two distributions is transformed, or they are of different classes.
-        NotImplementedError: if torch has no closed form for the base pair.
-    """
-    if isinstance(p, D.TransformedDistribution) or isinstance(q, D.TransformedDistribution):
-        if type(p) is not type(q):
-            raise TypeError(
-                f"analytic_kl: expected two distributions of the same class from the same actor, got "
-                f"{type(p).__name__} and {type(q).__name__}."
-            )
-        return D.kl_divergence(_strip_transforms(p), _strip_transforms(q))
-    return D.kl_divergence(p, q)
-
-
-def analytic_entropy(dist: D.Distribution) -> torch.Tensor:
-    """Per-sample entropy: closed form when torch has one, else that of the base of a transformed distribution.
-
-    For a :class:`~torchrl.modules.TanhNormal` (no closed form) this is the entropy of the pre-tanh Gaussian,
-    :math:`\\sum_i \\log \\sigma_i + \\tfrac12 \\log(2\\pi e)`, which is what a state-independent log-std controls;
-    the squashed entropy is lower by :math:`\\mathbb{E}[-\\log|\\partial a / \\partial u|]`.
-    """
-    try:
-        return dist.entropy()
-    except NotImplementedError:
-        base = _strip_transforms(dist)
-        if base is dist:
-            raise
-        return base.entropy()
-
-
 # --------------------------------------------------------------------------------------------------------------
 # The loss module
 # --------------------------------------------------------------------------------------------------------------
@@ -320,8 +273,8 @@ class TRPOLoss(LossModule):
     Note:
         Entropy and KL are analytic. For the tanh-Gaussian actor of :func:`torchrl_irl.networks.make_actor`, the
         KL between two ``TanhNormal``\\ s with the same tanh is exactly the KL of their base Gaussians (see
-        :func:`analytic_kl`); the entropy reported (and used by ``entropy_coeff``) is that of the base Gaussian
-        (see :func:`analytic_entropy`). Log-probabilities in the surrogate are those of the squashed
+        :func:`~torchrl_irl.modules.analytic_kl`); the entropy reported (and used by ``entropy_coeff``) is that of the base Gaussian
+        (see :func:`~torchrl_irl.modules.analytic_entropy`). Log-probabilities in the surrogate are those of the squashed
         distribution; the tanh Jacobian cancels in the ratio.
 
     Examples:

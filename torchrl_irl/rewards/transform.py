@@ -16,6 +16,7 @@ from tensordict.utils import NestedKey
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
+from torchrl_irl.modules import check_stochastic_actor, policy_log_prob
 from torchrl_irl.rewards.absorbing import AbsorbingState
 from torchrl_irl.rewards.networks import LOGITS_KEY
 
@@ -191,8 +192,6 @@ class LearnedReward(Transform):
         if actor is not None:
             if form != "airl":
                 raise ValueError(f"actor: only used by form='airl' (log π(a|s)), got form={form!r}; drop actor.")
-            from torchrl_irl.objectives.airl import check_stochastic_actor
-
             check_stochastic_actor(actor, who="LearnedReward(form='airl')")
         if absorbing is not None:
             if not isinstance(absorbing, AbsorbingState):
@@ -311,8 +310,6 @@ class LearnedReward(Transform):
         log_prob = None
         if self.form == "airl":
             if self.actor is not None:
-                from torchrl_irl.objectives.airl import policy_log_prob
-
                 log_prob, _ = policy_log_prob(
                     self.actor, inputs, action_key=self.action_key, action_bound_eps=self.action_bound_eps
                 )

@@ -16,29 +16,30 @@ from typing import Any
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule
+from tensordict.nn import InteractionType, ProbabilisticTensorDictSequential, TensorDictModule
+from torchrl.collectors import Collector
 from torchrl.data import TensorSpec
-from torchrl.envs import EnvBase
+from torchrl.envs import EnvBase, SerialEnv
+from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
+from torchrl_irl.collectors import GymVectorCollector
 from torchrl_irl.data import validate_demos
-from torchrl_irl.envs import NORM_KEY, ObsNormStats
+from torchrl_irl.envs import NORM_KEY, ObsNormStats, env_horizon, make_env, parse_env_id
 from torchrl_irl.eval import BatchedEvaluator, EvalResult, normalized_score
 from torchrl_irl.networks import is_discrete, make_actor, make_value
+from torchrl_irl.objectives.trpo import TRPOLoss
 from torchrl_irl.rewards.absorbing import AbsorbingState
-from torchrl_irl.trainers.adversarial import (
-    AdversarialState,
-    AdversarialTrainer,
-    build_collector,
-    build_policy_update,
-)
+from torchrl_irl.trainers.adversarial import AdversarialState, AdversarialTrainer, check_fixed_horizon
 from torchrl_irl.trainers.common import GeneratorState, RunContext, write_summary
-from torchrl_irl.trainers.gcl import env_horizon
+from torchrl_irl.trainers.updates import PPOUpdate, TRPOUpdate
 
 logger = logging.getLogger(__name__)
 
 __all__ = [
     "AdversarialRunResult",
+    "build_collector",
+    "build_policy_update",
     "finish_adversarial",
     "make_absorbing_state",
     "make_actor_critic",
@@ -78,12 +79,20 @@ def prepare_demos(
     return demos, obs_norm
 
 
-def set_log_std(actor: torch.nn.Module, value: float) -> None:
-    """Fill the state-independent log-std parameters of ``actor`` with ``value`` (the initial exploration)."""
+def set_log_std(actor: torch.nn.Module, value: float) -> bool:
+    """Fill the state-independent log-std parameters of ``actor`` with ``value`` (the initial exploration).
+
+    They are the ``state_independent_scale`` of tensordict's ``AddStateIndependentNormalScale`` (``exp``
+    mapping), which :func:`~torchrl_irl.networks.make_actor` builds with ``state_dependent_scale=False``.
+    Returns whether the actor had one (a discrete policy has none: nothing to set).
+    """
+    found = False
     with torch.no_grad():
         for name, param in actor.named_parameters():
-            if name.endswith("log_std"):
+            if name.endswith("state_independent_scale"):
                 param.fill_(value)
+                found = True
+    return found
 
 
 def make_actor_critic(cfg: Any, action_spec: TensorSpec, obs_dim: int) -> tuple[Any, TensorDictModule]:
@@ -156,7 +165,7 @@ def run_adversarial(
         obs_norm: the frozen statistics shared by the env and the demos; a resumed run must restore the same.
         demos: the expert demonstrations (no env reward).
         meta: the expert's metadata (``expert_return_mean``, ``random_return_mean``).
-        update: the reward model's update (``discriminator_update`` of the trainer).
+        update: the reward model's update (``reward_update`` of the trainer).
         reward: the learned-reward transform.
         policy_generator: the policy optimiser's minibatch generator (checkpointed).
         components: the algorithm's own checkpoint components (reward model, its optimiser, generators...).
@@ -207,6 +216,10 @@ def run_adversarial(
                 on_torchrl_resume()
         collector = collector_for("torchrl", max(cfg.total_frames - state.frames, 0), cfg.seed + state.frames)
     frames_at_start = state.frames
+    if ("next", "terminated") in demos.keys(True) and check_fixed_horizon(
+        demos.get(("next", "terminated")), where="the expert demos", allow_variable_horizon=cfg.allow_variable_horizon
+    ):
+        state.saw_termination = True
 
     expert_r, random_r = meta["expert_return_mean"], meta["random_return_mean"]
     evaluator = BatchedEvaluator(cfg.env, obs_norm=obs_norm)  # all episodes in lock-step
@@ -220,8 +233,7 @@ def run_adversarial(
 
     trainer = AdversarialTrainer(
         collector,
-        expert_demos=demos,
-        discriminator_update=update,
+        reward_update=update,
         reward_transform=reward,
         value_estimator=gae,
         policy_update=policy_update,
@@ -242,6 +254,122 @@ def run_adversarial(
     evaluator.close()
     score = normalized_score(final.mean_return, expert_r, random_r)
     return AdversarialRunResult(state, final, score, expert_r, random_r, frames_at_start)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Config → objects
+# --------------------------------------------------------------------------------------------------------------
+
+
+def build_policy_update(
+    kind: str,
+    actor: ProbabilisticTensorDictSequential,
+    critic: TensorDictModule,
+    cfg: Any,
+    *,
+    generator: torch.Generator,
+) -> tuple[PPOUpdate | TRPOUpdate, dict[str, Any]]:
+    """The policy optimiser named by ``kind`` (``"ppo"`` or ``"trpo"``) and its checkpoint components.
+
+    ``cfg`` provides the recipe fields: PPO -- ``clip_epsilon``, ``critic_coeff``, ``loss_critic_type``,
+    ``normalize_advantage``, ``lr``, ``ppo_epochs``, ``minibatch_size``, ``max_grad_norm``, ``ppo_fast_path``;
+    TRPO -- ``max_kl``, ``damping``, ``cg_iters``, ``backtrack_iters``, ``backtrack_coeff``,
+    ``normalize_advantage``, ``loss_critic_type``, ``critic_lr``, ``critic_epochs``, ``critic_minibatch_size``.
+
+    Raises:
+        ValueError: for another ``kind``.
+    """
+    if kind == "ppo":
+        loss = ClipPPOLoss(
+            actor,
+            critic,
+            clip_epsilon=cfg.clip_epsilon,
+            entropy_bonus=False,
+            critic_coeff=cfg.critic_coeff,
+            loss_critic_type=cfg.loss_critic_type,
+            normalize_advantage=cfg.normalize_advantage,
+        )
+        # fused: one kernel for all parameters (the same Adam update, far less per-step overhead on CPU).
+        optimizer = torch.optim.Adam(loss.parameters(), lr=cfg.lr, fused=True)
+        update = PPOUpdate(
+            loss,
+            optimizer,
+            num_epochs=cfg.ppo_epochs,
+            minibatch_size=cfg.minibatch_size,
+            max_grad_norm=cfg.max_grad_norm,
+            generator=generator,
+            fast=cfg.ppo_fast_path,
+            compile=cfg.get("ppo_compile", False),
+        )
+        return update, {"policy_loss": loss, "policy_optim": optimizer, "ppo": update}
+    if kind == "trpo":
+        loss = TRPOLoss(
+            actor,
+            critic,
+            max_kl=cfg.max_kl,
+            damping=cfg.damping,
+            cg_iters=cfg.cg_iters,
+            backtrack_iters=cfg.backtrack_iters,
+            backtrack_coeff=cfg.backtrack_coeff,
+            normalize_advantage=cfg.normalize_advantage,
+            loss_critic_type=cfg.loss_critic_type,
+        )
+        optimizer = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr)
+        update = TRPOUpdate(
+            loss,
+            optimizer,
+            critic_epochs=cfg.critic_epochs,
+            critic_minibatch_size=cfg.critic_minibatch_size,
+            generator=generator,
+        )
+        return update, {"policy_loss": loss, "critic_optim": optimizer, "trpo": update}
+    raise ValueError(f"policy_optimizer: expected 'ppo' or 'trpo', got {kind!r}.")
+
+
+def build_collector(
+    kind: str,
+    env_id: str,
+    actor: ProbabilisticTensorDictSequential,
+    *,
+    obs_norm: ObsNormStats | None,
+    num_envs: int,
+    frames_per_batch: int,
+    total_frames: int,
+    seed: int,
+) -> GymVectorCollector | Any:
+    """``kind="lean"``: a :class:`GymVectorCollector` (gymnasium ids; exact resume); ``"torchrl"``: TorchRL's
+    ``Collector`` over ``make_env`` (a ``SerialEnv`` when ``num_envs > 1``; any env id, resume restarts episodes).
+
+    ``total_frames`` is the run's total for ``"lean"`` (the collector checkpoints its own frame count) and the
+    frames still to collect for ``"torchrl"``.
+    """
+    if kind == "lean":
+        if parse_env_id(env_id)[0] != "gym":
+            raise ValueError(f"collector='lean' steps gymnasium envs only; use collector=torchrl for {env_id!r}.")
+        return GymVectorCollector(
+            env_id,
+            actor,
+            num_envs=num_envs,
+            frames_per_batch=frames_per_batch,
+            total_frames=total_frames,
+            obs_norm=obs_norm,
+            seed=seed,
+        )
+    if kind == "torchrl":
+        if num_envs == 1:
+            env = make_env(env_id, seed=seed, obs_norm=obs_norm)
+        else:
+            env = SerialEnv(num_envs, lambda: make_env(env_id, obs_norm=obs_norm))
+            env.set_seed(seed)
+        return Collector(
+            env,
+            actor,
+            frames_per_batch=frames_per_batch,
+            total_frames=total_frames,
+            exploration_type=InteractionType.RANDOM,
+            auto_register_policy_transforms=False,
+        )
+    raise ValueError(f"collector: expected 'lean' or 'torchrl', got {kind!r}.")
 
 
 def finish_adversarial(

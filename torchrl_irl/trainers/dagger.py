@@ -36,6 +36,7 @@ from torchrl_irl.dagger.relabel import ExpertRelabel
 from torchrl_irl.dagger.rollouts import rollout_episodes
 from torchrl_irl.dagger.schedules import BetaSchedule
 from torchrl_irl.data.demos import episode_returns
+from torchrl_irl.eval import normalized_score
 from torchrl_irl.objectives.bc import BehaviorCloningLoss
 from torchrl_irl.trainers.bc import BCState, train_bc
 
@@ -187,8 +188,6 @@ def validate_policy(
     the expert would, the quantity DAgger's guarantee is about) and ``action_mse`` (continuous actions).
     The same ``seed`` every call gives every round the same start states (a paired comparison).
     """
-    from torchrl_irl.eval import normalized_score
-
     eps = rollout_episodes(policy, env, num_episodes, max_steps=max_steps, seed=seed)
     returns = episode_returns(eps)
     labels = relabel.label(eps)

@@ -25,42 +25,14 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential
 
-from torchrl_irl.data.trajectories import SampleBank, TrajectoryAssembler
+from torchrl_irl.data.trajectories import TrajectoryAssembler
+from torchrl_irl.objectives.bc import BehaviorCloningLoss
 from torchrl_irl.objectives.gcl import GCLCostLoss
+from torchrl_irl.objectives.gcl_samples import SampleBank
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["FitFlag", "GCLCostUpdate", "env_horizon", "fit_demo_density"]
-
-
-def env_horizon(env_id: str, horizon: int | None = None) -> int:
-    """The trajectory horizon ``H``: ``horizon`` if given, else the env's time limit.
-
-    Raises:
-        ValueError: ``horizon`` exceeds the env's time limit (episodes would be truncated before ``H``), or the
-            env has no registered limit and ``horizon`` is not given.
-    """
-    from torchrl_irl.envs import parse_env_id
-
-    limit = None
-    if parse_env_id(env_id)[0] == "gym":
-        import gymnasium as gym
-
-        limit = gym.spec(env_id).max_episode_steps
-    else:
-        limit = 1000  # dm-control's default 1000-step episodes
-    if horizon is None:
-        if limit is None:
-            raise ValueError(f"horizon: {env_id!r} has no registered time limit; set horizon=<steps>.")
-        return int(limit)
-    if horizon < 1:
-        raise ValueError(f"horizon: expected a positive number of steps or null (the env's time limit), got {horizon}.")
-    if limit is not None and horizon > limit:
-        raise ValueError(
-            f"horizon: {horizon} exceeds the time limit of {env_id!r} ({limit} steps); every episode would be "
-            f"truncated before the horizon. Use horizon <= {limit} or null."
-        )
-    return int(horizon)
+__all__ = ["FitFlag", "GCLCostUpdate", "fit_demo_density"]
 
 
 class FitFlag:
@@ -106,8 +78,6 @@ def fit_demo_density(
     Returns:
         The fitted actor, in eval mode, with gradients off.
     """
-    from torchrl_irl.objectives.bc import BehaviorCloningLoss
-
     if num_steps < 0 or batch_size < 1:
         raise ValueError(f"demo_density_steps / batch size: expected >= 0 and >= 1, got {num_steps}, {batch_size}.")
     density = copy.deepcopy(actor)
@@ -218,8 +188,7 @@ class GCLCostUpdate:
         # log_q is per trajectory; stored per step ([n, H], constant along H) to live in the [n, H] TensorDicts.
         return TensorDict({keys.demo: demo, keys.samples: samples})
 
-    def __call__(self, expert: TensorDictBase | None, batch: TensorDictBase) -> dict[str, float]:
-        del expert  # the demonstrations are the bank's trajectories
+    def __call__(self, batch: TensorDictBase) -> dict[str, float]:
         self.bank.register_policy()
         new = self.assembler.add(batch)
         if new is not None:

@@ -1,0 +1,132 @@
+"""The library's layer order: every import of the library runs downhill, at module top, with no cycles.
+
+Layers, lowest first (a module may import its own package and any lower layer, never a higher one)::
+
+    envs, networks, tabular  →  modules  →  eval, collectors  →  data  →  rewards, metrics, dagger, control
+        →  objectives, conditional  →  trainers
+
+``recipes/`` and ``benchmarks/`` sit above all of them. The test parses every module (so a function-local or
+``TYPE_CHECKING``-only import cannot hide an upward edge) and also imports each one.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+from pathlib import Path
+
+import pytest
+
+import torchrl_irl
+
+LAYERS = [
+    {"envs", "networks", "tabular"},
+    {"modules"},
+    {"eval", "collectors"},
+    {"data"},
+    {"rewards", "metrics", "dagger", "control"},
+    {"objectives", "conditional"},
+    {"trainers"},
+]
+ROOT = Path(torchrl_irl.__file__).parent
+MODULES = sorted(
+    ".".join(("torchrl_irl", *p.relative_to(ROOT).with_suffix("").parts)).removesuffix(".__init__")
+    for p in ROOT.rglob("*.py")
+)
+
+
+def _unit(module: str) -> str:
+    """The top-level piece of the library a module belongs to (``torchrl_irl.data.demos`` → ``data``)."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else ""
+
+
+def _layer(module: str) -> int:
+    unit = _unit(module)
+    for i, layer in enumerate(LAYERS):
+        if unit in layer:
+            return i
+    raise AssertionError(f"{module}: its package {unit!r} has no layer; add it to LAYERS in {__file__}.")
+
+
+def _path(module: str) -> Path:
+    rel = Path(*module.split(".")[1:])
+    return ROOT / rel / "__init__.py" if (ROOT / rel).is_dir() else (ROOT / rel).with_suffix(".py")
+
+
+def _imports(module: str, path: Path | None = None) -> list[tuple[str, bool, int]]:
+    """``(imported library module, at module top, line)`` for every import of the library in ``module``."""
+    tree = ast.parse((path or _path(module)).read_text())
+    top = set(map(id, tree.body))
+    out = []
+    for node in ast.walk(tree):
+        names = []
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names = [node.module]
+        elif isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        for name in names:
+            if name == "torchrl_irl" or name.startswith("torchrl_irl."):
+                out.append((name, id(node) in top, node.lineno))
+    return out
+
+
+def test_every_package_has_a_layer():
+    for module in MODULES:
+        if module != "torchrl_irl":
+            _layer(module)
+
+
+def check_downhill(module: str, path: Path | None = None) -> None:
+    for name, at_top, line in _imports(module, path):
+        where = f"{module}:{line} imports {name}"
+        assert at_top, f"{where} inside a function or block; import it at module top (or move the code down a layer)."
+        assert name != "torchrl_irl", f"{where}: import the submodule it needs."
+        if _unit(name) == _unit(module):
+            continue
+        assert _layer(name) < _layer(module), (
+            f"{where}, a module of layer {_layer(name)} ({sorted(LAYERS[_layer(name)])}) from layer {_layer(module)}: "
+            "a lower layer never imports a higher one (or a sibling of its own layer). Move the shared piece down."
+        )
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_imports_run_downhill_at_module_top(module):
+    if module != "torchrl_irl":
+        check_downhill(module)
+    importlib.import_module(module)
+
+
+def test_no_import_cycles():
+    graph = {m: {n for n, _, _ in _imports(m) if n in MODULES} for m in MODULES}
+    state: dict[str, int] = {}
+
+    def visit(m: str, stack: list[str]) -> None:
+        state[m] = 1
+        for n in graph[m]:
+            if state.get(n) == 1:
+                cycle = stack[stack.index(n) :] + [n] if n in stack else [m, n]
+                raise AssertionError(f"import cycle: {' -> '.join(cycle)}")
+            if n not in state:
+                visit(n, [*stack, n])
+        state[m] = 2
+
+    for m in MODULES:
+        if m not in state:
+            visit(m, [m])
+
+
+def test_the_checker_catches_what_it_forbids(tmp_path):
+    # A data module reaching up into trainers, inside a function, then at top; a sibling of the same layer.
+    path = tmp_path / "fake.py"
+    path.write_text("def f():\n    from torchrl_irl.trainers.adversarial import AdversarialTrainer\n")
+    with pytest.raises(AssertionError, match="inside a function"):
+        check_downhill("torchrl_irl.data.fake", path)
+    path.write_text("from torchrl_irl.trainers.adversarial import AdversarialTrainer\n")
+    with pytest.raises(AssertionError, match="a lower layer never imports a higher one"):
+        check_downhill("torchrl_irl.data.fake", path)
+    path.write_text("from torchrl_irl.collectors import GymVectorCollector\n")
+    with pytest.raises(AssertionError, match="a lower layer never imports a higher one"):
+        check_downhill("torchrl_irl.eval", path)
+    path.write_text("from torchrl_irl.data.demos import load_demos\nfrom torchrl_irl.envs import make_env\n")
+    check_downhill("torchrl_irl.data.fake", path)

@@ -1,0 +1,24 @@
+"""The column names and file names of a demonstration set on disk (see :mod:`torchrl_irl.data.demos`).
+
+One small module so that saving, loading, validation and the shipped experts name the same keys without
+importing each other.
+"""
+
+from __future__ import annotations
+
+EPISODE_KEY = "episode"
+STEP_KEY = "step"
+DEMO_KEYS = (
+    "observation",
+    "action",
+    EPISODE_KEY,
+    STEP_KEY,
+    ("next", "observation"),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+    ("next", "truncated"),
+)
+SPEC_FILE = "demo_spec.json"
+
+__all__ = ["DEMO_KEYS", "EPISODE_KEY", "SPEC_FILE", "STEP_KEY"]
