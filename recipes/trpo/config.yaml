@@ -6,7 +6,9 @@ device: cpu
 num_threads: 1
 total_frames: 1000000
 frames_per_batch: 2048     # per TRPO step, summed over num_envs
-num_envs: 4                # >1: a TorchRL SerialEnv (batched policy forward, same env semantics)
+# collection: lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env)
+collector: lean
+num_envs: 4
 # networks: 64x64 tanh MLPs, tanh-Gaussian policy with a state-independent log-std
 hidden_sizes: [64, 64]
 activation: tanh
@@ -38,3 +40,4 @@ run_name: null
 checkpoint_dir: null
 checkpoint_interval: 50000
 resume: false
+progress: true

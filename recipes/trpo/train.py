@@ -1,12 +1,15 @@
-"""TRPO on the env's true reward, as a plain TorchRL loop: Collector -> GAE -> TRPO step -> value fit.
+"""TRPO on the env's true reward, as a plain TorchRL loop: collector -> GAE -> TRPO step -> value fit.
 
     python recipes/trpo/train.py env=HalfCheetah-v5 total_frames=1000000
 
-Writes TensorBoard events (return, KL, entropy, value loss, line-search statistics), rotated checkpoints and
-``summary.json`` (final deterministic evaluation return, env steps, wall time, env steps/s) under
-``<log_dir>/trpo_<env>_seed<seed>/``. Resumable: rerun with ``resume=true`` and it continues from the newest
-checkpoint (policy and value weights, the critic's Adam state, RNG, frame counter, evaluation curve). The
-episode that was running when the run stopped is not resumed: collection restarts from a fresh reset.
+The policy step is the same :class:`~torchrl_irl.trainers.updates.TRPOUpdate` the GAIL/AIRL/GCL recipes use
+(:func:`~torchrl_irl.trainers.adversarial_recipe.build_policy_update`), on the same collectors
+(:func:`~torchrl_irl.trainers.adversarial_recipe.build_collector`: ``collector=lean`` for gymnasium ids, with an
+exact resume; ``collector=torchrl`` for any env). Writes TensorBoard events (return, KL, entropy, value loss,
+line-search statistics), rotated checkpoints and ``summary.json`` (final deterministic evaluation return, env
+steps, wall time, env steps/s) under ``<log_dir>/trpo_<env>_seed<seed>/``. Resumable: rerun with ``resume=true``
+and it continues from the newest checkpoint (policy and value weights, the critic's Adam state, RNG, frame
+counter, evaluation curve, and with ``collector=lean`` the episodes in progress).
 """
 
 from __future__ import annotations
@@ -17,18 +20,14 @@ import time
 from pathlib import Path
 
 import torch
-from tensordict.nn import InteractionType
-from torchrl.collectors import Collector
-from torchrl.envs import SerialEnv
 from torchrl.objectives.value import GAE
 from tqdm import tqdm
 
 from torchrl_irl.envs import make_env
 from torchrl_irl.eval import BatchedEvaluator
 from torchrl_irl.networks import make_actor, make_value
-from torchrl_irl.objectives.trpo import TRPOLoss
-from torchrl_irl.trainers import RunContext, load_config, seed_everything, write_summary
-from torchrl_irl.trainers.adversarial_recipe import set_log_std
+from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything, write_summary
+from torchrl_irl.trainers.adversarial_recipe import build_collector, build_policy_update, set_log_std
 
 logger = logging.getLogger("recipes.trpo")
 
@@ -43,117 +42,97 @@ def main(argv: list[str]) -> dict:
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
 
-    # -- envs ---------------------------------------------------------------------------------------------------
-    if cfg.num_envs == 1:
-        env = make_env(cfg.env, seed=cfg.seed)
-    else:
-        env = SerialEnv(cfg.num_envs, lambda: make_env(cfg.env))
-        env.set_seed(cfg.seed)
-    evaluator = BatchedEvaluator(cfg.env)  # all episodes in lock-step
-    obs_dim = env.observation_spec["observation"].shape[-1]
-
-    # -- networks and loss --------------------------------------------------------------------------------------
+    # -- networks and the policy update (TRPOLoss + value fit, as in the adversarial recipes) --------------------
+    probe_env = make_env(cfg.env)
+    obs_dim = probe_env.observation_spec["observation"].shape[-1]
     actor = make_actor(
-        env.action_spec_unbatched,
+        probe_env.action_spec_unbatched,
         obs_dim,
         hidden_sizes=tuple(cfg.hidden_sizes),
         activation=cfg.activation,
         state_dependent_scale=False,
     )
+    probe_env.close()
     set_log_std(actor, cfg.init_log_std)
     critic = make_value(obs_dim, hidden_sizes=tuple(cfg.hidden_sizes))
-    loss = TRPOLoss(
-        actor,
-        critic,
-        max_kl=cfg.max_kl,
-        damping=cfg.damping,
-        cg_iters=cfg.cg_iters,
-        cg_residual_tol=cfg.cg_residual_tol,
-        backtrack_iters=cfg.backtrack_iters,
-        backtrack_coeff=cfg.backtrack_coeff,
-        entropy_coeff=cfg.entropy_coeff,
-        normalize_advantage=cfg.normalize_advantage,
-        loss_critic_type=cfg.loss_critic_type,
-    )
+    policy_generator = torch.Generator().manual_seed(cfg.seed + 2)
+    update, update_components = build_policy_update("trpo", actor, critic, cfg, generator=policy_generator)
     gae = GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False)
-    critic_optim = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr)
+    evaluator = BatchedEvaluator(cfg.env)  # all episodes in lock-step
+
+    def collector_for(kind: str, total: int, seed: int):
+        return build_collector(
+            kind,
+            cfg.env,
+            actor,
+            obs_norm=None,
+            num_envs=cfg.num_envs,
+            frames_per_batch=cfg.frames_per_batch,
+            total_frames=total,
+            seed=seed,
+        )
 
     # -- run directory, checkpoints (restored in place on resume=true) ------------------------------------------
     run = RunContext(cfg, "trpo")
-    progress = {"frames": 0, "batches": 0, "rejected_steps": 0, "wall_time_s": 0.0, "eval_curve": []}
-    ckpt = run.checkpointer(cfg.checkpoint_interval, loss=loss, critic_optim=critic_optim, progress=progress)
+    progress = {"frames": 0, "batches": 0, "wall_time_s": 0.0, "eval_curve": []}
+    lean = cfg.collector == "lean"
+    collector = collector_for("lean", cfg.total_frames, cfg.seed) if lean else None
+    components = {
+        "actor": actor,
+        "critic": critic,
+        **update_components,
+        "policy_generator": GeneratorState(policy_generator),
+        "progress": progress,
+    }
+    if lean:
+        components["collector"] = collector
+    ckpt = run.checkpointer(cfg.checkpoint_interval, **components)
     start_frames, start_wall = progress["frames"], progress["wall_time_s"]
-    env.set_seed(cfg.seed + progress["frames"])  # a resumed run does not replay the first episodes
+    if not lean:  # a resumed run restarts its episodes, with new reset seeds (never replays the first ones)
+        collector = collector_for("torchrl", max(cfg.total_frames - start_frames, 0), cfg.seed + start_frames)
 
     # -- loop: collect -> GAE -> TRPO step -> value fit ---------------------------------------------------------
-    remaining = cfg.total_frames - progress["frames"]
-    pbar = tqdm(total=cfg.total_frames, initial=progress["frames"], desc=f"trpo {cfg.env}")
+    pbar = tqdm(total=cfg.total_frames, initial=progress["frames"], desc=f"trpo {cfg.env}", disable=not cfg.progress)
     next_eval = (progress["frames"] // cfg.eval_interval + 1) * cfg.eval_interval
-    if remaining > 0:
-        collector = Collector(
-            env,
-            actor,
-            frames_per_batch=cfg.frames_per_batch,
-            total_frames=remaining,
-            exploration_type=InteractionType.RANDOM,
-        )
-        t_batch = time.perf_counter()
-        for batch in collector:
-            t_collected = time.perf_counter()
-            n = batch.numel()
-            progress["frames"] += n
-            progress["batches"] += 1
-            with torch.no_grad():
-                gae(batch)
-            info = loss.policy_step(batch)
-            progress["rejected_steps"] += int(not info["step_accepted"])
-            flat = batch.reshape(-1)
-            critic_losses = []
-            for _ in range(cfg.critic_epochs):
-                for idx in torch.randperm(n).split(cfg.critic_minibatch_size):
-                    value_loss = loss.loss_critic(flat[idx])
-                    critic_optim.zero_grad(set_to_none=True)
-                    value_loss.backward()
-                    critic_optim.step()
-                    critic_losses.append(value_loss.detach())
-            t_updated = time.perf_counter()
-
-            metrics = {
-                "trpo/kl": info["kl"].item(),
-                "trpo/entropy": info["entropy"].item(),
-                "trpo/step_fraction": info["step_fraction"].item(),
-                "trpo/line_search_iterations": info["line_search_iterations"].item(),
-                "trpo/cg_residual": info["cg_residual"].item(),
-                "trpo/expected_improvement": info["expected_improvement"].item(),
-                "trpo/actual_improvement": info["actual_improvement"].item(),
-                "trpo/rejected_steps": progress["rejected_steps"],
-                "critic/loss": torch.stack(critic_losses).mean().item(),
-                "perf/env_steps_per_s": n / (t_updated - t_batch),
-                "perf/update_fraction": (t_updated - t_collected) / (t_updated - t_batch),
-            }
-            done = batch["next", "done"].squeeze(-1)
-            if done.any():
-                metrics["train/episode_return"] = batch["next", "episode_reward"][done].mean().item()
-                pbar.set_postfix(ret=f"{metrics['train/episode_return']:.0f}", kl=f"{metrics['trpo/kl']:.4f}")
-            if progress["frames"] >= next_eval:
-                next_eval += cfg.eval_interval
+    t_batch = time.perf_counter()
+    for batch in collector:
+        t_collected = time.perf_counter()
+        n = batch.numel()
+        progress["frames"] += n
+        progress["batches"] += 1
+        with torch.no_grad():
+            gae(batch)
+        info = update(batch)
+        t_updated = time.perf_counter()
+        metrics = {
+            **info,
+            "perf/env_steps_per_s": n / (t_updated - t_batch),
+            "perf/update_fraction": (t_updated - t_collected) / (t_updated - t_batch),
+        }
+        done = batch["next", "done"].squeeze(-1)
+        if done.any():
+            metrics["train/episode_return"] = batch["next", "episode_reward"].squeeze(-1)[done].mean().item()
+            pbar.set_postfix(ret=f"{metrics['train/episode_return']:.0f}", kl=f"{info['policy/kl']:.4f}")
+        if progress["frames"] >= next_eval:
+            next_eval = (progress["frames"] // cfg.eval_interval + 1) * cfg.eval_interval
+            with torch.random.fork_rng(devices=[]):  # evaluation never perturbs training randomness
                 res = evaluator(actor, num_episodes=cfg.eval_episodes, seed=cfg.seed + 10_000)
-                metrics["eval/return"] = res.mean_return
-                progress["eval_curve"].append([progress["frames"], res.mean_return])
-                logger.info(
-                    "frames=%d eval_return=%.1f train_return=%s kl=%.4f elapsed=%.0fs",
-                    progress["frames"],
-                    res.mean_return,
-                    f"{metrics.get('train/episode_return', float('nan')):.1f}",
-                    metrics["trpo/kl"],
-                    start_wall + run.elapsed(),
-                )
-            pbar.update(n)
-            run.log(metrics, step=progress["frames"])
-            progress["wall_time_s"] = start_wall + run.elapsed()
-            ckpt.save(progress["frames"])
-            t_batch = time.perf_counter()
-        collector.shutdown()
+            metrics["eval/return"] = res.mean_return
+            progress["eval_curve"].append([progress["frames"], res.mean_return])
+            logger.info(
+                "frames=%d eval_return=%.1f train_return=%s kl=%.4f elapsed=%.0fs",
+                progress["frames"],
+                res.mean_return,
+                f"{metrics.get('train/episode_return', float('nan')):.1f}",
+                info["policy/kl"],
+                start_wall + run.elapsed(),
+            )
+        pbar.update(n)
+        run.log(metrics, step=progress["frames"])
+        progress["wall_time_s"] = start_wall + run.elapsed()
+        ckpt.save(progress["frames"])
+        t_batch = time.perf_counter()
+    collector.shutdown()
     pbar.close()
     progress["wall_time_s"] = start_wall + run.elapsed()
     ckpt.save(progress["frames"], force=True)
@@ -166,10 +145,11 @@ def main(argv: list[str]) -> dict:
         "env": cfg.env,
         "algo": "trpo",
         "seed": cfg.seed,
+        "collector": cfg.collector,
         "env_steps": progress["frames"],
         "env_steps_this_session": progress["frames"] - start_frames,
         "policy_steps": progress["batches"],
-        "rejected_policy_steps": progress["rejected_steps"],
+        "rejected_policy_steps": update.rejected_steps,
         "final_eval_return": res.mean_return,
         "final_eval_return_std": res.std_return,
         "final_eval_episodes": cfg.final_eval_episodes,

@@ -35,7 +35,7 @@ def test_trpo_recipe_runs_logs_checkpoints_and_resumes(recipe, tmp_path):
     assert [frames for frames, _ in on_disk["eval_curve"]] == [400, 800]
     assert tb_event_files(run_dir)
     scalars = read_scalars(run_dir)
-    assert {"eval/return", "train/episode_return", "trpo/kl", "trpo/entropy", "critic/loss"} <= set(scalars)
+    assert {"eval/return", "train/episode_return", "policy/kl", "policy/entropy", "policy/loss_critic"} <= set(scalars)
     checkpoints = sorted((run_dir / "checkpoints").glob("checkpoint-*"))
     assert checkpoints and checkpoints[-1].name.endswith("800")
 
@@ -55,3 +55,14 @@ def test_trpo_recipe_runs_logs_checkpoints_and_resumes(recipe, tmp_path):
 def test_trpo_recipe_rejects_unknown_override(recipe, tmp_path):
     with pytest.raises(ValueError, match="unknown config key"):
         recipe("trpo").main(["not_a_key=1", f"log_dir={tmp_path}"])
+
+
+def test_trpo_recipe_lean_resume_is_bitwise(recipe, tmp_path):
+    # collector=lean checkpoints the episodes in progress: 800 frames + resume to 1200 == 1200 frames straight.
+    train = recipe("trpo")
+    straight = train.main([*TINY, "total_frames=1200", f"log_dir={tmp_path / 'a'}"])
+    train.main([*TINY, "total_frames=800", f"log_dir={tmp_path / 'b'}"])
+    resumed = train.main([*TINY, "total_frames=1200", f"log_dir={tmp_path / 'b'}", "resume=true"])
+    assert resumed["env_steps_this_session"] == 400
+    assert resumed["eval_curve"] == straight["eval_curve"]
+    assert resumed["final_eval_return"] == straight["final_eval_return"]

@@ -276,15 +276,22 @@ def build_policy_update(
     TRPO -- ``max_kl``, ``damping``, ``cg_iters``, ``backtrack_iters``, ``backtrack_coeff``,
     ``normalize_advantage``, ``loss_critic_type``, ``critic_lr``, ``critic_epochs``, ``critic_minibatch_size``.
 
+    Both take ``entropy_coeff`` (optional, default 0): the policy entropy bonus (GAIL's λH(π)); for PPO a positive
+    value turns on ClipPPOLoss's ``entropy_bonus`` (and so its TensorDict path instead of the tensor fast path).
+
     Raises:
-        ValueError: for another ``kind``.
+        ValueError: for another ``kind``, or a negative ``entropy_coeff``.
     """
+    entropy_coeff = float(cfg.get("entropy_coeff", 0.0))
+    if entropy_coeff < 0:
+        raise ValueError(f"entropy_coeff: expected >= 0 (a bonus on the policy entropy), got {entropy_coeff}.")
     if kind == "ppo":
         loss = ClipPPOLoss(
             actor,
             critic,
             clip_epsilon=cfg.clip_epsilon,
-            entropy_bonus=False,
+            entropy_bonus=entropy_coeff > 0,
+            entropy_coeff=entropy_coeff,
             critic_coeff=cfg.critic_coeff,
             loss_critic_type=cfg.loss_critic_type,
             normalize_advantage=cfg.normalize_advantage,
@@ -309,8 +316,10 @@ def build_policy_update(
             max_kl=cfg.max_kl,
             damping=cfg.damping,
             cg_iters=cfg.cg_iters,
+            cg_residual_tol=cfg.get("cg_residual_tol", 1e-10),
             backtrack_iters=cfg.backtrack_iters,
             backtrack_coeff=cfg.backtrack_coeff,
+            entropy_coeff=entropy_coeff,
             normalize_advantage=cfg.normalize_advantage,
             loss_critic_type=cfg.loss_critic_type,
         )

@@ -413,6 +413,9 @@ class TRPOUpdate:
             "policy/loss_critic": _mean(critic_losses),
             "policy/step_fraction": float(info["step_fraction"]),
             "policy/line_search_iterations": float(info["line_search_iterations"]),
+            "policy/cg_residual": float(info["cg_residual"]),
+            "policy/expected_improvement": float(info["expected_improvement"]),
+            "policy/actual_improvement": float(info["actual_improvement"]),
             "policy/rejected_steps": float(self.rejected_steps),
         }
 
