@@ -19,6 +19,7 @@ from pathlib import Path
 import torch
 
 from torchrl_irl.data import load_expert_demos, load_metadata, select_episodes, subsample, validate_demos
+from torchrl_irl.data.validate import time_limit
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
 from torchrl_irl.eval import BatchedEvaluator, normalized_score
 from torchrl_irl.networks import make_actor
@@ -42,7 +43,13 @@ def main(argv: list[str] | None = None) -> dict:
     train, val = split_episodes(demos, cfg.val_fraction, generator=gen)
     train = subsample(train, cfg.subsample_every, generator=gen)
     probe_env = make_env(cfg.env)
-    validate_demos(train, env=probe_env, source=f"{cfg.env} demos", batch_size=cfg.batch_size)
+    validate_demos(
+        train,
+        env=probe_env,
+        source=f"{cfg.env} demos",
+        batch_size=cfg.batch_size,
+        max_episode_steps=time_limit(cfg.env),
+    )
 
     # One frozen normaliser for demos and env: the policy reads `observation_norm` in both.
     obs_norm = ObsNormStats.from_observations(train["observation"]) if cfg.normalize_obs else None

@@ -44,6 +44,7 @@ from torchrl_irl.data import (
     select_episodes,
     validate_demos,
 )
+from torchrl_irl.data.validate import time_limit
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
 from torchrl_irl.eval import normalized_score
 from torchrl_irl.networks import is_discrete, make_actor
@@ -108,7 +109,7 @@ def main(argv: list[str] | None = None) -> dict:
         demos = select_episodes(load_expert_demos(cfg.env, root=cfg.demo_root), cfg.num_demos)
         expert_r, random_r = meta["expert_return_mean"], meta["random_return_mean"]
         max_steps = cfg.max_episode_steps
-    validate_demos(demos, env=probe_env, source=f"{cfg.env} demos")
+    validate_demos(demos, env=probe_env, source=f"{cfg.env} demos", max_episode_steps=time_limit(cfg.env))
 
     # One frozen normaliser (from D_0) for demos, every round's states and every env the learner acts in.
     obs_norm = ObsNormStats.from_observations(demos["observation"]) if cfg.normalize_obs else None

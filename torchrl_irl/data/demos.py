@@ -33,7 +33,7 @@ from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 from tqdm import tqdm
 
 from torchrl_irl.data.keys import DEMO_KEYS, EPISODE_KEY, SPEC_FILE, STEP_KEY
-from torchrl_irl.data.validate import check_batch_size, validate_demos
+from torchrl_irl.data.validate import check_batch_size, check_demo_env, validate_demos
 from torchrl_irl.integrity import load_memmap_safe, read_json, verify_manifest, write_manifest
 
 logger = logging.getLogger(__name__)
@@ -148,14 +148,17 @@ def save_demos(demos: TensorDictBase, path: str | os.PathLike, *, spec: dict | N
     return path
 
 
-def load_demos(path: str | os.PathLike, *, validate: bool = True) -> TensorDict:
+def load_demos(
+    path: str | os.PathLike, *, validate: bool = True, env_id: str | None = None, spec: dict | None = None
+) -> TensorDict:
     """Load a demo set saved by :func:`save_demos` into memory.
 
     With ``validate=True`` the structural checks of :func:`~torchrl_irl.data.validate_demos` that need no env
     run at load time (keys, shapes, dtypes, finiteness, episode boundaries).
 
     Every file is first checked against the set's ``integrity.json`` (sizes and SHA-256), then the memmaps are
-    read with pickle refused and copied into RAM (the files stay untouched).
+    read with pickle refused and copied into RAM (the files stay untouched). With ``env_id`` (and ``spec``),
+    the env id (and spec) stored in ``demo_spec.json`` must match (:func:`~torchrl_irl.data.validate.check_demo_env`).
 
     Raises:
         FileNotFoundError: no set at ``path``.
@@ -175,6 +178,8 @@ def load_demos(path: str | os.PathLike, *, validate: bool = True) -> TensorDict:
         f"trust and that predates the manifests: torchrl_irl.integrity.write_manifest({str(path)!r})."
     )
     verify_manifest(path, fix=fix)
+    if env_id is not None:
+        check_demo_env(load_demo_spec(path), env_id, spec, source=str(path / SPEC_FILE))
     td = load_memmap_safe(data, fix=fix)
     if validate:
         validate_demos(td, source=str(path))

@@ -20,7 +20,7 @@ import torch
 from torchrl.modules import ProbabilisticActor
 
 from torchrl_irl.data.demos import collect_demos, episode_returns, load_demos, save_demos
-from torchrl_irl.data.validate import spec_summary
+from torchrl_irl.data.validate import DemoValidationError, spec_summary
 from torchrl_irl.envs import make_env
 from torchrl_irl.eval import evaluate
 from torchrl_irl.integrity import read_json, verify_manifest, write_manifest
@@ -117,9 +117,18 @@ def load_expert(env_id: str, *, root: str | os.PathLike | None = None, env=None)
 
 
 def load_expert_demos(env_id: str, *, root: str | os.PathLike | None = None):
-    """The shipped demonstrations for ``env_id`` (validated flat TED TensorDict)."""
-    load_metadata(env_id, root)  # clear error if nothing is shipped
-    return load_demos(expert_dir(env_id, root) / DEMOS_DIR)
+    """The shipped demonstrations for ``env_id`` (validated flat TED TensorDict).
+
+    The env id and spec stored with the demos (``demo_spec.json``) must be ``env_id``'s and the expert's.
+    """
+    meta = load_metadata(env_id, root)  # clear error if nothing is shipped
+    folder = expert_dir(env_id, root) / DEMOS_DIR
+    if meta.get("env_id") != env_id:
+        raise DemoValidationError(
+            f"{folder.parent / METADATA_FILE}: records env {meta.get('env_id')!r}, found under {env_id!r}. "
+            f"Use the expert of {env_id!r} (python recipes/expert/train.py env={env_id})."
+        )
+    return load_demos(folder, env_id=env_id, spec=meta.get("spec"))
 
 
 def _versions() -> dict[str, str]:

@@ -9,15 +9,26 @@ from __future__ import annotations
 import logging
 from typing import Any
 
+import gymnasium
 import torch
 from tensordict import TensorDictBase
 
 from torchrl_irl.data.keys import EPISODE_KEY, STEP_KEY
+from torchrl_irl.envs import env_horizon
 from torchrl_irl.networks import is_discrete
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["DemoValidationError", "check_batch_size", "infer_truncation", "spec_summary", "validate_demos"]
+__all__ = [
+    "DemoValidationError",
+    "check_batch_size",
+    "check_demo_env",
+    "check_episode_structure",
+    "infer_truncation",
+    "spec_summary",
+    "time_limit",
+    "validate_demos",
+]
 
 _REQUIRED = (
     "observation",
@@ -106,6 +117,7 @@ def validate_demos(
     batch_size: int | None = None,
     max_out_of_bounds_fraction: float = 0.01,
     bound_tolerance: float = 1e-5,
+    max_episode_steps: int | None = None,
 ) -> TensorDictBase:
     """Check a flat TED demonstration set and return it (cast or clamped where that is safe).
 
@@ -119,6 +131,8 @@ def validate_demos(
         batch_size: if given, the set must hold at least this many transitions.
         max_out_of_bounds_fraction: actions outside the action bounds (beyond ``bound_tolerance``) are
             clamped with a warning when they are at most this fraction of all actions; above it, an error.
+        max_episode_steps: the env's time limit; a longer episode is an error (see
+            :func:`check_episode_structure`, which also runs without it).
 
     Raises:
         DemoValidationError: a :class:`ValueError` naming the key, the expected and actual values and the fix.
@@ -187,8 +201,10 @@ def validate_demos(
             f"{source}: episode {int(ep[idx])} ends at transition {idx} without ('next','done') set: episodes "
             "must be complete (terminated or truncated). Keep whole episodes only."
         )
+    check_episode_structure(demos, source=source, max_episode_steps=max_episode_steps)
     if spec is not None:
         _check_against_spec(demos, spec, source, max_out_of_bounds_fraction, bound_tolerance)
+        _check_action_dtype(demos, spec, source)
     if batch_size is not None:
         check_batch_size(demos, batch_size)
     return demos
@@ -248,3 +264,121 @@ def _check_against_spec(demos, spec, source, max_frac, tol) -> None:
             )
         logger.warning("%s; clamping them to the bounds.", msg)
         demos.set("action", action.clamp(low, high))
+
+
+def check_episode_structure(
+    demos: TensorDictBase, *, source: str = "demos", max_episode_steps: int | None = None
+) -> None:
+    """One rule for every learner: episodes are contiguous runs of one ``episode`` id, ``done`` only on their
+    last transition, ``done == terminated | truncated``, ``step`` counting 0, 1, ... and no episode longer
+    than the env's time limit ``max_episode_steps``.
+
+    Raises:
+        DemoValidationError: naming the episode, the transition index, what was expected and found.
+    """
+    ep = demos.get(EPISODE_KEY).reshape(-1)
+    n = ep.numel()
+    done = demos.get(("next", "done")).reshape(-1)
+    term = demos.get(("next", "terminated")).reshape(-1)
+    trunc = demos.get(("next", "truncated")).reshape(-1)
+    bad = done != (term | trunc)
+    if bad.any():
+        i = int(bad.nonzero()[0])
+        raise DemoValidationError(
+            f"{source}: transition {i}: ('next','done')={bool(done[i])} but terminated={bool(term[i])}, "
+            f"truncated={bool(trunc[i])}; done must be terminated | truncated. Re-derive done from the two flags."
+        )
+    starts = torch.ones(n, dtype=torch.bool)
+    starts[1:] = ep[1:] != ep[:-1]
+    if int(starts.sum()) != int(torch.unique(ep).numel()):
+        seen: set[int] = set()
+        for i in starts.nonzero().reshape(-1).tolist():
+            e = int(ep[i])
+            if e in seen:
+                raise DemoValidationError(
+                    f"{source}: episode {e} resumes at transition {i} after other episodes; each episode's "
+                    "transitions must be contiguous, in order. Sort the set by (episode, step)."
+                )
+            seen.add(e)
+    last = torch.ones(n, dtype=torch.bool)
+    last[:-1] = starts[1:]
+    mid = done & ~last
+    if mid.any():
+        i = int(mid.nonzero()[0])
+        raise DemoValidationError(
+            f"{source}: episode {int(ep[i])} has ('next','done') set at transition {i}, before its last step: an "
+            "episode ends at its first done. Split it into separate episode ids (or fix the flags)."
+        )
+    start_idx = starts.nonzero().reshape(-1)
+    lengths = torch.diff(torch.cat([start_idx, torch.tensor([n])]))
+    if STEP_KEY in demos.keys():
+        # strictly increasing inside each episode from >= 0 (a subsampled set keeps every k-th step)
+        step = demos.get(STEP_KEY).reshape(-1)
+        wrong = step < 0
+        wrong[1:] |= ~starts[1:] & (step[1:] <= step[:-1])
+        if wrong.any():
+            i = int(wrong.nonzero()[0])
+            raise DemoValidationError(
+                f"{source}: transition {i} (episode {int(ep[i])}) has {STEP_KEY!r}={int(step[i])}, not after the "
+                f"previous step of its episode: steps count 0, 1, ... in order. Sort by (episode, step)."
+            )
+        lengths = step[torch.cat([start_idx[1:] - 1, torch.tensor([n - 1])])] + 1  # the last stored step + 1
+    if max_episode_steps is not None and lengths.numel() and int(lengths.max()) > max_episode_steps:
+        j = int(lengths.argmax())
+        raise DemoValidationError(
+            f"{source}: episode {int(ep[start_idx[j]])} has {int(lengths[j])} steps, more than the env's time limit "
+            f"of {max_episode_steps}: these demos were not recorded in this env (or without its time limit). "
+            "Use demos recorded in the env the learner acts in."
+        )
+
+
+def check_demo_env(stored: dict[str, Any] | None, env_id: str, spec: dict[str, Any] | None, *, source: str) -> None:
+    """The env id and spec stored with a demo set (``demo_spec.json``) must be the ones the learner uses.
+
+    Args:
+        stored: the stored spec (``None``: nothing stored, nothing to compare).
+        env_id: the env the demos are loaded for.
+        spec: the spec they must match (the env's, or the expert's metadata), or ``None``.
+
+    Raises:
+        DemoValidationError: naming the file, both env ids or both specs.
+    """
+    if stored is None:
+        return
+    if stored.get("env_id") not in (None, env_id):
+        raise DemoValidationError(
+            f"{source}: the demos were recorded in env {stored['env_id']!r}, loaded for env {env_id!r}. Use the "
+            f"demos of {env_id!r} (recipes/expert/train.py env={env_id} exports them)."
+        )
+    if spec is None:
+        return
+    for key in ("observation_shape", "action_shape", "discrete", "action_low", "action_high", "num_actions"):
+        if key in stored and key in spec and stored[key] != spec[key]:
+            raise DemoValidationError(
+                f"{source}: stored spec {key}={stored[key]} differs from the env's {key}={spec[key]} ({env_id!r}); "
+                "the demos were made for another env. Use demos recorded in this env."
+            )
+
+
+def _check_action_dtype(demos: TensorDictBase, spec: dict[str, Any], source: str) -> None:
+    """Actions take the env's dtype: cast when lossless, else an error (the rule of RELIABILITY.md)."""
+    want = getattr(torch, str(spec.get("action_dtype", "float32")), None)
+    action = demos.get("action")
+    if want is None or action.dtype == want:
+        return
+    cast = action.to(want)
+    if not torch.equal(cast.to(action.dtype), action):
+        raise DemoValidationError(
+            f"{source}: key 'action' has dtype {action.dtype}, the env's actions are {want}, and the cast would lose "
+            f"precision. Store actions as {want} (the env's action spec dtype) when collecting."
+        )
+    logger.info("%s: key 'action' cast from %s to the env's %s (lossless).", source, action.dtype, want)
+    demos.set("action", cast)
+
+
+def time_limit(env_id: str) -> int | None:
+    """The env's registered time limit (dm-control: 1000), or ``None`` when it has none or is not registered."""
+    try:
+        return env_horizon(env_id)
+    except (ValueError, gymnasium.error.Error):
+        return None

@@ -25,6 +25,7 @@ from torchrl.objectives.value import GAE
 
 from torchrl_irl.collectors import GymVectorCollector
 from torchrl_irl.data import validate_demos
+from torchrl_irl.data.validate import time_limit
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, env_horizon, make_env, parse_env_id
 from torchrl_irl.eval import BatchedEvaluator, EvalResult, normalized_score
 from torchrl_irl.networks import is_discrete, make_actor, make_value
@@ -72,7 +73,8 @@ def prepare_demos(
     """Validate ``demos`` against the env, drop their env reward (an IRL learner never reads it), and fit the
     frozen observation normaliser the agent's env and the demos share; ``observation_norm`` is written in place.
     """
-    validate_demos(demos, env=probe_env, source=f"{env_id} demos", batch_size=batch_size)
+    limit = time_limit(env_id)
+    validate_demos(demos, env=probe_env, source=f"{env_id} demos", batch_size=batch_size, max_episode_steps=limit)
     demos = demos.exclude(("next", "reward"))
     obs_norm = ObsNormStats.from_observations(demos["observation"])
     obs_norm.apply(demos)  # observation_norm, root and next: the same statistics as the agent's env
