@@ -147,7 +147,10 @@ def main(argv: list[str] | None = None) -> dict:
             record["stderr_tail"] = (log_dir / "stderr.txt").read_text()[-3000:]
     record["verdict"] = _verdict(record["samples"])
     out_path.write_text(json.dumps(record, indent=2) + "\n")
-    write_result("soak.md", render(record))
+    if out_path.parent.resolve() == RESULTS.resolve():
+        write_result(out_path.name.replace("_raw.json", ".md"), render(record))
+    else:
+        out_path.with_suffix(".md").write_text(render(record))
     return record
 
 
