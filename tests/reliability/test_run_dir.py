@@ -25,14 +25,36 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_second_run_into_a_locked_run_dir_fails_at_once_naming_the_pid(gail_run, tmp_path, recipe_module):
     log_dir, args = gail_run(tmp_path)
-    holder = RunDirLock(log_dir / RUN)
+    code = (
+        "import sys, time; from torchrl_irl.trainers.rundir import RunDirLock; "
+        f"lock = RunDirLock({str(log_dir / RUN)!r}); print('locked', flush=True); time.sleep(120)"
+    )
+    holder = subprocess.Popen(
+        [sys.executable, "-c", code],
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
+        assert holder.stdout.readline().strip() == "locked"
         t0 = time.perf_counter()
-        with pytest.raises(RunDirError, match=f"in use by another run \\(PID {os.getpid()}"):
+        with pytest.raises(RunDirError, match=f"in use by another run \\(PID {holder.pid}"):
             recipe_module("gail").main([*args, "total_frames=768", "resume=true"])
         assert time.perf_counter() - t0 < 10
     finally:
-        holder.release()
+        holder.kill()
+        holder.wait()
+    summary = recipe_module("gail").main([*args, "total_frames=768", "resume=true"])  # the holder is gone
+    assert summary["env_steps"] == 768
+
+
+def test_a_run_that_raised_in_this_process_does_not_block_the_next(tmp_path, recipe_module):
+    mod = recipe_module("gcl")
+    with pytest.raises(ValueError, match="horizon"):
+        mod.main(["horizon=500", f"log_dir={tmp_path}"])  # fails after its RunContext took the lock
+    with pytest.raises(ValueError, match="horizon"):
+        mod.main(["horizon=500", f"log_dir={tmp_path}"])  # not "in use by another run"
 
 
 def test_lock_is_released_when_the_holder_dies(tmp_path):

@@ -193,9 +193,12 @@ class RunContext:
             self._locks.append(RunDirLock(self.checkpoint_dir))
 
     def _holds_a_run(self) -> list[str]:
-        found = [p.name for p in self.run_dir.iterdir() if p.name != LOCK_FILE] if self.run_dir.exists() else []
-        if self.checkpoint_dir.exists() and not self.checkpoint_dir.resolve().is_relative_to(self.run_dir.resolve()):
-            found += [f"{self.checkpoint_dir}/{p.name}" for p in self.checkpoint_dir.iterdir() if p.name != LOCK_FILE]
+        """What marks a run here: its ``summary.json`` or any checkpoint (a start that failed before both is not)."""
+        found = ["summary.json"] if (self.run_dir / "summary.json").exists() else []
+        if self.checkpoint_dir.exists():
+            found += [
+                f"{self.checkpoint_dir.name}/{p.name}" for p in self.checkpoint_dir.iterdir() if p.name != LOCK_FILE
+            ]
         return sorted(found)
 
     def _prepare(self, cfg: DictConfig) -> None:

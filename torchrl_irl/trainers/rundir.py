@@ -89,14 +89,27 @@ class GracefulStop(SystemExit):
 class RunDirLock:
     """An exclusive ``flock`` on ``<directory>/.lock`` holding the owner's PID.
 
+    The lock guards against other *processes*. Within one process a new lock on a directory this process
+    already holds takes the lock over (recipes run one after another in-process, e.g. in tests, and a run that
+    raised may not have released its lock yet); the flock itself is never dropped in between.
+
     Raises:
         RunDirError: another live process holds the lock (its PID is in the message).
     """
+
+    _held: dict[str, RunDirLock] = {}
 
     def __init__(self, directory: Path) -> None:
         self._fd: int | None = None
         self.path = Path(directory) / LOCK_FILE
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        key = str(self.path.resolve())
+        previous = RunDirLock._held.get(key)
+        if previous is not None and previous.held:
+            self._fd, previous._fd = previous._fd, None
+            RunDirLock._held[key] = self
+            logger.debug("run directory lock %s taken over from an earlier run of this process", self.path)
+            return
         fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -111,12 +124,15 @@ class RunDirLock:
         os.write(fd, f"{os.getpid()}\n".encode())
         os.fsync(fd)
         self._fd = fd
+        RunDirLock._held[key] = self
 
     def release(self) -> None:
         if self._fd is not None:
             fcntl.flock(self._fd, fcntl.LOCK_UN)
             os.close(self._fd)
             self._fd = None
+            if RunDirLock._held.get(str(self.path.resolve())) is self:
+                del RunDirLock._held[str(self.path.resolve())]
 
     @property
     def held(self) -> bool:
