@@ -194,7 +194,7 @@ class ConfigSchema:
     # -- parsing --------------------------------------------------------------------------------------------
     def _fail(self, name: str, raw: Any, expected: str, fix: str = "") -> ConfigError:
         fix = fix or f"e.g. {name}={self._example(name)}"
-        return ConfigError(f"{name}={raw}: expected {expected}. Fix: {fix}.")
+        return ConfigError(f"{name}: expected {expected}, got {name}={raw}. Fix: {fix}.")
 
     def _example(self, name: str) -> str:
         spec = self.keys[name]
@@ -265,7 +265,7 @@ class ConfigSchema:
         hi_bad = spec.high is not None and (value >= spec.high if spec.high_open else value > spec.high)
         if lo_bad or hi_bad:
             raise ConfigError(
-                f"{spec.name}={raw}: out of range, expected {spec.describe()}. "
+                f"{spec.name}: expected {spec.describe()}, got {spec.name}={raw} (out of range). "
                 f"Fix: pass a value in range (default {spec.default})."
             )
 

@@ -105,7 +105,7 @@ def test_budget_keys_may_grow_on_resume(gail_run, tmp_path, recipe_module):
 
 
 def test_resume_maybe_is_refused_before_anything_is_built(tmp_path, recipe_module):
-    with pytest.raises(ConfigError, match="resume=maybe: expected a boolean: true or false"):
+    with pytest.raises(ConfigError, match="resume: expected a boolean: true or false, got resume=maybe"):
         recipe_module("gail").main([*GAIL_TINY, "resume=maybe", f"log_dir={tmp_path}"])
     assert not any(tmp_path.iterdir())
 
@@ -183,11 +183,11 @@ def test_cli_help_lists_every_key_with_type_default_and_comment():
 @pytest.mark.parametrize(
     ("override", "message"),
     [
-        ("total_frames=abc", "total_frames=abc: expected an integer"),
-        ("total_frames=-5", "total_frames=-5: out of range"),
-        ("seed=1.5", "seed=1.5: expected an integer"),
-        ("hidden_sizes=abc", "hidden_sizes=abc: expected a list"),
-        ("resume=maybe", "resume=maybe: expected a boolean"),
+        ("total_frames=abc", "total_frames: expected an integer.*got total_frames=abc"),
+        ("total_frames=-5", "total_frames: expected int, in \\[1, inf\\), got total_frames=-5 \\(out of range\\)"),
+        ("seed=1.5", "seed: expected an integer.*got seed=1.5"),
+        ("hidden_sizes=abc", "hidden_sizes: expected a list.*got hidden_sizes=abc"),
+        ("resume=maybe", "resume: expected a boolean: true or false, got resume=maybe"),
         ("env=HalfCheeta-v5", "gymnasium does not know this id.*HalfCheetah-v5"),
         ("num_demo=3", "unknown config key.*Did you mean num_demos"),
         ("--helpme", "expected key=value"),
