@@ -207,3 +207,13 @@ def test_orphaned_backup_of_an_interrupted_publish_is_restored(tmp_path):
     (tmp_path / ".checkpoint-000000000256.backup-abc" / "manifest.json").write_text("{}")
     clean_checkpoint_leftovers(tmp_path)
     assert (tmp_path / "checkpoint-000000000256" / "manifest.json").is_file()
+
+
+def test_resume_with_every_checkpoint_corrupted_is_a_loud_error(gail_run, tmp_path, recipe_module):
+    log_dir, args = gail_run(tmp_path)
+    run_dir = log_dir / "gail_Pendulum-v1_seed0"
+    for ckpt in _checkpoints(run_dir):
+        _corrupt_flip(ckpt, tmp_path)
+    with pytest.raises(IntegrityError, match="no intact checkpoint.*overwrite=true"):
+        recipe_module("gail").main([*args, "total_frames=768", "resume=true"])
+    assert len(_checkpoints(run_dir)) == 2  # nothing moved or deleted

@@ -243,11 +243,14 @@ def verify_checkpoint(path: Path) -> None:
 
 
 def intact_checkpoints(directory: Path, *, move_aside: bool = True) -> list[Path]:
-    """The checkpoints of a rotation directory that pass :func:`verify_checkpoint`, newest first.
+    """The checkpoints of a rotation directory from the newest intact one (:func:`verify_checkpoint`) down.
 
-    Walking from the newest, a corrupted checkpoint is logged and (``move_aside``) renamed
-    ``corrupt-<name>-<time>`` (never deleted, and no longer picked by the rotation) until an intact one is found;
-    older ones are returned unchecked-for-now behind it (each is verified again when loaded).
+    Walking from the newest, each corrupted checkpoint is logged; once an intact one is found the corrupted
+    ones are (``move_aside``) renamed ``corrupt-<name>-<time>`` (never deleted, no longer picked by the
+    rotation). Older checkpoints are returned unchecked behind it (each is verified again when loaded).
+
+    Raises:
+        IntegrityError: there are checkpoints but none is intact (nothing is moved; the message lists why).
     """
     directory = Path(directory)
     if not directory.is_dir():
@@ -257,17 +260,26 @@ def intact_checkpoints(directory: Path, *, move_aside: bool = True) -> list[Path
         key=lambda p: int(p.name[len(PREFIX) :]),
         reverse=True,
     )
+    corrupted: list[tuple[Path, IntegrityError]] = []
     for i, path in enumerate(candidates):
         try:
             verify_checkpoint(path)
         except IntegrityError as err:
             logger.warning("checkpoint %s is corrupted, falling back to the previous one: %s", path.name, err)
-            if move_aside:
-                aside = path.with_name(f"corrupt-{path.name}-{time.strftime('%Y%m%d-%H%M%S')}")
-                os.replace(path, aside)
-                logger.warning("moved the corrupted checkpoint aside to %s", aside)
+            corrupted.append((path, err))
             continue
+        if move_aside:
+            for bad, _ in corrupted:
+                aside = bad.with_name(f"corrupt-{bad.name}-{time.strftime('%Y%m%d-%H%M%S')}")
+                os.replace(bad, aside)
+                logger.warning("moved the corrupted checkpoint aside to %s", aside)
         return candidates[i:]
+    if corrupted:
+        listing = "; ".join(f"{p.name}: {e}" for p, e in corrupted)
+        raise IntegrityError(
+            f"resume: no intact checkpoint in {directory} ({listing}). Restore one, or start afresh with "
+            "resume=false overwrite=true (the run directory is moved aside, not deleted)."
+        )
     return []
 
 
