@@ -129,7 +129,8 @@ def main(argv: list[str] | None = None) -> dict:
                             "checkpoints_kept": len(_steps(ckpt_dir)),
                         }
                     except (FileNotFoundError, ProcessLookupError):
-                        break  # the child just exited
+                        seen.discard(step)  # a file vanished mid-listing (a rename), or the child exited: retry
+                        break
                     record["samples"].append(sample)
                     record["verdict"] = _verdict(record["samples"])
                     out_path.write_text(json.dumps(record, indent=2) + "\n")
@@ -167,7 +168,7 @@ def render(record: dict) -> str:
         "|---|---|---|---|---|",
         rows,
         "",
-        f"Run {status}, {record.get('wall_s', '?')} s. ",
+        f"Run {status}, {record.get('wall_s', '?')} s.",
     ]
     if v.get("complete_enough"):
         lines.append(
