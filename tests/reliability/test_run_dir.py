@@ -110,31 +110,34 @@ def test_resume_maybe_is_refused_before_anything_is_built(tmp_path, recipe_modul
     assert not any(tmp_path.iterdir())
 
 
-def _sigterm_after_first_checkpoint(ckpt_dir: Path) -> threading.Thread:
+def _signal_after_first_checkpoint(ckpt_dir: Path, sig: int) -> threading.Thread:
     def watch() -> None:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and not list(ckpt_dir.glob("checkpoint-*")):
             time.sleep(0.01)
-        os.kill(os.getpid(), signal.SIGTERM)
+        os.kill(os.getpid(), sig)
 
     thread = threading.Thread(target=watch, daemon=True)
     thread.start()
     return thread
 
 
-def test_sigterm_mid_run_checkpoints_and_resumes_bitwise(tmp_path, recipe_module):
-    """SIGTERM while training: a checkpoint at the next safe point, GracefulStop (exit 0); resuming gives the
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_sigterm_mid_run_checkpoints_and_resumes_bitwise(tmp_path, recipe_module, sig):
+    """SIGTERM (or SIGINT) while training: a checkpoint at the next safe point, GracefulStop (exit 0); resuming gives the
     same parameters, optimisers and RNG, bit for bit, as an uninterrupted run."""
     mod = recipe_module("gail")
     args = [*GAIL_TINY, "policy_optimizer=ppo", "total_frames=1024"]
     mod.main([*args, f"log_dir={tmp_path / 'straight'}"])
     stopped = tmp_path / "stopped"
-    thread = _sigterm_after_first_checkpoint(stopped / RUN / "checkpoints")
-    with pytest.raises(GracefulStop, match="stopped on SIGTERM at step .*Resume with: .*resume=true") as stop:
+    thread = _signal_after_first_checkpoint(stopped / RUN / "checkpoints", sig)
+    name = signal.Signals(sig).name
+    with pytest.raises(GracefulStop, match=f"stopped on {name} at step .*Resume with: .*resume=true") as stop:
         mod.main([*args, f"log_dir={stopped}"])
     thread.join()
     assert stop.value.code == 0
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # handlers restored
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     resumed = mod.main([*args, "resume=true", f"log_dir={stopped}"])
     assert resumed["env_steps"] == 1024 and resumed["env_steps_this_session"] < 1024
     for name in ("actor", "critic", "discriminator", "discriminator_optim", "rng", "collector", "reward_transform"):
@@ -231,3 +234,31 @@ def test_cli_missing_expert_exits_2_and_leaves_no_run_dir(tmp_path):
     assert out.returncode == 2, out.stderr[-2000:]
     assert "no shipped expert" in out.stderr and "Traceback" not in out.stderr
     assert not (tmp_path / "gail_Ant-v5_seed0").exists()
+
+
+ALL_RECIPES = sorted(p.parent.name for p in (ROOT / "recipes").glob("*/train.py"))
+
+
+@pytest.mark.parametrize("name", ALL_RECIPES)
+def test_every_recipe_answers_help_and_bad_overrides_without_importing_torch(name):
+    code = (
+        "import sys\n"
+        "from torchrl_irl.cli import preflight\n"
+        f"path = {str(ROOT / 'recipes' / name / 'train.py')!r}\n"
+        "for argv in (['--help'], ['seed=1.5']):\n"
+        "    try:\n"
+        "        preflight(path, argv)\n"
+        "    except SystemExit as e:\n"
+        "        print('exit', e.code)\n"
+        "print('torch imported:', 'torch' in sys.modules)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}
+    )
+    assert out.stdout.count("exit 0") == 1 and out.stdout.count("exit 2") == 1, out.stdout + out.stderr
+    assert "torch imported: False" in out.stdout
+    assert "seed: expected an integer" in out.stderr
+    from omegaconf import OmegaConf
+
+    for key in OmegaConf.load(ROOT / "recipes" / name / "config.yaml"):
+        assert f"  {key} " in out.stdout, (name, key)
