@@ -25,6 +25,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import pickletools
 import tempfile
 from collections.abc import Iterable
 from pathlib import Path
@@ -37,6 +38,7 @@ __all__ = [
     "MANIFEST_FILE",
     "IntegrityError",
     "file_sha256",
+    "is_plain_data_pickle",
     "load_memmap_safe",
     "read_json",
     "verify_manifest",
@@ -133,6 +135,31 @@ def verify_manifest(root: str | os.PathLike, *, fix: str, ignore: Iterable[str] 
             )
         if file_sha256(f) != entry.get("sha256"):
             raise IntegrityError(f"{f}: SHA-256 differs from {MANIFEST_FILE} (the bytes were altered). {fix}")
+
+
+# Opcodes that only build plain containers and scalars: no import (GLOBAL, STACK_GLOBAL, EXT*), no call
+# (REDUCE, BUILD, INST, OBJ, NEWOBJ*), no persistent ids. A pickle made of these alone cannot run code.
+_PLAIN_OPCODES = frozenset(
+    "PROTO FRAME STOP MARK POP POP_MARK DUP MEMOIZE PUT BINPUT LONG_BINPUT GET BINGET LONG_BINGET "
+    "EMPTY_DICT EMPTY_LIST EMPTY_TUPLE EMPTY_SET TUPLE TUPLE1 TUPLE2 TUPLE3 LIST DICT APPEND APPENDS SETITEM "
+    "SETITEMS ADDITEMS FROZENSET NONE NEWTRUE NEWFALSE INT BININT BININT1 BININT2 LONG LONG1 LONG4 FLOAT "
+    "BINFLOAT STRING BINSTRING SHORT_BINSTRING UNICODE BINUNICODE SHORT_BINUNICODE BINUNICODE8 BINBYTES "
+    "SHORT_BINBYTES BINBYTES8 BYTEARRAY8".split()
+)
+
+
+def is_plain_data_pickle(path: str | os.PathLike) -> bool:
+    """Whether a pickle file holds only plain data (dicts, lists, tuples, numbers, strings, bytes, None).
+
+    Checked opcode by opcode without unpickling (``pickletools.genops``): any opcode that imports a name or
+    calls an object makes it not plain. TorchRL's replay buffer writes such a file (``prefetch.pkl``) in every
+    dump; this is what lets a checkpoint keep it while refusing a planted payload.
+    """
+    try:
+        with open(path, "rb") as f:
+            return all(op.name in _PLAIN_OPCODES for op, _, _ in pickletools.genops(f))
+    except (ValueError, EOFError, OSError):
+        return False
 
 
 def load_memmap_safe(path: str | os.PathLike, *, fix: str = "") -> TensorDict:

@@ -217,3 +217,48 @@ def test_resume_with_every_checkpoint_corrupted_is_a_loud_error(gail_run, tmp_pa
     with pytest.raises(IntegrityError, match="no intact checkpoint.*overwrite=true"):
         recipe_module("gail").main([*args, "total_frames=768", "resume=true"])
     assert len(_checkpoints(run_dir)) == 2  # nothing moved or deleted
+
+
+def test_plain_data_pickles_are_told_from_code(tmp_path):
+    import pickle
+
+    from tests.reliability._payload import _Payload
+    from torchrl_irl.integrity import is_plain_data_pickle
+
+    plain, code, garbage = tmp_path / "plain.pkl", tmp_path / "code.pkl", tmp_path / "garbage.pkl"
+    plain.write_bytes(pickle.dumps({"version": 1, "capacity": 0, "queue": (), "x": [1.5, "a", b"b", None]}))
+    code.write_bytes(pickle.dumps(_Payload(tmp_path / "MARKER")))
+    garbage.write_bytes(b"\x80\x04not a pickle")
+    assert is_plain_data_pickle(plain)
+    assert not is_plain_data_pickle(code) and not is_plain_data_pickle(garbage)
+    assert not (tmp_path / "MARKER").exists()
+
+
+def test_payload_in_a_replay_buffer_checkpoint_is_refused(tmp_path):
+    """TorchRL's replay buffer dump writes prefetch.pkl (plain data, accepted); a payload in its place is refused
+    before TorchRL's loader (which unpickles it) runs."""
+    import pickle
+
+    from tensordict import TensorDict
+    from torchrl.checkpoint import Checkpoint, CheckpointError
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+
+    from tests.reliability._payload import _Payload
+    from torchrl_irl.trainers.rundir import VerifiedAdapter, verify_checkpoint
+
+    rb = ReplayBuffer(storage=LazyTensorStorage(10), batch_size=2)
+    rb.extend(TensorDict({"a": torch.randn(4, 2)}, [4]))
+    ckpt = Checkpoint()
+    ckpt.register("replay_buffer", rb, adapter=VerifiedAdapter.for_component(rb))
+    path = ckpt.save(tmp_path / "checkpoint-000000000001")
+    verify_checkpoint(path)  # the genuine dump passes
+    (prefetch,) = path.rglob("prefetch.pkl")
+    prefetch.write_bytes(pickle.dumps(_Payload(tmp_path / "MARKER")))
+    with pytest.raises(IntegrityError, match="refusing pickled content.*prefetch.pkl"):
+        verify_checkpoint(path)
+    fresh = ReplayBuffer(storage=LazyTensorStorage(10), batch_size=2)
+    restore = Checkpoint()
+    restore.register("replay_buffer", fresh, adapter=VerifiedAdapter.for_component(fresh))
+    with pytest.raises(CheckpointError, match="refusing pickled content"):  # TorchRL wraps the adapter's error
+        restore.load(path)
+    assert not (tmp_path / "MARKER").exists()

@@ -33,7 +33,13 @@ from torchrl.checkpoint import (
     StateDictCheckpointAdapter,
 )
 
-from torchrl_irl.integrity import IntegrityError, load_memmap_safe, verify_manifest, write_manifest
+from torchrl_irl.integrity import (
+    IntegrityError,
+    is_plain_data_pickle,
+    load_memmap_safe,
+    verify_manifest,
+    write_manifest,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -52,9 +58,20 @@ __all__ = [
 
 LOCK_FILE = ".lock"
 PREFIX = "checkpoint-"
-# keys that never change what a run computes
+# keys that never change what a run computes (where it writes, what it prints, whether it exports at the end)
 FREE_KEYS = frozenset(
-    {"log_dir", "run_name", "checkpoint_dir", "resume", "overwrite", "resume_override", "progress", "device"}
+    {
+        "log_dir",
+        "run_name",
+        "checkpoint_dir",
+        "resume",
+        "overwrite",
+        "resume_override",
+        "progress",
+        "device",
+        "export",
+        "export_dir",
+    }
 )
 # budgets: a resumed run may go further (never back)
 GROWABLE_KEYS = frozenset(
@@ -212,16 +229,22 @@ _FIX = "The checkpoint is not used; resume falls back to an older intact one, or
 
 
 def verify_component(path: Path) -> None:
-    """Sizes and hashes of one component directory, then its TensorDict payloads opened with pickle refused."""
+    """Sizes and hashes of one component directory; any pickle in it must be plain data
+    (:func:`~torchrl_irl.integrity.is_plain_data_pickle`: TorchRL's replay buffer writes one); TensorDict
+    payloads without pickles are test-opened read-only with pickle refused."""
     path = Path(path)
-    pickles = sorted(p.relative_to(path).as_posix() for p in path.rglob("*") if p.suffix in (".pickle", ".pkl"))
-    if pickles:
-        raise IntegrityError(f"checkpoint component {path}: refusing pickled content {pickles}. {_FIX}")
+    pickles = sorted(p for p in path.rglob("*") if p.suffix in (".pickle", ".pkl"))
+    unsafe = [p.relative_to(path).as_posix() for p in pickles if not is_plain_data_pickle(p)]
+    if unsafe:
+        raise IntegrityError(
+            f"checkpoint component {path}: refusing pickled content {unsafe} (it imports or calls objects: "
+            f"unpickling it could run code). {_FIX}"
+        )
     verify_manifest(path, fix=_FIX)
-    metas = sorted(path.rglob("meta.json"))
-    for meta in metas:
-        if not (meta.parent.parent / "meta.json").exists():  # the root of a TensorDict memmap
-            load_memmap_safe(meta.parent, fix=_FIX)
+    roots = {m.parent for m in path.rglob("meta.json") if not (m.parent.parent / "meta.json").exists()}
+    for root in sorted(roots):
+        if not any(p.is_relative_to(root) for p in pickles):
+            load_memmap_safe(root, fix=_FIX)
 
 
 def verify_checkpoint(path: Path) -> None:
