@@ -4,10 +4,13 @@ Recipe conventions (README documents them once):
 
 * overrides ``key=value`` on the command line (OmegaConf dot-list syntax, as in TorchRL's sota
   implementations): ``env=``, ``seed=``, ``num_demos=``, ``total_frames=``, ``log_dir=``, ``checkpoint_dir=``,
-  ``resume=``; an unknown key is an error naming the key and the known ones;
+  ``resume=``, ``overwrite=``, ``resume_override=``; each is type- and range-checked
+  (:mod:`torchrl_irl.config_schema`); an unknown key is an error naming the key and the known ones;
 * TensorBoard events under ``<log_dir>/<run_name>/``;
-* checkpoints (atomic, rotated, via :mod:`torchrl.checkpoint`) under ``checkpoint_dir`` (default: the run
-  directory's ``checkpoints/``); ``resume=true`` continues from the newest one;
+* checkpoints (atomic, rotated, via :mod:`torchrl.checkpoint`, hashed and pickle-free via
+  :mod:`torchrl_irl.trainers.rundir`) under ``checkpoint_dir`` (default: the run directory's ``checkpoints/``);
+  ``resume=true`` continues from the newest intact one, with the same result-changing settings;
+* one run per run directory (a lock), SIGTERM/SIGINT stop at the next checkpoint (:class:`RunContext`);
 * ``summary.json`` in the run directory.
 """
 
@@ -32,7 +35,7 @@ from typing import Any
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from torchrl.checkpoint import RunCheckpointer
+from torchrl.checkpoint import Checkpoint, GlobalRNGState, RunCheckpointer
 
 from torchrl_irl.cli import fail
 from torchrl_irl.config_schema import ConfigError, ConfigSchema
@@ -325,8 +328,6 @@ class RunContext:
         With ``resume=true`` and an intact checkpoint, the components are restored in place. Every component is
         saved through :class:`~torchrl_irl.trainers.rundir.VerifiedAdapter` (sizes + SHA-256, pickle refused).
         """
-        from torchrl.checkpoint import Checkpoint, GlobalRNGState
-
         checkpoint = Checkpoint()
         for name, value in {"rng": GlobalRNGState(), **components}.items():
             checkpoint.register(name, value, adapter=VerifiedAdapter.for_component(value))
