@@ -8,6 +8,16 @@ import torch
 torch.set_num_threads(int(os.environ.get("TORCHRL_IRL_TEST_THREADS", "1")))
 
 
+@pytest.fixture(autouse=True)
+def _restore_threads():
+    """Give every test the suite's thread count back: a recipe's ``main`` calls ``torch.set_num_threads``, and a
+    run with more threads than free cores leaves every later test thrashing on the shared machine."""
+    n = torch.get_num_threads()
+    yield
+    if torch.get_num_threads() != n:
+        torch.set_num_threads(n)
+
+
 @pytest.fixture()
 def one_thread():
     """Exactly one torch thread for the test (the tabular passes are many small ops: extra threads only add

@@ -4,7 +4,7 @@
 env: HalfCheetah-v5
 seed: 0
 device: cpu
-num_threads: 2
+num_threads: 1
 num_demos: 25            # first N shipped episodes
 subsample_every: 1       # keep every k-th transition of each episode (the GAIL paper: 20)
 demo_root: null          # directory of experts (default: assets/experts)

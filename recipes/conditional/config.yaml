@@ -6,7 +6,7 @@
 env: PointMassNav-v0
 seed: 0
 device: cpu
-num_threads: 2
+num_threads: 1
 num_demos: 60              # expert episodes, commands balanced (A, B, C, A, ...)
 policy: branched           # branched | command_input | unconditioned
 hidden_sizes: [64, 64]     # trunk (branched) or whole MLP

@@ -5,7 +5,7 @@
 env: Pendulum-v1
 seed: 0
 device: cpu
-num_threads: 2
+num_threads: 1
 num_demos: 1               # initial expert episodes D_0 (round 0 = BC on them)
 demo_root: null            # directory of experts (default: assets/experts)
 # DAgger

@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import copy
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -58,17 +60,37 @@ def test_reduction(setup, reduction):
         torch.testing.assert_close(summed, mean * 12)
 
 
-def test_input_not_mutated_and_gradients_reach_only_the_policy(setup):
+def test_input_not_mutated(setup):
     actor, td = setup
-    other = torch.nn.Linear(2, 2)
-    loss = BehaviorCloningLoss(actor, l2_coeff=1e-3)
     before = td.clone()
-    _total(loss(td)).backward()
+    _total(BehaviorCloningLoss(actor, l2_coeff=1e-3)(td))
     assert (td == before).all() and set(td.keys(True)) == set(before.keys(True))
-    grads = [p.grad for p in loss.parameters()]
-    assert all(g is not None and torch.isfinite(g).all() for g in grads)
-    assert any(g.abs().sum() > 0 for g in grads)
-    assert other.weight.grad is None
+
+
+@pytest.mark.parametrize("loss_type", ["auto", "mse"])
+def test_gradients_reach_only_the_policy(setup, loss_type):
+    """The actor given to the loss gets a gradient; the expert whose output is the target gets none.
+
+    The expert action is computed by a network with autograd on (as an expert relabelling a batch could): a
+    loss that forgot to treat it as a constant would train the expert towards the learner.
+    """
+    actor, td = setup
+    torch.manual_seed(2)
+    expert = copy.deepcopy(actor)
+    for p in expert.parameters():
+        p.data.add_(0.5 * torch.randn_like(p))
+    td = td.clone()
+    if td["action"].is_floating_point():  # a discrete action index carries no gradient: only the actor is checked
+        td["action"] = expert.get_dist(td.select("observation")).deterministic_sample
+        assert td["action"].requires_grad
+    loss = BehaviorCloningLoss(actor, loss_type=loss_type if td["action"].is_floating_point() else "auto")
+    _total(loss(td)).backward()
+    own = list(actor.parameters())
+    assert {id(p) for p in loss.parameters()} == {id(p) for p in own}, "the loss trains a copy, not the actor"
+    assert all(p.grad is not None and torch.isfinite(p.grad).all() for p in own)
+    assert any(p.grad.abs().sum() > 0 for p in own)
+    for name, p in expert.named_parameters():
+        assert p.grad is None or p.grad.abs().sum() == 0, f"a gradient reached the expert's {name}"
 
 
 def test_nll_finite_for_expert_actions_on_the_tanh_bound():

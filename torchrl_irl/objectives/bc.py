@@ -142,6 +142,8 @@ class BehaviorCloningLoss(LossModule):
                 f"BehaviorCloningLoss: the expert action key {self.tensor_keys.action!r} is missing from the input "
                 f"(keys: {list(tensordict.keys(True, True))}). Rename it with loss.set_keys(action=...)."
             )
+        # The expert action is a target: no gradient may flow back into whatever produced it (e.g. an expert net).
+        expert_action = expert_action.detach()
         loss_type = self._resolve_type(expert_action)
         inputs = tensordict.select(*self.actor_network.in_keys, strict=True).copy()
         batch = tensordict.batch_size
