@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 from torchrl.envs import ExplorationType, set_exploration_type
@@ -86,5 +88,5 @@ def test_dm_control_falls_back_to_rollouts():
     ev = BatchedEvaluator("dm_control/cheetah-run", max_steps=20)
     res = ev(actor, num_episodes=2, seed=0)
     assert res.lengths == [20, 20]
-    assert all(r == r for r in res.returns)  # finite, not NaN
+    assert all(math.isfinite(r) for r in res.returns)  # r == r would pass on inf
     ev.close()
