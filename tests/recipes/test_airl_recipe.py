@@ -1,4 +1,4 @@
-"""recipes/airl: smoke runs (PPO, TRPO; state-only reward), resume, NaN expert reward."""
+"""recipes/airl: smoke runs (PPO, TRPO; state-only reward), resume, NaN expert reward, learning on Pendulum-v1."""
 
 from __future__ import annotations
 
@@ -81,3 +81,23 @@ def test_airl_absorbing_state_on_a_terminating_env(recipe, tmp_path):
     resumed = read_component(split / run, "reward_transform")
     for key in ("absorbing.agent_real", "absorbing.agent_absorbing", "reward_var"):
         assert torch.equal(resumed[key], saved[key]), key
+
+
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
+def test_airl_learns_pendulum_quickly(recipe, tmp_path, seed):
+    """Fast learning check: the default recipe (TRPO, 10 demos) at 82k env steps is >= 0.7 expert-normalised.
+
+    Final scores (5 episodes) with these exact settings, seeds 0 / 1 / 2: 0.997 / 0.902 / 0.930 (17-30 s wall each on
+    the shared 2-core machine; benchmarks/results/adversarial_raw.json has the same recipe at 0.76-0.89 at 82k on 5-episode periodic evaluations).
+    """
+    summary = recipe("airl").main(
+        [
+            f"seed={seed}",
+            "total_frames=81920",
+            "eval_interval=1000000",
+            "final_eval_episodes=5",
+            "progress=false",
+            f"log_dir={tmp_path}",
+        ]
+    )
+    assert summary["normalized_score"] >= 0.7, summary["normalized_score"]

@@ -89,22 +89,25 @@ def test_gail_recipe_rejects_unknown_override(recipe, tmp_path):
         recipe("gail").main(["num_demo=3", f"log_dir={tmp_path}"])
 
 
-def test_gail_learns_pendulum_quickly(recipe, tmp_path):
-    """Fast, weaker learning check: half the default budget (61k env steps, seed 0) beats random clearly.
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
+def test_gail_learns_pendulum_quickly(recipe, tmp_path, seed):
+    """Fast learning check: two thirds of the default budget (82k env steps, TRPO) is >= 0.7 expert-normalised.
 
-    Seeds 0, 1, 2 of the default recipe (TRPO; periodic evaluation, 5 episodes) score 0.29, 0.05, 1.05 at 41k
-    env steps, 1.04, 0.22, 1.05 at 61k; final scores (10 episodes) at the full 123k: 0.955, 0.979, 1.025.
+    Final scores (5 episodes) with these exact settings, seeds 0 / 1 / 2 / 3 / 4: 0.995 / 0.975 / 0.980 / 0.861 /
+    1.065 (11-15 s of CPU each). At 61k env steps (this test's earlier budget, tuned to seed 0) seed 1 was still at
+    0.03-0.22: its swing-up appears between 61k and 72k, so 82k is the shortest budget that held on every seed.
     """
     summary = recipe("gail").main(
         [
-            "total_frames=61440",
+            f"seed={seed}",
+            "total_frames=81920",
             "eval_interval=1000000",
             "final_eval_episodes=5",
             "progress=false",
             f"log_dir={tmp_path}",
         ]
     )
-    assert summary["normalized_score"] >= 0.5, summary["normalized_score"]
+    assert summary["normalized_score"] >= 0.7, summary["normalized_score"]
 
 
 @pytest.mark.slow
