@@ -45,7 +45,25 @@ def test_readme_bc_example_runs_and_learns(capsys):
     assert "BC return" in capsys.readouterr().out
 
 
-def test_readme_dagger_example_runs():
+def test_readme_dagger_example_runs_and_learns():
+    """The example's loop does what its comments say, and the policy it trains reaches the commanded goals.
+
+    Success rate of ``actor`` on 200 fresh episodes after the example, seeded with ``torch.manual_seed(seed)``
+    before it runs, seeds 0 / 1 / 2: 0.99 / 0.805 / 1.0 (an untrained actor: 0.0).
+    """
+    import torch
+
+    from tests.dagger.test_dagger_learning import _success
+
+    torch.manual_seed(0)
     namespace: dict = {}
     exec(compile(_block("dagger"), "README.md:example:dagger", "exec"), namespace)  # noqa: S102 - our own README
-    assert len(namespace["D"]) > 0
+    D, relabel = namespace["D"], namespace["relabel"]
+    num_demos = D.round_counts()[0]
+    assert num_demos > 0
+    # D <- D u D_i: three rounds of 800 expert-labelled frames on top of the demos, one expert call per batch
+    assert D.round_counts() == {0: num_demos, 1: 800, 2: 800, 3: 800}, D.round_counts()
+    assert len(D) == num_demos + 3 * 800
+    assert int(relabel.num_expert_calls) == 3
+    success = _success(namespace["actor"], seed=5000)
+    assert success >= 0.7, success
