@@ -142,6 +142,28 @@ def test_deep_maxent_beats_linear_on_binaryworld():
         assert reward_correlation(mdp.reward, deep) > reward_correlation(mdp.reward, linear)
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_maxent_learns_objectworld_from_sampled_demos(seed):
+    """Learning check: from 32 sampled expert demos on a 16x16 objectworld (T=30), the greedy policy of the
+    learned reward is far closer to optimal than a uniform random policy, under the true reward.
+
+    Stated margin: linear MaxEnt (Ziebart 2008, 100 iterations) EVD <= 0.25 x the uniform policy's, Deep MaxEnt
+    (causal, 150 iterations) <= 0.1 x. Measured, seeds 0 / 1 / 2 / 3 (uniform, linear, deep):
+    26.95, 1.54, 0.57 / 27.06, 1.93, 0.48 / 29.31, 3.41, 1.35 / 33.56, 5.35, 1.05 (~3 s per seed).
+    """
+    mdp = objectworld(16, horizon=30, seed=seed)
+    demos = expert_demos(mdp, 32, seed=seed)
+    evd_uniform = expected_value_difference(mdp, mdp.reward, policy=uniform_policy(mdp))
+    linear = MaxEntIRL(mdp, variant="maxent", lr=0.05).fit(demos, 100).reward
+    torch.manual_seed(seed)
+    net = DeepReward.for_mdp(mdp, (32, 32))
+    deep = MaxEntIRL(mdp, net, variant="causal", lr=0.01, weight_decay=1e-4, reward_l2=1e-2).fit(demos, 150).reward
+    evd_linear = expected_value_difference(mdp, mdp.reward, linear)
+    evd_deep = expected_value_difference(mdp, mdp.reward, deep)
+    assert evd_linear <= 0.25 * evd_uniform, (evd_linear, evd_uniform)
+    assert evd_deep <= 0.1 * evd_uniform, (evd_deep, evd_uniform)
+
+
 def test_irl_never_reads_the_true_reward():
     """Poison the MDP's true reward with NaN after making the demos: every learner's output stays finite."""
     mdp = objectworld(6, horizon=8, features="discrete", max_distance=3, seed=0)
