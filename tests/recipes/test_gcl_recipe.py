@@ -1,4 +1,4 @@
-"""recipes/gcl: tiny Pendulum runs log, checkpoint, summarise and resume bitwise; a seeded learning run (slow)."""
+"""recipes/gcl: tiny Pendulum runs log, checkpoint, summarise and resume bitwise; seeded learning runs."""
 
 from __future__ import annotations
 
@@ -102,6 +102,27 @@ def test_gcl_recipe_rejects_bad_config(recipe, tmp_path):
         train.main(["num_demos=45", "heldout_demos=10", f"log_dir={tmp_path}"])
     with pytest.raises(ValueError, match="horizon"):
         train.main(["horizon=500", f"log_dir={tmp_path}"])
+
+
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
+def test_gcl_learns_pendulum_quickly(recipe, tmp_path, seed):
+    """Fast learning check: the default recipe (PPO sampler, BC demo density, mixture proposal) at 32k env steps
+    is >= 0.5 expert-normalised.
+
+    Final scores (5 episodes) with these exact settings, seeds 0 / 1 / 2: 0.915 / 0.686 / 0.628 (~23 s of CPU,
+    37-44 s wall each on the shared 2-core machine). The slow test below runs the longer 64k-step version.
+    """
+    summary = recipe("gcl").main(
+        [
+            f"seed={seed}",
+            "total_frames=32000",
+            "eval_interval=1000000",
+            "final_eval_episodes=5",
+            "progress=false",
+            f"log_dir={tmp_path}",
+        ]
+    )
+    assert summary["normalized_score"] >= 0.5, summary["eval_curve"]
 
 
 @pytest.mark.slow
