@@ -109,9 +109,9 @@ def test_gcl_learns_pendulum_quickly(recipe, tmp_path, seed):
     """Fast learning check: the default recipe (PPO sampler, BC demo density, mixture proposal) at 32k env steps
     is >= 0.5 expert-normalised.
 
-    Final scores (5 episodes) with these exact settings, seeds 0 / 1 / 2 / 3 / 4: 0.915 / 0.686 / 0.628 / 0.903 / 1.066
-    (19-23 s of CPU,
-    37-44 s wall each on the shared 2-core machine). The slow test below runs the longer 64k-step version.
+    Final scores (5 episodes) with these exact settings, seeds 0 / 1 / 2 / 3 / 4: 0.915 / 0.686 / 0.628 / 0.903 /
+    1.066 (19-23 s of CPU, 37-62 s wall each on the shared 2-core machine). The slow test below runs the longer
+    64k-step version.
     """
     summary = recipe("gcl").main(
         [
