@@ -1,4 +1,4 @@
-"""Seeded learning check: BC on the shipped demos reaches >= 0.9 expert-normalised score."""
+"""Seeded learning checks: BC on the shipped demos reaches >= 0.9 expert-normalised score."""
 
 from __future__ import annotations
 
@@ -9,11 +9,16 @@ from torchrl_irl.data import available_experts
 
 
 @pytest.mark.skipif("CartPole-v1" not in available_experts(), reason="CartPole-v1 expert not shipped")
-def test_bc_cartpole_reaches_expert(tmp_path):
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_bc_cartpole_reaches_expert(tmp_path, seed):
+    """BC from 10 CartPole demos, 1500 steps: >= 0.9 expert-normalised on 10 final episodes.
+
+    Measured with these exact settings, seeds 0 / 1 / 2: 1.0 / 1.0 / 1.0 (return 500 on every episode), 6-10 s each.
+    """
     summary = load_recipe("bc").main(
         [
             "env=CartPole-v1",
-            "seed=0",
+            f"seed={seed}",
             "num_demos=10",
             "num_steps=1500",
             "batch_size=128",
