@@ -103,6 +103,8 @@ def test_shipped_metadata_and_demos(env_id):
     demos = load_expert_demos(env_id)
     validate_demos(demos, env=make_env(env_id))
     assert int(torch.unique(demos["episode"]).numel()) == meta["demo_episodes"] >= 25
+    if env_id in REQUIRED:  # the exporter's own claim (README's table); the floor test above measures it
+        assert meta["expert_return_mean"] >= REQUIRED[env_id], f"{env_id} expert's metadata below its floor"
 
 
 def test_missing_expert_has_a_clear_error(tmp_path):
