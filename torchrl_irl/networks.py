@@ -14,7 +14,7 @@ from tensordict.nn import NormalParamExtractor, TensorDictModule
 from tensordict.nn.distributions import AddStateIndependentNormalScale
 from torch import nn
 from torchrl.data import Categorical, OneHot, TensorSpec
-from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.modules import MLP, OneHotCategorical, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.modules.distributions import MaskedCategorical  # noqa: F401  (re-exported for discrete users)
 
 __all__ = [
@@ -22,6 +22,7 @@ __all__ = [
     "make_actor",
     "make_qvalue",
     "make_value",
+    "probabilistic_actor",
 ]
 
 
@@ -57,19 +58,7 @@ def make_actor(
     n_out = _action_dim(action_spec)
     if is_discrete(action_spec):
         net = MLP(in_features=obs_dim, out_features=n_out, num_cells=list(hidden_sizes), activation_class=act)
-        module = TensorDictModule(net, in_keys=[in_key], out_keys=["logits"])
-        dist_cls = torch.distributions.Categorical
-        if isinstance(action_spec, OneHot):
-            from torchrl.modules import OneHotCategorical
-
-            dist_cls = OneHotCategorical
-        return ProbabilisticActor(
-            module,
-            in_keys=["logits"],
-            spec=action_spec,
-            distribution_class=dist_cls,
-            return_log_prob=True,
-        )
+        return probabilistic_actor(TensorDictModule(net, in_keys=[in_key], out_keys=["logits"]), action_spec)
     if state_dependent_scale:
         net = nn.Sequential(
             MLP(in_features=obs_dim, out_features=2 * n_out, num_cells=list(hidden_sizes), activation_class=act),
@@ -81,7 +70,20 @@ def make_actor(
             # a learned log-std vector (the PPO/TRPO convention), broadcast over the batch: scale = exp(θ)
             AddStateIndependentNormalScale(n_out, scale_mapping="exp"),
         )
-    module = TensorDictModule(net, in_keys=[in_key], out_keys=["loc", "scale"])
+    return probabilistic_actor(TensorDictModule(net, in_keys=[in_key], out_keys=["loc", "scale"]), action_spec)
+
+
+def probabilistic_actor(module: TensorDictModule, action_spec: TensorSpec) -> ProbabilisticActor:
+    """The ``ProbabilisticActor`` over a parameter module: ``logits`` → categorical (one-hot for a ``OneHot``
+    spec) for discrete actions, ``loc``/``scale`` → ``TanhNormal`` bounded by the spec for continuous ones.
+
+    Writes ``action`` and ``action_log_prob`` (the key TorchRL's PPO/SAC losses read).
+    """
+    if is_discrete(action_spec):
+        dist_cls = OneHotCategorical if isinstance(action_spec, OneHot) else torch.distributions.Categorical
+        return ProbabilisticActor(
+            module, in_keys=["logits"], spec=action_spec, distribution_class=dist_cls, return_log_prob=True
+        )
     return ProbabilisticActor(
         module,
         in_keys=["loc", "scale"],

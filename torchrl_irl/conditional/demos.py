@@ -12,7 +12,7 @@ from torchrl.envs import ExplorationType
 
 from torchrl_irl.conditional.env import COMMAND_KEY, COMMAND_NAMES, PointMassNavEnv
 from torchrl_irl.dagger.rollouts import rollout_episodes
-from torchrl_irl.data.demos import EPISODE_KEY, STEP_KEY
+from torchrl_irl.data.demos import EPISODE_KEY, STEP_KEY, to_demo_format
 
 logger = logging.getLogger(__name__)
 
@@ -20,28 +20,12 @@ __all__ = ["collect_command_demos", "success_rate_per_command"]
 
 
 def _demo_format(td: TensorDictBase) -> TensorDict:
+    """The flat demo format of :mod:`torchrl_irl.data.demos` (its episode/step ids kept) plus ``command``."""
     n = td.shape[0]
-    return TensorDict(
-        {
-            "observation": td["observation"].to(torch.float32),
-            COMMAND_KEY: td[COMMAND_KEY].reshape(n).to(torch.int64),
-            "action": td["action"],
-            EPISODE_KEY: td[EPISODE_KEY],
-            STEP_KEY: td[STEP_KEY],
-            "next": TensorDict(
-                {
-                    "observation": td["next", "observation"].to(torch.float32),
-                    COMMAND_KEY: td["next", COMMAND_KEY].reshape(n).to(torch.int64),
-                    "reward": td["next", "reward"].to(torch.float32),
-                    "done": td["next", "done"],
-                    "terminated": td["next", "terminated"],
-                    "truncated": td["next", "truncated"],
-                },
-                batch_size=[n],
-            ),
-        },
-        batch_size=[n],
-    ).detach()
+    out = to_demo_format(td, episode=td[EPISODE_KEY], step=td[STEP_KEY])
+    out[COMMAND_KEY] = td[COMMAND_KEY].reshape(n).to(torch.int64)
+    out["next", COMMAND_KEY] = td["next", COMMAND_KEY].reshape(n).to(torch.int64)
+    return out
 
 
 @torch.no_grad()

@@ -10,10 +10,10 @@ import torch
 from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn
 from torchrl.data import Categorical, OneHot, TensorSpec
-from torchrl.modules import MLP, ProbabilisticActor, TanhNormal
+from torchrl.modules import MLP, ProbabilisticActor
 
 from torchrl_irl.conditional.env import COMMAND_KEY
-from torchrl_irl.networks import is_discrete, make_actor
+from torchrl_irl.networks import is_discrete, make_actor, probabilistic_actor
 
 logger = logging.getLogger(__name__)
 
@@ -204,20 +204,8 @@ def make_conditional_actor(
     else:
         net = CommandInputNet(obs_dim, num_commands, n_out, hidden_sizes=hidden_sizes)
     if discrete:
-        module = TensorDictModule(net, in_keys=[in_key, command_key], out_keys=["logits"])
-        return ProbabilisticActor(
-            module,
-            in_keys=["logits"],
-            spec=action_spec,
-            distribution_class=torch.distributions.Categorical,
-            return_log_prob=True,
+        return probabilistic_actor(
+            TensorDictModule(net, in_keys=[in_key, command_key], out_keys=["logits"]), action_spec
         )
     module = TensorDictModule(_WithParams(net, scale_lb), in_keys=[in_key, command_key], out_keys=["loc", "scale"])
-    return ProbabilisticActor(
-        module,
-        in_keys=["loc", "scale"],
-        spec=action_spec,
-        distribution_class=TanhNormal,
-        distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
-        return_log_prob=True,
-    )
+    return probabilistic_actor(module, action_spec)

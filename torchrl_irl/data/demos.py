@@ -49,6 +49,7 @@ __all__ = [
     "save_demos",
     "select_episodes",
     "subsample",
+    "to_demo_format",
 ]
 
 
@@ -76,18 +77,20 @@ def collect_demos(
                 raise RuntimeError(
                     f"episode {ep} did not end within max_steps={max_steps}; raise max_steps or add a time limit."
                 )
-            episodes.append(_to_demo_format(td, ep))
+            episodes.append(to_demo_format(td, episode=ep))
     return torch.cat(episodes, 0)
 
 
-def _to_demo_format(td: TensorDictBase, episode: int) -> TensorDict:
+def to_demo_format(td: TensorDictBase, *, episode: int | torch.Tensor, step: torch.Tensor | None = None) -> TensorDict:
+    """The demo-set columns of a flat TED TensorDict ``[n]``: float32 observations, the action, ``episode`` (one id
+    for all rows, or one per row) and ``step`` (default ``0..n-1``: one episode), the env reward and the flags."""
     n = td.shape[0]
     out = TensorDict(
         {
             "observation": td["observation"].to(torch.float32),
             "action": td["action"],
-            EPISODE_KEY: torch.full((n,), episode, dtype=torch.int64),
-            STEP_KEY: torch.arange(n, dtype=torch.int64),
+            EPISODE_KEY: torch.as_tensor(episode, dtype=torch.int64).expand(n).clone(),
+            STEP_KEY: torch.arange(n, dtype=torch.int64) if step is None else step,
             "next": TensorDict(
                 {
                     "observation": td["next", "observation"].to(torch.float32),

@@ -118,14 +118,11 @@ class AIRLDiscriminatorLoss(_AdversarialDiscriminatorLoss):
         reduction: Literal["none", "mean", "sum"] = "mean",
     ) -> None:
         check_stochastic_actor(actor_network, who="AIRLDiscriminatorLoss")
-        if not isinstance(reward_network, TensorDictModuleBase):
-            raise TypeError(
-                f"reward_network: expected a TensorDictModule writing 'reward_f', got {type(reward_network).__name__}."
-                " Use torchrl_irl.rewards.networks.AIRLRewardNet."
-            )
         if not 0 <= action_bound_eps < 0.5:
             raise ValueError(f"action_bound_eps: expected 0 <= eps < 0.5, got {action_bound_eps}.")
         super().__init__(
+            reward_network,
+            network_fix="Use torchrl_irl.rewards.networks.AIRLRewardNet (writes 'reward_f').",
             expert_batch_size=expert_batch_size,
             agent_batch_size=agent_batch_size,
             sample_with_replacement=sample_with_replacement,
@@ -135,7 +132,6 @@ class AIRLDiscriminatorLoss(_AdversarialDiscriminatorLoss):
             reduction=reduction,
         )
         self.action_bound_eps = float(action_bound_eps)
-        self.convert_to_functional(reward_network, "reward_network")
         # Kept out of the module tree: the policy's weights are neither trained nor checkpointed by this loss.
         self.__dict__["actor_network"] = actor_network
         self._warned_clamp = False

@@ -105,7 +105,9 @@ class _AdversarialDiscriminatorLoss(LossModule):
 
     def __init__(
         self,
+        network: TensorDictModuleBase,
         *,
+        network_fix: str,
         expert_batch_size: int | None,
         agent_batch_size: int | None,
         sample_with_replacement: bool,
@@ -115,6 +117,10 @@ class _AdversarialDiscriminatorLoss(LossModule):
         reduction: Literal["none", "mean", "sum"],
     ) -> None:
         super().__init__()
+        if not isinstance(network, TensorDictModuleBase):
+            raise TypeError(
+                f"{self._network_name}: expected a TensorDictModule, got {type(network).__name__}. {network_fix}"
+            )
         if reduction not in ("none", "mean", "sum"):
             raise ValueError(f"reduction: expected 'none', 'mean' or 'sum', got {reduction!r}.")
         for name, value in (("expert_batch_size", expert_batch_size), ("agent_batch_size", agent_batch_size)):
@@ -133,6 +139,7 @@ class _AdversarialDiscriminatorLoss(LossModule):
         self.entropy_coeff = float(entropy_coeff)
         self.generator = generator
         self.reduction = reduction
+        self.convert_to_functional(network, self._network_name)
 
     # ----------------------------------------------------------------- subclass hooks
     def _input_keys(self) -> list[NestedKey]:
@@ -406,13 +413,10 @@ class GAILDiscriminatorLoss(_AdversarialDiscriminatorLoss):
         generator: torch.Generator | None = None,
         reduction: Literal["none", "mean", "sum"] = "mean",
     ) -> None:
-        if not isinstance(discriminator_network, TensorDictModuleBase):
-            raise TypeError(
-                "discriminator_network: expected a TensorDictModule writing 'logits_expert_is_high', got "
-                f"{type(discriminator_network).__name__}. Wrap an nn.Module with TensorDictModule(net, in_keys=..., "
-                "out_keys=['logits_expert_is_high']) or use torchrl_irl.rewards.networks.make_discriminator."
-            )
         super().__init__(
+            discriminator_network,
+            network_fix="Wrap an nn.Module writing the logits with TensorDictModule(net, in_keys=..., "
+            "out_keys=['logits_expert_is_high']) or use torchrl_irl.rewards.networks.make_discriminator.",
             expert_batch_size=expert_batch_size,
             agent_batch_size=agent_batch_size,
             sample_with_replacement=sample_with_replacement,
@@ -421,7 +425,6 @@ class GAILDiscriminatorLoss(_AdversarialDiscriminatorLoss):
             generator=generator,
             reduction=reduction,
         )
-        self.convert_to_functional(discriminator_network, "discriminator_network")
 
     def _input_keys(self) -> list[NestedKey]:
         return list(self.discriminator_network.in_keys)
