@@ -5,7 +5,9 @@ python benchmarks/experts_table.py      # writes benchmarks/results/experts.md
 
 from __future__ import annotations
 
-from _common import write_result
+import json
+
+from _common import RESULTS, commit, write_result
 
 from torchrl_irl.data import available_experts, load_metadata
 
@@ -19,9 +21,10 @@ FLOORS = {
 
 
 def main() -> None:
-    rows = []
+    rows, raw = [], []
     for env_id in available_experts():
         m = load_metadata(env_id)
+        raw.append({"env": env_id, "floor": FLOORS.get(env_id), "metadata": m})
         floor = FLOORS.get(env_id)
         ok = "" if floor is None else ("yes" if m["expert_return_mean"] >= floor else "**no**")
         rows.append(
@@ -38,6 +41,10 @@ def main() -> None:
     )
     print(text)  # noqa: T201
     write_result("experts.md", text + "\n")
+    # The raw numbers are each expert's metadata.json (written by recipes/expert/train.py when it trained and
+    # evaluated the expert: command, library versions, returns); gathered here with the commit that rendered them.
+    raw_file = RESULTS / "experts_raw.json"
+    raw_file.write_text(json.dumps({"rendered_at_commit": commit(), "experts": raw}, indent=1) + "\n")
 
 
 if __name__ == "__main__":

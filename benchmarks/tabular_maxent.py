@@ -23,6 +23,7 @@ and ``tabular_maxent_evd_vs_demos.png``.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 
@@ -345,6 +346,19 @@ def header(command: str) -> str:
     )
 
 
+def write_raw(name: str, command: str, data: dict) -> None:
+    """The numbers behind a table, with the commit, machine, load and command they came from."""
+    raw = {
+        "commit": commit(),
+        "machine": machine(),
+        "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "load_average": list(os.getloadavg()),
+        "command": command,
+        **data,
+    }
+    (RESULTS / name).write_text(json.dumps(raw, indent=1, default=float) + "\n")
+
+
 def main(args: argparse.Namespace) -> None:
     torch.set_num_threads(args.threads)
     RESULTS.mkdir(parents=True, exist_ok=True)
@@ -371,6 +385,7 @@ def main(args: argparse.Namespace) -> None:
             header(command),
         ]
         (RESULTS / "tabular_maxent_timing.md").write_text("\n".join(text) + "\n")
+        write_raw("tabular_maxent_timing_raw.json", command, {"rows": rows, "notes": notes})
     if args.part in ("evd", "all"):
         print("(b) EVD vs number of demonstrations", flush=True)
         results, uniform = evd_vs_demos(args.quick, args.seeds, args.iterations)
@@ -393,6 +408,14 @@ def main(args: argparse.Namespace) -> None:
             header(command),
         ]
         (RESULTS / "tabular_maxent_evd.md").write_text("\n".join(text) + "\n")
+        write_raw(
+            "tabular_maxent_evd_raw.json",
+            command,
+            {
+                "evd": {name: {str(n): v for n, v in per_n.items()} for name, per_n in results.items()},
+                "uniform": uniform,
+            },
+        )
 
 
 if __name__ == "__main__":

@@ -1,0 +1,143 @@
+"""What each recipe's default command gives: ``python recipes/<algo>/train.py seed=<s>``, nothing else changed.
+
+    python benchmarks/defaults.py                                  # every recipe below, seeds 0 1 2
+    python benchmarks/defaults.py --recipes gail airl --seeds 0 1 2 --jobs 2 --reuse
+
+Each run is the recipe's own default command in a subprocess (only ``seed=``, ``log_dir=`` and, where the recipe
+has it, ``progress=false`` are added: none of them changes the result). The headline number of each recipe
+(expert-normalised score, success rate, EVD, return) is read from its ``summary.json`` and written, with the
+run's commit, machine, wall time, command and the recipe's config as it was, to
+``benchmarks/results/defaults_raw.json``; ``defaults.md`` is the README table. ``tests/test_benchmark_claims.py``
+fails when a recipe's ``config.yaml`` no longer matches the config its row was measured with (rerun this
+benchmark for that recipe), so the README's "default command gives" numbers cannot drift from the defaults.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from _common import RESULTS, ROOT, commit, machine, stamp, write_result
+from omegaconf import OmegaConf
+
+#: recipe -> (summary key of its headline number, what it is, higher is better)
+METRICS = {
+    "gail": ("normalized_score", "expert-normalised score", True),
+    "airl": ("normalized_score", "expert-normalised score", True),
+    "gcl": ("normalized_score", "expert-normalised score", True),
+    "bc": ("normalized_score", "expert-normalised score", True),
+    "dagger": ("normalized_score", "expert-normalised score", True),
+    "conditional": ("success_mean", "success rate (mean over commands)", True),
+    "maxent": ("evd", "expected value difference", False),
+    "trpo": ("final_eval_return", "return (true reward)", True),
+}
+#: Config keys that never change a run's result: they may differ between the measured and the current config.
+NON_RESULT_KEYS = frozenset(
+    {"num_threads", "progress", "log_dir", "run_name", "checkpoint_dir", "checkpoint_interval", "resume", "device"}
+)
+RAW = RESULTS / "defaults_raw.json"
+
+
+def result_config(recipe: str) -> dict:
+    """The recipe's default config without the keys that cannot change its result."""
+    cfg = OmegaConf.to_container(OmegaConf.load(ROOT / "recipes" / recipe / "config.yaml"), resolve=True)
+    return {k: v for k, v in cfg.items() if k not in NON_RESULT_KEYS}
+
+
+def default_command(recipe: str, seed: int) -> list[str]:
+    args = [f"seed={seed}"]
+    if "progress" in OmegaConf.load(ROOT / "recipes" / recipe / "config.yaml"):
+        args.append("progress=false")
+    return args
+
+
+def run_one(recipe: str, seed: int, log_root: Path) -> dict:
+    args = default_command(recipe, seed)
+    log_dir = log_root / f"{recipe}_seed{seed}"
+    log_dir.mkdir(parents=True)
+    cmd = [sys.executable, str(ROOT / "recipes" / recipe / "train.py"), *args, f"log_dir={log_dir}"]
+    logging.info("run: %s", " ".join(cmd))
+    t0 = time.perf_counter()
+    with open(log_dir / "stdout.log", "w") as out:
+        proc = subprocess.run(cmd, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT, check=False)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"{recipe} seed {seed} failed (rc {proc.returncode}); see {log_dir / 'stdout.log'}")
+    summary = json.loads(next(log_dir.rglob("summary.json")).read_text())
+    key, what, _ = METRICS[recipe]
+    return {
+        "recipe": recipe,
+        "seed": seed,
+        "env": summary.get("env"),
+        "metric": key,
+        "metric_description": what,
+        "value": float(summary[key]),
+        "wall_time_s": wall,
+        "command": f"python recipes/{recipe}/train.py " + " ".join(args),
+        "commit": commit(),
+        "machine": machine(),
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "config": result_config(recipe),
+    }
+
+
+def render(rows: list[dict]) -> str:
+    by_recipe: dict[str, list[dict]] = {}
+    for row in sorted(rows, key=lambda r: (list(METRICS).index(r["recipe"]), r["seed"])):
+        by_recipe.setdefault(row["recipe"], []).append(row)
+    lines = [
+        "### What each default command gives",
+        "",
+        "| command | env | measure | per seed | mean | wall time per run | commit |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for recipe, runs in by_recipe.items():
+        values = [r["value"] for r in runs]
+        seeds = ", ".join(f"{r['seed']}: {r['value']:.3g}" for r in runs)
+        mean = statistics.fmean(values)
+        commits = ", ".join(sorted({f"`{r['commit']}`" for r in runs}))
+        wall = statistics.fmean(r["wall_time_s"] for r in runs)
+        lines.append(
+            f"| `python recipes/{recipe}/train.py` | {runs[0]['env']} | {runs[0]['metric_description']} | {seeds} | "
+            f"{mean:.3g} | {wall / 60:.1f} min | {commits} |"
+        )
+    machines = sorted({r["machine"] for r in rows})
+    lines += [
+        "",
+        "Each row: the recipe's default command with only `seed=` changed (`benchmarks/defaults.py`; raw runs with "
+        "their config in `benchmarks/results/defaults_raw.json`). Wall times are on the shared 2-core machine, often "
+        f"beside other jobs. Machine: {'; '.join(machines)}. Table rendered at {stamp()}.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--recipes", nargs="+", default=list(METRICS), choices=list(METRICS))
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--reuse", action="store_true", help="keep rows of other recipes/seeds from the raw file")
+    parser.add_argument("--render-only", action="store_true", help="re-render defaults.md from the raw file")
+    args = parser.parse_args()
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    rows = json.loads(RAW.read_text()) if (args.reuse or args.render_only) and RAW.exists() else []
+    if not args.render_only:
+        todo = [(r, s) for r in args.recipes for s in args.seeds]
+        rows = [row for row in rows if (row["recipe"], row["seed"]) not in todo]
+        with tempfile.TemporaryDirectory(prefix="defaults-") as tmp:
+            for recipe, seed in todo:
+                rows.append(run_one(recipe, seed, Path(tmp)))
+                RAW.write_text(json.dumps(rows, indent=1) + "\n")  # after every run: nothing lost on a stop
+    write_result("defaults.md", render(rows))
+    logging.info("wrote %s and %s", RAW, RESULTS / "defaults.md")
+
+
+if __name__ == "__main__":
+    main()
