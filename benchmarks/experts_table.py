@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import json
 
-from _common import RESULTS, commit, write_result
+from _common import RESULTS, commit, stamp, write_result
 
 from torchrl_irl.data import available_experts, load_metadata
 
@@ -37,6 +37,10 @@ def main() -> None:
             "| env | algo | frames | expert return (deterministic episodes) | random return | floor | meets floor | demo episodes | train time | command |",
             "|---|---|---|---|---|---|---|---|---|---|",
             *rows,
+            "",
+            "Rendered from each expert's `assets/experts/<env-id>/metadata.json` (its evaluation when "
+            "`recipes/expert/train.py` exported it, with the library versions; raw: `experts_raw.json`) at "
+            f"{stamp()}.",
         ]
     )
     print(text)  # noqa: T201

@@ -10,6 +10,11 @@ import re
 from _common import RESULTS, ROOT
 
 
+def render_block(text: str) -> str:
+    """A results file as README shows it: pictures linked from the repository root."""
+    return re.sub(r"\]\((?!https?://|benchmarks/)([\w.-]+\.png)\)", r"](benchmarks/results/\1)", text.strip())
+
+
 def main() -> None:
     readme = ROOT / "README.md"
     text = readme.read_text()
@@ -18,9 +23,7 @@ def main() -> None:
         src = RESULTS / f"{name}.md"
         if not src.exists():
             continue
-        body = re.sub(
-            r"\]\((?!https?://|benchmarks/)([\w.-]+\.png)\)", r"](benchmarks/results/\1)", src.read_text().strip()
-        )
+        body = render_block(src.read_text())
         block = f"<!-- results:{name} -->\n{body}\n<!-- /results:{name} -->"
         pattern = rf"<!-- results:{re.escape(name)} -->.*?<!-- /results:{re.escape(name)} -->"
         text = re.sub(pattern, lambda _m, b=block: b, text, flags=re.S)
