@@ -130,3 +130,15 @@ def test_the_checker_catches_what_it_forbids(tmp_path):
         check_downhill("torchrl_irl.eval", path)
     path.write_text("from torchrl_irl.data.demos import load_demos\nfrom torchrl_irl.envs import make_env\n")
     check_downhill("torchrl_irl.data.fake", path)
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_long_files_say_why(module):
+    path = _path(module)
+    lines = len(path.read_text().splitlines())
+    if lines > 600:
+        doc = ast.get_docstring(ast.parse(path.read_text())) or ""
+        assert "Why this file is long" in doc, (
+            f"{path.relative_to(ROOT.parent)} has {lines} lines: split it by responsibility, or say at its top "
+            '("Why this file is long: ...") why it is one unit.'
+        )

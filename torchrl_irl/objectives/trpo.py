@@ -58,6 +58,10 @@ been written into ``("next", "reward")``: ``gae(batch)`` → ``loss.policy_step(
 ``loss.loss_critic(minibatch)`` with the critic's optimiser. The keys are those of
 :class:`~torchrl.objectives.ClipPPOLoss` (``advantage``, ``value_target``, ``value``, ``sample_log_prob``,
 ``action``), so one ``GAE`` instance serves both optimisers.
+
+Why this file is long (~670 lines): it is one LossModule and the three numerical pieces only it uses (flat
+gradients, Fisher-vector products, conjugate gradient), each with the derivation in its docstring; splitting them
+would put the maths of one algorithm in four places.
 """
 
 from __future__ import annotations

@@ -21,6 +21,10 @@ Why this layout (and not ``torch.sparse`` CSR products, or a list of successors 
 ``benchmarks/tabular_maxent.py`` times the same passes with ``torch.sparse`` CSR products and with a dense numpy
 implementation (``benchmarks/results/tabular_maxent_timing.md``).
 
+Why this file is long (~770 lines): it holds one data structure, :class:`FiniteMDP`, with the conversions into its
+slot layout and the validation of every input (each with an error naming the argument and the fix), plus the
+:class:`Demonstrations` container that is checked against it; the solvers that use them live in ``solvers.py``.
+
 Example:
     >>> import torch
     >>> from torchrl_irl.tabular import FiniteMDP
