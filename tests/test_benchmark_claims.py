@@ -66,4 +66,6 @@ def test_default_commands_were_measured_with_todays_configs():
         assert row["command"] == f"python recipes/{row['recipe']}/train.py " + " ".join(
             defaults.default_command(row["recipe"], row["seed"])
         )
-        assert re.fullmatch(r"[0-9a-f]{7,}", row["commit"]), f"{row['recipe']} seed {row['seed']}: dirty or unknown commit"
+        assert re.fullmatch(r"[0-9a-f]{7,}", row["commit"]), (
+            f"{row['recipe']} seed {row['seed']}: dirty or unknown commit"
+        )
