@@ -40,15 +40,43 @@ METRICS = {
 }
 #: Config keys that never change a run's result: they may differ between the measured and the current config.
 NON_RESULT_KEYS = frozenset(
-    {"num_threads", "progress", "log_dir", "run_name", "checkpoint_dir", "checkpoint_interval", "resume", "device"}
+    {
+        "num_threads",
+        "progress",
+        "log_dir",
+        "run_name",
+        "checkpoint_dir",
+        "checkpoint_interval",
+        "resume",
+        "resume_override",
+        "overwrite",
+        "device",
+    }
 )
+#: A key added to a recipe after its row was measured is the same run if its default is one of these (the new
+#: feature is off by default); any other new value, or a changed or removed key, needs a new measurement.
+OFF = (None, False, 0, 0.0, "", [])
 RAW = RESULTS / "defaults_raw.json"
 
 
 def result_config(recipe: str) -> dict:
-    """The recipe's default config without the keys that cannot change its result."""
+    """The recipe's default config without the keys that cannot change its result.
+
+    ``collector: auto`` is written as what it resolves to for a gymnasium id (``lean``), so that a row measured
+    with ``collector: lean`` stays the same run.
+    """
     cfg = OmegaConf.to_container(OmegaConf.load(ROOT / "recipes" / recipe / "config.yaml"), resolve=True)
-    return {k: v for k, v in cfg.items() if k not in NON_RESULT_KEYS}
+    out = {k: v for k, v in cfg.items() if k not in NON_RESULT_KEYS}
+    if out.get("collector") == "auto" and not str(out.get("env", "")).startswith("dm_control/"):
+        out["collector"] = "lean"
+    return out
+
+
+def config_changes(measured: dict, now: dict) -> list[str]:
+    """The keys whose value differs between a row's config and today's (a new key set to an OFF default is not)."""
+    changed = [k for k in sorted(set(measured) | set(now)) if k in measured and now.get(k) != measured[k]]
+    changed += [k for k in sorted(set(now) - set(measured)) if now[k] not in OFF]
+    return changed
 
 
 def default_command(recipe: str, seed: int) -> list[str]:

@@ -57,8 +57,7 @@ def test_default_commands_were_measured_with_todays_configs():
     measured = {row["recipe"] for row in rows}
     assert measured == set(defaults.METRICS), f"recipes without a measured default: {set(defaults.METRICS) - measured}"
     for row in rows:
-        now = defaults.result_config(row["recipe"])
-        changed = sorted(k for k in set(now) | set(row["config"]) if now.get(k) != row["config"].get(k))
+        changed = defaults.config_changes(row["config"], defaults.result_config(row["recipe"]))
         assert not changed, (
             f"recipes/{row['recipe']}/config.yaml changed since its default was measured (seed {row['seed']}, commit "
             f"{row['commit']}): {changed}. Rerun: python benchmarks/defaults.py --recipes {row['recipe']} --reuse"
