@@ -2,6 +2,7 @@
 
     nice -n 10 python benchmarks/soak.py                 # ~15-30 min on 2 shared cores
     python benchmarks/soak.py --total-frames 200000      # a shorter check
+    python benchmarks/soak.py --render                   # re-render soak.md from soak_raw.json
 
 The recipe runs in a child process (exactly as a user starts it); this script watches it from outside: each time
 a checkpoint ``checkpoint-<step>`` appears (``checkpoint_interval`` = the sampling interval) it records the
@@ -82,7 +83,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--total-frames", type=int, default=1_000_000)
     parser.add_argument("--interval", type=int, default=50_000)
     parser.add_argument("--out", default=str(RESULTS / "soak_raw.json"))
+    parser.add_argument("--render", action="store_true", help="only re-render the table from the raw JSON in --out")
     args = parser.parse_args(argv)
+    if args.render:
+        record = json.loads(Path(args.out).read_text())
+        write_result(Path(args.out).name.replace("_raw.json", ".md"), render(record))
+        return record
     overrides = [
         "env=HalfCheetah-v5",
         "num_demos=25",
@@ -177,7 +183,7 @@ def render(record: dict) -> str:
             f"{v['open_fds_min']}-{v['open_fds_max']} (no growth: {v['open_fds_no_growth']}); checkpoint dir at most "
             f"{v['checkpoint_dir_max_bytes'] / 1e6:.2f} MB ({v['checkpoints_kept_max']} checkpoints kept)."
         )
-    lines.append(f"Commit `{record['commit']}`, machine: {record['machine']}. `{record['command']}`")
+    lines.append(f"Measured at commit `{record['commit']}`, machine: {record['machine']}. `{record['command']}`")
     return "\n".join(lines) + "\n"
 
 
