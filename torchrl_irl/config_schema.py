@@ -121,14 +121,19 @@ def _range(name: str, type_: str) -> dict[str, Any]:
 
 
 def _choices(default: Any, comment: str) -> tuple[str, ...] | None:
-    if not isinstance(default, str) or "|" not in comment:
+    """``a (...) | b: ... | c`` -> ``(a, b, c)``; the first part may lead in with prose (``criterion: a``).
+
+    ``None`` (no choices enforced) unless every part yields an identifier and the default is among them; a
+    comment with ``;`` (choices that depend on another key) is never read as choices.
+    """
+    if not isinstance(default, str) or "|" not in comment or ";" in comment:
         return None
     out = []
-    for part in comment.split("|"):
-        words = part.strip().split()
+    for i, part in enumerate(comment.split("|")):
+        words = [w.rstrip(":.,") for w in part.strip().split()]
         if not words:
             return None
-        word = words[0].rstrip(":.,;")
+        word = default if i == 0 and default in words else words[0]
         if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", word):
             return None
         out.append(word)
