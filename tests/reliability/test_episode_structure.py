@@ -121,3 +121,11 @@ def test_every_learner_refuses_the_same_bad_demos(tmp_path, recipe_module, recip
         recipe_module(recipe_name).main(
             [f"env={PENDULUM}", "num_demos=2", f"demo_root={root}", f"log_dir={tmp_path / 'runs'}"]
         )
+
+
+def test_missing_expert_for_an_unknown_env_id_says_gymnasium_does_not_know_it(tmp_path, recipe_module):
+    with pytest.raises(FileNotFoundError, match="gymnasium does not know this id.*HalfCheetah-v5.*no shipped expert"):
+        recipe_module("gail").main(["env=HalfCheeta-v5", f"log_dir={tmp_path}"])
+    with pytest.raises(FileNotFoundError) as err:
+        recipe_module("gail").main(["env=Ant-v5", f"log_dir={tmp_path}"])
+    assert "gymnasium does not know" not in str(err.value) and "no shipped expert" in str(err.value)

@@ -19,6 +19,8 @@ from typing import Any
 import torch
 from torchrl.modules import ProbabilisticActor
 
+from torchrl_irl.cli import check_env_id
+from torchrl_irl.config_schema import ConfigError
 from torchrl_irl.data.demos import collect_demos, episode_returns, load_demos, save_demos
 from torchrl_irl.data.validate import DemoValidationError, spec_summary
 from torchrl_irl.envs import make_env
@@ -69,11 +71,21 @@ def _read_metadata(path: Path) -> dict[str, Any]:
     return meta
 
 
+def _unknown_env_id(env_id: str) -> str:
+    """``"<why gymnasium does not know env_id>. "`` or ``""`` (a missing expert of a real env is another fix)."""
+    try:
+        check_env_id(env_id)
+    except ConfigError as err:
+        return f"{err} "
+    return ""
+
+
 def load_metadata(env_id: str, root: str | os.PathLike | None = None) -> dict[str, Any]:
     path = expert_dir(env_id, root) / METADATA_FILE
     if not path.exists():
+        unknown = _unknown_env_id(env_id)
         raise FileNotFoundError(
-            f"env={env_id!r}: no shipped expert at {path.parent}. Shipped: {available_experts(root)}. "
+            f"{unknown}env={env_id!r}: no shipped expert at {path.parent}. Shipped: {available_experts(root)}. "
             f"Train one with: python recipes/expert/train.py env={env_id}"
         )
     return _read_metadata(path)
