@@ -63,7 +63,9 @@ def main(argv: list[str] | None = None) -> dict:
     absorbing = make_absorbing_state(cfg, demos)  # None unless allow_variable_horizon and absorbing_state
     demos = subsample(demos, cfg.subsample_every, generator=torch.Generator().manual_seed(cfg.seed))
     probe_env = make_env(cfg.env)
-    demos, obs_norm = prepare_demos(demos, cfg.env, probe_env, batch_size=cfg.discriminator_batch_size)
+    demos, obs_norm = prepare_demos(
+        demos, cfg.env, probe_env, batch_size=cfg.discriminator_batch_size, subsampled=cfg.subsample_every > 1
+    )
 
     # -- networks: the policy, the value function and the reward network read observation_norm -----------------
     action_spec = probe_env.action_spec_unbatched

@@ -129,3 +129,14 @@ def test_missing_expert_for_an_unknown_env_id_says_gymnasium_does_not_know_it(tm
     with pytest.raises(FileNotFoundError) as err:
         recipe_module("gail").main(["env=Ant-v5", f"log_dir={tmp_path}"])
     assert "gymnasium does not know" not in str(err.value) and "no shipped expert" in str(err.value)
+
+
+def test_gail_runs_on_the_papers_subsampled_demos(tmp_path, recipe_module):
+    """subsample_every=20 (the GAIL paper) drops most episodes' last step: the set was validated whole at load,
+    so the subsample is not refused for it (it was, on main before this change)."""
+    from tests.reliability.conftest import GAIL_TINY
+
+    summary = recipe_module("gail").main(
+        [*GAIL_TINY, "subsample_every=20", "discriminator_batch_size=16", "total_frames=256", f"log_dir={tmp_path}"]
+    )
+    assert summary["env_steps"] == 256 and summary["demo_transitions"] == 20

@@ -118,6 +118,7 @@ def validate_demos(
     max_out_of_bounds_fraction: float = 0.01,
     bound_tolerance: float = 1e-5,
     max_episode_steps: int | None = None,
+    complete_episodes: bool = True,
 ) -> TensorDictBase:
     """Check a flat TED demonstration set and return it (cast or clamped where that is safe).
 
@@ -133,6 +134,8 @@ def validate_demos(
             clamped with a warning when they are at most this fraction of all actions; above it, an error.
         max_episode_steps: the env's time limit; a longer episode is an error (see
             :func:`check_episode_structure`, which also runs without it).
+        complete_episodes: each episode must end with ``done``. ``False`` for a subsample
+            (:func:`~torchrl_irl.data.subsample`) of a set already validated whole: its last step may be dropped.
 
     Raises:
         DemoValidationError: a :class:`ValueError` naming the key, the expected and actual values and the fix.
@@ -195,7 +198,7 @@ def validate_demos(
     last = torch.ones_like(done)
     last[:-1] = ep[1:] != ep[:-1]
     unfinished = last & ~done
-    if unfinished.any():
+    if complete_episodes and unfinished.any():
         idx = int(unfinished.nonzero()[0])
         raise DemoValidationError(
             f"{source}: episode {int(ep[idx])} ends at transition {idx} without ('next','done') set: episodes "

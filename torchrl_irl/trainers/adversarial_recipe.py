@@ -68,13 +68,20 @@ def make_absorbing_state(cfg: Any, episodes: TensorDictBase) -> AbsorbingState |
 
 
 def prepare_demos(
-    demos: TensorDictBase, env_id: str, probe_env: EnvBase, *, batch_size: int
+    demos: TensorDictBase, env_id: str, probe_env: EnvBase, *, batch_size: int, subsampled: bool = False
 ) -> tuple[TensorDictBase, ObsNormStats]:
     """Validate ``demos`` against the env, drop their env reward (an IRL learner never reads it), and fit the
     frozen observation normaliser the agent's env and the demos share; ``observation_norm`` is written in place.
     """
     limit = time_limit(env_id)
-    validate_demos(demos, env=probe_env, source=f"{env_id} demos", batch_size=batch_size, max_episode_steps=limit)
+    validate_demos(
+        demos,
+        env=probe_env,
+        source=f"{env_id} demos",
+        batch_size=batch_size,
+        max_episode_steps=limit,
+        complete_episodes=not subsampled,  # a subsample of a set validated whole at load may drop the last step
+    )
     demos = demos.exclude(("next", "reward"))
     obs_norm = ObsNormStats.from_observations(demos["observation"])
     obs_norm.apply(demos)  # observation_norm, root and next: the same statistics as the agent's env
