@@ -130,7 +130,7 @@ def release_runs(*, failed: bool = False) -> None:
     With ``failed=True`` a run directory created by this process that holds no checkpoint is removed too
     (a run that stopped on a user error leaves nothing behind).
     """
-    for ref in list(_ACTIVE):
+    for ref in reversed(_ACTIVE):  # newest first: each puts back the signal handlers it found
         run = ref()
         if run is not None:
             run.release(failed=failed)
@@ -291,7 +291,8 @@ class RunContext:
 
     def _restore_signal_handlers(self) -> None:
         for sig, handler in self._old_handlers.items():
-            signal.signal(sig, handler)
+            if signal.getsignal(sig) == self._on_signal:  # not when a later run installed its own since
+                signal.signal(sig, handler)
         self._old_handlers.clear()
 
     def _on_signal(self, signum: int, frame: Any) -> None:
