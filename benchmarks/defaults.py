@@ -116,6 +116,10 @@ def run_one(recipe: str, seed: int, log_root: Path) -> dict:
     }
 
 
+def _fmt(x: float) -> str:
+    return f"{x:.0f}" if abs(x) >= 100 else f"{x:.3g}"
+
+
 def render(rows: list[dict]) -> str:
     by_recipe: dict[str, list[dict]] = {}
     for row in sorted(rows, key=lambda r: (list(METRICS).index(r["recipe"]), r["seed"])):
@@ -128,13 +132,13 @@ def render(rows: list[dict]) -> str:
     ]
     for recipe, runs in by_recipe.items():
         values = [r["value"] for r in runs]
-        seeds = ", ".join(f"{r['seed']}: {r['value']:.3g}" for r in runs)
+        seeds = ", ".join(f"{r['seed']}: {_fmt(r['value'])}" for r in runs)
         mean = statistics.fmean(values)
         commits = ", ".join(sorted({f"`{r['commit']}`" for r in runs}))
         wall = statistics.fmean(r["wall_time_s"] for r in runs)
         lines.append(
             f"| `python recipes/{recipe}/train.py` | {runs[0]['env']} | {runs[0]['metric_description']} | {seeds} | "
-            f"{mean:.3g} | {wall / 60:.1f} min | {commits} |"
+            f"{_fmt(mean)} | {wall / 60:.1f} min | {commits} |"
         )
     machines = sorted({r["machine"] for r in rows})
     lines += [
