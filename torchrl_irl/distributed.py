@@ -1,0 +1,253 @@
+"""TorchRL's multi-process and Ray collectors behind the recipes' one ``collector=`` choice.
+
+``collector=`` picks how an on-policy recipe collects its batches; every choice yields the same TED batch
+``[num_envs, frames_per_batch // num_envs]`` (the layout :class:`~torchrl_irl.trainers.adversarial.GymVectorCollector`
+emits) and is driven the same way: iterate, update the policy, call ``update_policy_weights_()`` before the next
+batch.
+
+============  ================================================================  ==========================
+choice        what runs                                                         resume
+============  ================================================================  ==========================
+``lean``      ``GymVectorCollector``: ``num_envs`` gymnasium envs in-process     bitwise (episodes replayed)
+``torchrl``   TorchRL ``Collector`` over a ``SerialEnv`` of ``num_envs``        episodes restart
+``multisync`` TorchRL ``MultiSyncCollector``: ``num_workers`` processes, each     episodes restart
+              with ``num_envs // num_workers`` envs, weights in shared memory
+``ray``       TorchRL ``RayCollector`` (``torchrl.collectors.distributed``):      episodes restart
+              ``num_workers`` Ray actors, weights pushed by TorchRL's
+              ``RayWeightSyncScheme``
+============  ================================================================  ==========================
+
+All but ``lean`` are built here (:func:`make_torchrl_collector`). Every batch is collected with the weights of
+the latest update: the trainer pushes them after each policy step and the synchronous collectors only start the
+next batch when asked for it, so the algorithms stay on-policy.
+
+Ray is an optional extra (``pip install -e ".[ray]"``). Without ``ray_address`` a local Ray instance is started
+on the loopback address only (:func:`init_ray`); with ``ray_address`` the run joins an existing cluster (see
+README, "Running on a Ray cluster").
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+import ipaddress
+import logging
+import os
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import InteractionType
+from torchrl.collectors.distributed import RayCollector
+from torchrl.envs import EnvBase, SerialEnv
+
+from torchrl_irl.envs import ObsNormStats, make_env
+
+logger = logging.getLogger(__name__)
+
+__all__ = [
+    "COLLECTOR_KINDS",
+    "RAY_INSTALL_HINT",
+    "RAY_LOOPBACK_ENV",
+    "init_ray",
+    "make_torchrl_collector",
+    "ray_available",
+    "require_ray",
+    "worker_envs",
+]
+
+COLLECTOR_KINDS = ("lean", "torchrl", "multisync", "ray")
+RAY_INSTALL_HINT = 'pip install -e ".[ray]"   (from a checkout; or: pip install "ray[default]>=2.40")'
+# Ray's own switch that makes a node use the loopback address for every server it starts and every connection
+# it makes (its name is historical: on macOS/Windows Ray defaults to it). It is read when Ray is imported.
+RAY_LOOPBACK_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+
+
+def ray_available() -> bool:
+    """Whether Ray can be imported (the ``[ray]`` extra is installed)."""
+    return importlib.util.find_spec("ray") is not None
+
+
+def require_ray(what: str = "collector='ray'") -> Any:
+    """Import and return ``ray``, or raise an ``ImportError`` that says exactly what to install."""
+    if not ray_available():
+        raise ImportError(f"{what} needs Ray, which is not installed. Install the extra: {RAY_INSTALL_HINT}")
+    import ray  # the optional extra: imported only where it is used
+
+    return ray
+
+
+def _is_loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return host == "localhost"
+
+
+def init_ray(address: str | None = None, *, num_cpus: int = 2) -> bool:
+    """Connect to Ray: an existing cluster at ``address``, else a local instance on 127.0.0.1 only.
+
+    A local instance (``address=None``) binds every server to the loopback address and starts no dashboard and no
+    usage-stats reporting. Ray decides its node address when it is imported, so the process must start with
+    ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0`` in its environment; without it this raises (a local instance would
+    otherwise listen on every interface).
+
+    Args:
+        address: ``"<head-ip>:6379"`` of a cluster started with ``ray start --head``, or ``"auto"``; ``None``
+            starts a local instance.
+
+    Keyword Args:
+        num_cpus: CPUs the local instance offers (one per collector worker).
+
+    Returns:
+        ``True`` if this call started (and so owns) the Ray runtime, ``False`` if one was already running.
+
+    Raises:
+        ImportError: Ray is not installed.
+        RuntimeError: a local instance was asked for but Ray is not pinned to the loopback address.
+    """
+    ray = require_ray()
+    if ray.is_initialized():
+        return False
+    if address:
+        ray.init(address=address, log_to_driver=True)
+        logger.info("joined the Ray cluster at %s", address)
+        return True
+    if os.environ.get(RAY_LOOPBACK_ENV) != "0":
+        raise RuntimeError(
+            f"collector=ray without ray_address starts a local Ray instance, which must stay on 127.0.0.1; Ray pins "
+            f"itself to the loopback address only when the process starts with {RAY_LOOPBACK_ENV}=0 "
+            f"(got {os.environ.get(RAY_LOOPBACK_ENV)!r}). Run e.g. `{RAY_LOOPBACK_ENV}=0 python recipes/gail/train.py "
+            "collector=ray num_workers=2`, or start a cluster (`ray start --head`) and pass ray_address=."
+        )
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no report to Ray's servers from the processes it starts
+    ray.init(
+        num_cpus=num_cpus,
+        _node_ip_address="127.0.0.1",
+        include_dashboard=False,
+        object_store_memory=256 * 1024**2,
+        log_to_driver=True,
+    )
+    node_ip = ray.util.get_node_ip_address()
+    if not _is_loopback(node_ip):
+        ray.shutdown()
+        raise RuntimeError(
+            f"the local Ray instance came up on {node_ip}, not on the loopback address: set {RAY_LOOPBACK_ENV}=0 "
+            "in the environment before Python starts (Ray reads it at import), then run again."
+        )
+    logger.info("started a local Ray instance on %s with %d CPUs", node_ip, num_cpus)
+    return True
+
+
+def worker_envs(env_id: str, obs_norm: ObsNormStats | None, num_envs: int, seed: int) -> EnvBase:
+    """One worker's envs: ``make_env(env_id)`` (``num_envs == 1``) or a ``SerialEnv`` of them, seeded with ``seed``.
+
+    Module-level so that ``functools.partial(worker_envs, ...)`` pickles into worker processes and Ray actors.
+    """
+    if num_envs == 1:
+        return make_env(env_id, seed=seed, obs_norm=obs_norm)
+    env = SerialEnv(num_envs, functools.partial(make_env, env_id, obs_norm=obs_norm))
+    env.set_seed(seed)
+    return env
+
+
+def _flatten_workers(td: TensorDictBase) -> TensorDictBase:
+    """``[num_workers, envs_per_worker, T]`` (RayCollector stacks its workers) -> ``[num_envs, T]``."""
+    return td.reshape(-1, td.shape[-1])
+
+
+def make_torchrl_collector(
+    kind: str,
+    env_id: str,
+    actor: torch.nn.Module,
+    *,
+    obs_norm: ObsNormStats | None,
+    num_envs: int,
+    frames_per_batch: int,
+    total_frames: int,
+    seed: int,
+    num_workers: int = 1,
+    ray_address: str | None = None,
+) -> Any:
+    """A TorchRL collector for ``kind`` in ``("torchrl", "multisync", "ray")`` yielding ``[num_envs, T]`` batches.
+
+    Args:
+        kind: ``"torchrl"`` (``Collector``, in-process), ``"multisync"`` (``MultiSyncCollector``, ``num_workers``
+            processes) or ``"ray"`` (``RayCollector``, ``num_workers`` Ray actors).
+        env_id: any id :func:`~torchrl_irl.envs.make_env` accepts.
+        actor: the stochastic policy; its weights are pushed by ``collector.update_policy_weights_()``.
+
+    Keyword Args:
+        obs_norm: the frozen statistics the env writes ``observation_norm`` with.
+        num_envs: envs in all (``num_envs // num_workers`` per worker).
+        frames_per_batch: frames per batch, summed over all envs; ``T = frames_per_batch // num_envs``.
+        total_frames: frames still to collect.
+        seed: worker ``i`` seeds its envs with ``seed + 10_000 * i``.
+        num_workers: processes or Ray actors (``multisync``, ``ray``); must divide ``num_envs``.
+        ray_address: an existing Ray cluster (``kind="ray"``); ``None`` starts a local one on 127.0.0.1.
+
+    Raises:
+        ValueError: an unknown ``kind``, or sizes that do not split evenly over workers and envs.
+        ImportError: ``kind="ray"`` without Ray installed (the message says what to install).
+    """
+    if kind not in COLLECTOR_KINDS or kind == "lean":
+        raise ValueError(
+            f"collector: expected one of {COLLECTOR_KINDS[1:]} here, got {kind!r} ('lean' is GymVectorCollector)."
+        )
+    if kind == "torchrl":
+        num_workers = 1
+    if num_workers < 1 or num_envs % num_workers:
+        raise ValueError(
+            f"num_workers: expected >= 1 and a divisor of num_envs={num_envs}, got {num_workers} "
+            "(each worker steps num_envs // num_workers envs)."
+        )
+    if frames_per_batch % num_envs:
+        raise ValueError(
+            f"frames_per_batch: expected a multiple of num_envs={num_envs}, got {frames_per_batch} "
+            "(every env contributes the same number of steps to a batch)."
+        )
+    if kind == "ray":
+        require_ray()  # before any work: the message names the extra
+    per_worker = num_envs // num_workers
+    env_fns = [
+        functools.partial(worker_envs, env_id, obs_norm, per_worker, seed + 10_000 * i) for i in range(num_workers)
+    ]
+    common = {
+        "frames_per_batch": frames_per_batch,
+        "total_frames": total_frames,
+        "exploration_type": InteractionType.RANDOM,
+    }
+    if kind == "torchrl":
+        from torchrl.collectors import Collector
+
+        return Collector(env_fns[0](), actor, auto_register_policy_transforms=False, **common)
+    if kind == "multisync":
+        from torchrl.collectors import MultiSyncCollector
+
+        return MultiSyncCollector(env_fns, actor, cat_results=0, **common)
+    owns_runtime = init_ray(ray_address, num_cpus=max(2, num_workers))
+    collector = _RayCollector(
+        env_fns,
+        actor,
+        sync=True,
+        postproc=_flatten_workers,
+        remote_configs={"num_cpus": 1, "num_gpus": 0},
+        collector_kwargs={"auto_register_policy_transforms": False},
+        **common,
+    )
+    collector.owns_runtime = owns_runtime
+    return collector
+
+
+class _RayCollector(RayCollector):
+    """TorchRL's ``RayCollector`` that also stops the local Ray runtime :func:`init_ray` started for it."""
+
+    owns_runtime = False
+
+    def shutdown(self, timeout: float | None = None, shutdown_ray: bool = False) -> None:
+        import ray
+
+        if ray.is_initialized():
+            super().shutdown(timeout=timeout, shutdown_ray=False)
+            if self.owns_runtime or shutdown_ray:
+                ray.shutdown()
