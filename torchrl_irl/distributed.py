@@ -14,7 +14,7 @@ choice        what runs                                                         
               with ``num_envs // num_workers`` envs, weights in shared memory
 ``ray``       TorchRL ``RayCollector`` (``torchrl.collectors.distributed``):      episodes restart
               ``num_workers`` Ray actors, weights pushed by TorchRL's
-              ``RayWeightSyncScheme``
+              ``RayWeightUpdater`` (Ray's object store, on loopback)
 ============  ================================================================  ==========================
 
 All but ``lean`` are built here (:func:`make_torchrl_collector`). Every batch is collected with the weights of
@@ -36,10 +36,13 @@ import os
 from typing import Any
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import InteractionType
+from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.collectors.distributed import RayCollector
+from torchrl.collectors.weight_update import RayWeightUpdater
 from torchrl.envs import EnvBase, SerialEnv
+from torchrl.weight_update import SharedMemWeightSyncScheme
 
 from torchrl_irl.envs import ObsNormStats, make_env
 
@@ -140,12 +143,11 @@ def init_ray(address: str | None = None, *, num_cpus: int = 2) -> bool:
 
 
 def worker_envs(env_id: str, obs_norm: ObsNormStats | None, num_envs: int, seed: int) -> EnvBase:
-    """One worker's envs: ``make_env(env_id)`` (``num_envs == 1``) or a ``SerialEnv`` of them, seeded with ``seed``.
+    """One worker's envs: a ``SerialEnv`` of ``num_envs`` ``make_env(env_id)`` envs, seeded with ``seed``.
 
+    Always batched (even ``num_envs == 1``), so every worker's batch is ``[num_envs, T]`` like the lean collector's.
     Module-level so that ``functools.partial(worker_envs, ...)`` pickles into worker processes and Ray actors.
     """
-    if num_envs == 1:
-        return make_env(env_id, seed=seed, obs_norm=obs_norm)
     env = SerialEnv(num_envs, functools.partial(make_env, env_id, obs_norm=obs_norm))
     env.set_seed(seed)
     return env
@@ -218,13 +220,19 @@ def make_torchrl_collector(
         "exploration_type": InteractionType.RANDOM,
     }
     if kind == "torchrl":
-        from torchrl.collectors import Collector
-
         return Collector(env_fns[0](), actor, auto_register_policy_transforms=False, **common)
     if kind == "multisync":
-        from torchrl.collectors import MultiSyncCollector
-
-        return MultiSyncCollector(env_fns, actor, cat_results=0, **common)
+        # atomic: each worker keeps its own copy and sees new weights only at update_policy_weights_(), never a
+        # mix of two versions half-way through an optimiser step
+        collector = MultiSyncCollector(
+            env_fns,
+            actor,
+            cat_results=0,
+            weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)},
+            **common,
+        )
+        collector.update_policy_weights_()
+        return collector
     owns_runtime = init_ray(ray_address, num_cpus=max(2, num_workers))
     collector = _RayCollector(
         env_fns,
@@ -233,10 +241,30 @@ def make_torchrl_collector(
         postproc=_flatten_workers,
         remote_configs={"num_cpus": 1, "num_gpus": 0},
         collector_kwargs={"auto_register_policy_transforms": False},
+        weight_updater=_RayObjectStoreWeightPush,
         **common,
     )
     collector.owns_runtime = owns_runtime
+    collector.update_policy_weights_()  # the first batch runs the driver's current weights too
     return collector
+
+
+class _RayObjectStoreWeightPush(RayWeightUpdater):
+    """TorchRL's ``RayWeightUpdater`` bound to the collector it registers with.
+
+    Weights travel through Ray's object store (``ray.put``) and each remote collector's
+    ``update_policy_weights_`` actor call, i.e. over Ray's own channels, which :func:`init_ray` keeps on
+    127.0.0.1. TorchRL's default for ``RayCollector``, ``RayWeightSyncScheme``, instead opens a
+    ``torch.distributed`` TCPStore and a Gloo group on the host's network address, listening on every interface.
+    Ray runs a caller's actor calls in order, so a worker applies the new weights before it collects again.
+    """
+
+    def __init__(self) -> None:
+        super().__init__(policy_weights=TensorDict(), remote_collectors=[])
+
+    def register_collector(self, collector: RayCollector) -> None:
+        super().__init__(policy_weights=collector.policy_weights, remote_collectors=collector.remote_collectors)
+        super().register_collector(collector)
 
 
 class _RayCollector(RayCollector):

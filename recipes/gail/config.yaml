@@ -11,9 +11,13 @@ num_demos: 10            # first N shipped episodes
 subsample_every: 1       # keep every k-th transition of each episode (the GAIL paper: 20)
 demo_root: null          # directory of experts (default: assets/experts)
 total_frames: 122880
-# collection: lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env)
+# collection: lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env);
+# multisync = TorchRL MultiSyncCollector, num_workers processes; ray = TorchRL RayCollector, num_workers Ray actors
+# (pip install -e ".[ray]"; local on 127.0.0.1 unless ray_address). All but lean restart episodes on resume.
 collector: lean
 num_envs: 8
+num_workers: 1            # multisync / ray: worker processes (each steps num_envs // num_workers envs)
+ray_address: null         # ray: an existing cluster ("<head-ip>:6379"); null starts a local instance on 127.0.0.1
 frames_per_batch: 2048   # summed over num_envs
 # policy and value networks (observation_norm input: frozen statistics of the demos)
 hidden_sizes: [64, 64]

@@ -70,6 +70,8 @@ def main(argv: list[str]) -> dict:
             frames_per_batch=cfg.frames_per_batch,
             total_frames=total,
             seed=seed,
+            num_workers=cfg.num_workers,
+            ray_address=cfg.ray_address,
         )
 
     # -- run directory, checkpoints (restored in place on resume=true) ------------------------------------------
@@ -89,7 +91,7 @@ def main(argv: list[str]) -> dict:
     ckpt = run.checkpointer(cfg.checkpoint_interval, **components)
     start_frames, start_wall = progress["frames"], progress["wall_time_s"]
     if not lean:  # a resumed run restarts its episodes, with new reset seeds (never replays the first ones)
-        collector = collector_for("torchrl", max(cfg.total_frames - start_frames, 0), cfg.seed + start_frames)
+        collector = collector_for(cfg.collector, max(cfg.total_frames - start_frames, 0), cfg.seed + start_frames)
 
     # -- loop: collect -> GAE -> TRPO step -> value fit ---------------------------------------------------------
     pbar = tqdm(total=cfg.total_frames, initial=progress["frames"], desc=f"trpo {cfg.env}", disable=not cfg.progress)
@@ -103,6 +105,7 @@ def main(argv: list[str]) -> dict:
         with torch.no_grad():
             gae(batch)
         info = update(batch)
+        collector.update_policy_weights_()  # TorchRL's weight push to the workers (cheap in-process)
         t_updated = time.perf_counter()
         metrics = {
             **info,

@@ -237,6 +237,7 @@ class AdversarialTrainer:
         timer.reset()
         t_start = time.perf_counter() - st.wall_time_s
         iterator = iter(self.collector)
+        push_weights = getattr(self.collector, "update_policy_weights_", None)
         while True:
             t_iter = time.perf_counter()
             with timer("collect"):
@@ -261,6 +262,8 @@ class AdversarialTrainer:
                 batch = self.value_estimator(batch)
             with timer("policy"):
                 metrics.update(self.policy_update(batch))
+                if push_weights is not None:  # TorchRL's weight push: the next batch uses these weights
+                    push_weights()
             t_work = time.perf_counter() - t_iter
             metrics.update(self._batch_metrics(batch))
             metrics["perf/env_steps_per_s"] = n / max(t_work, 1e-9)

@@ -16,16 +16,16 @@ from typing import Any
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import InteractionType, ProbabilisticTensorDictSequential, TensorDictModule
-from torchrl.collectors import Collector
+from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModule
 from torchrl.data import TensorSpec
-from torchrl.envs import EnvBase, SerialEnv
+from torchrl.envs import EnvBase
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from torchrl_irl.collectors import GymVectorCollector
 from torchrl_irl.data import validate_demos
-from torchrl_irl.envs import NORM_KEY, ObsNormStats, env_horizon, make_env, parse_env_id
+from torchrl_irl.distributed import COLLECTOR_KINDS, make_torchrl_collector
+from torchrl_irl.envs import NORM_KEY, ObsNormStats, env_horizon, parse_env_id
 from torchrl_irl.eval import BatchedEvaluator, EvalResult, normalized_score
 from torchrl_irl.networks import is_discrete, make_actor, make_value
 from torchrl_irl.objectives.trpo import TRPOLoss
@@ -157,7 +157,8 @@ def run_adversarial(
 
     Args:
         cfg: the recipe config (``env``, ``seed``, ``policy_optimizer`` and its fields, ``gamma``,
-            ``gae_lambda``, ``collector``, ``num_envs``, ``frames_per_batch``, ``total_frames``,
+            ``gae_lambda``, ``collector``, ``num_envs``, ``num_workers`` and ``ray_address`` (optional),
+            ``frames_per_batch``, ``total_frames``,
             ``checkpoint_interval``, ``eval_interval``, ``eval_episodes``, ``final_eval_episodes``,
             ``allow_variable_horizon``, ``progress``).
         run: the run directory, logger and checkpointer factory.
@@ -169,7 +170,7 @@ def run_adversarial(
         reward: the learned-reward transform.
         policy_generator: the policy optimiser's minibatch generator (checkpointed).
         components: the algorithm's own checkpoint components (reward model, its optimiser, generators...).
-        on_torchrl_resume: called when ``collector=torchrl`` resumes (episodes in progress restart).
+        on_torchrl_resume: called when a collector other than ``lean`` resumes (episodes in progress restart).
     """
     policy_update, policy_components = build_policy_update(
         cfg.policy_optimizer, actor, critic, cfg, generator=policy_generator
@@ -188,6 +189,8 @@ def run_adversarial(
             frames_per_batch=cfg.frames_per_batch,
             total_frames=total,
             seed=seed,
+            num_workers=cfg.get("num_workers", 1),
+            ray_address=cfg.get("ray_address", None),
         )
 
     collector = collector_for("lean", cfg.total_frames, cfg.seed) if lean else None
@@ -211,10 +214,12 @@ def run_adversarial(
         )
     if not lean:
         if state.frames:
-            logger.warning("collector=torchrl: resuming restarts the episodes in progress (not a bitwise resume).")
+            logger.warning(
+                "collector=%s: resuming restarts the episodes in progress (not a bitwise resume).", cfg.collector
+            )
             if on_torchrl_resume is not None:
                 on_torchrl_resume()
-        collector = collector_for("torchrl", max(cfg.total_frames - state.frames, 0), cfg.seed + state.frames)
+        collector = collector_for(cfg.collector, max(cfg.total_frames - state.frames, 0), cfg.seed + state.frames)
     frames_at_start = state.frames
     if ("next", "terminated") in demos.keys(True) and check_fixed_horizon(
         demos.get(("next", "terminated")), where="the expert demos", allow_variable_horizon=cfg.allow_variable_horizon
@@ -345,12 +350,19 @@ def build_collector(
     frames_per_batch: int,
     total_frames: int,
     seed: int,
+    num_workers: int = 1,
+    ray_address: str | None = None,
 ) -> GymVectorCollector | Any:
-    """``kind="lean"``: a :class:`GymVectorCollector` (gymnasium ids; exact resume); ``"torchrl"``: TorchRL's
-    ``Collector`` over ``make_env`` (a ``SerialEnv`` when ``num_envs > 1``; any env id, resume restarts episodes).
+    """The recipes' one collector choice (:mod:`torchrl_irl.distributed` has the table).
+
+    ``kind="lean"``: a :class:`GymVectorCollector` (gymnasium ids; exact resume); ``"torchrl"``: TorchRL's
+    ``Collector`` over ``make_env`` (a ``SerialEnv`` when ``num_envs > 1``; any env id); ``"multisync"``: TorchRL's
+    ``MultiSyncCollector`` with ``num_workers`` processes; ``"ray"``: TorchRL's ``RayCollector`` with ``num_workers``
+    Ray actors (local on 127.0.0.1, or the cluster at ``ray_address``). All yield ``[num_envs, T]`` TED batches;
+    all but ``lean`` restart the episodes in progress on resume.
 
     ``total_frames`` is the run's total for ``"lean"`` (the collector checkpoints its own frame count) and the
-    frames still to collect for ``"torchrl"``.
+    frames still to collect for the others.
     """
     if kind == "lean":
         if parse_env_id(env_id)[0] != "gym":
@@ -364,21 +376,20 @@ def build_collector(
             obs_norm=obs_norm,
             seed=seed,
         )
-    if kind == "torchrl":
-        if num_envs == 1:
-            env = make_env(env_id, seed=seed, obs_norm=obs_norm)
-        else:
-            env = SerialEnv(num_envs, lambda: make_env(env_id, obs_norm=obs_norm))
-            env.set_seed(seed)
-        return Collector(
-            env,
-            actor,
-            frames_per_batch=frames_per_batch,
-            total_frames=total_frames,
-            exploration_type=InteractionType.RANDOM,
-            auto_register_policy_transforms=False,
-        )
-    raise ValueError(f"collector: expected 'lean' or 'torchrl', got {kind!r}.")
+    if kind not in COLLECTOR_KINDS:
+        raise ValueError(f"collector: expected one of {COLLECTOR_KINDS}, got {kind!r}.")
+    return make_torchrl_collector(
+        kind,
+        env_id,
+        actor,
+        obs_norm=obs_norm,
+        num_envs=num_envs,
+        frames_per_batch=frames_per_batch,
+        total_frames=total_frames,
+        seed=seed,
+        num_workers=num_workers,
+        ray_address=ray_address,
+    )
 
 
 def finish_adversarial(

@@ -1,0 +1,172 @@
+"""collector=lean|torchrl|multisync|ray: one batch contract, weights pushed after each update, Ray on loopback only."""
+
+from __future__ import annotations
+
+import ipaddress
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests._collector_contract import ENV, OBS_NORM, make_test_actor, run_contract
+from torchrl_irl import distributed
+from torchrl_irl.distributed import RAY_LOOPBACK_ENV, ray_available
+from torchrl_irl.trainers.adversarial_recipe import build_collector
+
+ROOT = Path(__file__).resolve().parents[1]
+needs_ray = pytest.mark.skipif(not ray_available(), reason='Ray is not installed (pip install -e ".[ray]")')
+
+
+def _build(kind: str, actor, **kw):
+    args = {"obs_norm": OBS_NORM, "num_envs": 2, "frames_per_batch": 64, "total_frames": 256, "seed": 0}
+    args.update(kw)
+    return build_collector(kind, ENV, actor, **args)
+
+
+@pytest.mark.parametrize(("kind", "num_workers"), [("lean", 1), ("torchrl", 1), ("multisync", 2)])
+def test_every_collector_meets_the_batch_contract_and_follows_pushed_weights(kind, num_workers):
+    """Lean's TED layout [num_envs, T]; next obs == following obs; each batch run with the latest pushed weights."""
+    actor = make_test_actor(0)
+    collector = _build(kind, actor, num_workers=num_workers)
+    assert run_contract(collector, actor, num_envs=2, steps=32) == 2
+
+
+def test_contract_fails_when_weights_are_not_pushed():
+    """The contract's weight check can fail: a worker left on stale weights is caught."""
+    from tests._collector_contract import check_batch, set_weights
+
+    actor = make_test_actor(0)
+    collector = _build("multisync", actor, num_workers=2)
+    try:
+        it = iter(collector)
+        check_batch(next(it), actor, num_envs=2, steps=32)
+        set_weights(actor, 7)  # changed, never pushed
+        with pytest.raises(AssertionError):
+            check_batch(next(it), actor, num_envs=2, steps=32)
+    finally:
+        collector.shutdown()
+
+
+def test_bad_collector_choices_say_what_is_allowed():
+    actor = make_test_actor(0)
+    with pytest.raises(ValueError, match="expected one of"):
+        _build("mpi", actor)
+    with pytest.raises(ValueError, match="divisor of num_envs=2"):
+        _build("multisync", actor, num_workers=3)
+
+
+def test_ray_missing_says_exactly_what_to_install(monkeypatch):
+    monkeypatch.setattr(distributed, "ray_available", lambda: False)
+    with pytest.raises(ImportError, match=re.escape('pip install -e ".[ray]"')):
+        _build("ray", make_test_actor(0), num_workers=2)
+
+
+@needs_ray
+def test_local_ray_refuses_to_start_unless_pinned_to_loopback(monkeypatch):
+    import ray
+
+    if ray.is_initialized():
+        pytest.skip("a Ray runtime is already running in this process")
+    monkeypatch.delenv(RAY_LOOPBACK_ENV, raising=False)
+    with pytest.raises(RuntimeError, match=f"{RAY_LOOPBACK_ENV}=0"):
+        distributed.init_ray(None)
+    assert not ray.is_initialized()
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Ray: a local instance on 127.0.0.1, the batch contract and a GAIL smoke, every socket checked with `ss`
+# ----------------------------------------------------------------------------------------------------------------
+
+SS_LINE = re.compile(r"^(?P<netid>\S+)\s+(?P<state>\S+)\s+\d+\s+\d+\s+(?P<local>\S+)\s+(?P<peer>\S+)\s+(?P<proc>.*)$")
+
+
+def _descendants(root: int) -> set[int]:
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        children.setdefault(int(fields[1]), []).append(int(stat.parent.name))
+    out, todo = set(), [root]
+    while todo:
+        pid = todo.pop()
+        out.add(pid)
+        todo.extend(children.get(pid, []))
+    return out
+
+
+def _host(address: str) -> str:
+    host = address.rsplit(":", 1)[0].strip("[]")
+    return host.split("%", 1)[0]
+
+
+def _is_loopback(host: str) -> bool:
+    if host == "*":
+        return False  # a wildcard listener accepts connections on every interface
+    ip = ipaddress.ip_address(host)
+    if isinstance(ip, ipaddress.IPv6Address) and ip.ipv4_mapped is not None:
+        ip = ip.ipv4_mapped
+    return ip.is_loopback
+
+
+def _sockets_of(pids: set[int]) -> list[tuple[str, str, str, str, int]]:
+    out = subprocess.run(["ss", "-tuanpH"], capture_output=True, text=True, check=True).stdout
+    rows = []
+    for line in out.splitlines():
+        m = SS_LINE.match(line.strip())
+        if not m:
+            continue
+        owners = {int(p) for p in re.findall(r"pid=(\d+)", m["proc"])}
+        if owners & pids:
+            rows.append((m["netid"], m["state"], m["local"], m["peer"], min(owners & pids)))
+    return rows
+
+
+def test_loopback_check_rejects_other_addresses():
+    assert _is_loopback("127.0.0.1") and _is_loopback("::ffff:127.0.0.1") and _is_loopback("::1")
+    assert not _is_loopback("*") and not _is_loopback("0.0.0.0") and not _is_loopback("192.0.2.2")
+    assert not _is_loopback("::ffff:192.0.2.2")
+
+
+@needs_ray
+@pytest.mark.skipif(shutil.which("ss") is None, reason="needs `ss` (iproute2) to check the sockets")
+def test_ray_collector_on_loopback_only_meets_the_contract_and_runs_gail(tmp_path):
+    """A fresh interpreter (Ray reads its loopback switch at import) starts local Ray, runs the batch contract over
+    RayCollector and a GAIL smoke to summary.json; meanwhile every TCP/UDP socket of it and of every process it
+    spawned (GCS, raylet, workers) is polled with `ss`: all local and peer addresses are in 127.0.0.0/8."""
+    env = {**os.environ, RAY_LOOPBACK_ENV: "0", "RAY_USAGE_STATS_ENABLED": "0"}
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
+    cmd = [sys.executable, "-m", "tests._ray_smoke", str(tmp_path)]
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    seen: dict[tuple[str, str, str, str], int] = {}
+    deadline = time.monotonic() + 240
+    try:
+        while proc.poll() is None and time.monotonic() < deadline:
+            for row in _sockets_of(_descendants(proc.pid)):
+                seen.setdefault(row[:4], row[4])
+            time.sleep(0.2)
+        assert proc.poll() is not None, "the Ray smoke did not finish in 240 s"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    stdout, stderr = proc.communicate()
+    assert proc.returncode == 0, stderr[-4000:]
+    result = json.loads(stdout.strip().splitlines()[-1])
+    assert result == {"contract_batches": 2, "env_steps": 512, "node_ip": "127.0.0.1"}, result
+    summary = json.loads((tmp_path / "gail_Pendulum-v1_seed0" / "summary.json").read_text())
+    assert summary["env_steps"] == 512 and summary["batches"] == 2
+    listening = {pid for (_, state, _, _), pid in seen.items() if state == "LISTEN"}
+    assert len(listening) >= 2, f"expected Ray's servers (GCS, raylet) among the sockets seen, got {seen}"
+    outside = [
+        row
+        for row in seen
+        if not _is_loopback(_host(row[2])) or (row[1] not in ("LISTEN", "UNCONN") and not _is_loopback(_host(row[3])))
+    ]
+    assert not outside, f"sockets outside 127.0.0.0/8: {outside}"
