@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from tests._collector_contract import ENV, OBS_NORM, make_test_actor, run_contract
+from tests._collector_contract import ENV, OBS_NORM, check_batch, make_test_actor, run_contract, set_weights
 from torchrl_irl import distributed
 from torchrl_irl.distributed import RAY_LOOPBACK_ENV, ray_available
 from torchrl_irl.trainers.adversarial_recipe import build_collector
@@ -29,26 +29,26 @@ def _build(kind: str, actor, **kw):
     return build_collector(kind, ENV, actor, **args)
 
 
-@pytest.mark.parametrize(("kind", "num_workers"), [("lean", 1), ("torchrl", 1), ("multisync", 2)])
-def test_every_collector_meets_the_batch_contract_and_follows_pushed_weights(kind, num_workers):
-    """Lean's TED layout [num_envs, T]; next obs == following obs; each batch run with the latest pushed weights."""
+@pytest.mark.parametrize("kind", ["lean", "torchrl"])
+def test_in_process_collectors_meet_the_batch_contract(kind):
+    """Lean's TED layout [num_envs, T]; next obs == following obs; each batch run with the latest weights."""
     actor = make_test_actor(0)
-    collector = _build(kind, actor, num_workers=num_workers)
-    assert run_contract(collector, actor, num_envs=2, steps=32) == 2
+    assert run_contract(_build(kind, actor), actor, num_envs=2, steps=32) == 2
 
 
-def test_contract_fails_when_weights_are_not_pushed():
-    """The contract's weight check can fail: a worker left on stale weights is caught."""
-    from tests._collector_contract import check_batch, set_weights
-
+def test_multisync_meets_the_batch_contract_only_with_pushed_weights():
+    """Two worker processes (one env each): the contract holds; weights changed but not pushed are caught (the
+    check can fail), and after ``update_policy_weights_()`` the workers run the new weights."""
     actor = make_test_actor(0)
-    collector = _build("multisync", actor, num_workers=2)
+    collector = _build("multisync", actor, num_workers=2, total_frames=64 * 4)
     try:
         it = iter(collector)
         check_batch(next(it), actor, num_envs=2, steps=32)
-        set_weights(actor, 7)  # changed, never pushed
+        set_weights(actor, 7)  # changed in the driver, not pushed: the workers keep their own copy (atomic)
         with pytest.raises(AssertionError):
             check_batch(next(it), actor, num_envs=2, steps=32)
+        collector.update_policy_weights_()
+        check_batch(next(it), actor, num_envs=2, steps=32)
     finally:
         collector.shutdown()
 

@@ -2,7 +2,7 @@
 
 Layers, lowest first (a module may import its own package and any lower layer, never a higher one)::
 
-    envs, networks, tabular  →  modules  →  eval, collectors  →  data  →  rewards, metrics, dagger, control
+    envs, networks, tabular  →  modules  →  eval, collectors, distributed  →  data  →  rewards, metrics, dagger, control
         →  objectives, conditional  →  trainers
 
 ``recipes/`` and ``benchmarks/`` sit above all of them. The test parses every module (so a function-local or
@@ -22,7 +22,7 @@ import torchrl_irl
 LAYERS = [
     {"envs", "networks", "tabular"},
     {"modules"},
-    {"eval", "collectors"},
+    {"eval", "collectors", "distributed"},
     {"data"},
     {"rewards", "metrics", "dagger", "control"},
     {"objectives", "conditional"},

@@ -60,7 +60,7 @@ __all__ = [
 ]
 
 COLLECTOR_KINDS = ("lean", "torchrl", "multisync", "ray")
-RAY_INSTALL_HINT = 'pip install -e ".[ray]"   (from a checkout; or: pip install "ray[default]>=2.40")'
+RAY_INSTALL_HINT = 'pip install -e ".[ray]"   (from a checkout; or: pip install "ray>=2.40")'
 # Ray's own switch that makes a node use the loopback address for every server it starts and every connection
 # it makes (its name is historical: on macOS/Windows Ray defaults to it). It is read when Ray is imported.
 RAY_LOOPBACK_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
