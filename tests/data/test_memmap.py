@@ -165,3 +165,21 @@ def test_bc_and_gail_train_from_memmap_demos(big_set, tmp_path):
     state = trainer.train()
     assert state.frames == 512 and len(metrics) == 2
     assert all(math.isfinite(m["discriminator/loss_discriminator"]) for m in metrics)
+
+
+@pytest.mark.slow
+def test_one_million_transitions_train_bc_and_gail_with_bounded_memory(tmp_path):
+    """benchmarks/big_demos.py at 1M transitions (HalfCheetah shapes): the process's own memory grows by less than a
+    quarter of the set's size while BC and GAIL sample it (the set is read in place, never loaded whole)."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    out = tmp_path / "big_demos.json"
+    cmd = [sys.executable, str(root / "benchmarks" / "big_demos.py"), "--bc-steps", "500", "--gail-iterations", "2"]
+    subprocess.run([*cmd, "--out", str(tmp_path / "set"), "--json", str(out)], check=True, cwd=root)
+    raw = json.loads(out.read_text())
+    assert raw["transitions"] == 1_000_000 and raw["set_bytes"] > 150 * 2**20
+    assert raw["peak_rss_anon_growth"] < 0.25 * raw["set_bytes"], raw
