@@ -164,6 +164,28 @@ def test_ppo_fast_path_declines_configurations_it_does_not_cover():
     assert not update.fast and "entropy" in update.fast_reason
 
 
+@pytest.mark.parametrize("version", ["0.16.0", "1.0.0"])
+def test_ppo_fast_path_turns_off_on_an_unchecked_torchrl(monkeypatch, version):
+    """The copied ClipPPOLoss objective never runs on a TorchRL release it was not checked against."""
+    import torchrl
+
+    monkeypatch.setattr(torchrl, "__version__", version)
+    actor = _actor()
+    critic = make_value(3, hidden_sizes=(16,), in_key=NORM_KEY)
+    loss = ClipPPOLoss(actor, critic, entropy_bonus=False)
+    update = PPOUpdate(loss, torch.optim.Adam(loss.parameters()), num_epochs=1, minibatch_size=8, fast=True)
+    assert not update.fast and f"torchrl {version}" in update.fast_reason
+
+
+def test_ppo_fast_path_is_on_for_the_installed_torchrl():
+    """The fast path is checked (test above) against the installed release, so it must be on here."""
+    actor = _actor()
+    critic = make_value(3, hidden_sizes=(16,), in_key=NORM_KEY)
+    loss = ClipPPOLoss(actor, critic, entropy_bonus=False)
+    update = PPOUpdate(loss, torch.optim.Adam(loss.parameters()), num_epochs=1, minibatch_size=8, fast=True)
+    assert update.fast, update.fast_reason
+
+
 def test_variable_horizon_is_refused_unless_allowed():
     terminated = torch.zeros(4, 1, dtype=torch.bool)
     assert check_fixed_horizon(terminated, where="x", allow_variable_horizon=False) is False

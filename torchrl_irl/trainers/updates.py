@@ -18,6 +18,7 @@ import math
 from collections import defaultdict
 
 import torch
+import torchrl
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule
 from torchrl.objectives import ClipPPOLoss
@@ -148,6 +149,13 @@ class DiscriminatorUpdate:
 
 
 _PPO_DIAGNOSTICS = ("loss_objective", "loss_critic", "kl_approx", "clip_fraction")
+# TorchRL releases whose ClipPPOLoss.forward the fast path reproduces (checked by
+# tests/trainers/test_adversarial.py::test_ppo_fast_path_equals_clip_ppo_loss). On any other release the fast path
+# turns itself off (with the reason logged) instead of silently computing a different objective: run that test
+# there and add the release here when it passes.
+FAST_PATH_TORCHRL = ("0.15.",)
+# ClipPPOLoss's private attributes the fast path reads; a release without them turns the fast path off.
+_FAST_PATH_PRIVATE = ("_clip_bounds", "_has_critic")
 
 
 class PPOUpdate:
@@ -225,6 +233,14 @@ class PPOUpdate:
         loss = self.loss
         if type(loss) is not ClipPPOLoss:
             return f"{type(loss).__name__} is not ClipPPOLoss"
+        if not torchrl.__version__.startswith(FAST_PATH_TORCHRL):
+            return (
+                f"torchrl {torchrl.__version__} is not among the releases the fast path was checked against "
+                f"{FAST_PATH_TORCHRL} (run tests/trainers/test_adversarial.py, then add it to FAST_PATH_TORCHRL)"
+            )
+        missing = [name for name in _FAST_PATH_PRIVATE if not hasattr(loss, name)]
+        if missing:
+            return f"ClipPPOLoss of torchrl {torchrl.__version__} has no {missing} (its internals changed)"
         checks = {
             "entropy_bonus=True": loss.entropy_bonus,
             "clip_value set": loss.clip_value,
