@@ -4,13 +4,19 @@
     python benchmarks/throughput.py --env Pendulum-v1 --iterations 5 --modes lean
 
 One iteration = collect 2048 frames → discriminator updates → relabel the batch (LearnedReward) → GAE → PPO
-(10 epochs, minibatch 64, 64×64 tanh networks, ClipPPOLoss objective). Two modes:
+(10 epochs, minibatch 64, 64×64 tanh networks, ClipPPOLoss objective). Modes (``--modes``; see ``MODES``):
 
 * ``torchrl``: TorchRL's ``Collector`` over a ``SerialEnv`` of ``make_env`` envs and ``ClipPPOLoss`` called on
   TensorDict minibatches (the TorchRL PPO-recipe shape);
 * ``lean``: :class:`~torchrl_irl.trainers.adversarial.GymVectorCollector` and the tensor path of
   :class:`~torchrl_irl.trainers.adversarial.PPOUpdate` -- the same data and the same objective
-  (tests/trainers/test_adversarial.py checks both), without per-step and per-minibatch TensorDicts.
+  (tests/trainers/test_adversarial.py checks both), without per-step and per-minibatch TensorDicts;
+* ``gymenv``, ``multisync-N``, ``async-1``, ``ray-N``: the PPO fast path with another collector -- TorchRL's own
+  ``GymEnv(env, num_envs=8)``, ``MultiSyncCollector`` with N worker processes, ``MultiAsyncCollector`` with one
+  worker collecting while the driver updates (off-policy by one update), ``RayCollector`` with N actors.
+
+CPU seconds are the driver process's: with worker processes (every mode but ``torchrl`` and ``lean``) they leave
+out the workers' stepping, so compare those modes on wall time.
 
 Prints, per mode, wall and CPU (process) seconds per iteration for each stage and env steps/s, plus raw
 gymnasium stepping measured in the same process as a yardstick of how busy the machine is. Writes
@@ -30,6 +36,9 @@ from concurrent.futures import ProcessPoolExecutor
 import torch
 from _common import stamp, write_result
 from tensordict import TensorDict
+from tensordict.nn import InteractionType
+from torchrl.collectors import Collector
+from torchrl.envs import Compose, DoubleToFloat, GymEnv, RewardSum, StepCounter, TransformedEnv
 from torchrl.objectives.value import GAE
 
 from torchrl_irl.data import available_experts, load_expert_demos, select_episodes
@@ -60,6 +69,13 @@ HPARAMS = {
     "num_discriminator_updates": 2,
     "discriminator_batch_size": 1024,
 }
+
+
+# torchrl: TorchRL Collector over SerialEnv + ClipPPOLoss on TensorDict minibatches (the TorchRL PPO-recipe shape);
+# every other mode runs the PPO fast path, so only the collection differs from lean. gymenv: TorchRL's
+# GymEnv(num_envs=8); multisync-N / ray-N: N worker processes / Ray actors; async-1: one worker process collecting
+# during the update (batches one update stale). ray-2 needs RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 (loopback only).
+MODES = ("torchrl", "lean", "gymenv", "multisync-1", "multisync-2", "async-1", "ray-2")
 
 
 class _Cfg(dict):
@@ -102,6 +118,23 @@ def _demos(env_id: str, env, obs_norm_from: int = 4):
     )
 
 
+def gymenv_collector(env_id: str, actor, obs_norm: ObsNormStats, num_envs: int, frames: int, total: int, seed: int):
+    """TorchRL's own gymnasium vector env (``GymEnv(env_id, num_envs=N)``, gymnasium's AsyncVectorEnv: one
+    subprocess per env) with make_env's transforms, under TorchRL's ``Collector``."""
+    env = TransformedEnv(
+        GymEnv(env_id, num_envs=num_envs), Compose(DoubleToFloat(), StepCounter(), RewardSum(), obs_norm.transform())
+    )
+    env.set_seed(seed)
+    return Collector(
+        env,
+        actor,
+        frames_per_batch=frames,
+        total_frames=total,
+        exploration_type=InteractionType.RANDOM,
+        auto_register_policy_transforms=False,
+    )
+
+
 def run_mode(mode: str, env_id: str, iterations: int, seed: int = 0, compile: bool = False) -> dict:
     """Time ``iterations`` adversarial iterations (after one warm-up iteration) in ``mode``.
 
@@ -109,7 +142,7 @@ def run_mode(mode: str, env_id: str, iterations: int, seed: int = 0, compile: bo
     iterations noisy).
     """
     torch.manual_seed(seed)
-    cfg = _Cfg(HPARAMS, ppo_fast_path=mode == "lean", ppo_compile=compile)
+    cfg = _Cfg(HPARAMS, ppo_fast_path=mode != "torchrl", ppo_compile=compile)
     probe = make_env(env_id)
     demos = _demos(env_id, probe)
     obs_norm = ObsNormStats.from_observations(demos["observation"])
@@ -129,16 +162,21 @@ def run_mode(mode: str, env_id: str, iterations: int, seed: int = 0, compile: bo
     )
     update, _ = build_policy_update("ppo", actor, critic, cfg, generator=torch.Generator().manual_seed(seed + 2))
     total = (iterations + 1) * cfg.frames_per_batch
-    collector = build_collector(
-        mode,
-        env_id,
-        actor,
-        obs_norm=obs_norm,
-        num_envs=cfg.num_envs,
-        frames_per_batch=cfg.frames_per_batch,
-        total_frames=total,
-        seed=seed,
-    )
+    kind, _, workers = mode.partition("-")
+    if kind == "gymenv":
+        collector = gymenv_collector(env_id, actor, obs_norm, cfg.num_envs, cfg.frames_per_batch, total, seed)
+    else:
+        collector = build_collector(
+            kind,
+            env_id,
+            actor,
+            obs_norm=obs_norm,
+            num_envs=cfg.num_envs,
+            frames_per_batch=cfg.frames_per_batch,
+            total_frames=total,
+            seed=seed,
+            num_workers=int(workers or 1),
+        )
     trainer = AdversarialTrainer(
         collector,
         reward_update=DiscriminatorUpdate(
@@ -182,7 +220,9 @@ def run_mode(mode: str, env_id: str, iterations: int, seed: int = 0, compile: bo
     }
 
 
-def format_results(env_id: str, results: list[dict], raw: tuple[float, float], iterations: int, repeats: int) -> str:
+def format_results(
+    env_id: str, results: list[dict], raw: tuple[float, float], iterations: int, repeats: int, modes: list[str]
+) -> str:
     stages = [s for s in STAGES if s in results[0]["wall"]]
     head = "| stage | " + " | ".join(f"{r['mode']} wall s | {r['mode']} CPU s" for r in results) + " |"
     lines = [head, "|---|" + "---|---|" * len(results)]
@@ -207,9 +247,10 @@ def format_results(env_id: str, results: list[dict], raw: tuple[float, float], i
         + "\n".join(lines)
         + f"\n\nRaw gymnasium {env_id} stepping in the same process (random actions, best repeat): {raw[0]:.0f} steps/s wall, "
         f"{raw[1]:.0f} per CPU-s. {stamp()}.\n"
-        f"Command: `python benchmarks/throughput.py --env {env_id} --iterations {iterations} --repeats {repeats}"
-        + (" --compile" if any("compile" in r["mode"] for r in results) else "")
-        + "`\n"
+        "CPU s are the driver process's only: modes with worker processes (gymenv, multisync, async, ray) leave "
+        "the workers' stepping out of them, so compare those on wall time.\n"
+        f"Command: `python benchmarks/throughput.py --env {env_id} --iterations {iterations} --repeats {repeats} "
+        f"--modes {' '.join(modes)}" + (" --compile" if any("compile" in r["mode"] for r in results) else "") + "`\n"
     )
 
 
@@ -230,7 +271,7 @@ def main() -> None:
     p.add_argument("--env", default="HalfCheetah-v5")
     p.add_argument("--iterations", type=int, default=4)
     p.add_argument("--repeats", type=int, default=3, help="interleaved repeats of every mode; the best is reported")
-    p.add_argument("--modes", nargs="+", default=["torchrl", "lean"], choices=["torchrl", "lean"])
+    p.add_argument("--modes", nargs="+", default=["torchrl", "lean"], choices=MODES)
     p.add_argument("--compile", action="store_true", help="also time lean with torch.compile'd PPO minibatches")
     p.add_argument("--threads", type=int, default=1)
     args = p.parse_args()
@@ -254,7 +295,7 @@ def main() -> None:
                 runs[(mode, compile)].append(job.result())
     results = [best_of(runs[v]) for v in variants]
     raw = (max(r[0] for r in raws), max(r[1] for r in raws))
-    text = format_results(args.env, results, raw, args.iterations, args.repeats)
+    text = format_results(args.env, results, raw, args.iterations, args.repeats, args.modes)
     print(text)  # noqa: T201 - benchmarks report on stdout
     write_result(f"throughput_{args.env}.md" if args.env != "HalfCheetah-v5" else "throughput.md", text)
 

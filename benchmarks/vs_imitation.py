@@ -89,8 +89,9 @@ def render(raw: dict) -> str:
         f"side; {raw['rounds']} timed iterations after one warm-up, {raw['repeats']} interleaved repeats in one "
         "invocation, best repeat reported. imitation: SB3 "
         f"{raw['imitation_versions']['stable_baselines3']} PPO on a DummyVecEnv, gymnasium "
-        f"{raw['imitation_versions']['gymnasium']} ({raw['imitation_env']}); torchrl_irl: lean collector + PPO fast "
-        f"path ({raw['env']}).",
+        f"{raw['imitation_versions']['gymnasium']} ({raw['imitation_env']}), torch {raw['imitation_versions']['torch']}; "
+        f"torchrl_irl: lean collector + PPO fast path ({raw['env']}), torch {torch.__version__}. CPU seconds are the "
+        "process's own (both run in one process each).",
         "",
         "| implementation | env steps per CPU-s | env steps/s (wall) | raw gymnasium steps per CPU-s (same process) |",
         "|---|---|---|---|",
@@ -121,7 +122,11 @@ def main() -> None:
     p.add_argument("--imitation-python", default="/work/venv-imitation/bin/python")
     p.add_argument("--rounds", type=int, default=4)
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--render-only", action="store_true", help="re-render vs_imitation.md from the raw JSON")
     args = p.parse_args()
+    if args.render_only:
+        write_result("vs_imitation.md", render(json.loads((RESULTS / "vs_imitation_raw.json").read_text())))
+        return
     torch.set_num_threads(1)
     runs: list[dict] = []
     ctx = multiprocessing.get_context("spawn")

@@ -53,12 +53,26 @@ def test_multisync_meets_the_batch_contract_only_with_pushed_weights():
         collector.shutdown()
 
 
+def test_async_meets_the_batch_layout():
+    """collector=async (one worker collecting during the update) yields the same layout; with unchanged weights
+    its log-probs are the actor's (its batches lag one update once the weights change, by design)."""
+    actor = make_test_actor(0)
+    collector = _build("async", actor, total_frames=64 * 2)
+    try:
+        for batch in collector:
+            check_batch(batch, actor, num_envs=2, steps=32)
+    finally:
+        collector.shutdown()
+
+
 def test_bad_collector_choices_say_what_is_allowed():
     actor = make_test_actor(0)
     with pytest.raises(ValueError, match="expected one of"):
         _build("mpi", actor)
     with pytest.raises(ValueError, match="divisor of num_envs=2"):
         _build("multisync", actor, num_workers=3)
+    with pytest.raises(ValueError, match="runs one worker"):
+        _build("async", actor, num_workers=2)
 
 
 def test_ray_missing_says_exactly_what_to_install(monkeypatch):

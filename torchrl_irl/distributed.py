@@ -15,11 +15,16 @@ choice        what runs                                                         
 ``ray``       TorchRL ``RayCollector`` (``torchrl.collectors.distributed``):      episodes restart
               ``num_workers`` Ray actors, weights pushed by TorchRL's
               ``RayWeightUpdater`` (Ray's object store, on loopback)
+``async``     TorchRL ``MultiAsyncCollector`` with one worker process holding    episodes restart
+              all ``num_envs``: it collects batch k+1 while the driver updates on
+              batch k, so batch k+1 runs the weights of update k-1 (one update
+              stale; PPO's ratio uses the stored log-probs, TRPO's KL does not
+              see the lag) -- faster on two cores, no longer strictly on-policy
 ============  ================================================================  ==========================
 
 All but ``lean`` are built here (:func:`make_torchrl_collector`). Every batch is collected with the weights of
-the latest update: the trainer pushes them after each policy step and the synchronous collectors only start the
-next batch when asked for it, so the algorithms stay on-policy.
+the latest update except with ``async``: the trainer pushes them after each policy step and the synchronous
+collectors only start the next batch when asked for it, so the algorithms stay on-policy.
 
 Ray is an optional extra (``pip install -e ".[ray]"``). Without ``ray_address`` a local Ray instance is started
 on the loopback address only (:func:`init_ray`); with ``ray_address`` the run joins an existing cluster (see
@@ -38,7 +43,7 @@ from typing import Any
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import InteractionType
-from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.collectors import Collector, MultiAsyncCollector, MultiSyncCollector
 from torchrl.collectors.distributed import RayCollector
 from torchrl.collectors.weight_update import RayWeightUpdater
 from torchrl.envs import EnvBase, SerialEnv
@@ -59,7 +64,7 @@ __all__ = [
     "worker_envs",
 ]
 
-COLLECTOR_KINDS = ("lean", "torchrl", "multisync", "ray")
+COLLECTOR_KINDS = ("lean", "torchrl", "multisync", "ray", "async")
 RAY_INSTALL_HINT = 'pip install -e ".[ray]"   (from a checkout; or: pip install "ray>=2.40")'
 # Ray's own switch that makes a node use the loopback address for every server it starts and every connection
 # it makes (its name is historical: on macOS/Windows Ray defaults to it). It is read when Ray is imported.
@@ -171,11 +176,12 @@ def make_torchrl_collector(
     num_workers: int = 1,
     ray_address: str | None = None,
 ) -> Any:
-    """A TorchRL collector for ``kind`` in ``("torchrl", "multisync", "ray")`` yielding ``[num_envs, T]`` batches.
+    """A TorchRL collector for ``kind`` in ``("torchrl", "multisync", "ray", "async")`` yielding ``[num_envs, T]``.
 
     Args:
         kind: ``"torchrl"`` (``Collector``, in-process), ``"multisync"`` (``MultiSyncCollector``, ``num_workers``
-            processes) or ``"ray"`` (``RayCollector``, ``num_workers`` Ray actors).
+            processes), ``"ray"`` (``RayCollector``, ``num_workers`` Ray actors) or ``"async"``
+            (``MultiAsyncCollector``, one process collecting during the update: batches one update stale).
         env_id: any id :func:`~torchrl_irl.envs.make_env` accepts.
         actor: the stochastic policy; its weights are pushed by ``collector.update_policy_weights_()``.
 
@@ -196,8 +202,10 @@ def make_torchrl_collector(
         raise ValueError(
             f"collector: expected one of {COLLECTOR_KINDS[1:]} here, got {kind!r} ('lean' is GymVectorCollector)."
         )
-    if kind == "torchrl":
-        num_workers = 1
+    if kind in ("torchrl", "async") and num_workers != 1:
+        raise ValueError(
+            f"num_workers: collector={kind!r} runs one worker (all num_envs envs in it), got num_workers={num_workers}."
+        )
     if num_workers < 1 or num_envs % num_workers:
         raise ValueError(
             f"num_workers: expected >= 1 and a divisor of num_envs={num_envs}, got {num_workers} "
@@ -228,6 +236,15 @@ def make_torchrl_collector(
             env_fns,
             actor,
             cat_results=0,
+            weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)},
+            **common,
+        )
+        collector.update_policy_weights_()
+        return collector
+    if kind == "async":
+        collector = MultiAsyncCollector(
+            env_fns,
+            actor,
             weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)},
             **common,
         )

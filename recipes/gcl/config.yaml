@@ -13,7 +13,8 @@ total_frames: 150000
 horizon: null            # H of the trajectories compared by the cost loss; null = the env's time limit
 # collection: lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env);
 # multisync = TorchRL MultiSyncCollector, num_workers processes; ray = TorchRL RayCollector, num_workers Ray actors
-# (pip install -e ".[ray]"; local on 127.0.0.1 unless ray_address). All but lean restart episodes on resume.
+# (pip install -e ".[ray]"; local on 127.0.0.1 unless ray_address); async = TorchRL MultiAsyncCollector, one worker
+# collecting during the update (batches one update stale). All but lean restart episodes on resume.
 # frames_per_batch = num_envs * H keeps every episode inside one batch (one sampling policy per trajectory).
 collector: lean
 num_envs: 8

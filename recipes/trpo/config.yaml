@@ -8,7 +8,8 @@ total_frames: 1000000
 frames_per_batch: 2048     # per TRPO step, summed over num_envs
 # collection: lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env);
 # multisync = TorchRL MultiSyncCollector, num_workers processes; ray = TorchRL RayCollector, num_workers Ray actors
-# (pip install -e ".[ray]"; local on 127.0.0.1 unless ray_address). All but lean restart episodes on resume.
+# (pip install -e ".[ray]"; local on 127.0.0.1 unless ray_address); async = TorchRL MultiAsyncCollector, one worker
+# collecting during the update (batches one update stale). All but lean restart episodes on resume.
 collector: lean
 num_envs: 4
 num_workers: 1            # multisync / ray: worker processes (each steps num_envs // num_workers envs)

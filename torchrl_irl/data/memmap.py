@@ -138,14 +138,14 @@ def obs_norm_from_demos(
     n = demos.shape[0]
     if n < 2:
         raise DemoValidationError(f"observation statistics need >= 2 transitions, the set holds {n}.")
-    total = sq = None
-    for start in range(0, n, chunk_size):
-        x = demos.get("observation")[start : start + chunk_size].to(torch.float64)
-        total = x.sum(0) if total is None else total + x.sum(0)
+    obs = demos.get("observation")
+    total = sum(obs[i : i + chunk_size].sum(0, dtype=torch.float64) for i in range(0, n, chunk_size))
     mean = total / n
-    for start in range(0, n, chunk_size):
-        x = demos.get("observation")[start : start + chunk_size].to(torch.float64) - mean
-        sq = (x * x).sum(0) if sq is None else sq + (x * x).sum(0)
+    mean32 = mean.to(torch.float32)
+    # float32 deviations, float64 sums: one float32 chunk-sized temporary at a time
+    sq = sum(
+        torch.square(obs[i : i + chunk_size] - mean32).sum(0, dtype=torch.float64) for i in range(0, n, chunk_size)
+    )
     std = (sq / (n - 1)).sqrt()
     return ObsNormStats(loc=mean.to(torch.float32), scale=std.to(torch.float32).clamp_min(min_scale))
 
@@ -169,7 +169,10 @@ def add_normalized_observations(
     for prefix, name in (((), "observation_norm"), (("next",), "next_observation_norm")):
         obs = demos.get((*prefix, "observation"))
         out = MemoryMappedTensor.empty(obs.shape, dtype=torch.float32, filename=directory / f"{name}.memmap")
+        buf = torch.empty(min(chunk_size, n), *obs.shape[1:], dtype=torch.float32)  # reused: no per-chunk allocation
         for start in range(0, n, chunk_size):
-            out[start : start + chunk_size] = (obs[start : start + chunk_size] - obs_norm.loc) / obs_norm.scale
+            part = buf[: min(chunk_size, n - start)]
+            torch.sub(obs[start : start + chunk_size], obs_norm.loc, out=part).div_(obs_norm.scale)
+            out[start : start + chunk_size] = part
         demos.set((*prefix, NORM_KEY), out)
     return demos
