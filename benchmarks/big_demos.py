@@ -10,8 +10,9 @@ validated chunk by chunk), computes the observation statistics and ``observation
 BC (``--bc-steps`` minibatches of 256) and GAIL-PPO (``--gail-iterations`` iterations of 2048 frames; the
 discriminator samples 1024 expert rows per update from the files). Resident memory is read from /proc/self/status
 after every phase and every step: ``RssAnon`` (the process's own memory) and ``RssFile`` (pages of mapped files,
-the set's included: page cache, shared and reclaimable). The set is "not loaded whole" when the peak growth of
-``RssAnon`` stays well below the set's size. Writes ``benchmarks/results/big_demos_raw.json`` and ``big_demos.md``.
+the set's included: page cache, shared and reclaimable). The same run at ``--compare`` transitions, in a fresh
+process, separates what grows with the set from the constant cost (allocator, networks, one chunk): the set is
+"not loaded whole" when the extra ``RssAnon`` per extra byte of set stays under 10% (loading it would be 100%+). Writes ``benchmarks/results/big_demos_raw.json`` and ``big_demos.md``.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import argparse
 import json
 import logging
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -95,7 +97,19 @@ def main() -> None:
     p.add_argument("--gail-iterations", type=int, default=3)
     p.add_argument("--out", default=None, help="directory for the set (default: a temporary one, removed after)")
     p.add_argument("--json", default=str(RESULTS / "big_demos_raw.json"))
+    p.add_argument(
+        "--compare", type=int, default=250_000, help="also run this many transitions in a fresh process (0: no)"
+    )
     args = p.parse_args()
+    compare = None
+    if args.compare:  # first, in its own process: the memory of a smaller set, to see what grows with the size
+        with tempfile.TemporaryDirectory() as tmp:
+            small = Path(tmp) / "small.json"
+            cmd = [sys.executable, __file__, "--env", args.env, "--transitions", str(args.compare), "--compare", "0"]
+            cmd += ["--chunk", str(args.chunk), "--bc-steps", str(args.bc_steps)]
+            cmd += ["--gail-iterations", str(args.gail_iterations), "--json", str(small)]
+            subprocess.run(cmd, check=True, capture_output=True)
+            compare = json.loads(small.read_text())
     torch.set_num_threads(1)
     torch.manual_seed(0)
     env = make_env(args.env)
@@ -211,9 +225,14 @@ def main() -> None:
         "peak_rss_anon": peak_anon,
         "peak_rss_anon_growth": growth,
         "growth_fraction_of_set": growth / set_bytes,
-        "not_loaded_whole": growth < 0.25 * set_bytes,
         "phases": phases,
+        "compare": compare,
     }
+    if compare is not None:
+        # Loading the set would add its size; reading it in place adds a constant (allocator, networks, chunks).
+        extra_set = set_bytes - compare["set_bytes"]
+        raw["growth_per_extra_set_byte"] = (growth - compare["peak_rss_anon_growth"]) / extra_set
+        raw["not_loaded_whole"] = raw["growth_per_extra_set_byte"] < 0.1
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps(raw, indent=2))
     mb = 2**20
@@ -232,6 +251,15 @@ def main() -> None:
         f"| {ph['phase']} | {ph['seconds']:.1f} | {ph['RssAnon'] / mb:.0f} | {ph['RssFile'] / mb:.0f} |"
         for ph in phases
     ]
+    if compare is not None:
+        lines += [
+            "",
+            f"The same run at {compare['transitions']:,} transitions (set {compare['set_bytes'] / mb:.0f} MB, in a fresh "
+            f"process): peak `RssAnon` growth {compare['peak_rss_anon_growth'] / mb:.0f} MB. "
+            f"{(set_bytes - compare['set_bytes']) / mb:.0f} MB more set cost "
+            f"{(growth - compare['peak_rss_anon_growth']) / mb:+.0f} MB of process memory "
+            f"({100 * raw['growth_per_extra_set_byte']:.0f}% of the extra size; loading the set whole would be 100%+).",
+        ]
     lines += ["", f"{stamp()}.", f"Command: `{raw['command']}`", ""]
     text = "\n".join(lines)
     print(text)  # noqa: T201 - benchmarks report on stdout

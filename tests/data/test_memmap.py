@@ -169,8 +169,8 @@ def test_bc_and_gail_train_from_memmap_demos(big_set, tmp_path):
 
 @pytest.mark.slow
 def test_one_million_transitions_train_bc_and_gail_with_bounded_memory(tmp_path):
-    """benchmarks/big_demos.py at 1M transitions (HalfCheetah shapes): the process's own memory grows by less than a
-    quarter of the set's size while BC and GAIL sample it (the set is read in place, never loaded whole)."""
+    """benchmarks/big_demos.py at 1M transitions (HalfCheetah shapes) beside 250k: the process's own memory grows by
+    under 10% of the extra set size while BC and GAIL sample it (read in place, never loaded whole)."""
     import json
     import subprocess
     import sys
@@ -182,4 +182,5 @@ def test_one_million_transitions_train_bc_and_gail_with_bounded_memory(tmp_path)
     subprocess.run([*cmd, "--out", str(tmp_path / "set"), "--json", str(out)], check=True, cwd=root)
     raw = json.loads(out.read_text())
     assert raw["transitions"] == 1_000_000 and raw["set_bytes"] > 150 * 2**20
-    assert raw["peak_rss_anon_growth"] < 0.25 * raw["set_bytes"], raw
+    assert raw["compare"]["transitions"] == 250_000
+    assert raw["growth_per_extra_set_byte"] < 0.1 and raw["not_loaded_whole"], raw
