@@ -114,7 +114,8 @@ def main() -> None:
     )
     marks = [(time.perf_counter(), time.process_time())]
     trainer.train(
-        FRAMES_PER_ROUND * (args.rounds + 1), callback=lambda _round: marks.append((time.perf_counter(), time.process_time()))
+        FRAMES_PER_ROUND * (args.rounds + 1),
+        callback=lambda _round: marks.append((time.perf_counter(), time.process_time())),
     )
     wall = [b[0] - a[0] for a, b in zip(marks[1:-1], marks[2:], strict=True)]  # marks[0]->[1]: the warm-up round
     cpu = [b[1] - a[1] for a, b in zip(marks[1:-1], marks[2:], strict=True)]
