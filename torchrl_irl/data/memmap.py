@@ -41,6 +41,15 @@ __all__ = ["add_normalized_observations", "episode_chunks", "obs_norm_from_demos
 DEFAULT_CHUNK = 65_536
 
 
+def _plain(x: torch.Tensor) -> torch.Tensor:
+    """The same storage (the mapped file) as a plain ``torch.Tensor``, for chunk-by-chunk passes.
+
+    Measured (benchmarks/big_demos.py): one statistics pass over 1M rows sliced through the ``MemoryMappedTensor``
+    subclass left ~40 MB of process memory behind; through a plain view of the same pages, none.
+    """
+    return x.as_subclass(torch.Tensor)
+
+
 def save_demos_chunked(chunks: Iterable[TensorDictBase], path: str | os.PathLike, *, num_transitions: int) -> Path:
     """Write ``num_transitions`` transitions, given as consecutive chunks, to a demo memmap directory at ``path``.
 
@@ -138,7 +147,7 @@ def obs_norm_from_demos(
     n = demos.shape[0]
     if n < 2:
         raise DemoValidationError(f"observation statistics need >= 2 transitions, the set holds {n}.")
-    obs = demos.get("observation")
+    obs = _plain(demos.get("observation"))
     total = sum(obs[i : i + chunk_size].sum(0, dtype=torch.float64) for i in range(0, n, chunk_size))
     mean = total / n
     mean32 = mean.to(torch.float32)
@@ -167,7 +176,7 @@ def add_normalized_observations(
     n = demos.shape[0]
     demos = demos.unlock_()
     for prefix, name in (((), "observation_norm"), (("next",), "next_observation_norm")):
-        obs = demos.get((*prefix, "observation"))
+        obs = _plain(demos.get((*prefix, "observation")))
         out = MemoryMappedTensor.empty(obs.shape, dtype=torch.float32, filename=directory / f"{name}.memmap")
         buf = torch.empty(min(chunk_size, n), *obs.shape[1:], dtype=torch.float32)  # reused: no per-chunk allocation
         for start in range(0, n, chunk_size):
