@@ -17,7 +17,7 @@ total_frames: 122880
 # collecting during the update (batches one update stale). All but lean restart episodes on resume.
 collector: lean
 num_envs: 8
-num_workers: 1            # multisync / ray: worker processes (each steps num_envs // num_workers envs)
+num_workers: null         # multisync / ray: worker processes, each steps num_envs // num_workers envs (null: 1)
 ray_address: null         # ray: an existing cluster ("<head-ip>:6379"); null starts a local instance on 127.0.0.1
 frames_per_batch: 2048   # summed over num_envs
 # policy and value networks (observation_norm input: frozen statistics of the demos)

@@ -18,7 +18,7 @@ horizon: null            # H of the trajectories compared by the cost loss; null
 # frames_per_batch = num_envs * H keeps every episode inside one batch (one sampling policy per trajectory).
 collector: lean
 num_envs: 8
-num_workers: 1            # multisync / ray: worker processes (each steps num_envs // num_workers envs)
+num_workers: null         # multisync / ray: worker processes, each steps num_envs // num_workers envs (null: 1)
 ray_address: null         # ray: an existing cluster ("<head-ip>:6379"); null starts a local instance on 127.0.0.1
 frames_per_batch: 1600
 # policy and value networks (observation_norm input: frozen statistics of the demos)

@@ -12,7 +12,7 @@ frames_per_batch: 2048     # per TRPO step, summed over num_envs
 # collecting during the update (batches one update stale). All but lean restart episodes on resume.
 collector: lean
 num_envs: 4
-num_workers: 1            # multisync / ray: worker processes (each steps num_envs // num_workers envs)
+num_workers: null         # multisync / ray: worker processes, each steps num_envs // num_workers envs (null: 1)
 ray_address: null         # ray: an existing cluster ("<head-ip>:6379"); null starts a local instance on 127.0.0.1
 # networks: 64x64 tanh MLPs, tanh-Gaussian policy with a state-independent log-std
 hidden_sizes: [64, 64]

@@ -70,7 +70,7 @@ def main(argv: list[str]) -> dict:
             frames_per_batch=cfg.frames_per_batch,
             total_frames=total,
             seed=seed,
-            num_workers=cfg.num_workers,
+            num_workers=cfg.num_workers or 1,
             ray_address=cfg.ray_address,
         )
 

@@ -189,7 +189,7 @@ def run_adversarial(
             frames_per_batch=cfg.frames_per_batch,
             total_frames=total,
             seed=seed,
-            num_workers=cfg.get("num_workers", 1),
+            num_workers=cfg.get("num_workers") or 1,
             ray_address=cfg.get("ray_address", None),
         )
 
