@@ -184,3 +184,24 @@ def test_ray_collector_on_loopback_only_meets_the_contract_and_runs_gail(tmp_pat
         if not _is_loopback(_host(row[2])) or (row[1] not in ("LISTEN", "UNCONN") and not _is_loopback(_host(row[3])))
     ]
     assert not outside, f"sockets outside 127.0.0.0/8: {outside}"
+
+
+@pytest.mark.parametrize(
+    ("collector", "num_workers"),
+    [("torchrl", 1), pytest.param("multisync", 2, marks=pytest.mark.slow)],  # ~30 s of process start-up under load
+)
+def test_gail_checkpoints_and_resumes_with_episodes_restarted(tmp_path, caplog, collector, num_workers):
+    """A TorchRL collector through the GAIL recipe: 2 batches, stop, resume to 4; the resumed run restores its
+    counters and restarts the episodes in progress (and says so) -- the lean path's bitwise resume is not claimed."""
+    from tests.recipes._adversarial import TINY
+    from tests.recipes.conftest import load_recipe
+
+    gail = load_recipe("gail")
+    args = [*TINY, "discriminator_hidden_sizes=[16,16]", "policy_optimizer=ppo", f"collector={collector}"]
+    args.append(f"num_workers={num_workers}")
+    first = gail.main([*args, "total_frames=512", f"log_dir={tmp_path}"])
+    assert first["env_steps"] == 512 and first["batches"] == 2
+    with caplog.at_level("WARNING"):
+        resumed = gail.main([*args, "total_frames=1024", "resume=true", f"log_dir={tmp_path}"])
+    assert resumed["env_steps"] == 1024 and resumed["batches"] == 4 and resumed["env_steps_this_session"] == 512
+    assert any("restarts the episodes in progress" in r.getMessage() for r in caplog.records)
