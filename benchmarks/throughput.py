@@ -135,14 +135,29 @@ def gymenv_collector(env_id: str, actor, obs_norm: ObsNormStats, num_envs: int, 
     )
 
 
-def run_mode(mode: str, env_id: str, iterations: int, seed: int = 0, compile: bool = False) -> dict:
+# GAIL-TRPO (--optimizer trpo): the GAIL recipe's TRPO defaults, with the HalfCheetah max_kl of benchmarks/adversarial.py
+TRPO_HPARAMS = {
+    "max_kl": 0.01,
+    "damping": 0.1,
+    "cg_iters": 10,
+    "backtrack_iters": 10,
+    "backtrack_coeff": 0.8,
+    "critic_lr": 1e-3,
+    "critic_epochs": 5,
+    "critic_minibatch_size": 64,
+}
+
+
+def run_mode(
+    mode: str, env_id: str, iterations: int, seed: int = 0, compile: bool = False, optimizer: str = "ppo"
+) -> dict:
     """Time ``iterations`` adversarial iterations (after one warm-up iteration) in ``mode``.
 
     Returns the median over iterations of each stage's wall and CPU seconds (a shared machine makes single
     iterations noisy).
     """
     torch.manual_seed(seed)
-    cfg = _Cfg(HPARAMS, ppo_fast_path=mode != "torchrl", ppo_compile=compile)
+    cfg = _Cfg(HPARAMS, **TRPO_HPARAMS, ppo_fast_path=mode != "torchrl", ppo_compile=compile)
     probe = make_env(env_id)
     demos = _demos(env_id, probe)
     obs_norm = ObsNormStats.from_observations(demos["observation"])
@@ -160,7 +175,7 @@ def run_mode(mode: str, env_id: str, iterations: int, seed: int = 0, compile: bo
         agent_batch_size=cfg.discriminator_batch_size,
         generator=torch.Generator().manual_seed(seed + 1),
     )
-    update, _ = build_policy_update("ppo", actor, critic, cfg, generator=torch.Generator().manual_seed(seed + 2))
+    update, _ = build_policy_update(optimizer, actor, critic, cfg, generator=torch.Generator().manual_seed(seed + 2))
     total = (iterations + 1) * cfg.frames_per_batch
     kind, _, workers = mode.partition("-")
     if kind == "gymenv":
@@ -216,12 +231,18 @@ def run_mode(mode: str, env_id: str, iterations: int, seed: int = 0, compile: bo
         "cpu": cpu,
         "steps_per_s": frames / sum(wall.values()),
         "steps_per_cpu_s": frames / sum(cpu.values()),
-        "ppo_fast_path": update.fast,
+        "ppo_fast_path": getattr(update, "fast", None),
     }
 
 
 def format_results(
-    env_id: str, results: list[dict], raw: tuple[float, float], iterations: int, repeats: int, modes: list[str]
+    env_id: str,
+    results: list[dict],
+    raw: tuple[float, float],
+    iterations: int,
+    repeats: int,
+    modes: list[str],
+    optimizer: str = "ppo",
 ) -> str:
     stages = [s for s in STAGES if s in results[0]["wall"]]
     head = "| stage | " + " | ".join(f"{r['mode']} wall s | {r['mode']} CPU s" for r in results) + " |"
@@ -239,18 +260,32 @@ def format_results(
         + " |"
     )
     return (
-        f"### Adversarial iteration throughput, {env_id} (GAIL, PPO)\n\n"
-        "2048 frames per batch (8 envs × 256 steps), 10 PPO epochs, minibatch 64, 64×64 tanh networks, "
-        f"{HPARAMS['num_discriminator_updates']} discriminator updates of {HPARAMS['discriminator_batch_size']} "
+        f"### Adversarial iteration throughput, {env_id} (GAIL, {optimizer.upper()})\n\n"
+        + (
+            "2048 frames per batch (8 envs × 256 steps), 10 PPO epochs, minibatch 64, 64×64 tanh networks, "
+            if optimizer == "ppo"
+            else f"2048 frames per batch (8 envs × 256 steps), one TRPO step (max_kl {TRPO_HPARAMS['max_kl']}, "
+            f"{TRPO_HPARAMS['cg_iters']} CG iterations) + {TRPO_HPARAMS['critic_epochs']} value epochs of minibatch "
+            f"{TRPO_HPARAMS['critic_minibatch_size']}, 64×64 tanh networks, "
+        )
+        + f"{HPARAMS['num_discriminator_updates']} discriminator updates of {HPARAMS['discriminator_batch_size']} "
         f"per side. Seconds per iteration: median of {iterations} iterations after one warm-up, best of {repeats} "
         "interleaved repeats (a shared machine only ever adds time).\n\n"
         + "\n".join(lines)
+        + (
+            f"\n\nlean / raw gymnasium stepping (wall): {lean_ratio:.2f}×."
+            if (lean_ratio := next((r["steps_per_s"] / raw[0] for r in results if r["mode"] == "lean"), None))
+            else ""
+        )
         + f"\n\nRaw gymnasium {env_id} stepping in the same process (random actions, best repeat): {raw[0]:.0f} steps/s wall, "
         f"{raw[1]:.0f} per CPU-s. {stamp()}.\n"
         "CPU s are the driver process's only: modes with worker processes (gymenv, multisync, async, ray) leave "
         "the workers' stepping out of them, so compare those on wall time.\n"
         f"Command: `python benchmarks/throughput.py --env {env_id} --iterations {iterations} --repeats {repeats} "
-        f"--modes {' '.join(modes)}" + (" --compile" if any("compile" in r["mode"] for r in results) else "") + "`\n"
+        f"--modes {' '.join(modes)}"
+        + (f" --optimizer {optimizer}" if optimizer != "ppo" else "")
+        + (" --compile" if any("compile" in r["mode"] for r in results) else "")
+        + "`\n"
     )
 
 
@@ -274,6 +309,9 @@ def main() -> None:
     p.add_argument("--modes", nargs="+", default=["torchrl", "lean"], choices=MODES)
     p.add_argument("--compile", action="store_true", help="also time lean with torch.compile'd PPO minibatches")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument(
+        "--optimizer", default="ppo", choices=["ppo", "trpo"], help="the policy step (GAIL-PPO or GAIL-TRPO)"
+    )
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     variants = [(mode, False) for mode in args.modes] + ([("lean", True)] if args.compile else [])
@@ -291,13 +329,14 @@ def main() -> None:
         for _ in range(args.repeats):
             raws.append(pool.submit(raw_gym_steps_per_s, args.env).result())
             for mode, compile in variants:
-                job = pool.submit(run_mode, mode, args.env, args.iterations, compile=compile)
+                job = pool.submit(run_mode, mode, args.env, args.iterations, compile=compile, optimizer=args.optimizer)
                 runs[(mode, compile)].append(job.result())
     results = [best_of(runs[v]) for v in variants]
     raw = (max(r[0] for r in raws), max(r[1] for r in raws))
-    text = format_results(args.env, results, raw, args.iterations, args.repeats, args.modes)
+    text = format_results(args.env, results, raw, args.iterations, args.repeats, args.modes, args.optimizer)
     print(text)  # noqa: T201 - benchmarks report on stdout
-    write_result(f"throughput_{args.env}.md" if args.env != "HalfCheetah-v5" else "throughput.md", text)
+    name = f"throughput_{args.env}" if args.env != "HalfCheetah-v5" else "throughput"
+    write_result(name + ("_trpo" if args.optimizer == "trpo" else "") + ".md", text)
 
 
 if __name__ == "__main__":
