@@ -2,7 +2,8 @@
 
 Layers, lowest first (a module may import its own package and any lower layer, never a higher one)::
 
-    integrity, config_schema  →  envs, networks, tabular, cli  →  modules  →  eval, collectors  →  data  →  rewards, metrics, dagger, control
+    integrity, config_schema  →  envs, networks, tabular, cli  →  modules  →  eval, collectors, distributed  →  data
+        →  rewards, metrics, dagger, control
         →  objectives, conditional  →  trainers
 
 ``recipes/`` and ``benchmarks/`` sit above all of them. The test parses every module (so a function-local or
@@ -23,7 +24,7 @@ LAYERS = [
     {"integrity", "config_schema"},
     {"envs", "networks", "tabular", "cli"},
     {"modules"},
-    {"eval", "collectors"},
+    {"eval", "collectors", "distributed"},
     {"data"},
     {"rewards", "metrics", "dagger", "control"},
     {"objectives", "conditional"},

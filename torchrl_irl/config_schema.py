@@ -54,6 +54,8 @@ NULLABLE: dict[str, str] = {
     "demo_path": "str",
     "run_name": "str",
     "export_dir": "str",
+    "num_workers": "int",
+    "ray_address": "str",
 }
 # lists of names (not sizes)
 _STR_LISTS = {"resume_override"}
