@@ -1,6 +1,6 @@
 """GAIL (Ho & Ermon 2016, arXiv:1606.03476) on the shipped expert demonstrations, with TRPO or PPO.
 
-    python recipes/gail/train.py                        # Pendulum-v1, TRPO: < 1 min on 2 cores, score ~0.95-1.0
+    python recipes/gail/train.py                        # Pendulum-v1, TRPO: ~1 min on 2 cores (score: README, "What each default command gives")
     python recipes/gail/train.py policy_optimizer=ppo   # TorchRL's ClipPPOLoss
     python recipes/gail/train.py env=HalfCheetah-v5 num_demos=25 gamma=0.99 max_kl=0.01 total_frames=3000000
 
