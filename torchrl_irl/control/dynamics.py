@@ -12,6 +12,8 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 
+import gymnasium as gym
+import mujoco
 import numpy as np
 import torch
 
@@ -115,8 +117,6 @@ class MujocoDynamics(Dynamics):
     """
 
     def __init__(self, model, frame_skip: int, *, eps: float = 1e-6, centered: bool = True) -> None:
-        import mujoco
-
         if model.nq != model.nv or model.na != 0:
             raise ValueError(
                 f"MujocoDynamics: the state (qpos, qvel) must be the tangent space; got nq={model.nq}, nv={model.nv}, "
@@ -124,7 +124,7 @@ class MujocoDynamics(Dynamics):
             )
         if frame_skip < 1:
             raise ValueError(f"frame_skip: expected >= 1, got {frame_skip}.")
-        self._mj = mujoco
+        self._mj = mujoco  # one handle on the bindings for the hot loops
         self.model, self.frame_skip, self.eps, self.centered = model, frame_skip, eps, centered
         self.data = mujoco.MjData(model)
         self.nq, self.nu = model.nq, model.nu
@@ -133,8 +133,6 @@ class MujocoDynamics(Dynamics):
     @classmethod
     def from_env(cls, env_id: str, **kwargs) -> MujocoDynamics:
         """The model and ``frame_skip`` of a gymnasium MuJoCo env (e.g. ``InvertedPendulum-v5``)."""
-        import gymnasium as gym
-
         env = gym.make(env_id)
         base = env.unwrapped
         if not hasattr(base, "model") or not hasattr(base, "frame_skip"):

@@ -1,0 +1,292 @@
+"""Guided Policy Search by dual gradient descent: the loop, its diagnostics, and evaluation on the env.
+
+One iteration, exactly the deck's three steps (``000_…``, "How to Solve this Optimization?") on the augmented
+Lagrangian ``L(τ, θ, λ) = c(τ) + Σ_t λ_tᵀ (π_θ(x_t) − u_t) + ρ/2 ‖π_θ(x_t) − u_t‖²``:
+
+1. ``τ ← argmin_τ L``: iLQR from every initial condition, warm-started at the previous controls, on
+   :class:`~torchrl_irl.control.lagrangian.AugmentedLagrangianCost` (the policy frozen);
+2. ``θ ← argmin_θ L``: supervised regression on all ``(x_t, u_t)`` with
+   :class:`~torchrl_irl.objectives.gps.GPSPolicyLoss` (``c(τ)`` is constant in ``θ``);
+3. ``λ ← λ + α (π_θ(x_t) − u_t)``: the dual step — ``dL/dλ_t`` is the constraint residual — with
+   ``α = dual_lr`` (default: ``ρ``, the method of multipliers);
+
+then ``ρ ← min(ρ · rho_growth, rho_max)`` (the documented schedule: geometric growth from ``rho_init``, capped).
+
+With ``dynamics="lg"`` the trajectory step first samples rollouts of the current linear-Gaussian controller
+``u = ū_t + K_t (x − x̄_t) + σ ε`` in the simulator, fits time-varying linear-Gaussian dynamics per condition
+(:class:`~torchrl_irl.control.dynamics.LinearGaussianDynamics`) and runs iLQR on the fit (Levine & Abbeel 2014);
+those rollouts are the env samples GPS uses.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+
+from torchrl_irl.control import ILQR, ILQRResult, LinearGaussianDynamics, trajectory_cost
+from torchrl_irl.control.lagrangian import AugmentedLagrangianCost
+from torchrl_irl.control.tasks import ControlTask
+from torchrl_irl.objectives.gps import GPSPolicyLoss
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["GuidedPolicySearch", "evaluate_ilqr", "evaluate_policy", "policy_function"]
+
+
+def policy_function(actor: TensorDictModule) -> Callable[[torch.Tensor], torch.Tensor]:
+    """The actor as a plain-tensor function ``obs (..., d) -> action (..., m)`` in the caller's dtype."""
+    net = actor.module
+
+    def fn(obs: torch.Tensor) -> torch.Tensor:
+        dtype = next(net.parameters()).dtype
+        return net(obs.to(dtype)).to(obs.dtype)
+
+    return fn
+
+
+class GuidedPolicySearch:
+    """The GPS loop on a :class:`~torchrl_irl.control.tasks.ControlTask` (see the module docstring).
+
+    Args:
+        task: dynamics, cost and observation map.
+        loss: the policy loss (its actor is the policy being trained).
+        optimizer: over ``loss.parameters()``.
+        initial_states: ``(B, n)``, one optimised trajectory each.
+
+    Keyword Args:
+        rho_init, rho_growth, rho_max: the penalty schedule ``ρ_k = min(rho_init · rho_growth^k, rho_max)``.
+        dual_lr: the dual step ``α`` (``None``: ``α = ρ``); ``0`` disables the dual step (penalty only).
+        policy_epochs, minibatch_size: the supervised step per iteration.
+        ilqr_iterations: iLQR iterations per trajectory step (the first step runs ``first_ilqr_iterations``).
+        dynamics: ``"model"`` (the task's) or ``"lg"`` (fitted linear-Gaussian, see the module docstring).
+        lg_samples, lg_noise: rollouts per condition and the exploration noise ``σ`` for ``"lg"``.
+        generator: for minibatch order and the ``"lg"`` exploration noise.
+    """
+
+    def __init__(
+        self,
+        task: ControlTask,
+        loss: GPSPolicyLoss,
+        optimizer: torch.optim.Optimizer,
+        initial_states: torch.Tensor,
+        *,
+        rho_init: float = 1.0,
+        rho_growth: float = 1.5,
+        rho_max: float = 100.0,
+        dual_lr: float | None = None,
+        policy_epochs: int = 50,
+        minibatch_size: int = 256,
+        ilqr_iterations: int = 10,
+        first_ilqr_iterations: int = 100,
+        dynamics: str = "model",
+        lg_samples: int = 20,
+        lg_noise: float = 0.1,
+        generator: torch.Generator | None = None,
+    ) -> None:
+        if dynamics not in ("model", "lg"):
+            raise ValueError(f"dynamics: expected 'model' or 'lg', got {dynamics!r}.")
+        if initial_states.dim() != 2 or initial_states.shape[-1] != task.state_dim:
+            raise ValueError(
+                f"initial_states: expected (B, {task.state_dim}) for {task.env_id}, got {tuple(initial_states.shape)}."
+            )
+        if rho_init <= 0 or rho_growth < 1 or rho_max < rho_init:
+            raise ValueError(
+                f"rho schedule: expected rho_init > 0, rho_growth >= 1, rho_max >= rho_init; got {rho_init}, "
+                f"{rho_growth}, {rho_max}."
+            )
+        self.task, self.loss, self.optimizer = task, loss, optimizer
+        self.x0 = initial_states.to(torch.float64)
+        self.rho_init, self.rho_growth, self.rho_max, self.dual_lr = rho_init, rho_growth, rho_max, dual_lr
+        self.policy_epochs, self.minibatch_size = policy_epochs, minibatch_size
+        self.ilqr_iterations, self.first_ilqr_iterations = ilqr_iterations, first_ilqr_iterations
+        self.dynamics_source, self.lg_samples, self.lg_noise = dynamics, lg_samples, lg_noise
+        self.generator = generator if generator is not None else torch.Generator().manual_seed(0)
+        self.policy = policy_function(loss.actor_network)
+        B, T, m = self.x0.shape[0], task.horizon, task.action_dim
+        self.iteration = 0
+        self.rho = rho_init
+        self.multipliers = torch.zeros(B, T, m, dtype=torch.float64)
+        self.U = task.initial_guess(self.x0, T).to(torch.float64)
+        self.K = torch.zeros(B, T, m, task.state_dim, dtype=torch.float64)
+        self.X = task.dynamics.rollout(self.x0, self.U)
+        self.env_samples = 0
+        self.model_steps = 0
+        self.last_ilqr: ILQRResult | None = None
+
+    # ------------------------------------------------------------------ state (checkpoints)
+    def state_dict(self) -> dict:
+        return {
+            "iteration": self.iteration,
+            "rho": self.rho,
+            "multipliers": self.multipliers,
+            "U": self.U,
+            "K": self.K,
+            "X": self.X,
+            "env_samples": self.env_samples,
+            "model_steps": self.model_steps,
+            "generator": self.generator.get_state(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.iteration, self.rho = int(state["iteration"]), float(state["rho"])
+        self.multipliers, self.U, self.K, self.X = state["multipliers"], state["U"], state["K"], state["X"]
+        self.env_samples, self.model_steps = int(state["env_samples"]), int(state["model_steps"])
+        self.generator.set_state(state["generator"])
+
+    # ------------------------------------------------------------------ the three steps
+    def _fit_lg(self) -> LinearGaussianDynamics:
+        """Sample the current linear-Gaussian controller in the simulator; fit dynamics per condition."""
+        B, N, T = self.x0.shape[0], self.lg_samples, self.task.horizon
+        sim = self.task.dynamics
+        x = self.x0.repeat_interleave(N, 0)
+        Xbar, Ubar, K = (v.repeat_interleave(N, 0) for v in (self.X, self.U, self.K))
+        xs, us = [x], []
+        for t in range(T):
+            noise = self.lg_noise * torch.randn(B * N, self.task.action_dim, generator=self.generator, dtype=x.dtype)
+            u = Ubar[:, t] + (K[:, t] @ (xs[-1] - Xbar[:, t]).unsqueeze(-1)).squeeze(-1) + noise
+            u = torch.maximum(torch.minimum(u, self.task.control_high), self.task.control_low)
+            us.append(u)
+            xs.append(sim.step(xs[-1], u, t))
+        self.env_samples += B * N * T
+        X, U = torch.stack(xs, 1), torch.stack(us, 1)
+        return LinearGaussianDynamics.fit(X.view(B, N, T + 1, -1), U.view(B, N, T, -1), regularization=1e-6)
+
+    def trajectory_step(self) -> ILQRResult:
+        cost = AugmentedLagrangianCost(self.task.cost, self.policy, self.task.observation, self.multipliers, self.rho)
+        dynamics = self.task.dynamics if self.dynamics_source == "model" else self._fit_lg()
+        iters = self.first_ilqr_iterations if self.iteration == 0 else self.ilqr_iterations
+        solver = ILQR(
+            dynamics,
+            cost,
+            max_iterations=iters,
+            control_low=self.task.control_low,
+            control_high=self.task.control_high,
+        )
+        res = solver.solve(self.x0, self.U)
+        if self.dynamics_source == "lg":
+            # the fitted model's trajectory is a prediction: the controller's real states come from the simulator
+            res.X = self.task.dynamics.rollout(self.x0, res.U)
+            self.env_samples += self.x0.shape[0] * self.task.horizon
+        else:
+            self.model_steps += int(res.iterations.sum()) * len(solver.step_sizes) * self.task.horizon
+        self.X, self.U, self.K = res.X, res.U, res.K
+        return res
+
+    def _pairs(self) -> TensorDict:
+        T = self.task.horizon
+        obs = self.task.observation(self.X[:, :T]).float()
+        return TensorDict(
+            {"observation": obs, "action": self.U.float(), "lagrange_multiplier": self.multipliers.float()},
+            batch_size=[self.x0.shape[0], T],
+        ).reshape(-1)
+
+    def policy_step(self) -> float:
+        data = self._pairs()
+        self.loss.rho = self.rho
+        n = data.shape[0]
+        last = float("nan")
+        for _ in range(self.policy_epochs):
+            perm = torch.randperm(n, generator=self.generator)
+            for start in range(0, n, self.minibatch_size):
+                out = self.loss(data[perm[start : start + self.minibatch_size]])
+                self.optimizer.zero_grad()
+                out["loss_gps"].backward()
+                self.optimizer.step()
+                last = out["loss_gps"].item()
+        return last
+
+    def residual(self) -> torch.Tensor:
+        """``π_θ(o(x_t)) − u_t`` on the current trajectories, ``(B, T, m)``."""
+        T = self.task.horizon
+        with torch.no_grad():
+            return self.policy(self.task.observation(self.X[:, :T])) - self.U
+
+    def dual_step(self, residual: torch.Tensor) -> None:
+        alpha = self.rho if self.dual_lr is None else self.dual_lr
+        self.multipliers = self.multipliers + alpha * residual
+
+    def step(self) -> dict[str, float]:
+        """One GPS iteration; returns its diagnostics."""
+        res = self.trajectory_step()
+        loss_value = self.policy_step()
+        r = self.residual()
+        norm = r.norm(dim=-1)
+        self.dual_step(r)
+        accepted = res.step_sizes[res.step_sizes > 0]
+        diagnostics = {
+            "cost": trajectory_cost(self.task.cost, self.X, self.U).mean().item(),
+            "lagrangian": res.cost.mean().item(),
+            "constraint_violation_mean": norm.mean().item(),
+            "constraint_violation_max": norm.max().item(),
+            "dual_norm": self.multipliers.norm(dim=-1).mean().item(),
+            "rho": self.rho,
+            "ilqr_iterations": res.iterations.float().mean().item(),
+            "ilqr_step_size_mean": accepted.mean().item() if accepted.numel() else 0.0,
+            "ilqr_accepted_fraction": (res.step_sizes > 0).float().mean().item() if res.step_sizes.numel() else 0.0,
+            "loss_gps": loss_value,
+            "env_samples": float(self.env_samples),
+        }
+        self.rho = min(self.rho * self.rho_growth, self.rho_max)
+        self.iteration += 1
+        return diagnostics
+
+
+# ---------------------------------------------------------------------- evaluation on the env (true reward)
+def _run_episode(env, seed: int, act: Callable[[np.ndarray, np.ndarray, int], np.ndarray], get_state) -> float:
+    obs, _ = env.reset(seed=int(seed))
+    total = 0.0
+    t = 0
+    while True:
+        action = act(obs, get_state(env), t)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        total += float(reward)
+        t += 1
+        if terminated or truncated:
+            return total
+
+
+def evaluate_policy(task: ControlTask, actor: TensorDictModule, seeds: list[int]) -> np.ndarray:
+    """Env returns of the policy alone (no controller, no model), one episode per reset seed."""
+    policy = policy_function(actor)
+    env = task.make_env()
+    low, high = task.control_low.numpy(), task.control_high.numpy()
+
+    def act(obs, state, t):
+        with torch.no_grad():
+            a = policy(torch.as_tensor(obs, dtype=torch.float64)[None])[0].numpy()
+        return np.clip(a, low, high)
+
+    returns = np.array([_run_episode(env, s, act, task.get_state) for s in seeds])
+    env.close()
+    return returns
+
+
+def evaluate_ilqr(task: ControlTask, seeds: list[int], *, max_iterations: int = 100) -> tuple[np.ndarray, ILQRResult]:
+    """Env returns of the iLQR feedback controller ``u = ū_t + K_t (x − x̄_t)`` optimised from each reset state."""
+    x0 = task.initial_states(seeds)
+    solver = ILQR(
+        task.dynamics,
+        task.cost,
+        max_iterations=max_iterations,
+        control_low=task.control_low,
+        control_high=task.control_high,
+    )
+    res = solver.solve(x0, task.initial_guess(x0, task.horizon).to(torch.float64))
+    env = task.make_env()
+    low, high = task.control_low.numpy(), task.control_high.numpy()
+    returns = []
+    for b, s in enumerate(seeds):
+
+        def act(obs, state, t, b=b):
+            x = torch.as_tensor(state, dtype=torch.float64)
+            u = res.U[b, t] + res.K[b, t] @ (x - res.X[b, t])
+            return np.clip(u.numpy(), low, high)
+
+        returns.append(_run_episode(env, s, act, task.get_state))
+    env.close()
+    return np.array(returns), res
