@@ -1,0 +1,118 @@
+"""The GPS loop: the dual step drives the constraint violation down on a toy problem, and the seeded learning
+check — the neural policy alone, from held-out initial states, reaches 0.9 of the iLQR controller on Pendulum."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from tensordict.nn import TensorDictModule
+from torch import nn
+
+from torchrl_irl.control import QuadraticCost, TorchDynamics
+from torchrl_irl.control.tasks import ControlTask, make_task
+from torchrl_irl.eval import normalized_score
+from torchrl_irl.objectives.gps import GPSPolicyLoss
+from torchrl_irl.trainers.gps import GuidedPolicySearch, evaluate_ilqr, evaluate_policy
+
+D = torch.float64
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _toy_task() -> ControlTask:
+    """A double integrator with a time-invariant linear policy class: the finite-horizon LQR controller is
+    time-varying, so π_θ(x_t) = u_t only holds once the trajectories bend towards the policy."""
+    A = torch.tensor([[1.0, 0.1], [0.0, 1.0]], dtype=D)
+    B = torch.tensor([[0.0], [0.1]], dtype=D)
+    inf = torch.full((1,), float("inf"), dtype=D)
+    return ControlTask(
+        env_id="toy",
+        horizon=20,
+        dynamics=TorchDynamics(lambda x, u: x @ A.T + u @ B.T, 2, 1),
+        cost=QuadraticCost(torch.eye(2, dtype=D), 0.1 * torch.eye(1, dtype=D), Q_final=10 * torch.eye(2, dtype=D)),
+        observation=lambda x: x,
+        get_state=None,
+        initial_guess=lambda x0, T: x0.new_zeros(x0.shape[0], T, 1),
+        control_low=-inf,
+        control_high=inf,
+    )
+
+
+def _toy_run(dual_lr: float | None, iterations: int = 12) -> list[dict]:
+    torch.manual_seed(0)
+    task = _toy_task()
+    actor = TensorDictModule(nn.Linear(2, 1, bias=False), in_keys=["observation"], out_keys=["action"])
+    loss = GPSPolicyLoss(actor)
+    x0 = torch.tensor([[1.0, 0.0], [-1.0, 1.0], [0.5, -1.0], [0.0, 2.0]], dtype=D)
+    gps = GuidedPolicySearch(
+        task,
+        loss,
+        torch.optim.Adam(loss.parameters(), lr=0.05),
+        x0,
+        rho_init=1.0,
+        rho_growth=1.0,
+        rho_max=1.0,
+        dual_lr=dual_lr,
+        policy_epochs=100,
+        minibatch_size=80,
+        ilqr_iterations=5,
+        first_ilqr_iterations=5,
+    )
+    return [gps.step() for _ in range(iterations)]
+
+
+def test_dual_step_reduces_the_constraint_violation():
+    with_dual = _toy_run(dual_lr=None)
+    penalty_only = _toy_run(dual_lr=0.0)
+    v_dual = [d["constraint_violation_mean"] for d in with_dual]
+    v_pen = [d["constraint_violation_mean"] for d in penalty_only]
+    # same first iteration (λ = 0 in both); afterwards the multipliers pull τ and π_θ together
+    assert v_dual[0] == pytest.approx(v_pen[0])
+    assert v_dual[-1] < 0.25 * v_dual[0], v_dual
+    assert v_dual[-1] < 0.25 * v_pen[-1], (v_dual[-1], v_pen[-1])
+    assert with_dual[-1]["dual_norm"] > 0 and penalty_only[-1]["dual_norm"] == 0
+    for d in with_dual:  # the diagnostics the issue asks for, every iteration
+        for key in (
+            "cost",
+            "constraint_violation_mean",
+            "constraint_violation_max",
+            "dual_norm",
+            "ilqr_iterations",
+            "ilqr_step_size_mean",
+        ):
+            assert torch.isfinite(torch.tensor(d[key])), key
+
+
+def test_gps_policy_reaches_ilqr_on_pendulum_from_held_out_states():
+    torch.manual_seed(0)
+    task = make_task("Pendulum-v1")
+    net = nn.Sequential(nn.Linear(3, 64), nn.Tanh(), nn.Linear(64, 64), nn.Tanh(), nn.Linear(64, 1))
+    actor = TensorDictModule(net, in_keys=["observation"], out_keys=["action"])
+    loss = GPSPolicyLoss(actor)
+    train_states = task.initial_states(list(range(12)))
+    gps = GuidedPolicySearch(
+        task,
+        loss,
+        torch.optim.Adam(loss.parameters(), lr=3e-3),
+        train_states,
+        policy_epochs=30,
+        ilqr_iterations=5,
+        first_ilqr_iterations=30,
+    )
+    history = [gps.step() for _ in range(4)]
+    assert history[-1]["constraint_violation_mean"] < history[0]["constraint_violation_mean"]
+    held_out = list(range(10_000, 10_008))
+    policy_returns = evaluate_policy(task, actor, held_out)
+    ilqr_returns, _ = evaluate_ilqr(task, held_out, max_iterations=30)
+    meta = json.loads((Path(__file__).parents[2] / "assets/experts/Pendulum-v1/metadata.json").read_text())
+    score = normalized_score(policy_returns.mean(), ilqr_returns.mean(), meta["random_return_mean"])
+    assert score >= 0.9, (policy_returns.mean(), ilqr_returns.mean(), score)
