@@ -35,7 +35,7 @@ from torchrl_irl.objectives.gps import GPSPolicyLoss
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["GuidedPolicySearch", "evaluate_ilqr", "evaluate_policy", "policy_function"]
+__all__ = ["GuidedPolicySearch", "evaluate_ilqr", "evaluate_policy", "evaluate_random", "policy_function"]
 
 
 def policy_function(actor: TensorDictModule) -> Callable[[torch.Tensor], torch.Tensor]:
@@ -290,3 +290,13 @@ def evaluate_ilqr(task: ControlTask, seeds: list[int], *, max_iterations: int = 
         returns.append(_run_episode(env, s, act, task.get_state))
     env.close()
     return np.array(returns), res
+
+
+def evaluate_random(task: ControlTask, seeds: list[int], *, seed: int = 0) -> np.ndarray:
+    """Env returns of a uniform random policy within the action bounds (the 0 of a normalised score)."""
+    rng = np.random.default_rng(seed)
+    env = task.make_env()
+    low, high = task.control_low.numpy(), task.control_high.numpy()
+    returns = np.array([_run_episode(env, s, lambda o, st, t: rng.uniform(low, high), task.get_state) for s in seeds])
+    env.close()
+    return returns

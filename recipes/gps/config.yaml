@@ -1,0 +1,40 @@
+# Guided Policy Search (dual gradient descent: iLQR trajectories <-> supervised policy <-> multipliers).
+#   python recipes/gps/train.py                                   # Pendulum-v1 swing-up, analytic model (~1 min)
+#   python recipes/gps/train.py env=InvertedPendulum-v5           # MuJoCo finite-difference derivatives
+#   python recipes/gps/train.py env=Reacher-v5 num_conditions=32
+#   python recipes/gps/train.py env=InvertedPendulum-v5 dynamics=lg   # fitted linear-Gaussian dynamics
+env: Pendulum-v1
+seed: 0
+device: cpu
+num_threads: 1
+iterations: 8              # GPS iterations (the natural budget)
+total_frames: null         # cap on env samples (dynamics=lg only; the model-based runs use none): stop once passed
+# trajectories: one per initial condition, drawn by env.reset(seed=seed * 1000 + i)
+num_conditions: 16
+horizon: null              # default: the env's episode length (InvertedPendulum: 250, see README)
+initial_guess: auto        # auto (Pendulum: energy-pumping rollout; others: zeros) | zeros
+dynamics: model            # model (Pendulum: torch equations; MuJoCo: mjd_transitionFD) | lg (fitted linear-Gaussian)
+lg_samples: 20             # dynamics=lg: rollouts per condition and iteration
+lg_noise: 0.1              # dynamics=lg: exploration noise on the controls
+ilqr_iterations: 5         # per trajectory step (warm-started)
+first_ilqr_iterations: 100 # the first trajectory step (from the initial guess)
+# augmented Lagrangian: rho_k = min(rho_init * rho_growth^k, rho_max); dual step lambda += dual_lr * residual
+rho_init: 1.0
+rho_growth: 1.5
+rho_max: 100.0
+dual_lr: null              # null: dual_lr = rho (method of multipliers); 0: no dual step (penalty only)
+# policy (deterministic MLP on the env observation) and its supervised step
+hidden_sizes: [64, 64]
+lr: 3.0e-3
+policy_epochs: 30
+minibatch_size: 256
+# evaluation: the policy alone and the iLQR controller, from held-out resets (seeds 10000 + seed * 100 + i)
+eval_episodes: 10
+eval_ilqr_iterations: 100
+# recipe conventions
+log_dir: runs
+run_name: null
+checkpoint_dir: null
+checkpoint_interval: 1     # iterations
+resume: false
+progress: true

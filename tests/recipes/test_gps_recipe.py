@@ -1,0 +1,68 @@
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from tests.recipes.conftest import read_scalars, tb_event_files
+
+TINY = [
+    "num_conditions=3",
+    "first_ilqr_iterations=5",
+    "ilqr_iterations=2",
+    "policy_epochs=2",
+    "hidden_sizes=[16,16]",
+    "eval_episodes=2",
+    "eval_ilqr_iterations=5",
+    "progress=false",
+]
+
+
+def _params(run_dir):
+    from torchrl.checkpoint import Checkpoint
+
+    ckpts = sorted((run_dir / "checkpoints").iterdir())
+    return Checkpoint.read_component(ckpts[-1], "loss"), Checkpoint.read_component(ckpts[-1], "gps")
+
+
+def test_gps_recipe_smoke_logs_diagnostics_checkpoints_and_summary(recipe, tmp_path):
+    summary = recipe("gps").main([*TINY, "iterations=2", f"log_dir={tmp_path}"])
+    run_dir = tmp_path / "gps_Pendulum-v1_seed0"
+    saved = json.loads((run_dir / "summary.json").read_text())
+    for key in ("final_return_mean", "ilqr_return_mean", "random_return_mean", "fraction_of_ilqr", "env_steps"):
+        assert key in saved
+    assert saved["iterations"] == 2 == summary["iterations"] and len(saved["history"]) == 2
+    scalars = read_scalars(run_dir)
+    for name in (
+        "cost",
+        "constraint_violation_mean",
+        "constraint_violation_max",
+        "dual_norm",
+        "ilqr_iterations",
+        "ilqr_step_size_mean",
+    ):
+        assert len(scalars[f"train/{name}"]) == 2, name
+    assert tb_event_files(run_dir)
+
+
+def test_gps_resume_equals_uninterrupted(recipe, tmp_path):
+    mod = recipe("gps")
+    straight = mod.main([*TINY, "iterations=2", f"log_dir={tmp_path / 'a'}"])
+    mod.main([*TINY, "iterations=1", f"log_dir={tmp_path / 'b'}"])
+    resumed = mod.main([*TINY, "iterations=2", "resume=true", f"log_dir={tmp_path / 'b'}"])
+    assert resumed["iterations"] == 2
+    (la, ga), (lb, gb) = (_params(tmp_path / d / "gps_Pendulum-v1_seed0") for d in ("a", "b"))
+    assert la.keys() == lb.keys() and la
+    for k in la:
+        assert torch.equal(torch.as_tensor(la[k]), torch.as_tensor(lb[k])), k
+    for k in ("multipliers", "U", "K"):
+        assert torch.equal(ga[k], gb[k]), k
+    assert straight["final_return_mean"] == pytest.approx(resumed["final_return_mean"])
+
+
+def test_gps_recipe_rejects_bad_overrides(recipe, tmp_path):
+    with pytest.raises(ValueError, match="unknown config key.*num_condition"):
+        recipe("gps").main(["num_condition=3", f"log_dir={tmp_path}"])
+    with pytest.raises(ValueError, match="env: no control task for 'HalfCheetah-v5'"):
+        recipe("gps").main(["env=HalfCheetah-v5", f"log_dir={tmp_path}"])
