@@ -23,6 +23,7 @@ rho_init: 1.0
 rho_growth: 1.5
 rho_max: 100.0
 dual_lr: null              # null: dual_lr = rho (method of multipliers); 0: no dual step (penalty only)
+coupling: true             # false: iLQR on the task cost alone, no multipliers: BC of the iLQR trajectories (ablation)
 # policy (deterministic MLP on the env observation) and its supervised step
 hidden_sizes: [64, 64]
 lr: 3.0e-3

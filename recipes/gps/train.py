@@ -77,6 +77,7 @@ def main(argv: list[str] | None = None) -> dict:
         dynamics=cfg.dynamics,
         lg_samples=cfg.lg_samples,
         lg_noise=cfg.lg_noise,
+        coupling=cfg.coupling,
         generator=torch.Generator().manual_seed(cfg.seed),
     )
     ckpt = run.checkpointer(cfg.checkpoint_interval, loss=loss, optim=optim, gps=gps)
@@ -115,6 +116,7 @@ def main(argv: list[str] | None = None) -> dict:
         "env": cfg.env,
         "seed": cfg.seed,
         "dynamics": cfg.dynamics,
+        "coupling": cfg.coupling,
         "iterations": gps.iteration,
         "num_conditions": cfg.num_conditions,
         "horizon": task.horizon,

@@ -67,6 +67,20 @@ def test_mujoco_finite_differences_match_analytic_derivatives_over_frame_skip():
     )
 
 
+def test_whole_step_finite_differences_match_transition_fd():
+    """``step_fd`` (the RK4 fallback) and chained ``mjd_transitionFD`` agree on the Euler model."""
+    model = mujoco.MjModel.from_xml_string(_PENDULUM_XML)
+    g = torch.Generator().manual_seed(1)
+    X, U = torch.randn(3, 2, generator=g, dtype=D), torch.randn(3, 1, generator=g, dtype=D)
+    a = MujocoDynamics(model, 3, method="transition_fd").linearize(X, U)
+    b = MujocoDynamics(model, 3, method="step_fd", eps=1e-5).linearize(X, U)
+    for p, q in zip(a, b, strict=True):
+        torch.testing.assert_close(p, q, rtol=1e-6, atol=1e-8)
+    assert MujocoDynamics.from_env("InvertedPendulum-v5").method == "step_fd"  # RK4
+    with pytest.raises(ValueError, match="does not support the RK4 integrator"):
+        MujocoDynamics.from_env("InvertedPendulum-v5", method="transition_fd")
+
+
 @pytest.mark.parametrize("env_id", ["InvertedPendulum-v5", "Reacher-v5"])
 def test_mujoco_step_matches_the_env(env_id):
     env = gym.make(env_id)

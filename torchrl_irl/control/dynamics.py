@@ -114,9 +114,15 @@ class MujocoDynamics(Dynamics):
 
     Keyword Args:
         eps: finite-difference step. ``centered``: centred differences (default true).
+        method: ``"transition_fd"`` (MuJoCo's ``mjd_transitionFD`` per physics step, chained), ``"step_fd"``
+            (central differences of the whole env step, ``2 (n + m)`` steps per point: the one choice for the
+            RK4 integrator, which ``mjd_transitionFD`` refuses — ``InvertedPendulum-v5`` uses it) or ``"auto"``
+            (``step_fd`` for RK4, else ``transition_fd``).
     """
 
-    def __init__(self, model, frame_skip: int, *, eps: float = 1e-6, centered: bool = True) -> None:
+    def __init__(
+        self, model, frame_skip: int, *, eps: float = 1e-6, centered: bool = True, method: str = "auto"
+    ) -> None:
         if model.nq != model.nv or model.na != 0:
             raise ValueError(
                 f"MujocoDynamics: the state (qpos, qvel) must be the tangent space; got nq={model.nq}, nv={model.nv}, "
@@ -124,6 +130,14 @@ class MujocoDynamics(Dynamics):
             )
         if frame_skip < 1:
             raise ValueError(f"frame_skip: expected >= 1, got {frame_skip}.")
+        if method not in ("auto", "transition_fd", "step_fd"):
+            raise ValueError(f"method: expected 'auto', 'transition_fd' or 'step_fd', got {method!r}.")
+        rk4 = model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+        if method == "transition_fd" and rk4:
+            raise ValueError(
+                "method='transition_fd': mjd_transitionFD does not support the RK4 integrator; use 'step_fd'."
+            )
+        self.method = ("step_fd" if rk4 else "transition_fd") if method == "auto" else method
         self._mj = mujoco  # one handle on the bindings for the hot loops
         self.model, self.frame_skip, self.eps, self.centered = model, frame_skip, eps, centered
         self.data = mujoco.MjData(model)
@@ -169,8 +183,17 @@ class MujocoDynamics(Dynamics):
     def linearize(self, X: torch.Tensor, U: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         self._check(X, U)
         lead = X.shape[:-1]
-        xs = X.detach().reshape(-1, self.state_dim).cpu().double().numpy()
-        us = U.detach().reshape(-1, self.action_dim).cpu().double().numpy()
+        n, m = self.state_dim, self.action_dim
+        x = X.detach().reshape(-1, n).double()
+        u = U.detach().reshape(-1, m).double()
+        if self.method == "step_fd":
+            F_x, F_u = self._step_fd(x, u)
+        else:
+            F_x, F_u = self._transition_fd(x.cpu().numpy(), u.cpu().numpy())
+        to = dict(dtype=X.dtype, device=X.device)
+        return F_x.to(**to).reshape(*lead, n, n), F_u.to(**to).reshape(*lead, n, m)
+
+    def _transition_fd(self, xs: np.ndarray, us: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
         n, m = self.state_dim, self.action_dim
         F_x, F_u = np.empty((xs.shape[0], n, n)), np.empty((xs.shape[0], n, m))
         A_j, B_j = np.empty((n, n)), np.empty((n, m))
@@ -182,8 +205,21 @@ class MujocoDynamics(Dynamics):
                 A, Bm = A_j @ A, A_j @ Bm + B_j
                 self._mj.mj_step(self.model, self.data)
             F_x[i], F_u[i] = A, Bm
-        to = dict(dtype=X.dtype, device=X.device)
-        return torch.as_tensor(F_x, **to).reshape(*lead, n, n), torch.as_tensor(F_u, **to).reshape(*lead, n, m)
+        return torch.as_tensor(F_x), torch.as_tensor(F_u)
+
+    def _step_fd(self, x: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Central differences of the whole env step, all points and directions in one batch."""
+        N, n, m = x.shape[0], self.state_dim, self.action_dim
+        d = n + m
+        eye = self.eps * torch.eye(d, dtype=x.dtype)
+        z = torch.cat([x, u], -1)
+        plus = (z[:, None] + eye).reshape(-1, d)
+        minus = (z[:, None] - eye).reshape(-1, d)
+        both = torch.cat([plus, minus])
+        nxt = self.step(both[:, :n], both[:, n:], 0)
+        diff = (nxt[: N * d] - nxt[N * d :]).reshape(N, d, n) / (2 * self.eps)
+        J = diff.transpose(-1, -2)  # (N, n, d)
+        return J[..., :n], J[..., n:]
 
 
 class LinearGaussianDynamics(Dynamics):

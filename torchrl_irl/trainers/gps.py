@@ -65,6 +65,8 @@ class GuidedPolicySearch:
         ilqr_iterations: iLQR iterations per trajectory step (the first step runs ``first_ilqr_iterations``).
         dynamics: ``"model"`` (the task's) or ``"lg"`` (fitted linear-Gaussian, see the module docstring).
         lg_samples, lg_noise: rollouts per condition and the exploration noise ``σ`` for ``"lg"``.
+        coupling: ``False`` drops the coupling — iLQR on the task cost alone, no dual step (``λ`` stays 0) — so
+            the policy step is behavioural cloning (MSE) of the same iLQR trajectories: the ablation of GPS.
         generator: for minibatch order and the ``"lg"`` exploration noise.
     """
 
@@ -86,6 +88,7 @@ class GuidedPolicySearch:
         dynamics: str = "model",
         lg_samples: int = 20,
         lg_noise: float = 0.1,
+        coupling: bool = True,
         generator: torch.Generator | None = None,
     ) -> None:
         if dynamics not in ("model", "lg"):
@@ -105,6 +108,7 @@ class GuidedPolicySearch:
         self.policy_epochs, self.minibatch_size = policy_epochs, minibatch_size
         self.ilqr_iterations, self.first_ilqr_iterations = ilqr_iterations, first_ilqr_iterations
         self.dynamics_source, self.lg_samples, self.lg_noise = dynamics, lg_samples, lg_noise
+        self.coupling = coupling
         self.generator = generator if generator is not None else torch.Generator().manual_seed(0)
         self.policy = policy_function(loss.actor_network)
         B, T, m = self.x0.shape[0], task.horizon, task.action_dim
@@ -157,7 +161,12 @@ class GuidedPolicySearch:
         return LinearGaussianDynamics.fit(X.view(B, N, T + 1, -1), U.view(B, N, T, -1), regularization=1e-6)
 
     def trajectory_step(self) -> ILQRResult:
-        cost = AugmentedLagrangianCost(self.task.cost, self.policy, self.task.observation, self.multipliers, self.rho)
+        if self.coupling:
+            cost = AugmentedLagrangianCost(
+                self.task.cost, self.policy, self.task.observation, self.multipliers, self.rho
+            )
+        else:
+            cost = self.task.cost
         dynamics = self.task.dynamics if self.dynamics_source == "model" else self._fit_lg()
         iters = self.first_ilqr_iterations if self.iteration == 0 else self.ilqr_iterations
         solver = ILQR(
@@ -207,6 +216,8 @@ class GuidedPolicySearch:
             return self.policy(self.task.observation(self.X[:, :T])) - self.U
 
     def dual_step(self, residual: torch.Tensor) -> None:
+        if not self.coupling:
+            return
         alpha = self.rho if self.dual_lr is None else self.dual_lr
         self.multipliers = self.multipliers + alpha * residual
 
