@@ -26,8 +26,11 @@ dual_lr: null              # null: dual_lr = rho (method of multipliers); 0: no 
 coupling: true             # false: iLQR on the task cost alone, no multipliers: BC of the iLQR trajectories (ablation)
 # policy (deterministic MLP on the env observation) and its supervised step
 hidden_sizes: [64, 64]
+normalize_observations: true   # standardise with statistics of the first iteration's pairs (frozen)
 lr: 3.0e-3
 policy_epochs: 30
+augment_samples: 0         # extra pairs per (x_t, u_t): x_t + noise labelled by the iLQR feedback u_t + K_t noise
+augment_noise: 0.0
 minibatch_size: 256
 # evaluation: the policy alone and the iLQR controller, from held-out resets (seeds 10000 + seed * 100 + i)
 eval_episodes: 10

@@ -25,7 +25,13 @@ from tqdm import tqdm
 from torchrl_irl.control.tasks import make_task
 from torchrl_irl.objectives.gps import GPSPolicyLoss
 from torchrl_irl.trainers import RunContext, load_config, seed_everything, write_summary
-from torchrl_irl.trainers.gps import GuidedPolicySearch, evaluate_ilqr, evaluate_policy, evaluate_random
+from torchrl_irl.trainers.gps import (
+    GuidedPolicySearch,
+    ObservationStandardizer,
+    evaluate_ilqr,
+    evaluate_policy,
+    evaluate_random,
+)
 
 logger = logging.getLogger("recipes.gps")
 
@@ -54,7 +60,8 @@ def main(argv: list[str] | None = None) -> dict:
 
     # -- policy and its loss ------------------------------------------------------------------------------------
     obs_dim = task.observation(x0[:1]).shape[-1]
-    layers, width = [], obs_dim
+    # first layer: observation statistics frozen from the first θ-step's pairs (ObservationStandardizer)
+    layers, width = ([ObservationStandardizer(obs_dim)] if cfg.normalize_observations else []), obs_dim
     for h in cfg.hidden_sizes:
         layers += [nn.Linear(width, h), nn.Tanh()]
         width = h
@@ -77,6 +84,8 @@ def main(argv: list[str] | None = None) -> dict:
         dynamics=cfg.dynamics,
         lg_samples=cfg.lg_samples,
         lg_noise=cfg.lg_noise,
+        augment_samples=cfg.augment_samples,
+        augment_noise=cfg.augment_noise,
         coupling=cfg.coupling,
         generator=torch.Generator().manual_seed(cfg.seed),
     )

@@ -194,6 +194,30 @@ class ILQR:
             "lf_xx": Hf,
         }
 
+    def _backward(self, expansion: dict, mu: torch.Tensor):
+        """The backward pass, raising ``μ`` of the rows whose ``Q_uu`` was not positive definite and retrying
+        them (Tassa et al. 2012), until every row succeeds or its ``μ`` passes ``mu_max``."""
+        gains = lqr_backward(**expansion, mu=mu, raise_on_failure=False)
+        while gains.failed.any() and (mu[gains.failed] <= self.mu_max).any():
+            mu = torch.where(gains.failed, (mu * self.mu_factor).clamp_min(self.mu_min), mu)
+            retry = lqr_backward(**expansion, mu=mu, raise_on_failure=False)
+            redo = gains.failed
+            for name in ("K", "k", "V_x", "V_xx"):
+                setattr(
+                    gains,
+                    name,
+                    torch.where(
+                        redo.view(-1, *([1] * (getattr(gains, name).dim() - 1))),
+                        getattr(retry, name),
+                        getattr(gains, name),
+                    ),
+                )
+            gains.expected_reduction = tuple(
+                torch.where(redo, r, g) for r, g in zip(retry.expected_reduction, gains.expected_reduction, strict=True)
+            )
+            gains.failed = torch.where(redo, retry.failed, gains.failed)
+        return gains, mu
+
     def solve(self, x0: torch.Tensor, U_init: torch.Tensor) -> ILQRResult:
         """Optimise the controls of every initial condition ``x0 (B, n)`` from the guess ``U_init (B, T, m)``.
 
@@ -233,7 +257,7 @@ class ILQR:
         for _ in range(self.max_iterations):
             if not active.any():
                 break
-            gains = lqr_backward(**expansion, mu=mu, raise_on_failure=False)
+            gains, mu = self._backward(expansion, mu)
             Xc, Uc = self._forward(x0, X, U, gains.K, gains.k, self.step_sizes)
             Jc = trajectory_cost(self.cost, Xc, Uc).detach().view(len(self.step_sizes), B)
             Jc = torch.where(torch.isfinite(Jc), Jc, torch.full_like(Jc, float("inf")))
@@ -261,7 +285,7 @@ class ILQR:
             if accept.any():
                 expansion = self.expand(X, U)
         # the feedback gains of the returned controller: one more backward pass at the final trajectory
-        gains = lqr_backward(**expansion, mu=mu, raise_on_failure=False)
+        gains, mu = self._backward(expansion, mu)
         return ILQRResult(
             X=X,
             U=U,

@@ -9,7 +9,7 @@ the task's cost and a sensible initial control guess.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
@@ -36,6 +36,8 @@ class ControlTask:
         get_state: reads the state ``(n,)`` of a (reset) gymnasium env.
         initial_guess: ``(x0 (B, n), T) -> U (B, T, m)``, iLQR's starting controls.
         control_low, control_high: the action bounds.
+        ilqr_options: keyword arguments for :class:`~torchrl_irl.control.ilqr.ILQR` (e.g. fewer line-search
+            steps where every model step is a MuJoCo call).
     """
 
     env_id: str
@@ -47,6 +49,7 @@ class ControlTask:
     initial_guess: Callable[[torch.Tensor, int], torch.Tensor]
     control_low: torch.Tensor
     control_high: torch.Tensor
+    ilqr_options: dict = field(default_factory=dict)
 
     @property
     def state_dim(self) -> int:
@@ -108,6 +111,10 @@ def _reacher_observation(x: torch.Tensor) -> torch.Tensor:
 def _mujoco_state(env: gym.Env) -> np.ndarray:
     data = env.unwrapped.data
     return np.concatenate([data.qpos, data.qvel]).copy()
+
+
+# every forward step is a MuJoCo call: a shorter line search (tried in one batch) keeps iLQR iterations cheap
+_MUJOCO_ILQR = {"step_sizes": (1.0, 0.5, 0.25, 0.1, 0.03, 0.01)}
 
 
 def make_task(env_id: str, *, horizon: int | None = None, initial_guess: str = "auto") -> ControlTask:

@@ -27,15 +27,51 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
+from torch import nn
 
 from torchrl_irl.control import ILQR, ILQRResult, LinearGaussianDynamics, trajectory_cost
 from torchrl_irl.control.lagrangian import AugmentedLagrangianCost
 from torchrl_irl.control.tasks import ControlTask
+from torchrl_irl.envs import ObsNormStats
 from torchrl_irl.objectives.gps import GPSPolicyLoss
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["GuidedPolicySearch", "evaluate_ilqr", "evaluate_policy", "evaluate_random", "policy_function"]
+__all__ = [
+    "ObservationStandardizer",
+    "GuidedPolicySearch",
+    "evaluate_ilqr",
+    "evaluate_policy",
+    "evaluate_random",
+    "policy_function",
+]
+
+
+class ObservationStandardizer(nn.Module):
+    """``(obs − loc) / scale`` as the policy's first layer, its statistics frozen from the first θ-step's pairs.
+
+    The buffers travel with the policy's weights (checkpoints, the plain-tensor view iLQR differentiates).
+    States near an equilibrium (``InvertedPendulum-v5`` starts within 0.01 of upright) span a tiny range; without
+    this the MLP cannot express the large feedback gains of the iLQR controller in a few hundred Adam steps.
+    """
+
+    def __init__(self, dim: int, *, min_scale: float = 1e-2) -> None:
+        super().__init__()
+        self.min_scale = min_scale
+        self.register_buffer("loc", torch.zeros(dim))
+        self.register_buffer("scale", torch.ones(dim))
+        self.register_buffer("fitted", torch.zeros((), dtype=torch.bool))
+
+    def fit(self, observations: torch.Tensor) -> None:
+        stats = ObsNormStats.from_observations(
+            observations.reshape(-1, observations.shape[-1]), min_scale=self.min_scale
+        )
+        self.loc.copy_(stats.loc)
+        self.scale.copy_(stats.scale)
+        self.fitted.fill_(True)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return (obs - self.loc) / self.scale
 
 
 def policy_function(actor: TensorDictModule) -> Callable[[torch.Tensor], torch.Tensor]:
@@ -65,6 +101,9 @@ class GuidedPolicySearch:
         ilqr_iterations: iLQR iterations per trajectory step (the first step runs ``first_ilqr_iterations``).
         dynamics: ``"model"`` (the task's) or ``"lg"`` (fitted linear-Gaussian, see the module docstring).
         lg_samples, lg_noise: rollouts per condition and the exploration noise ``σ`` for ``"lg"``.
+        augment_samples, augment_noise: extra pairs per trajectory pair for the θ-step, from the iLQR
+            controller around it: ``x_t + δ`` with ``δ ~ N(0, augment_noise²)`` labelled ``u_t + K_t δ`` (GPS trains
+            on samples of the trajectory distribution, not one path; Levine & Abbeel 2014). Default none.
         coupling: ``False`` drops the coupling — iLQR on the task cost alone, no dual step (``λ`` stays 0) — so
             the policy step is behavioural cloning (MSE) of the same iLQR trajectories: the ablation of GPS.
         generator: for minibatch order and the ``"lg"`` exploration noise.
@@ -88,6 +127,8 @@ class GuidedPolicySearch:
         dynamics: str = "model",
         lg_samples: int = 20,
         lg_noise: float = 0.1,
+        augment_samples: int = 0,
+        augment_noise: float = 0.0,
         coupling: bool = True,
         generator: torch.Generator | None = None,
     ) -> None:
@@ -109,6 +150,7 @@ class GuidedPolicySearch:
         self.ilqr_iterations, self.first_ilqr_iterations = ilqr_iterations, first_ilqr_iterations
         self.dynamics_source, self.lg_samples, self.lg_noise = dynamics, lg_samples, lg_noise
         self.coupling = coupling
+        self.augment_samples, self.augment_noise = augment_samples, augment_noise
         self.generator = generator if generator is not None else torch.Generator().manual_seed(0)
         self.policy = policy_function(loss.actor_network)
         B, T, m = self.x0.shape[0], task.horizon, task.action_dim
@@ -175,6 +217,7 @@ class GuidedPolicySearch:
             max_iterations=iters,
             control_low=self.task.control_low,
             control_high=self.task.control_high,
+            **self.task.ilqr_options,
         )
         res = solver.solve(self.x0, self.U)
         if self.dynamics_source == "lg":
@@ -188,14 +231,25 @@ class GuidedPolicySearch:
 
     def _pairs(self) -> TensorDict:
         T = self.task.horizon
-        obs = self.task.observation(self.X[:, :T]).float()
+        X, U, lam = self.X[:, :T], self.U, self.multipliers
+        if self.augment_samples > 0 and self.augment_noise > 0:
+            k = self.augment_samples
+            delta = self.augment_noise * torch.randn(k, *X.shape, generator=self.generator, dtype=X.dtype)
+            u_aug = U + (self.K @ delta.unsqueeze(-1)).squeeze(-1)
+            u_aug = torch.maximum(torch.minimum(u_aug, self.task.control_high), self.task.control_low)
+            X = torch.cat([X[None], X + delta]).flatten(0, 1)
+            U = torch.cat([U[None], u_aug]).flatten(0, 1)
+            lam = lam.repeat(k + 1, 1, 1)
+        obs = self.task.observation(X).float()
         return TensorDict(
-            {"observation": obs, "action": self.U.float(), "lagrange_multiplier": self.multipliers.float()},
-            batch_size=[self.x0.shape[0], T],
+            {"observation": obs, "action": U.float(), "lagrange_multiplier": lam.float()}, batch_size=X.shape[:2]
         ).reshape(-1)
 
     def policy_step(self) -> float:
         data = self._pairs()
+        for module in self.loss.actor_network.modules():
+            if isinstance(module, ObservationStandardizer) and not bool(module.fitted):
+                module.fit(data["observation"])
         self.loss.rho = self.rho
         n = data.shape[0]
         last = float("nan")
@@ -286,6 +340,7 @@ def evaluate_ilqr(task: ControlTask, seeds: list[int], *, max_iterations: int = 
         max_iterations=max_iterations,
         control_low=task.control_low,
         control_high=task.control_high,
+        **task.ilqr_options,
     )
     res = solver.solve(x0, task.initial_guess(x0, task.horizon).to(torch.float64))
     env = task.make_env()
