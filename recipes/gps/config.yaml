@@ -34,6 +34,7 @@ augment_noise: 0.0
 minibatch_size: 256
 # evaluation: the policy alone and the iLQR controller, from held-out resets (seeds 10000 + seed * 100 + i)
 eval_episodes: 10
+eval_interval: 1           # iterations between evaluations of the policy alone (0: final only)
 eval_ilqr_iterations: 100
 # recipe conventions
 log_dir: runs

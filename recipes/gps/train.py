@@ -92,13 +92,15 @@ def main(argv: list[str] | None = None) -> dict:
     ckpt = run.checkpointer(cfg.checkpoint_interval, loss=loss, optim=optim, gps=gps)
 
     # -- the loop: τ-step (iLQR) → θ-step (GPSPolicyLoss) → λ-step; diagnostics every iteration ------------------
-    history = []
+    history = gps.history  # restored on resume
     bar = tqdm(total=cfg.iterations, initial=gps.iteration, disable=not cfg.progress, desc="gps")
     while gps.iteration < cfg.iterations:
         if cfg.total_frames is not None and gps.env_samples >= cfg.total_frames:
             logger.info("total_frames=%d reached after %d env samples: stopping.", cfg.total_frames, gps.env_samples)
             break
         diagnostics = gps.step()
+        if cfg.eval_interval and gps.iteration % cfg.eval_interval == 0:  # the learning curve: the policy alone
+            diagnostics["eval_return"] = float(evaluate_policy(task, actor, eval_seeds).mean())
         history.append(diagnostics)
         run.log({f"train/{k}": v for k, v in diagnostics.items()}, gps.iteration)
         ckpt.save(gps.iteration)

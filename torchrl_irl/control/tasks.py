@@ -17,7 +17,8 @@ import torch
 
 from torchrl_irl.control.costs import InvertedPendulumCost, PendulumCost, ReacherCost
 from torchrl_irl.control.dynamics import Dynamics, MujocoDynamics, PendulumDynamics
-from torchrl_irl.control.ilqr import TrajectoryCost
+from torchrl_irl.control.ilqr import TrajectoryCost, quadratize
+from torchrl_irl.control.lqr import lqr_backward
 
 __all__ = ["ControlTask", "make_task", "TASKS"]
 
@@ -102,6 +103,43 @@ def pendulum_energy_guess(
     return guess
 
 
+def lqr_feedback_guess(
+    dynamics: Dynamics, cost: TrajectoryCost, low: torch.Tensor, high: torch.Tensor, *, horizon: int = 400
+) -> Callable[[torch.Tensor, int], torch.Tensor]:
+    """iLQR's initial guess for a task balanced at ``x = 0, u = 0``: the rollout of the (near) infinite-horizon
+    LQR feedback ``u = K₀ x`` of the linearisation there (dynamics by the task's own derivatives, the cost's
+    quadratic expansion by autograd). From a zero guess the unstable pole falls over the long horizon and iLQR
+    needs many more iterations to catch it."""
+    n, m = dynamics.state_dim, dynamics.action_dim
+    x, u = torch.zeros(1, 1, n, dtype=torch.float64), torch.zeros(1, 1, m, dtype=torch.float64)
+    F_x, F_u = dynamics.linearize(x, u)
+    g, H = quadratize(cost.running, x, u)
+    T = horizon
+    rep = lambda v: v.expand(1, T, *v.shape[2:])  # noqa: E731
+    gains = lqr_backward(
+        rep(F_x),
+        rep(F_u),
+        torch.zeros(1, T, n, dtype=torch.float64),
+        torch.zeros(1, T, m, dtype=torch.float64),
+        rep(H[..., :n, :n]),
+        rep(H[..., n:, n:]),
+        rep(H[..., n:, :n]),
+        torch.zeros(1, n, dtype=torch.float64),
+        H[0, :, :n, :n],
+    )
+    K0 = gains.K[0, 0]
+
+    def guess(x0: torch.Tensor, T: int) -> torch.Tensor:
+        x, us = x0, []
+        for t in range(T):
+            u = torch.maximum(torch.minimum(x @ K0.T, high), low)
+            us.append(u)
+            x = dynamics.step(x, u, t)
+        return torch.stack(us, 1)
+
+    return guess
+
+
 def _reacher_observation(x: torch.Tensor) -> torch.Tensor:
     q, v = x[..., :4], x[..., 4:]
     tip = ReacherCost.fingertip(x) - ReacherCost.target(x)
@@ -125,7 +163,8 @@ def make_task(env_id: str, *, horizon: int | None = None, initial_guess: str = "
 
     Keyword Args:
         horizon: episode length (default: the env's own, 250 for InvertedPendulum — see the README).
-        initial_guess: ``"auto"`` (energy pumping for Pendulum, zeros otherwise) or ``"zeros"``.
+        initial_guess: ``"auto"`` (Pendulum: energy pumping; InvertedPendulum: the LQR feedback of the upright
+            linearisation, :func:`lqr_feedback_guess`; Reacher: zeros) or ``"zeros"``.
     """
     if initial_guess not in ("auto", "zeros"):
         raise ValueError(f"initial_guess: expected 'auto' or 'zeros', got {initial_guess!r}.")
@@ -145,15 +184,16 @@ def make_task(env_id: str, *, horizon: int | None = None, initial_guess: str = "
             2.0 * one,
         )
     if env_id == "InvertedPendulum-v5":
-        dyn = MujocoDynamics.from_env(env_id)
+        dyn, cost = MujocoDynamics.from_env(env_id), InvertedPendulumCost()
+        guess = lqr_feedback_guess(dyn, cost, -3.0 * one, 3.0 * one) if initial_guess == "auto" else _zeros_guess(1)
         return ControlTask(
             env_id,
             horizon or 250,
             dyn,
-            InvertedPendulumCost(),
+            cost,
             lambda x: x,
             _mujoco_state,
-            _zeros_guess(1),
+            guess,
             -3.0 * one,
             3.0 * one,
         )

@@ -162,7 +162,7 @@ class GuidedPolicySearch:
         self.X = task.dynamics.rollout(self.x0, self.U)
         self.env_samples = 0
         self.model_steps = 0
-        self.last_ilqr: ILQRResult | None = None
+        self.history: list[dict[str, float]] = []  # the caller's per-iteration diagnostics, checkpointed
 
     # ------------------------------------------------------------------ state (checkpoints)
     def state_dict(self) -> dict:
@@ -176,6 +176,7 @@ class GuidedPolicySearch:
             "env_samples": self.env_samples,
             "model_steps": self.model_steps,
             "generator": self.generator.get_state(),
+            "history": [dict(h) for h in self.history],
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -183,6 +184,7 @@ class GuidedPolicySearch:
         self.multipliers, self.U, self.K, self.X = state["multipliers"], state["U"], state["K"], state["X"]
         self.env_samples, self.model_steps = int(state["env_samples"]), int(state["model_steps"])
         self.generator.set_state(state["generator"])
+        self.history = [dict(h) for h in state.get("history", [])]
 
     # ------------------------------------------------------------------ the three steps
     def _fit_lg(self) -> LinearGaussianDynamics:

@@ -1,0 +1,239 @@
+"""Guided Policy Search: the policy alone vs the iLQR controller, vs BC of the same trajectories, vs RL on the
+true reward, with the samples each used.
+
+    python benchmarks/gps.py                                  # every task below, seed 0 (~15-25 min on 2 cores)
+    python benchmarks/gps.py --tasks pendulum --seeds 0 1
+
+For each task: GPS (the recipe, dual coupling on), the same recipe with ``coupling=false`` (iLQR on the task
+cost alone, then BC of its trajectories: the ablation), and the iLQR controller itself, all scored on the env's
+true reward from the same held-out initial states (``env.reset(seed=10000 + 100 · seed + i)``), and summarised as
+``fraction = (R − R_random) / (R_iLQR − R_random)`` (returns are negative on Pendulum, so a plain ratio would
+mislead). Pendulum also shows iLQR from a zero initial guess (where it fails to swing up) and the shipped SAC
+expert on the same states. TRPO on the true reward (``recipes/trpo/train.py``) gives the env samples an RL
+method needs to reach the GPS policy's return. Raw summaries go to ``benchmarks/results/gps_raw.json`` (with the
+commit, machine and command), the table to ``gps.md``, the learning curves to ``gps.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from _common import ROOT, commit, machine, mean_std, stamp, write_result
+
+TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
+    "pendulum": ("Pendulum-v1", [], ["total_frames=200000", "num_envs=4", "gamma=0.95", "eval_interval=10000"]),
+    "inverted_pendulum": (
+        "InvertedPendulum-v5",
+        [
+            "num_conditions=4",
+            "iterations=4",
+            "first_ilqr_iterations=30",
+            "eval_ilqr_iterations=30",
+            "augment_samples=4",
+            "augment_noise=0.02",
+            "minibatch_size=64",
+        ],
+        ["total_frames=100000", "num_envs=4", "eval_interval=5000"],
+    ),
+    "reacher": (
+        "Reacher-v5",
+        [
+            "num_conditions=16",
+            "iterations=4",
+            "first_ilqr_iterations=30",
+            "eval_ilqr_iterations=30",
+            "augment_samples=2",
+            "augment_noise=0.02",
+            "minibatch_size=64",
+        ],
+        None,
+    ),
+    "inverted_pendulum_lg": (
+        "InvertedPendulum-v5",
+        [
+            "dynamics=lg",
+            "num_conditions=4",
+            "iterations=6",
+            "first_ilqr_iterations=5",
+            "ilqr_iterations=3",
+            "eval_ilqr_iterations=30",
+            "augment_samples=4",
+            "augment_noise=0.02",
+            "minibatch_size=64",
+        ],
+        None,
+    ),
+}
+
+
+def _run(recipe: str, overrides: list[str], log_dir: Path) -> dict:
+    cmd = [
+        sys.executable,
+        str(ROOT / "recipes" / recipe / "train.py"),
+        *overrides,
+        f"log_dir={log_dir}",
+        "progress=false",
+        "run_name=run",
+    ]
+    start = time.perf_counter()
+    subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    summary = json.loads((log_dir / "run" / "summary.json").read_text())
+    summary["benchmark_wall_s"] = time.perf_counter() - start
+    summary["benchmark_command"] = " ".join(["python", f"recipes/{recipe}/train.py", *overrides])
+    return summary
+
+
+def _frames_to_reach(curve: list[list[float]], target: float) -> int | None:
+    for frames, ret in curve:
+        if ret >= target:
+            return int(frames)
+    return None
+
+
+def _pendulum_extras(seed: int) -> dict:
+    """iLQR from a zero guess (the swing-up fails) and the shipped SAC expert, on the held-out states."""
+    from torchrl_irl.control.tasks import make_task
+    from torchrl_irl.data import load_expert, load_metadata
+    from torchrl_irl.envs import make_env
+    from torchrl_irl.trainers.gps import _run_episode, evaluate_ilqr
+
+    seeds = [10_000 + seed * 100 + i for i in range(10)]
+    zeros_returns, res = evaluate_ilqr(make_task("Pendulum-v1", initial_guess="zeros"), seeds)
+    expert = load_expert("Pendulum-v1", env=make_env("Pendulum-v1"))
+    task = make_task("Pendulum-v1")
+    env = task.make_env()
+
+    def act(obs, state, t):
+        from tensordict import TensorDict
+        from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = expert(TensorDict({"observation": torch.as_tensor(obs, dtype=torch.float32)[None]}, [1]))
+        return td["action"][0].numpy()
+
+    expert_returns = np.array([_run_episode(env, s, act, task.get_state) for s in seeds])
+    meta = load_metadata("Pendulum-v1")
+    return {
+        "ilqr_zero_guess_returns": zeros_returns.tolist(),
+        "ilqr_zero_guess_final_angle": [float(abs(((x + np.pi) % (2 * np.pi)) - np.pi)) for x in res.X[:, -1, 0]],
+        "sac_expert_returns": expert_returns.tolist(),
+        "sac_expert_training_frames": meta.get("frames"),
+    }
+
+
+def _row(name: str, s: dict, bc: dict, trpo: dict | None) -> str:
+    frames = "—"
+    if trpo is not None:
+        reach = _frames_to_reach(trpo["eval_curve"], s["final_return_mean"])
+        best = max((r for _, r in trpo["eval_curve"]), default=float("nan"))
+        frames = f"{reach}" if reach is not None else f"not within {trpo['frames']} (best {best:.1f})"
+    samples = s["env_steps"] if s["dynamics"] == "lg" else f"0 (model; {s['model_steps']} model steps)"
+    return (
+        f"| {name} | {s['dynamics']} | {s['final_return_mean']:.1f} ± {s['final_return_std']:.1f} | "
+        f"{s['ilqr_return_mean']:.1f} | {s['random_return_mean']:.1f} | **{s['fraction_of_ilqr']:.2f}** | "
+        f"{bc['final_return_mean']:.1f} ({bc['fraction_of_ilqr']:.2f}) | {samples} | {frames} |"
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0])
+    parser.add_argument("--no-trpo", action="store_true", help="skip the TRPO runs")
+    args = parser.parse_args()
+    raw = {
+        "commit": commit(),
+        "machine": machine(),
+        "command": "python benchmarks/gps.py " + " ".join(sys.argv[1:]),
+        "runs": {},
+    }
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.tasks:
+            env, overrides, trpo_overrides = TASKS[name]
+            for seed in args.seeds:
+                key = f"{name}/seed{seed}"
+                base = [f"env={env}", f"seed={seed}", *overrides]
+                entry = {
+                    "gps": _run("gps", base, Path(tmp) / key / "gps"),
+                    "bc": _run("gps", [*base, "coupling=false"], Path(tmp) / key / "bc"),
+                }
+                if trpo_overrides is not None and not args.no_trpo:
+                    entry["trpo"] = _run(
+                        "trpo", [f"env={env}", f"seed={seed}", *trpo_overrides], Path(tmp) / key / "trpo"
+                    )
+                if env == "Pendulum-v1":
+                    entry["extras"] = _pendulum_extras(seed)
+                raw["runs"][key] = entry
+                print(
+                    f"{key}: GPS {entry['gps']['final_return_mean']:.1f} (fraction {entry['gps']['fraction_of_ilqr']:.2f})",
+                    flush=True,
+                )
+    path = write_result("gps_raw.json", json.dumps(raw, indent=2) + "\n")
+    render(raw)
+    print(f"wrote {path}")
+
+
+def render(raw: dict) -> None:
+    lines = [
+        "### Guided Policy Search: the policy alone vs iLQR, BC of the same trajectories, and TRPO",
+        "",
+        f"{stamp() if raw['commit'] == commit() else 'commit `' + raw['commit'] + '`, machine: ' + raw['machine']}. "
+        f"Command: `{raw['command']}`. Returns on the env's true reward, 10 held-out initial states per seed; "
+        "fraction = (R − R_random) / (R_iLQR − R_random).",
+        "",
+        "| run | dynamics | GPS policy alone | iLQR controller | random | fraction of iLQR | BC of iLQR trajectories "
+        "(fraction) | env samples used by GPS | TRPO env samples to reach the GPS policy's return |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for key, entry in raw["runs"].items():
+        lines.append(_row(key, entry["gps"], entry["bc"], entry.get("trpo")))
+    for key, entry in raw["runs"].items():
+        ex = entry.get("extras")
+        if ex:
+            lines += [
+                "",
+                f"{key}: iLQR from a zero initial guess returns {mean_std(ex['ilqr_zero_guess_returns'])} — it stalls "
+                f"in a local minimum that does not swing up (final |θ| {mean_std(ex['ilqr_zero_guess_final_angle'])} "
+                "rad from upright); the runs above start iLQR from an energy-pumping rollout "
+                "(`initial_guess=auto`). The shipped SAC expert returns "
+                f"{mean_std(ex['sac_expert_returns'])} on the same states (trained on "
+                f"{ex['sac_expert_training_frames']} env steps).",
+            ]
+    lines += ["", "![GPS learning curves](gps.png)", ""]
+    write_result("gps.md", "\n".join(lines))
+    _plot(raw)
+
+
+def _plot(raw: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = raw["runs"]
+    fig, axes = plt.subplots(1, len(runs), figsize=(4 * len(runs), 3.2), squeeze=False)
+    for ax, (key, entry) in zip(axes[0], runs.items(), strict=True):
+        for label, s in (("GPS", entry["gps"]), ("BC of iLQR", entry["bc"])):
+            curve = [(i + 1, h["eval_return"]) for i, h in enumerate(s["history"]) if "eval_return" in h]
+            if curve:
+                ax.plot(*zip(*curve, strict=True), marker="o", label=label)
+        ax.axhline(entry["gps"]["ilqr_return_mean"], color="k", ls="--", lw=1, label="iLQR")
+        ax.axhline(entry["gps"]["random_return_mean"], color="gray", ls=":", lw=1, label="random")
+        ax.set_title(key, fontsize=9)
+        ax.set_xlabel("GPS iteration")
+        ax.set_ylabel("held-out return")
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(Path(__file__).parent / "results" / "gps.png", dpi=100)
+
+
+if __name__ == "__main__":
+    main()
