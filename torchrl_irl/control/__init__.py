@@ -7,6 +7,7 @@ from torchrl_irl.control.dynamics import (
     LinearGaussianDynamics,
     MujocoDynamics,
     PendulumDynamics,
+    SampledDynamics,
     TorchDynamics,
     angle_normalize,
 )
@@ -24,6 +25,7 @@ __all__ = [
     "PendulumCost",
     "PendulumDynamics",
     "QuadraticCost",
+    "SampledDynamics",
     "ReacherCost",
     "TorchDynamics",
     "TrajectoryCost",

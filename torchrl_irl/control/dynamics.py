@@ -17,7 +17,14 @@ import mujoco
 import numpy as np
 import torch
 
-__all__ = ["Dynamics", "LinearGaussianDynamics", "MujocoDynamics", "PendulumDynamics", "TorchDynamics"]
+__all__ = [
+    "Dynamics",
+    "LinearGaussianDynamics",
+    "MujocoDynamics",
+    "PendulumDynamics",
+    "SampledDynamics",
+    "TorchDynamics",
+]
 
 
 class Dynamics(ABC):
@@ -286,6 +293,31 @@ class LinearGaussianDynamics(Dynamics):
                 f"asked to linearise a batch of {X.shape[0]} over {T} steps."
             )
         return self.A[:, :T], self.B[:, :T]
+
+
+class SampledDynamics(Dynamics):
+    """A black-box simulator stepped for the forward pass, with derivatives from fitted linear-Gaussian dynamics.
+
+    iLQR's line search then measures the true cost of every candidate (so the cost stays monotone on the real
+    system, and a fit the optimiser could exploit never decides a step), while the backward pass uses only the
+    regression. ``samples`` counts the simulator steps taken (env samples).
+
+    Args:
+        simulator: anything with ``step(x, u, t)`` (a :class:`Dynamics` used as a black box).
+        fitted: the :class:`LinearGaussianDynamics` fitted around the current trajectories.
+    """
+
+    def __init__(self, simulator: Dynamics, fitted: LinearGaussianDynamics) -> None:
+        self.simulator, self.fitted = simulator, fitted
+        self.state_dim, self.action_dim = simulator.state_dim, simulator.action_dim
+        self.samples = 0
+
+    def step(self, x: torch.Tensor, u: torch.Tensor, t: int) -> torch.Tensor:
+        self.samples += x.shape[0]
+        return self.simulator.step(x, u, t)
+
+    def linearize(self, X: torch.Tensor, U: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.fitted.linearize(X, U)
 
 
 def angle_normalize(x: torch.Tensor) -> torch.Tensor:

@@ -14,8 +14,10 @@ then ``ρ ← min(ρ · rho_growth, rho_max)`` (the documented schedule: geometr
 
 With ``dynamics="lg"`` the trajectory step first samples rollouts of the current linear-Gaussian controller
 ``u = ū_t + K_t (x − x̄_t) + σ ε`` in the simulator, fits time-varying linear-Gaussian dynamics per condition
-(:class:`~torchrl_irl.control.dynamics.LinearGaussianDynamics`) and runs iLQR on the fit (Levine & Abbeel 2014);
-those rollouts are the env samples GPS uses.
+(:class:`~torchrl_irl.control.dynamics.LinearGaussianDynamics`, Levine & Abbeel 2014) and runs iLQR with the
+fit's derivatives and the simulator's forward passes (:class:`~torchrl_irl.control.dynamics.SampledDynamics`:
+the line search accepts a step only if the *real* cost drops, in place of Levine & Abbeel's KL trust region);
+all those simulator steps are the env samples GPS uses.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
 
-from torchrl_irl.control import ILQR, ILQRResult, LinearGaussianDynamics, trajectory_cost
+from torchrl_irl.control import ILQR, ILQRResult, LinearGaussianDynamics, SampledDynamics, trajectory_cost
 from torchrl_irl.control.lagrangian import AugmentedLagrangianCost
 from torchrl_irl.control.tasks import ControlTask
 from torchrl_irl.envs import ObsNormStats
@@ -211,7 +213,10 @@ class GuidedPolicySearch:
             )
         else:
             cost = self.task.cost
-        dynamics = self.task.dynamics if self.dynamics_source == "model" else self._fit_lg()
+        if self.dynamics_source == "model":
+            dynamics = self.task.dynamics
+        else:  # derivatives from the regression, forward passes in the simulator (counted as env samples)
+            dynamics = SampledDynamics(self.task.dynamics, self._fit_lg())
         iters = self.first_ilqr_iterations if self.iteration == 0 else self.ilqr_iterations
         solver = ILQR(
             dynamics,
@@ -223,9 +228,7 @@ class GuidedPolicySearch:
         )
         res = solver.solve(self.x0, self.U)
         if self.dynamics_source == "lg":
-            # the fitted model's trajectory is a prediction: the controller's real states come from the simulator
-            res.X = self.task.dynamics.rollout(self.x0, res.U)
-            self.env_samples += self.x0.shape[0] * self.task.horizon
+            self.env_samples += dynamics.samples
         else:
             self.model_steps += int(res.iterations.sum()) * len(solver.step_sizes) * self.task.horizon
         self.X, self.U, self.K = res.X, res.U, res.K
