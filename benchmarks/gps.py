@@ -29,19 +29,23 @@ import torch
 from _common import ROOT, commit, machine, mean_std, stamp, write_result
 
 TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
-    "pendulum": ("Pendulum-v1", [], ["total_frames=200000", "num_envs=4", "gamma=0.95", "eval_interval=10000"]),
+    "pendulum": (
+        "Pendulum-v1",
+        [],
+        ["total_frames=200000", "num_envs=4", "gamma=0.95", "eval_interval=10000", "eval_episodes=5"],
+    ),
     "inverted_pendulum": (
         "InvertedPendulum-v5",
         [
             "num_conditions=4",
             "iterations=4",
-            "first_ilqr_iterations=30",
-            "eval_ilqr_iterations=30",
+            "first_ilqr_iterations=10",
+            "eval_ilqr_iterations=10",
             "augment_samples=4",
             "augment_noise=0.02",
             "minibatch_size=64",
         ],
-        ["total_frames=100000", "num_envs=4", "eval_interval=5000"],
+        ["total_frames=100000", "num_envs=4", "eval_interval=5000", "eval_episodes=5"],
     ),
     "reacher": (
         "Reacher-v5",
@@ -56,15 +60,22 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
         ],
         None,
     ),
-    "inverted_pendulum_lg": (
+    "pendulum_lg": (
+        "Pendulum-v1",
+        ["dynamics=lg", "iterations=3", "first_ilqr_iterations=3", "ilqr_iterations=3", "lg_samples=10"],
+        None,
+    ),
+    "inverted_pendulum_lg": (  # iLQR from a zero guess on the fitted derivatives: where it does not get there
         "InvertedPendulum-v5",
         [
             "dynamics=lg",
+            "horizon=100",
+            "initial_guess=zeros",
             "num_conditions=4",
             "iterations=6",
             "first_ilqr_iterations=5",
-            "ilqr_iterations=3",
-            "eval_ilqr_iterations=30",
+            "ilqr_iterations=5",
+            "eval_ilqr_iterations=20",
             "augment_samples=4",
             "augment_noise=0.02",
             "minibatch_size=64",
@@ -134,7 +145,7 @@ def _row(name: str, s: dict, bc: dict, trpo: dict | None) -> str:
     if trpo is not None:
         reach = _frames_to_reach(trpo["eval_curve"], s["final_return_mean"])
         best = max((r for _, r in trpo["eval_curve"]), default=float("nan"))
-        frames = f"{reach}" if reach is not None else f"not within {trpo['frames']} (best {best:.1f})"
+        frames = f"{reach}" if reach is not None else f"not within {trpo['env_steps']} (best {best:.1f})"
     samples = s["env_steps"] if s["dynamics"] == "lg" else f"0 (model; {s['model_steps']} model steps)"
     return (
         f"| {name} | {s['dynamics']} | {s['final_return_mean']:.1f} ± {s['final_return_std']:.1f} | "
