@@ -32,7 +32,7 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
     "pendulum": (
         "Pendulum-v1",
         [],
-        ["total_frames=200000", "num_envs=4", "gamma=0.95", "eval_interval=10000", "eval_episodes=5"],
+        ["total_frames=100000", "num_envs=4", "gamma=0.95", "eval_interval=10000", "eval_episodes=5"],
     ),
     "inverted_pendulum": (
         "InvertedPendulum-v5",
@@ -45,7 +45,7 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
             "augment_noise=0.02",
             "minibatch_size=64",
         ],
-        ["total_frames=100000", "num_envs=4", "eval_interval=5000", "eval_episodes=5"],
+        ["total_frames=60000", "num_envs=4", "eval_interval=5000", "eval_episodes=5"],
     ),
     "reacher": (
         "Reacher-v5",
@@ -159,35 +159,48 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--no-trpo", action="store_true", help="skip the TRPO runs")
+    parser.add_argument("--render-only", action="store_true", help="re-render gps.md/gps.png from gps_raw.json")
     args = parser.parse_args()
+    if args.render_only:
+        render(json.loads((ROOT / "benchmarks" / "results" / "gps_raw.json").read_text()))
+        return
     raw = {
         "commit": commit(),
         "machine": machine(),
         "command": "python benchmarks/gps.py " + " ".join(sys.argv[1:]),
         "runs": {},
     }
+    path = ROOT / "benchmarks" / "results" / "gps_raw.json"
+
+    def save() -> None:  # after every run, so that an interrupted benchmark keeps what it measured
+        write_result("gps_raw.json", json.dumps(raw, indent=2) + "\n")
+
     with tempfile.TemporaryDirectory() as tmp:
+        # GPS and its BC ablation on every task first, then the (slower) TRPO baselines
         for name in args.tasks:
-            env, overrides, trpo_overrides = TASKS[name]
+            env, overrides, _ = TASKS[name]
             for seed in args.seeds:
                 key = f"{name}/seed{seed}"
                 base = [f"env={env}", f"seed={seed}", *overrides]
-                entry = {
-                    "gps": _run("gps", base, Path(tmp) / key / "gps"),
-                    "bc": _run("gps", [*base, "coupling=false"], Path(tmp) / key / "bc"),
-                }
-                if trpo_overrides is not None and not args.no_trpo:
-                    entry["trpo"] = _run(
-                        "trpo", [f"env={env}", f"seed={seed}", *trpo_overrides], Path(tmp) / key / "trpo"
-                    )
-                if env == "Pendulum-v1":
+                entry = raw["runs"].setdefault(key, {})
+                entry["gps"] = _run("gps", base, Path(tmp) / key / "gps")
+                entry["bc"] = _run("gps", [*base, "coupling=false"], Path(tmp) / key / "bc")
+                if env == "Pendulum-v1" and "dynamics=lg" not in overrides:
                     entry["extras"] = _pendulum_extras(seed)
-                raw["runs"][key] = entry
+                save()
                 print(
-                    f"{key}: GPS {entry['gps']['final_return_mean']:.1f} (fraction {entry['gps']['fraction_of_ilqr']:.2f})",
+                    f"{key}: GPS {entry['gps']['final_return_mean']:.1f} (fraction "
+                    f"{entry['gps']['fraction_of_ilqr']:.2f})",
                     flush=True,
                 )
-    path = write_result("gps_raw.json", json.dumps(raw, indent=2) + "\n")
+        for name in [] if args.no_trpo else args.tasks:
+            env, _, trpo_overrides = TASKS[name]
+            for seed in args.seeds if trpo_overrides is not None else []:
+                key = f"{name}/seed{seed}"
+                overrides = [f"env={env}", f"seed={seed}", *trpo_overrides]
+                raw["runs"][key]["trpo"] = _run("trpo", overrides, Path(tmp) / key / "trpo")
+                save()
+                print(f"{key}: TRPO done", flush=True)
     render(raw)
     print(f"wrote {path}")
 
