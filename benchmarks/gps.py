@@ -65,6 +65,20 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
         ["dynamics=lg", "iterations=3", "first_ilqr_iterations=3", "ilqr_iterations=3", "lg_samples=10"],
         None,
     ),
+    # the policy without the observation standardiser (the other runs have normalize_observations=true)
+    "pendulum_raw_obs": ("Pendulum-v1", ["normalize_observations=false"], None),
+    "pendulum_lg_raw_obs": (
+        "Pendulum-v1",
+        [
+            "dynamics=lg",
+            "iterations=6",
+            "first_ilqr_iterations=5",
+            "ilqr_iterations=5",
+            "lg_samples=20",
+            "normalize_observations=false",
+        ],
+        None,
+    ),
     "inverted_pendulum_lg": (  # iLQR from a zero guess on the fitted derivatives: where it does not get there
         "InvertedPendulum-v5",
         [
@@ -86,14 +100,9 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
 
 
 def _run(recipe: str, overrides: list[str], log_dir: Path) -> dict:
-    cmd = [
-        sys.executable,
-        str(ROOT / "recipes" / recipe / "train.py"),
-        *overrides,
-        f"log_dir={log_dir}",
-        "progress=false",
-        "run_name=run",
-    ]
+    quiet = ["progress=false"] if recipe == "gps" else []  # the TRPO recipe has no progress bar to switch off
+    script = str(ROOT / "recipes" / recipe / "train.py")
+    cmd = [sys.executable, script, *overrides, f"log_dir={log_dir}", *quiet, "run_name=run"]
     start = time.perf_counter()
     subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     summary = json.loads((log_dir / "run" / "summary.json").read_text())
@@ -159,6 +168,8 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--no-trpo", action="store_true", help="skip the TRPO runs")
+    parser.add_argument("--trpo-only", action="store_true", help="only the TRPO baselines (with --append)")
+    parser.add_argument("--append", action="store_true", help="add these runs to the existing gps_raw.json")
     parser.add_argument("--render-only", action="store_true", help="re-render gps.md/gps.png from gps_raw.json")
     args = parser.parse_args()
     if args.render_only:
@@ -170,6 +181,14 @@ def main() -> None:
         "command": "python benchmarks/gps.py " + " ".join(sys.argv[1:]),
         "runs": {},
     }
+    raw_path = ROOT / "benchmarks" / "results" / "gps_raw.json"
+    if args.append and raw_path.exists():
+        previous = json.loads(raw_path.read_text())
+        raw["runs"] = previous["runs"]
+        raw["command"] = previous["command"] + " && " + raw["command"]
+        raw["commit"] = (
+            previous["commit"] if previous["commit"] == raw["commit"] else f"{previous['commit']}, {raw['commit']}"
+        )
     path = ROOT / "benchmarks" / "results" / "gps_raw.json"
 
     def save() -> None:  # after every run, so that an interrupted benchmark keeps what it measured
@@ -177,7 +196,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         # GPS and its BC ablation on every task first, then the (slower) TRPO baselines
-        for name in args.tasks:
+        for name in [] if args.trpo_only else args.tasks:
             env, overrides, _ = TASKS[name]
             for seed in args.seeds:
                 key = f"{name}/seed{seed}"
@@ -185,7 +204,7 @@ def main() -> None:
                 entry = raw["runs"].setdefault(key, {})
                 entry["gps"] = _run("gps", base, Path(tmp) / key / "gps")
                 entry["bc"] = _run("gps", [*base, "coupling=false"], Path(tmp) / key / "bc")
-                if env == "Pendulum-v1" and "dynamics=lg" not in overrides:
+                if name == "pendulum":
                     entry["extras"] = _pendulum_extras(seed)
                 save()
                 print(
