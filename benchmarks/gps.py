@@ -149,6 +149,11 @@ def _pendulum_extras(seed: int) -> dict:
     }
 
 
+def _fraction(summary: dict, reference: float) -> float:
+    random = summary["random_return_mean"]
+    return (summary["final_return_mean"] - random) / (reference - random)
+
+
 def _row(name: str, s: dict, bc: dict, trpo: dict | None) -> str:
     frames = "—"
     if trpo is not None:
@@ -186,9 +191,8 @@ def main() -> None:
         previous = json.loads(raw_path.read_text())
         raw["runs"] = previous["runs"]
         raw["command"] = previous["command"] + " && " + raw["command"]
-        raw["commit"] = (
-            previous["commit"] if previous["commit"] == raw["commit"] else f"{previous['commit']}, {raw['commit']}"
-        )
+        commits = [*previous["commit"].split(", "), raw["commit"]]
+        raw["commit"] = ", ".join(dict.fromkeys(commits))  # every commit that produced a run, once
     path = ROOT / "benchmarks" / "results" / "gps_raw.json"
 
     def save() -> None:  # after every run, so that an interrupted benchmark keeps what it measured
@@ -248,7 +252,10 @@ def render(raw: dict) -> None:
                 "rad from upright); the runs above start iLQR from an energy-pumping rollout "
                 "(`initial_guess=auto`). The shipped SAC expert returns "
                 f"{mean_std(ex['sac_expert_returns'])} on the same states (trained on "
-                f"{ex['sac_expert_training_frames']} env steps).",
+                f"{ex['sac_expert_training_frames']} env steps): the GPS policy reaches "
+                f"{_fraction(entry['gps'], float(np.mean(ex['sac_expert_returns']))):.2f} of it, BC of the iLQR "
+                f"trajectories {_fraction(entry['bc'], float(np.mean(ex['sac_expert_returns']))):.2f} "
+                "(same normalisation, SAC in place of iLQR).",
             ]
     lines += ["", "![GPS learning curves](gps.png)", ""]
     write_result("gps.md", "\n".join(lines))
