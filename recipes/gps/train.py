@@ -140,7 +140,7 @@ def main(argv: list[str] | None = None) -> dict:
         "policy_returns": policy_returns.tolist(),
         "ilqr_returns": ilqr_returns.tolist(),
         "env_steps": int(gps.env_samples),  # samples of the simulator as a black box (dynamics=lg)
-        "model_steps": int(gps.model_steps),  # forward-pass steps through the model (dynamics=model)
+        "model_steps": int(gps.model_steps),  # iLQR line-search steps through the model (dynamics=model)
         "history": history,
         "wall_time_s": run.elapsed(),
         "command": "python recipes/gps/train.py " + " ".join(argv),

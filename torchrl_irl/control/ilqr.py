@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol
 
 import torch
@@ -85,7 +85,8 @@ class ILQRResult:
         costs: the cost after every iteration, ``(iterations + 1, B)`` (non-increasing per column).
         step_sizes: accepted line-search step per iteration, ``(iterations, B)`` (0: rejected or inactive).
         iterations: iterations that changed each trajectory's solve (accepted or not), ``(B,)``.
-        converged: ``(B,)``, true where the relative cost change fell below ``tol``.
+        converged: ``(B,)``, true where the predicted (or a full step's actual) relative decrease fell below
+            ``tol``.
         mu: final regularisation ``(B,)``.
     """
 
@@ -100,7 +101,6 @@ class ILQRResult:
     iterations: torch.Tensor
     converged: torch.Tensor
     mu: torch.Tensor
-    diagnostics: dict = field(default_factory=dict)
 
     def act(self, x: torch.Tensor, t: int) -> torch.Tensor:
         """The time-varying feedback controller's action at time ``t`` for states ``x (B, n)``."""

@@ -230,6 +230,7 @@ class GuidedPolicySearch:
         if self.dynamics_source == "lg":
             self.env_samples += dynamics.samples
         else:
+            # line-search candidates stepped through the model (linearisation calls not counted)
             self.model_steps += int(res.iterations.sum()) * len(solver.step_sizes) * self.task.horizon
         self.X, self.U, self.K = res.X, res.U, res.K
         return res
