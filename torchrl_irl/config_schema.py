@@ -56,6 +56,7 @@ NULLABLE: dict[str, str] = {
     "export_dir": "str",
     "num_workers": "int",
     "ray_address": "str",
+    "dual_lr": "float",
 }
 # lists of names (not sizes)
 _STR_LISTS = {"resume_override"}

@@ -43,3 +43,5 @@ checkpoint_dir: null
 checkpoint_interval: 1     # iterations
 resume: false
 progress: true
+overwrite: false         # resume=false into a run directory holding a run: move it aside (never deleted)
+resume_override: []      # keys allowed to differ from the checkpoint's config on resume (recorded)

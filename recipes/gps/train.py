@@ -13,8 +13,12 @@ uniform random policy → summary.json.
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
+    from torchrl_irl.cli import preflight
+
+    preflight(__file__)
+
 import logging
-import sys
 from pathlib import Path
 
 import torch
@@ -24,7 +28,7 @@ from tqdm import tqdm
 
 from torchrl_irl.control.tasks import make_task
 from torchrl_irl.objectives.gps import GPSPolicyLoss
-from torchrl_irl.trainers import RunContext, load_config, seed_everything, write_summary
+from torchrl_irl.trainers import RunContext, load_config, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.gps import (
     GuidedPolicySearch,
     ObservationStandardizer,
@@ -160,5 +164,4 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    main(sys.argv[1:])
+    run_cli(main)

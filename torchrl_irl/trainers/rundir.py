@@ -79,6 +79,7 @@ GROWABLE_KEYS = frozenset(
         "total_frames",
         "num_steps",
         "num_iterations",
+        "iterations",
         "num_rounds",
         "eval_interval",
         "checkpoint_interval",
