@@ -37,6 +37,7 @@ METRICS = {
     "conditional": ("success_mean", "success rate (mean over commands)", True),
     "maxent": ("evd", "expected value difference", False),
     "trpo": ("final_eval_return", "return (true reward)", True),
+    "gps": ("fraction_of_ilqr", "policy alone / iLQR, normalised return", True),
 }
 #: Config keys that never change a run's result: they may differ between the measured and the current config.
 NON_RESULT_KEYS = frozenset(
