@@ -49,3 +49,29 @@ def test_readme_dagger_example_runs():
     namespace: dict = {}
     exec(compile(_block("dagger"), "README.md:example:dagger", "exec"), namespace)  # noqa: S102 - our own README
     assert len(namespace["D"]) > 0
+
+
+@pytest.mark.skipif("Pendulum-v1" not in available_experts(), reason="Pendulum-v1 expert not shipped")
+def test_readme_own_demos_block_and_recipe_run(tmp_path, capsys):
+    """README "Your own demonstrations": the block saves plain rollouts, the shown command trains on them."""
+    import json
+    import shlex
+
+    from tests.recipes.conftest import load_recipe
+
+    namespace: dict = {}
+    exec(compile(_block("own-demos"), "README.md:example:own-demos", "exec"), namespace)  # noqa: S102
+    demo_dir = namespace["demo_dir"]
+    assert namespace["demos"].shape[0] == 800 and "4 episodes, 800 transitions" in capsys.readouterr().out
+    assert not (demo_dir / "metadata.json").exists()
+    m = re.search(r"<!-- example:own-demos-run -->\s*```bash\n(.*?)\n```", README, flags=re.S)
+    assert m, "README shows no command for the user's demos"
+    words = shlex.split(m.group(1))
+    assert words[:2] == ["python", "recipes/bc/train.py"]
+    argv = [f"demo_path={demo_dir}" if w.startswith("demo_path=") else w for w in words[2:]]
+    tiny = ["num_steps=100", "val_interval=50", "eval_interval=100", "eval_episodes=1", "final_eval_episodes=1"]
+    summary = load_recipe("bc").main([*argv, *tiny, "hidden_sizes=[16,16]", "num_threads=1", f"log_dir={tmp_path}"])
+    saved = json.loads((tmp_path / "bc_Pendulum-v1_seed0" / "summary.json").read_text())
+    assert saved["normalized_score"] is None and summary["normalized_score"] is None
+    assert "raw env return" in saved["score_note"] and saved["demo_path"] == str(demo_dir)
+    assert saved["demo_transitions"] > 0

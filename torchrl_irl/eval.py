@@ -13,7 +13,15 @@ from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["BatchedEvaluator", "EvalResult", "evaluate", "evaluate_batched", "normalized_score"]
+__all__ = [
+    "RAW_RETURN_NOTE",
+    "BatchedEvaluator",
+    "EvalResult",
+    "evaluate",
+    "evaluate_batched",
+    "normalized_score",
+    "score_from_metadata",
+]
 
 
 @dataclass
@@ -35,6 +43,20 @@ def normalized_score(ret: float, expert_return: float, random_return: float) -> 
             f"expert_return ({expert_return}) must exceed random_return ({random_return}) to normalise a score."
         )
     return (ret - random_return) / denom
+
+
+RAW_RETURN_NOTE = (
+    "no expert/random returns for these demonstrations (no metadata.json in demo_path): the score is the raw "
+    "env return (final_eval_return); an expert-normalised score needs expert_return_mean and random_return_mean"
+)
+
+
+def score_from_metadata(ret: float, meta: dict | None) -> float | None:
+    """The expert-normalised score of ``ret`` from demo metadata, or ``None`` without metadata (a user's own demos
+    without ``metadata.json``: report the raw return, see :data:`RAW_RETURN_NOTE`)."""
+    if meta is None:
+        return None
+    return normalized_score(ret, meta["expert_return_mean"], meta["random_return_mean"])
 
 
 @torch.no_grad()

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import torch
 
-from torchrl_irl.data import load_expert_demos, load_metadata, select_episodes, subsample
+from torchrl_irl.data import load_demo_source, select_episodes, subsample
 from torchrl_irl.envs import NORM_KEY, make_env
 from torchrl_irl.objectives.airl import AIRLDiscriminatorLoss
 from torchrl_irl.rewards.networks import AIRLRewardNet
@@ -52,10 +52,11 @@ def main(argv: list[str] | None = None) -> dict:
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
     run = RunContext(cfg, "airl")
-    meta = load_metadata(cfg.env, cfg.demo_root)
+    # shipped expert demos, or the user's own (demo_path=; meta None without metadata.json: raw-return scores)
+    all_demos, meta = load_demo_source(cfg.env, demo_path=cfg.demo_path, root=cfg.demo_root)
 
     # -- demonstrations: first N episodes, validated; the expert's env reward is dropped, never read ------------
-    demos = select_episodes(load_expert_demos(cfg.env, root=cfg.demo_root), cfg.num_demos)
+    demos = select_episodes(all_demos, cfg.num_demos)
     absorbing = make_absorbing_state(cfg, demos)  # None unless allow_variable_horizon and absorbing_state
     demos = subsample(demos, cfg.subsample_every, generator=torch.Generator().manual_seed(cfg.seed))
     probe_env = make_env(cfg.env)

@@ -8,6 +8,7 @@ num_threads: 2
 num_demos: 25            # first N shipped episodes
 subsample_every: 1       # keep every k-th transition of each episode (the GAIL paper: 20)
 demo_root: null          # directory of experts (default: assets/experts)
+demo_path: null          # your own demo directory (README "Your own demonstrations"); overrides the shipped demos
 # optimisation (natural budget: gradient steps)
 num_steps: 10000
 batch_size: 256

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import torch
 
-from torchrl_irl.data import load_expert_demos, load_metadata, select_episodes, subsample, validate_demos
+from torchrl_irl.data import load_demo_source, select_episodes, subsample, validate_demos
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
-from torchrl_irl.eval import BatchedEvaluator, normalized_score
+from torchrl_irl.eval import RAW_RETURN_NOTE, BatchedEvaluator, score_from_metadata
 from torchrl_irl.networks import make_actor
 from torchrl_irl.objectives import BehaviorCloningLoss
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything, write_summary
@@ -30,15 +30,16 @@ def main(argv: list[str] | None = None) -> dict:
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
     run = RunContext(cfg, "bc")
-    meta = load_metadata(cfg.env, cfg.demo_root)
+    # Shipped expert demos, or the user's own (demo_path=; meta None without metadata.json: raw-return scores).
+    all_demos, meta = load_demo_source(cfg.env, demo_path=cfg.demo_path, root=cfg.demo_root)
 
     # Demonstrations: first N episodes, split by episode, validated against the env.
-    demos = select_episodes(load_expert_demos(cfg.env, root=cfg.demo_root), cfg.num_demos)
+    demos = select_episodes(all_demos, cfg.num_demos)
     gen = torch.Generator().manual_seed(cfg.seed)
     train, val = split_episodes(demos, cfg.val_fraction, generator=gen)
     train = subsample(train, cfg.subsample_every, generator=gen)
     probe_env = make_env(cfg.env)
-    validate_demos(train, env=probe_env, source=f"{cfg.env} demos", batch_size=cfg.batch_size)
+    train = validate_demos(train, env=probe_env, source=f"{cfg.env} demos", batch_size=cfg.batch_size)
 
     # One frozen normaliser for demos and env: the policy reads `observation_norm` in both.
     obs_norm = ObsNormStats.from_observations(train["observation"]) if cfg.normalize_obs else None
@@ -66,13 +67,14 @@ def main(argv: list[str] | None = None) -> dict:
         components["obs_norm"] = obs_norm
     ckpt = run.checkpointer(cfg.checkpoint_interval, **components)
 
-    expert_r, random_r = meta["expert_return_mean"], meta["random_return_mean"]
+    expert_r = meta["expert_return_mean"] if meta is not None else None
+    random_r = meta["random_return_mean"] if meta is not None else None
 
     def on_validation(step: int, metrics: dict) -> None:
         if step % cfg.eval_interval == 0:
             res = evaluator(actor, num_episodes=cfg.eval_episodes, seed=cfg.seed + 1000)
             metrics["eval/return"] = res.mean_return
-            metrics["eval/normalized_score"] = normalized_score(res.mean_return, expert_r, random_r)
+            metrics["eval/normalized_score"] = score_from_metadata(res.mean_return, meta)
         run.log(metrics, step)
         ckpt.save(step)
 
@@ -94,7 +96,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     res = evaluator(best_actor, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 2000)
     evaluator.close()
-    score = normalized_score(res.mean_return, expert_r, random_r)
+    score = score_from_metadata(res.mean_return, meta)
     run.log({"final/return": res.mean_return, "final/normalized_score": score}, state.step)
     summary = {
         "algo": "bc",
@@ -113,10 +115,14 @@ def main(argv: list[str] | None = None) -> dict:
         "random_return_mean": random_r,
         "env_steps": 0,  # BC never interacts with the env while learning
         "wall_time_s": run.elapsed(),
+        "demo_path": cfg.demo_path,
     }
+    if score is None:
+        summary["score_note"] = RAW_RETURN_NOTE
     write_summary(run.run_dir, summary)
     run.close()
-    logger.info("BC %s: return %.1f ± %.1f, normalised score %.3f", cfg.env, res.mean_return, res.std_return, score)
+    shown = "n/a (raw return)" if score is None else f"{score:.3f}"
+    logger.info("BC %s: return %.1f ± %.1f, normalised score %s", cfg.env, res.mean_return, res.std_return, shown)
     return summary
 
 

@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> dict:
     # -- demonstrations labelled with a command, split by episode ------------------------------------------
     demos = collect_command_demos(make_scripted_expert(), cfg.num_demos, seed=cfg.seed + 10_000, env_kwargs=env_kwargs)
     probe_env = PointMassNavEnv(**env_kwargs)
-    validate_demos(demos, env=probe_env, source="point-mass demos", batch_size=None)
+    demos = validate_demos(demos, env=probe_env, source="point-mass demos", batch_size=None)
     gen = torch.Generator().manual_seed(cfg.seed)
     train, val = split_episodes(demos, cfg.val_fraction, generator=gen)
     counts = torch.bincount(train[COMMAND_KEY], minlength=probe_env.num_commands).tolist()

@@ -8,6 +8,7 @@ device: cpu
 num_threads: 2
 num_demos: 1               # initial expert episodes D_0 (round 0 = BC on them)
 demo_root: null            # directory of experts (default: assets/experts)
+demo_path: null          # your own demo directory (README "Your own demonstrations"); overrides the shipped demos
 # DAgger
 num_rounds: 5              # rounds after the initial fit
 frames_per_round: 1000     # env steps sampled with π_i and labelled by the expert, per round

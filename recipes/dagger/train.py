@@ -34,8 +34,8 @@ from torchrl_irl.dagger import AggregatedDataset, ExpertRelabel, MixturePolicy, 
 from torchrl_irl.dagger.rollouts import rollout_episodes
 from torchrl_irl.data import (
     episode_returns,
+    load_demo_source,
     load_expert,
-    load_expert_demos,
     load_metadata,
     select_episodes,
     validate_demos,
@@ -101,10 +101,14 @@ def main(argv: list[str] | None = None) -> dict:
         meta = load_metadata(cfg.env, cfg.demo_root)
         probe_env = make_env(cfg.env)
         expert = load_expert(cfg.env, root=cfg.demo_root, env=probe_env)
-        demos = select_episodes(load_expert_demos(cfg.env, root=cfg.demo_root), cfg.num_demos)
+        # D_0: the shipped demos or the user's own (demo_path=); the labelling expert's returns score the learner
+        # unless the user's directory has its own metadata.json
+        all_demos, demo_meta = load_demo_source(cfg.env, demo_path=cfg.demo_path, root=cfg.demo_root)
+        meta = demo_meta or meta
+        demos = select_episodes(all_demos, cfg.num_demos)
         expert_r, random_r = meta["expert_return_mean"], meta["random_return_mean"]
         max_steps = cfg.max_episode_steps
-    validate_demos(demos, env=probe_env, source=f"{cfg.env} demos")
+    demos = validate_demos(demos, env=probe_env, source=f"{cfg.env} demos")
 
     # One frozen normaliser (from D_0) for demos, every round's states and every env the learner acts in.
     obs_norm = ObsNormStats.from_observations(demos["observation"]) if cfg.normalize_obs else None

@@ -10,6 +10,7 @@ num_threads: 1
 num_demos: 10            # first N shipped episodes
 subsample_every: 1       # keep every k-th transition of each episode (the GAIL paper: 20)
 demo_root: null          # directory of experts (default: assets/experts)
+demo_path: null          # your own demo directory (README "Your own demonstrations"); overrides the shipped demos
 total_frames: 122880
 # collection: lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env)
 collector: lean

@@ -9,6 +9,7 @@ device: cpu
 num_threads: 1
 num_demos: 10            # first N shipped episodes (training)
 demo_root: null          # directory of experts (default: assets/experts)
+demo_path: null          # your own demo directory (README "Your own demonstrations"); overrides the shipped demos
 total_frames: 150000
 horizon: null            # H of the trajectories compared by the cost loss; null = the env's time limit
 # collection: lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env).

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import torch
 
-from torchrl_irl.data import load_expert_demos, load_metadata, num_episodes, select_episodes
+from torchrl_irl.data import load_demo_source, num_episodes, select_episodes
 from torchrl_irl.data.demos import EPISODE_KEY
 from torchrl_irl.data.trajectories import SampleBank, TrajectoryAssembler, episodes_to_trajectories
 from torchrl_irl.envs import NORM_KEY, make_env
@@ -57,11 +57,11 @@ def main(argv: list[str] | None = None) -> dict:
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
     run = RunContext(cfg, "gcl")
-    meta = load_metadata(cfg.env, cfg.demo_root)
     horizon = env_horizon(cfg.env, cfg.horizon)
 
     # -- demonstrations: first N episodes for training, the last heldout_demos for the reward metric only -------
-    all_demos = load_expert_demos(cfg.env, root=cfg.demo_root)
+    # shipped expert demos, or the user's own (demo_path=; meta None without metadata.json: raw-return scores)
+    all_demos, meta = load_demo_source(cfg.env, demo_path=cfg.demo_path, root=cfg.demo_root)
     available = num_episodes(all_demos)
     if cfg.num_demos + cfg.heldout_demos > available:
         raise ValueError(

@@ -16,7 +16,8 @@ def pendulum_spec():
 
 
 def test_valid_demos_pass(demos, pendulum_spec):
-    assert validate_demos(demos, spec=pendulum_spec) is demos
+    out = validate_demos(demos, spec=pendulum_spec)
+    assert (out == demos).all()
 
 
 def test_empty_set(demos):
@@ -37,6 +38,7 @@ def test_lossy_dtype_refused_lossless_cast(demos):
     lossless.set("observation", lossless["observation"].double())
     out = validate_demos(lossless)
     assert out["observation"].dtype == torch.float32
+    assert lossless["observation"].dtype == torch.float64  # cast on a copy, never in place
     lossy = demos.clone()
     lossy.set("observation", lossy["observation"].double() + 1e-12)
     with pytest.raises(DemoValidationError, match=r"'observation' has dtype torch.float64, expected float32.*lose"):
@@ -104,6 +106,11 @@ def test_missing_required_key(demos):
         validate_demos(bad)
 
 
-def test_wrong_batch_dims(demos):
-    with pytest.raises(DemoValidationError, match=r"batch size \[3, 200\].*reshape\(-1\)"):
-        validate_demos(demos.reshape(3, 200))
+def test_batched_rollout_is_read_row_by_row(demos):
+    # [3, 200]: three envs' rollouts side by side; without episode ids they come from ('next','done')
+    batched = demos.exclude("episode", "step").reshape(3, 200)
+    out = validate_demos(batched)
+    assert out.shape == (600,) and torch.equal(out["episode"], demos["episode"])
+    assert torch.equal(out["step"], demos["step"])
+    with pytest.raises(DemoValidationError, match=r"batch size \[\]"):
+        validate_demos(demos[0])

@@ -112,3 +112,22 @@ def test_gail_default_reaches_expert_on_pendulum(recipe, tmp_path):
     """The default command (Pendulum-v1, TRPO, 123k env steps, seed 0): >= 0.8 expert-normalised (0.955 here)."""
     summary = recipe("gail").main(["progress=false", f"log_dir={tmp_path}"])
     assert summary["normalized_score"] >= 0.8, summary["normalized_score"]
+
+
+def test_gail_trains_on_a_users_demo_path(recipe, tmp_path):
+    """demo_path=: plain rollouts saved by save_demos, metadata.json present -> the expert-normalised score."""
+    from torchrl.envs import ExplorationType, set_exploration_type
+
+    from torchrl_irl.data import load_expert, load_metadata, save_demos
+    from torchrl_irl.envs import make_env
+
+    env = make_env("Pendulum-v1", seed=3)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        rollouts = [env.rollout(1000, load_expert("Pendulum-v1", env=env)) for _ in range(2)]
+    meta = load_metadata("Pendulum-v1")
+    returns = {k: meta[k] for k in ("expert_return_mean", "random_return_mean")}
+    demo_dir = save_demos(rollouts, tmp_path / "mine", metadata=returns)
+    args = [*GAIL_TINY, "total_frames=256", f"demo_path={demo_dir}", f"log_dir={tmp_path}"]
+    summary = recipe("gail").main(args)
+    assert summary["demo_path"] == str(demo_dir) and summary["demo_transitions"] == 400
+    assert math.isfinite(summary["normalized_score"]) and "score_note" not in summary

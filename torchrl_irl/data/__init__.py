@@ -12,12 +12,14 @@ from torchrl_irl.data.demos import (
     save_demos,
     select_episodes,
     subsample,
+    to_demos,
 )
 from torchrl_irl.data.experts import (
     assets_dir,
     available_experts,
     expert_dir,
     export_expert,
+    load_demo_source,
     load_expert,
     load_expert_demos,
     load_metadata,
@@ -41,6 +43,7 @@ __all__ = [
     "expert_dir",
     "export_expert",
     "infer_truncation",
+    "load_demo_source",
     "load_demos",
     "load_expert",
     "load_expert_demos",
@@ -49,5 +52,6 @@ __all__ = [
     "save_demos",
     "select_episodes",
     "subsample",
+    "to_demos",
     "validate_demos",
 ]

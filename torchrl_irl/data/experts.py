@@ -19,7 +19,7 @@ from typing import Any
 import torch
 from torchrl.modules import ProbabilisticActor
 
-from torchrl_irl.data.demos import collect_demos, episode_returns, load_demos, save_demos
+from torchrl_irl.data.demos import collect_demos, episode_returns, load_demo_spec, load_demos, save_demos
 from torchrl_irl.envs import make_env
 
 logger = logging.getLogger(__name__)
@@ -34,6 +34,7 @@ __all__ = [
     "expert_dir",
     "export_expert",
     "load_expert",
+    "load_demo_source",
     "load_expert_demos",
     "load_metadata",
 ]
@@ -127,6 +128,50 @@ def load_expert_demos(env_id: str, *, root: str | os.PathLike | None = None):
     """The shipped demonstrations for ``env_id`` (validated flat TED TensorDict)."""
     load_metadata(env_id, root)  # clear error if nothing is shipped
     return load_demos(expert_dir(env_id, root) / DEMOS_DIR)
+
+
+def load_demo_source(
+    env_id: str, *, demo_path: str | os.PathLike | None = None, root: str | os.PathLike | None = None
+) -> tuple[Any, dict[str, Any] | None]:
+    """The demonstrations a recipe trains on and the returns that score them: ``(demos, metadata or None)``.
+
+    Without ``demo_path``: the shipped expert's demos and metadata under ``root`` (:func:`assets_dir`). With
+    ``demo_path``: a user's own directory in the layout of :mod:`torchrl_irl.data.demos` (``data/`` from
+    :func:`~torchrl_irl.data.save_demos`, optional ``metadata.json`` with ``expert_return_mean`` and
+    ``random_return_mean``). The metadata is ``None`` when that file is absent: recipes then report the raw
+    return, since an expert-normalised score needs the returns that score 1 and 0.
+
+    Raises:
+        FileNotFoundError: no demos at ``demo_path`` (or no shipped expert for ``env_id``).
+        ValueError: ``metadata.json`` lacks a return, or ``demo_spec.json`` names another env.
+    """
+    if demo_path is None:
+        return load_expert_demos(env_id, root=root), load_metadata(env_id, root)
+    path = Path(demo_path)
+    demos = load_demos(path)
+    spec = load_demo_spec(path)
+    if spec is not None and spec.get("env_id") not in (None, env_id):
+        raise ValueError(
+            f"demo_path={str(path)!r}: demo_spec.json says these demos come from env {spec['env_id']!r}, the run "
+            f"uses env={env_id!r}. Pass env={spec['env_id']} or demos of this env."
+        )
+    meta_file = path / METADATA_FILE
+    if not meta_file.exists():
+        logger.warning(
+            "demo_path=%s has no %s: scores are reported as raw returns (an expert-normalised score needs "
+            "expert_return_mean and random_return_mean).",
+            path,
+            METADATA_FILE,
+        )
+        return demos, None
+    meta = json.loads(meta_file.read_text())
+    missing = [k for k in ("expert_return_mean", "random_return_mean") if k not in meta]
+    if missing:
+        raise ValueError(
+            f"{meta_file}: keys {missing} missing; expected expert_return_mean and random_return_mean (the returns "
+            "that score 1 and 0), or remove the file to report raw returns."
+        )
+    return demos, meta
 
 
 def _versions() -> dict[str, str]:

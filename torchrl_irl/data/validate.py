@@ -12,7 +12,7 @@ from typing import Any
 import torch
 from tensordict import TensorDictBase
 
-from torchrl_irl.data.demos import EPISODE_KEY, STEP_KEY
+from torchrl_irl.data.demos import EPISODE_KEY, STEP_KEY, to_demos, warn_cast_once
 
 logger = logging.getLogger(__name__)
 
@@ -88,10 +88,15 @@ def validate_demos(
     max_out_of_bounds_fraction: float = 0.01,
     bound_tolerance: float = 1e-5,
 ) -> TensorDictBase:
-    """Check a flat TED demonstration set and return it (cast or clamped where that is safe).
+    """Check a TED demonstration set and return it (cast or clamped where that is safe).
+
+    The input is never modified: a lossless dtype cast (warned once per key and dtype) or an action clamp
+    (warned) is made on a shallow copy, which is returned -- use the return value.
 
     Args:
-        demos: the demonstration TensorDict (batch size ``[N]``).
+        demos: the demonstration TensorDict: a flat set with ``episode`` ids (batch size ``[N]``), or a TorchRL
+            rollout / collector batch without them (``[T]`` or ``[B, T]``), converted with
+            :func:`~torchrl_irl.data.demos.to_demos` (episodes from ``("next","done")``).
 
     Keyword Args:
         env: a TorchRL env the demos will be used with; its observation and action specs are checked.
@@ -108,11 +113,23 @@ def validate_demos(
         from torchrl_irl.data.experts import spec_summary
 
         spec = spec_summary(env)
-    if demos.batch_dims != 1:
+    if demos.batch_dims == 0:
         raise DemoValidationError(
-            f"{source}: expected a flat set of transitions with batch size [N], got batch size "
-            f"{list(demos.batch_size)}. Flatten it with demos.reshape(-1)."
+            f"{source}: expected a batch of transitions ([N] with episode ids, or a rollout [T] / [B, T]), got "
+            "batch size []."
         )
+    if demos.numel() == 0:
+        raise DemoValidationError(
+            f"{source}: the demonstration set is empty (0 transitions, 0 episodes). "
+            "Collect demos with torchrl_irl.data.collect_demos or check the path."
+        )
+    if demos.batch_dims != 1 or EPISODE_KEY not in demos.keys():
+        # a TorchRL rollout or collector batch: episode ids from done (whole episodes only, else the fix)
+        try:
+            demos = to_demos(demos, source=source, cast_observations=False)
+        except ValueError as err:
+            raise DemoValidationError(str(err)) from err
+    demos = demos.copy()  # casts and clamps below go to a shallow copy, never into the caller's TensorDict
     if demos.shape[0] == 0:
         raise DemoValidationError(
             f"{source}: the demonstration set is empty (0 transitions, 0 episodes). "
@@ -140,8 +157,11 @@ def validate_demos(
             if not _lossless_float32(x):
                 raise DemoValidationError(
                     f"{source}: key {_fmt(key)} has dtype {x.dtype}, expected float32, and the cast would lose "
-                    "precision. Store observations as float32 (raw, unnormalised) when collecting."
+                    "precision. Convert explicitly with torchrl_irl.data.to_demos(demos) (casts to float32, the "
+                    "dtype of make_env's observations, and reports the rounding error), or store observations "
+                    "as float32 when collecting."
                 )
+            warn_cast_once(_fmt(key), x.dtype, " (lossless)")
             demos.set(key, x.to(torch.float32))
     for key in ("done", "terminated", "truncated"):
         x = demos.get(("next", key))

@@ -23,7 +23,7 @@ from torchrl.objectives.value import GAE
 
 from torchrl_irl.data import validate_demos
 from torchrl_irl.envs import NORM_KEY, ObsNormStats
-from torchrl_irl.eval import BatchedEvaluator, EvalResult, normalized_score
+from torchrl_irl.eval import RAW_RETURN_NOTE, BatchedEvaluator, EvalResult, score_from_metadata
 from torchrl_irl.networks import is_discrete, make_actor, make_value
 from torchrl_irl.rewards.absorbing import AbsorbingState
 from torchrl_irl.trainers.adversarial import (
@@ -71,7 +71,7 @@ def prepare_demos(
     """Validate ``demos`` against the env, drop their env reward (an IRL learner never reads it), and fit the
     frozen observation normaliser the agent's env and the demos share; ``observation_norm`` is written in place.
     """
-    validate_demos(demos, env=probe_env, source=f"{env_id} demos", batch_size=batch_size)
+    demos = validate_demos(demos, env=probe_env, source=f"{env_id} demos", batch_size=batch_size)
     demos = demos.exclude(("next", "reward"))
     obs_norm = ObsNormStats.from_observations(demos["observation"])
     obs_norm.apply(demos)  # observation_norm, root and next: the same statistics as the agent's env
@@ -123,9 +123,9 @@ class AdversarialRunResult:
 
     state: AdversarialState
     final: EvalResult
-    normalized_score: float
-    expert_return: float
-    random_return: float
+    normalized_score: float | None
+    expert_return: float | None
+    random_return: float | None
     frames_at_start: int
 
 
@@ -137,7 +137,7 @@ def run_adversarial(
     critic: TensorDictModule,
     obs_norm: ObsNormStats,
     demos: TensorDictBase,
-    meta: dict,
+    meta: dict | None,
     update: Any,
     reward: Any,
     policy_generator: torch.Generator,
@@ -155,7 +155,8 @@ def run_adversarial(
         actor, critic: the policy and value network.
         obs_norm: the frozen statistics shared by the env and the demos; a resumed run must restore the same.
         demos: the expert demonstrations (no env reward).
-        meta: the expert's metadata (``expert_return_mean``, ``random_return_mean``).
+        meta: the expert's metadata (``expert_return_mean``, ``random_return_mean``); ``None`` for a user's demos
+            without returns (the score is then the raw return).
         update: the reward model's update (``discriminator_update`` of the trainer).
         reward: the learned-reward transform.
         policy_generator: the policy optimiser's minibatch generator (checkpointed).
@@ -208,15 +209,16 @@ def run_adversarial(
         collector = collector_for("torchrl", max(cfg.total_frames - state.frames, 0), cfg.seed + state.frames)
     frames_at_start = state.frames
 
-    expert_r, random_r = meta["expert_return_mean"], meta["random_return_mean"]
+    expert_r = meta["expert_return_mean"] if meta is not None else None
+    random_r = meta["random_return_mean"] if meta is not None else None
     evaluator = BatchedEvaluator(cfg.env, obs_norm=obs_norm)  # all episodes in lock-step
 
     def eval_fn() -> dict[str, float]:
         res = evaluator(actor, num_episodes=cfg.eval_episodes, seed=cfg.seed + 10_000)
-        return {
-            "eval/return": res.mean_return,
-            "eval/normalized_score": normalized_score(res.mean_return, expert_r, random_r),
-        }
+        out = {"eval/return": res.mean_return}
+        if meta is not None:
+            out["eval/normalized_score"] = score_from_metadata(res.mean_return, meta)
+        return out
 
     trainer = AdversarialTrainer(
         collector,
@@ -240,7 +242,7 @@ def run_adversarial(
 
     final = evaluator(actor, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 20_000)
     evaluator.close()
-    score = normalized_score(final.mean_return, expert_r, random_r)
+    score = score_from_metadata(final.mean_return, meta)
     return AdversarialRunResult(state, final, score, expert_r, random_r, frames_at_start)
 
 
@@ -283,17 +285,20 @@ def finish_adversarial(
         "saw_termination": state.saw_termination,
         "allow_variable_horizon": bool(cfg.get("allow_variable_horizon", False)),
         "command": f"python recipes/{algo}/train.py " + " ".join(argv),
+        "demo_path": cfg.get("demo_path"),
         **(summary or {}),
     }
+    if result.normalized_score is None:
+        out["score_note"] = RAW_RETURN_NOTE
     write_summary(run.run_dir, out)
     run.close()
     logger.info(
-        "%s %s: return %.1f ± %.1f, normalised score %.3f, %d env steps in %.0f s",
+        "%s %s: return %.1f ± %.1f, normalised score %s, %d env steps in %.0f s",
         algo.upper(),
         cfg.env,
         res.mean_return,
         res.std_return,
-        result.normalized_score,
+        "n/a (raw return)" if result.normalized_score is None else f"{result.normalized_score:.3f}",
         state.frames,
         state.wall_time_s,
     )
