@@ -26,11 +26,12 @@ import torch
 from torchrl_irl.data import load_demo_source, select_episodes, subsample
 from torchrl_irl.envs import NORM_KEY, make_env
 from torchrl_irl.objectives.airl import AIRLDiscriminatorLoss
-from torchrl_irl.rewards.networks import AIRLRewardNet
+from torchrl_irl.rewards.artefact import build_reward_network, reward_network_spec
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything
 from torchrl_irl.trainers.adversarial import DiscriminatorUpdate
 from torchrl_irl.trainers.adversarial_recipe import (
+    RewardExport,
     finish_adversarial,
     make_absorbing_state,
     make_actor_critic,
@@ -68,16 +69,18 @@ def main(argv: list[str] | None = None) -> dict:
     actor, critic = make_actor_critic(cfg, action_spec, obs_dim)
     set_log_std(actor, cfg.init_log_std)
     action_dim, num_discrete = reward_model_action_args(action_spec)
-    reward_net = AIRLRewardNet(
+    reward_spec = reward_network_spec(
+        "AIRLRewardNet",
         obs_dim,
         action_dim,
         discount=cfg.gamma,
         state_only=cfg.state_only,
         num_discrete_actions=num_discrete,
-        g_hidden_sizes=tuple(cfg.g_hidden_sizes),
-        h_hidden_sizes=tuple(cfg.h_hidden_sizes),
+        g_hidden_sizes=list(cfg.g_hidden_sizes),
+        h_hidden_sizes=list(cfg.h_hidden_sizes),
         observation_key=NORM_KEY,
     )
+    reward_net = build_reward_network(reward_spec)  # built from the spec it is exported with
 
     # -- the discriminator's loss and update, and the learned reward -------------------------------------------
     disc_generator = torch.Generator().manual_seed(cfg.seed + 1)
@@ -124,6 +127,11 @@ def main(argv: list[str] | None = None) -> dict:
             "reward_transform": reward,
             "discriminator_generator": GeneratorState(disc_generator),
         },
+        reward_export=RewardExport(
+            reward_spec,
+            f"AIRL reward f = g({'s' if cfg.state_only else 's,a'}) + γh(s') − h(s) on {cfg.env}, trained form 'airl' "
+            f"(f − log π; form 'g' is the transferable part), seed {cfg.seed}",
+        ),
     )
     return finish_adversarial(
         cfg,

@@ -22,11 +22,12 @@ import torch
 from torchrl_irl.data import load_demo_source, select_episodes, subsample
 from torchrl_irl.envs import NORM_KEY, make_env
 from torchrl_irl.objectives.gail import GAILDiscriminatorLoss
-from torchrl_irl.rewards.networks import make_discriminator
+from torchrl_irl.rewards.artefact import build_reward_network, reward_network_spec
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything
 from torchrl_irl.trainers.adversarial import DiscriminatorUpdate
 from torchrl_irl.trainers.adversarial_recipe import (
+    RewardExport,
     finish_adversarial,
     make_absorbing_state,
     make_actor_critic,
@@ -64,14 +65,16 @@ def main(argv: list[str] | None = None) -> dict:
     actor, critic = make_actor_critic(cfg, action_spec, obs_dim)
     set_log_std(actor, cfg.init_log_std)
     action_dim, num_discrete = reward_model_action_args(action_spec)
-    discriminator = make_discriminator(
+    disc_spec = reward_network_spec(
+        "make_discriminator",
         obs_dim,
         action_dim,
         inputs=cfg.discriminator_inputs,
         num_discrete_actions=num_discrete,
-        hidden_sizes=tuple(cfg.discriminator_hidden_sizes),
+        hidden_sizes=list(cfg.discriminator_hidden_sizes),
         observation_key=NORM_KEY,
     )
+    discriminator = build_reward_network(disc_spec)  # built from the spec it is exported with
 
     # -- the discriminator's loss and update, and the learned reward -------------------------------------------
     disc_generator = torch.Generator().manual_seed(cfg.seed + 1)
@@ -113,6 +116,11 @@ def main(argv: list[str] | None = None) -> dict:
             "reward_transform": reward,
             "discriminator_generator": GeneratorState(disc_generator),
         },
+        reward_export=RewardExport(
+            disc_spec,
+            f"GAIL discriminator D({cfg.discriminator_inputs}) on {cfg.env}, reward form {cfg.reward_form!r} "
+            f"(gail: -log(1-D)), seed {cfg.seed}",
+        ),
     )
     return finish_adversarial(cfg, run, "gail", argv, demos, result, summary={"absorbing_state": absorbing is not None})
 

@@ -28,10 +28,12 @@ from torchrl_irl.data.trajectories import SampleBank, TrajectoryAssembler, episo
 from torchrl_irl.envs import NORM_KEY, make_env
 from torchrl_irl.metrics import collect_random_transitions, reward_fn_from_module, reward_recovery
 from torchrl_irl.objectives.gcl import GCLCostLoss
-from torchrl_irl.rewards.cost import GCL_REWARD_KEY, CostNetwork, CostReward
+from torchrl_irl.rewards.artefact import build_reward_network, reward_network_spec
+from torchrl_irl.rewards.cost import GCL_REWARD_KEY, CostReward
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything
 from torchrl_irl.trainers.adversarial_recipe import (
+    RewardExport,
     finish_adversarial,
     make_actor_critic,
     prepare_demos,
@@ -83,15 +85,17 @@ def main(argv: list[str] | None = None) -> dict:
     obs_dim = probe_env.observation_spec["observation"].shape[-1]
     actor, critic = make_actor_critic(cfg, action_spec, obs_dim)
     action_dim, num_discrete = reward_model_action_args(action_spec)
-    cost = CostNetwork(
+    cost_spec = reward_network_spec(
+        "CostNetwork",
         obs_dim,
         action_dim,
         inputs=cfg.cost_inputs,
         head=cfg.cost_head,
         num_discrete_actions=num_discrete,
-        hidden_sizes=tuple(cfg.cost_hidden_sizes),
+        hidden_sizes=list(cfg.cost_hidden_sizes),
         observation_key=NORM_KEY,
     )
+    cost = build_reward_network(cost_spec)  # built from the spec it is exported with
 
     # -- demo density d̂ (BC) and, optionally, the initial sampler from demonstrations (Algorithm 1, line 1) -----
     density_fit = FitFlag()
@@ -140,12 +144,12 @@ def main(argv: list[str] | None = None) -> dict:
     )
 
     # -- the sampler's reward r = −c − α log π (+ the absorbing tail on terminations), advantages, policy step ---
-    reward_view = CostReward(
-        cost,
-        entropy_weight=cfg.entropy_weight,
-        horizon=horizon if cfg.allow_variable_horizon else None,
-        discount=cfg.gamma,
-    )
+    reward_view_kwargs = {
+        "entropy_weight": cfg.entropy_weight,
+        "horizon": horizon if cfg.allow_variable_horizon else None,
+        "discount": cfg.gamma,
+    }
+    reward_view = CostReward(cost, **reward_view_kwargs)
     reward = LearnedReward(
         reward_view, form="f", in_key=GCL_REWARD_KEY, normalize=cfg.reward_normalize, clip=cfg.reward_clip
     )
@@ -176,6 +180,10 @@ def main(argv: list[str] | None = None) -> dict:
         components=components,
         # the carried-over steps belong to episodes the new collector does not continue
         on_torchrl_resume=assembler.reset,
+        reward_export=RewardExport(
+            reward_network_spec("CostReward", inner=cost_spec, **reward_view_kwargs),
+            f"GCL reward −c({cfg.cost_inputs}) − α·log π (α={cfg.entropy_weight}) on {cfg.env}, seed {cfg.seed}",
+        ),
     )
 
     # -- final evaluation (deterministic policy, env reward), reward recovery, summary ---------------------------

@@ -14,14 +14,18 @@ heat maps and the demos' state visitation) and ``evd_curve.png``.
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import sys
 from pathlib import Path
 
 import torch
 from omegaconf import DictConfig
+from tensordict import TensorDict
 from tqdm import tqdm
 
+from torchrl_irl.rewards.artefact import REWARD_DIR, build_reward_network, export_reward, reward_network_spec
+from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.tabular import (
     DeepReward,
     FiniteMDP,
@@ -185,6 +189,32 @@ def plot_curve(history: list[list[float]], path: Path, title: str, baseline: flo
     plt.close(fig)
 
 
+def export_table_reward(cfg: DictConfig, run: RunContext, mdp: FiniteMDP, reward: torch.Tensor, iteration: int):
+    """Export the learned state reward as ``<run dir>/reward`` (``LearnedReward.from_run`` reads it on a
+    :class:`~torchrl_irl.tabular.FiniteMDPEnv`: ``form="g"`` on the ``state`` key)."""
+    reward = reward.detach().reshape(-1).to(torch.float32)
+    if reward.numel() != mdp.num_states:
+        logger.warning(
+            "reward export skipped: a per-state reward (%d) was expected, got %d", mdp.num_states, reward.numel()
+        )
+        return
+    spec = reward_network_spec("StateRewardTable", mdp.num_states)
+    table = build_reward_network(spec)
+    with torch.no_grad():
+        table.table.copy_(reward)
+    probe = TensorDict({"state": torch.arange(mdp.num_states)}, batch_size=[mdp.num_states])
+    export_reward(
+        run.run_dir / REWARD_DIR,
+        LearnedReward(table, form="g"),
+        network_spec=spec,
+        description=f"{cfg.algo} MaxEnt-family reward r(s) on {cfg.env} {cfg.grid_size}x{cfg.grid_size}, "
+        f"{cfg.num_demos} demos, iteration {iteration}",
+        probe=probe,
+        env_id=cfg.env,
+        frames=iteration,
+    )
+
+
 def main(argv: list[str] | None = None) -> dict:
     cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
     check_config(cfg)
@@ -247,7 +277,8 @@ def main(argv: list[str] | None = None) -> dict:
             pbar.set_postfix(evd=f"{ev['evd']:.3f}")
         run.log(metrics, step=it)
         pbar.update(1)
-        ckpt.save(it)
+        if ckpt.save(it) is not None:
+            export_table_reward(cfg, run, mdp, learned_policy(mdp, learner)[0], it)
     pbar.close()
     ckpt.save(progress["iteration"], force=True)
 
@@ -287,9 +318,13 @@ def main(argv: list[str] | None = None) -> dict:
         summary["mixture_size"] = len(learner.policies)
 
     torch.save(reward.detach().cpu(), run.run_dir / "learned_reward.pt")
+    export_table_reward(cfg, run, mdp, reward, progress["iteration"])
     title = f"{cfg.algo} on {cfg.env} {cfg.grid_size}x{cfg.grid_size}, {cfg.num_demos} demos: EVD {ev['evd']:.3f}"
-    plot_rewards(mdp, mdp.reward, reward, demos.state_visitation(mdp), run.run_dir / "rewards.png", title)
-    plot_curve(progress["evd_history"], run.run_dir / "evd_curve.png", title, evd_uniform)
+    if importlib.util.find_spec("matplotlib") is None:  # the core install has no plotting
+        logger.warning("matplotlib is not installed: rewards.png and evd_curve.png skipped (pip install matplotlib).")
+    else:
+        plot_rewards(mdp, mdp.reward, reward, demos.state_visitation(mdp), run.run_dir / "rewards.png", title)
+        plot_curve(progress["evd_history"], run.run_dir / "evd_curve.png", title, evd_uniform)
     write_summary(run.run_dir, summary)
     run.close()
     logger.info("summary: %s", summary)

@@ -70,3 +70,19 @@ def poisoned_expert_root(tmp_path: Path, env_id: str = "Pendulum-v1") -> Path:
     demos["next", "reward"] = torch.full_like(demos["next", "reward"], float("nan"))
     save_demos(demos, demo_dir, spec=load_demo_spec(demo_dir))
     return root
+
+
+def assert_reward_export(run_dir: Path, frames: int, network_component: str | None = None) -> None:
+    """The run exported its learned reward: ``LearnedReward.from_run`` reproduces the trained transform's values
+    on the stored probe exactly, and (given ``network_component``) holds the checkpoint's final weights."""
+    from torchrl_irl.rewards.artefact import probe_transitions, read_reward
+    from torchrl_irl.rewards.transform import LearnedReward
+
+    spec, state = read_reward(run_dir)
+    assert spec["frames"] == frames and spec["description"]
+    loaded = LearnedReward.from_run(run_dir)
+    transitions, trained = probe_transitions(state)
+    assert "observation_norm" not in transitions.keys()  # the loaded reward reads raw env keys
+    assert torch.equal(loaded.compute_reward(transitions), trained)
+    if network_component is not None:
+        assert_same(dict(read_component(run_dir, network_component)), state["network"])

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from tests.recipes._adversarial import TINY, poisoned_expert_root, read_component
+from tests.recipes._adversarial import TINY, assert_reward_export, poisoned_expert_root, read_component
 from tests.recipes.conftest import read_scalars
 from torchrl_irl.data import available_experts
 
@@ -28,6 +28,7 @@ def test_airl_recipe_smoke_and_resume(recipe, tmp_path, optimizer, state_only):
     assert first["env_steps"] == 256 and saved["env_steps"] == resumed["env_steps"] == 512
     assert saved["state_only"] is (state_only == "true")
     assert read_component(run_dir, "state")["batches"] == 2
+    assert_reward_export(run_dir, 512, "reward_network")
     scalars = read_scalars(run_dir)
     for tag in (
         "discriminator/loss_discriminator",

@@ -8,7 +8,14 @@ import math
 import pytest
 from torchrl.checkpoint import Checkpoint
 
-from tests.recipes._adversarial import TINY, assert_same, latest_checkpoint, poisoned_expert_root, read_component
+from tests.recipes._adversarial import (
+    TINY,
+    assert_reward_export,
+    assert_same,
+    latest_checkpoint,
+    poisoned_expert_root,
+    read_component,
+)
 from tests.recipes.conftest import read_scalars, tb_event_files
 from torchrl_irl.data import available_experts
 
@@ -46,6 +53,7 @@ def test_gail_recipe_smoke_logs_checkpoints_and_summary(recipe, tmp_path, optimi
     assert expected <= set(scalars), expected - set(scalars)
     assert tb_event_files(run_dir)
     assert read_component(run_dir, "state")["frames"] == 512
+    assert_reward_export(run_dir, 512, "discriminator")
 
 
 @pytest.mark.parametrize("optimizer", ["trpo", "ppo"])

@@ -7,6 +7,7 @@ import json
 import pytest
 import torch
 
+from tests.recipes._adversarial import assert_reward_export
 from tests.recipes.conftest import read_scalars, tb_event_files
 from torchrl_irl.data import available_experts
 
@@ -58,6 +59,7 @@ def test_gcl_recipe_logs_checkpoints_and_resumes_bitwise(recipe, tmp_path):
     assert {"expert/pearson", "random/spearman", "all/pearson", "episode/spearman"} <= set(
         on_disk["reward_correlation"]
     )
+    assert_reward_export(run_dir, 1200)
     assert [row[0] for row in on_disk["eval_curve"]] == [800, 1200]  # every 800 frames and at the end
     assert tb_event_files(run_dir)
     scalars = read_scalars(run_dir)

@@ -58,6 +58,16 @@ def test_smoke_writes_summary_events_pngs(recipe, tmp_path):
     for png in ("rewards.png", "evd_curve.png"):
         data = (run_dir / png).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
+    # the learned reward is an artefact: a LearnedReward on FiniteMDPEnv's state key, the trained table exactly
+    from torchrl_irl.rewards.transform import LearnedReward
+
+    reward = LearnedReward.from_run(run_dir)
+    table = torch.load(run_dir / "learned_reward.pt", weights_only=True).reshape(-1, 1).to(torch.float32)
+    states = torch.arange(table.shape[0])
+    from tensordict import TensorDict
+
+    assert torch.equal(reward.compute_reward(TensorDict({"state": states}, batch_size=[table.shape[0]])), table)
+    assert reward.artefact["frames"] == 4 and reward.in_keys == ["state"]
     assert any((run_dir / "checkpoints").iterdir())
     assert torch.load(run_dir / "learned_reward.pt").shape == (36,)
 

@@ -6,6 +6,8 @@ usual. The env's own reward is moved to ``("next", "env_reward")``, for evaluati
 
 from __future__ import annotations
 
+import logging
+import os
 from typing import Literal
 
 import torch
@@ -17,13 +19,17 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
 from torchrl_irl.rewards.absorbing import AbsorbingState
+from torchrl_irl.rewards.artefact import read_reward, rebuild_absorbing, rebuild_network
 from torchrl_irl.rewards.networks import LOGITS_KEY
+
+logger = logging.getLogger(__name__)
 
 __all__ = ["REWARD_FORMS", "LearnedReward", "learned_reward"]
 
 RewardForm = Literal["gail", "log_d", "airl", "f", "g"]
 REWARD_FORMS: tuple[str, ...] = ("gail", "log_d", "airl", "f", "g")
 _DEFAULT_IN_KEY = {"gail": LOGITS_KEY, "log_d": LOGITS_KEY, "airl": "reward_f", "f": "reward_f", "g": "reward_g"}
+_OTHER_FORMS = {"AIRLRewardNet": ("airl", "f", "g"), "make_discriminator": ("gail", "log_d")}
 
 
 def learned_reward(value: torch.Tensor, form: RewardForm, log_prob: torch.Tensor | None = None) -> torch.Tensor:
@@ -161,6 +167,11 @@ class LearnedReward(Transform):
         True
     """
 
+    #: one line saying what the reward is (set by :meth:`from_run`)
+    description: str = ""
+    #: the ``reward.json`` contents of an exported reward (set by :meth:`from_run`)
+    artefact: dict | None = None
+
     def __init__(
         self,
         reward_network: TensorDictModuleBase,
@@ -234,6 +245,97 @@ class LearnedReward(Transform):
         self.register_buffer("reward_var", torch.ones((), dtype=torch.float64))
         self.register_buffer("reward_count", torch.zeros((), dtype=torch.float64))
         self.register_buffer("frozen", torch.zeros((), dtype=torch.bool))
+
+    @classmethod
+    def from_run(
+        cls,
+        path: str | os.PathLike,
+        *,
+        form: RewardForm | None = None,
+        actor: TensorDictModuleBase | None = None,
+        normalize: Literal["none", "standard", "scale"] | None = None,
+    ) -> LearnedReward:
+        """The learned reward a recipe exported (``<run dir>/reward/``), as a transform, in one call.
+
+        Every IRL recipe (GAIL, AIRL, GCL, MaxEnt) writes the artefact at each checkpoint and at the end
+        (:mod:`torchrl_irl.rewards.artefact`). The loaded transform reads *raw* env keys (``observation``,
+        ``action``, ...: listed in ``reward.json``'s ``input_keys``); the observation normalisation the network
+        was trained with is applied inside it. With the trained form it gives exactly the trained values
+        (frozen normalisation statistics); ``description`` and ``artefact`` (the ``reward.json`` contents) say
+        what it is.
+
+        Which form to train a new policy on (AIRL, Fu et al. 2018, §5): ``"airl"`` (``f − log π``) re-creates the
+        training reward, but ``log π`` must be the *new* policy's (pass ``actor=`` or collect with a policy that
+        writes ``action_log_prob``); ``"g"`` (state-only AIRL: ``g(s)``) is the disentangled reward, the part that
+        transfers to new dynamics; ``"f"`` keeps the shaping of the old policy's value and transfers poorly.
+
+        Args:
+            path: a run directory (or its ``reward/`` directory).
+
+        Keyword Args:
+            form: the reward form; default the trained one. Another form (AIRL ``"airl"`` → ``"g"`` / ``"f"``,
+                GAIL ``"gail"`` ↔ ``"log_d"``) starts fresh running normalisation statistics (the trained ones
+                describe another quantity).
+            actor: for ``form="airl"``: recompute ``log π(a|s)`` with this policy.
+            normalize: override the normalisation mode (default: the trained one).
+
+        Raises:
+            FileNotFoundError: no exported reward at ``path``.
+            ValueError: a form the exported network cannot give.
+
+        Examples:
+            >>> reward = LearnedReward.from_run("runs/airl_Pendulum-v1_seed0", form="g")  # doctest: +SKIP
+            >>> env = TransformedEnv(make_env("Pendulum-v1"), reward)  # doctest: +SKIP
+        """
+        spec, state = read_reward(path)
+        trained = spec["form"]
+        form = trained if form is None else form
+        if form not in REWARD_FORMS:
+            raise ValueError(f"form: expected one of {REWARD_FORMS}, got {form!r}.")
+        builder = spec["network"]["builder"]
+        in_key = spec["in_key"]
+        in_key = tuple(in_key) if isinstance(in_key, list) else in_key
+        absorbing = rebuild_absorbing(spec)
+        if form == trained:
+            network = rebuild_network(spec, state)
+        elif builder == "AIRLRewardNet" and form in ("g", "f"):
+            network = rebuild_network(spec, state, g_only=form == "g")
+            in_key, absorbing = _DEFAULT_IN_KEY[form], None
+            if form == "g":
+                in_key = network.out_keys[0]
+        elif {form, trained} <= {"gail", "log_d"}:
+            network = rebuild_network(spec, state)
+        else:
+            raise ValueError(
+                f"form={form!r}: the exported {builder} was trained with form {trained!r}; it can give "
+                f"{_OTHER_FORMS.get(builder, (trained,))}."
+            )
+        log_prob_key = spec.get("log_prob_key") or "action_log_prob"
+        out = cls(
+            network,
+            form=form,
+            in_key=in_key,
+            actor=actor if form == "airl" else None,
+            log_prob_key=tuple(log_prob_key) if isinstance(log_prob_key, list) else log_prob_key,
+            normalize=spec["normalize"] if normalize is None else normalize,
+            clip=spec["clip"],
+            absorbing=absorbing,
+        )
+        if form == trained:
+            stats = state["transform"]
+            if out.normalize != spec["normalize"]:
+                stats = {k: v for k, v in stats.items() if not k.startswith("reward_") and k != "frozen"}
+            out.load_state_dict(stats, strict=out.normalize == spec["normalize"])
+            out.freeze()
+        else:
+            logger.info(
+                "LearnedReward.from_run: form %r instead of the trained %r; normalisation statistics start afresh.",
+                form,
+                trained,
+            )
+        out.description = spec["description"]
+        out.artefact = spec
+        return out
 
     @property
     def reward_network(self) -> TensorDictModuleBase:

@@ -21,11 +21,13 @@ from torchrl.data import TensorSpec
 from torchrl.envs import EnvBase
 from torchrl.objectives.value import GAE
 
-from torchrl_irl.data import validate_demos
+from torchrl_irl.data import STEP_KEY, validate_demos
 from torchrl_irl.envs import NORM_KEY, ObsNormStats
 from torchrl_irl.eval import RAW_RETURN_NOTE, BatchedEvaluator, EvalResult, score_from_metadata
 from torchrl_irl.networks import is_discrete, make_actor, make_value
+from torchrl_irl.objectives.airl import policy_log_prob
 from torchrl_irl.rewards.absorbing import AbsorbingState
+from torchrl_irl.rewards.artefact import REWARD_DIR, export_reward
 from torchrl_irl.trainers.adversarial import (
     AdversarialState,
     AdversarialTrainer,
@@ -39,6 +41,7 @@ logger = logging.getLogger(__name__)
 
 __all__ = [
     "AdversarialRunResult",
+    "RewardExport",
     "finish_adversarial",
     "make_absorbing_state",
     "make_actor_critic",
@@ -118,6 +121,30 @@ def reward_model_action_args(action_spec: TensorSpec) -> tuple[int | None, int |
 
 
 @dataclass
+class RewardExport:
+    """What :func:`run_adversarial` needs to export the learned reward (``<run dir>/reward``, see
+    :mod:`torchrl_irl.rewards.artefact`): the spec the reward network was built from and a one-line description."""
+
+    network_spec: dict[str, Any]
+    description: str
+
+
+def reward_probe(demos: TensorDictBase, actor: Any, reward: Any, num: int = 64) -> TensorDictBase:
+    """``num`` demo transitions spread over the set, with raw observations and every key an exported reward may
+    read (``action_log_prob`` under ``actor``, ``("next","step_count")``): the probe stored beside the reward."""
+    idx = torch.linspace(0, demos.shape[0] - 1, min(num, demos.shape[0])).long()
+    rows = demos[idx]
+    keys = ["observation", "action", STEP_KEY]
+    keys += [("next", k) for k in ("observation", "terminated", "truncated", "done")]
+    probe = rows.select(*keys).clone()
+    probe.set(("next", "step_count"), (rows.get(STEP_KEY) + 1).reshape(-1, 1))
+    with torch.no_grad():
+        log_prob, _ = policy_log_prob(actor, rows.clone(), action_bound_eps=reward.action_bound_eps)
+    probe.set(reward.log_prob_key, log_prob.reshape(-1, 1) if log_prob.ndim == 1 else log_prob)
+    return probe
+
+
+@dataclass
 class AdversarialRunResult:
     """What :func:`run_adversarial` leaves: the loop's state and the final evaluation."""
 
@@ -143,6 +170,7 @@ def run_adversarial(
     policy_generator: torch.Generator,
     components: dict[str, Any],
     on_torchrl_resume: Callable[[], None] | None = None,
+    reward_export: RewardExport | None = None,
 ) -> AdversarialRunResult:
     """Build the policy optimiser, collector and checkpointer, run the adversarial loop, evaluate.
 
@@ -162,6 +190,8 @@ def run_adversarial(
         policy_generator: the policy optimiser's minibatch generator (checkpointed).
         components: the algorithm's own checkpoint components (reward model, its optimiser, generators...).
         on_torchrl_resume: called when ``collector=torchrl`` resumes (episodes in progress restart).
+        reward_export: when given, the learned reward is exported to ``<run dir>/reward`` at every checkpoint
+            and at the end (:meth:`~torchrl_irl.rewards.transform.LearnedReward.from_run` loads it).
     """
     policy_update, policy_components = build_policy_update(
         cfg.policy_optimizer, actor, critic, cfg, generator=policy_generator
@@ -220,6 +250,25 @@ def run_adversarial(
             out["eval/normalized_score"] = score_from_metadata(res.mean_return, meta)
         return out
 
+    def export(frames: int) -> None:
+        if reward_export is None:
+            return
+        probe = reward_probe(demos, actor, reward)  # log π of the policy as it is now, like the reward's
+        export_reward(
+            run.run_dir / REWARD_DIR,
+            reward,
+            network_spec=reward_export.network_spec,
+            description=f"{reward_export.description}; {frames} env steps",
+            obs_norm=obs_norm,
+            probe=probe,
+            env_id=cfg.env,
+            frames=frames,
+        )
+
+    def checkpoint(frames: int) -> None:
+        if ckpt.save(frames) is not None:
+            export(frames)
+
     trainer = AdversarialTrainer(
         collector,
         expert_demos=demos,
@@ -232,13 +281,14 @@ def run_adversarial(
         eval_fn=eval_fn,
         eval_interval=cfg.eval_interval,
         log_fn=run.log,
-        checkpoint_fn=ckpt.save,
+        checkpoint_fn=checkpoint,
         progress=cfg.progress,
         total_frames=cfg.total_frames,
     )
     trainer.train()
     collector.shutdown()
     ckpt.save(state.frames, force=True)
+    export(state.frames)
 
     final = evaluator(actor, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 20_000)
     evaluator.close()
