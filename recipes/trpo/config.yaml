@@ -13,6 +13,9 @@ activation: tanh
 init_log_std: -0.5      # as Spinning Up; the tanh-Gaussian starts less noisy
 # advantages: torchrl.objectives.value.GAE (bootstraps on truncation, not on termination)
 gamma: 0.99
+# reward: the env's (default) or one exported by an IRL run (LearnedReward.from_run; README "A learned reward")
+reward_from: null        # a run directory of recipes/{gail,airl,gcl}/train.py
+reward_form: null        # null: the trained form; AIRL: airl (f - log pi of the new policy) | g (transferable) | f
 gae_lambda: 0.97
 # TRPOLoss keyword arguments (same names and defaults as the constructor, except max_kl)
 max_kl: 0.02

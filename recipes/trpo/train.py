@@ -1,6 +1,13 @@
-"""TRPO on the env's true reward, as a plain TorchRL loop: Collector -> GAE -> TRPO step -> value fit.
+"""TRPO on the env's true reward -- or on a learned one -- as a plain TorchRL loop: Collector -> GAE -> TRPO step
+-> value fit.
 
     python recipes/trpo/train.py env=HalfCheetah-v5 total_frames=1000000
+    python recipes/trpo/train.py env=Pendulum-v1 reward_from=runs/airl_Pendulum-v1_seed0 reward_form=airl \
+        total_frames=122880 gamma=0.95 num_envs=8           # a fresh policy on an exported reward
+
+With ``reward_from=<run dir>`` the policy is trained on the reward that run exported
+(:meth:`~torchrl_irl.rewards.transform.LearnedReward.from_run`, the collector's ``postproc``); the env reward is
+kept for evaluation only (``("next","env_reward")``, the evaluation and ``train/episode_return``).
 
 Writes TensorBoard events (return, KL, entropy, value loss, line-search statistics), rotated checkpoints and
 ``summary.json`` (final deterministic evaluation return, env steps, wall time, env steps/s) under
@@ -27,6 +34,7 @@ from torchrl_irl.envs import make_env
 from torchrl_irl.eval import BatchedEvaluator
 from torchrl_irl.networks import make_actor, make_value
 from torchrl_irl.objectives.trpo import TRPOLoss
+from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers import RunContext, load_config, seed_everything, write_summary
 from torchrl_irl.trainers.adversarial_recipe import set_log_std
 
@@ -76,6 +84,13 @@ def main(argv: list[str]) -> dict:
         loss_critic_type=cfg.loss_critic_type,
     )
     gae = GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False)
+    # a learned reward exported by an IRL run relabels every batch before GAE (forms: LearnedReward.from_run)
+    learned = None
+    if cfg.reward_from:
+        learned = LearnedReward.from_run(cfg.reward_from, form=cfg.reward_form)
+        logger.info(
+            "training on the learned reward of %s: %s (form %r)", cfg.reward_from, learned.description, learned.form
+        )
     critic_optim = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr)
 
     # -- run directory, checkpoints (restored in place on resume=true) ------------------------------------------
@@ -96,6 +111,7 @@ def main(argv: list[str]) -> dict:
             frames_per_batch=cfg.frames_per_batch,
             total_frames=remaining,
             exploration_type=InteractionType.RANDOM,
+            postproc=learned,
         )
         t_batch = time.perf_counter()
         for batch in collector:
@@ -128,6 +144,7 @@ def main(argv: list[str]) -> dict:
                 "trpo/actual_improvement": info["actual_improvement"].item(),
                 "trpo/rejected_steps": progress["rejected_steps"],
                 "critic/loss": torch.stack(critic_losses).mean().item(),
+                "train/reward_mean": batch["next", "reward"].mean().item(),
                 "perf/env_steps_per_s": n / (t_updated - t_batch),
                 "perf/update_fraction": (t_updated - t_collected) / (t_updated - t_batch),
             }
@@ -177,6 +194,9 @@ def main(argv: list[str]) -> dict:
         "wall_time_s": wall,
         "env_steps_per_s": progress["frames"] / max(wall, 1e-9),
         "command": "python recipes/trpo/train.py " + " ".join(argv),
+        "reward_from": cfg.reward_from,
+        "reward_form": learned.form if learned is not None else "env",
+        "reward_description": learned.description if learned is not None else "the env's own reward",
     }
     write_summary(run.run_dir, summary)
     run.close()

@@ -55,3 +55,26 @@ def test_trpo_recipe_runs_logs_checkpoints_and_resumes(recipe, tmp_path):
 def test_trpo_recipe_rejects_unknown_override(recipe, tmp_path):
     with pytest.raises(ValueError, match="unknown config key"):
         recipe("trpo").main(["not_a_key=1", f"log_dir={tmp_path}"])
+
+
+def test_trpo_trains_a_fresh_policy_on_an_exported_reward(recipe, tmp_path):
+    """reward_from=<IRL run>: the batches are relabelled by LearnedReward.from_run before GAE."""
+    from tests.recipes._adversarial import TINY as ADV_TINY
+
+    recipe("airl").main(
+        [*ADV_TINY, "g_hidden_sizes=[16]", "h_hidden_sizes=[16]", "total_frames=256", f"log_dir={tmp_path}"]
+    )
+    source = tmp_path / "airl_Pendulum-v1_seed0"
+    train = recipe("trpo")
+    for form in ("airl", "g"):
+        out = train.main(
+            [*TINY, "total_frames=400", f"reward_from={source}", f"reward_form={form}", f"log_dir={tmp_path / form}"]
+        )
+        assert out["reward_form"] == form and out["reward_description"].startswith("AIRL reward")
+        scalars = read_scalars(tmp_path / form / "trpo_Pendulum-v1_seed0")
+        (_, learned_mean), (_, env_return) = scalars["train/reward_mean"][-1], scalars["train/episode_return"][-1]
+        # Pendulum's env reward is <= 0 per step (about -6 at random, -1200 a 200-step episode); the learned one
+        # is standard-normalised around 0
+        assert env_return < -200 and abs(learned_mean) < 3.0
+    env_only = train.main([*TINY, "total_frames=400", f"log_dir={tmp_path / 'env'}"])
+    assert env_only["reward_form"] == "env"
