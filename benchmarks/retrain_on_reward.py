@@ -52,7 +52,7 @@ def main() -> None:
     logging.basicConfig(level=logging.WARNING)
     meta = load_metadata(args.env)
     airl, trpo = load_recipe("airl"), load_recipe("trpo")
-    budget = [f"total_frames={args.total_frames}", f"eval_interval={args.total_frames}", "progress=false"]
+    budget = [f"total_frames={args.total_frames}", f"eval_interval={args.total_frames}"]
     rows, raw = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for seed in args.seeds:
@@ -62,7 +62,14 @@ def main() -> None:
                 t0 = time.perf_counter()
                 log_dir = f"{tmp}/airl{state_only}{seed}"
                 src = airl.main(
-                    [f"env={args.env}", f"seed={seed}", f"state_only={state_only}", *budget, f"log_dir={log_dir}"]
+                    [
+                        f"env={args.env}",
+                        f"seed={seed}",
+                        f"state_only={state_only}",
+                        *budget,
+                        "progress=false",
+                        f"log_dir={log_dir}",
+                    ]
                 )
                 run_dir = Path(log_dir) / f"airl_{args.env}_seed{seed}"
                 raw.append(

@@ -12,8 +12,9 @@ subsample_every: 1       # keep every k-th transition of each episode (the GAIL 
 demo_root: null          # directory of experts (default: assets/experts)
 demo_path: null          # your own demo directory (README "Your own demonstrations"); overrides the shipped demos
 total_frames: 122880
-# collection: lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env)
-collector: lean
+# collection: auto = lean for gymnasium ids, torchrl for dm_control/... and others;
+#   lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env)
+collector: auto
 num_envs: 8
 frames_per_batch: 2048   # summed over num_envs
 # policy and value networks (observation_norm input: frozen statistics of the demos)

@@ -12,9 +12,10 @@ demo_root: null          # directory of experts (default: assets/experts)
 demo_path: null          # your own demo directory (README "Your own demonstrations"); overrides the shipped demos
 total_frames: 150000
 horizon: null            # H of the trajectories compared by the cost loss; null = the env's time limit
-# collection: lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env).
+# collection: auto = lean for gymnasium ids, torchrl for dm_control/... and others;
+#   lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env)
 # frames_per_batch = num_envs * H keeps every episode inside one batch (one sampling policy per trajectory).
-collector: lean
+collector: auto
 num_envs: 8
 frames_per_batch: 1600
 # policy and value networks (observation_norm input: frozen statistics of the demos)

@@ -46,10 +46,37 @@ __all__ = [
     "make_absorbing_state",
     "make_actor_critic",
     "prepare_demos",
+    "resolve_collector",
     "reward_model_action_args",
     "run_adversarial",
     "set_log_std",
 ]
+
+
+COLLECTORS = ("auto", "lean", "torchrl")
+
+
+def resolve_collector(kind: str, env_id: str) -> str:
+    """``collector=auto`` (the default): ``"lean"`` (:class:`~torchrl_irl.trainers.adversarial.GymVectorCollector`,
+    ~30× TorchRL's ``Collector`` on MuJoCo, exact resume) for gymnasium ids, ``"torchrl"`` (TorchRL's
+    ``Collector`` over :func:`~torchrl_irl.envs.make_env`) for dm-control and anything else; ``"lean"`` and
+    ``"torchrl"`` force one.
+
+    Raises:
+        ValueError: an unknown kind, or ``"lean"`` for an env the lean collector cannot step.
+    """
+    from torchrl_irl.envs import parse_env_id
+
+    if kind not in COLLECTORS:
+        raise ValueError(f"collector: expected one of {COLLECTORS}, got {kind!r}. Use collector=auto.")
+    gym = parse_env_id(env_id)[0] == "gym"
+    if kind == "auto":
+        return "lean" if gym else "torchrl"
+    if kind == "lean" and not gym:
+        raise ValueError(
+            f"collector=lean steps gymnasium envs only, got env={env_id!r}; use collector=auto (or torchrl)."
+        )
+    return kind
 
 
 def make_absorbing_state(cfg: Any, episodes: TensorDictBase) -> AbsorbingState | None:
@@ -198,7 +225,7 @@ def run_adversarial(
     )
     gae = GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False)
     state = AdversarialState()
-    lean = cfg.collector == "lean"
+    lean = resolve_collector(cfg.collector, cfg.env) == "lean"
 
     def collector_for(kind: str, total: int, seed: int) -> Any:
         return build_collector(
@@ -336,6 +363,7 @@ def finish_adversarial(
         "allow_variable_horizon": bool(cfg.get("allow_variable_horizon", False)),
         "command": f"python recipes/{algo}/train.py " + " ".join(argv),
         "demo_path": cfg.get("demo_path"),
+        "collector": resolve_collector(cfg.collector, cfg.env),
         **(summary or {}),
     }
     if result.normalized_score is None:
