@@ -75,3 +75,21 @@ def test_readme_own_demos_block_and_recipe_run(tmp_path, capsys):
     assert saved["normalized_score"] is None and summary["normalized_score"] is None
     assert "raw env return" in saved["score_note"] and saved["demo_path"] == str(demo_dir)
     assert saved["demo_transitions"] > 0
+
+
+@pytest.mark.skipif("Pendulum-v1" not in available_experts(), reason="Pendulum-v1 expert not shipped")
+def test_readme_reward_artefact_block(tmp_path, capsys):
+    """README "A learned reward is an artefact": from_run on an AIRL run directory, used in a TransformedEnv."""
+    from tests.recipes._adversarial import TINY
+    from tests.recipes.conftest import load_recipe
+
+    args = [*TINY, "g_hidden_sizes=[16]", "h_hidden_sizes=[16]", "state_only=true", "total_frames=256"]
+    load_recipe("airl").main([*args, f"log_dir={tmp_path}"])
+    source = _block("reward-artefact")
+    assert '"runs/airl_Pendulum-v1_seed0"' in source
+    source = source.replace('"runs/airl_Pendulum-v1_seed0"', repr(str(tmp_path / "airl_Pendulum-v1_seed0")))
+    namespace: dict = {}
+    exec(compile(source, "README.md:example:reward-artefact", "exec"), namespace)  # noqa: S102 - our own README
+    td = namespace["td"]
+    assert td["next", "reward"].shape == (10, 1) and ("next", "env_reward") in td.keys(True)
+    assert "AIRL reward" in capsys.readouterr().out
