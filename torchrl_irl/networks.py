@@ -11,9 +11,10 @@ from collections.abc import Sequence
 
 import torch
 from tensordict.nn import NormalParamExtractor, TensorDictModule
+from tensordict.nn.distributions import AddStateIndependentNormalScale
 from torch import nn
 from torchrl.data import Categorical, OneHot, TensorSpec
-from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.modules import MLP, OneHotCategorical, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.modules.distributions import MaskedCategorical  # noqa: F401  (re-exported for discrete users)
 
 __all__ = [
@@ -21,6 +22,7 @@ __all__ = [
     "make_actor",
     "make_qvalue",
     "make_value",
+    "probabilistic_actor",
 ]
 
 
@@ -56,19 +58,7 @@ def make_actor(
     n_out = _action_dim(action_spec)
     if is_discrete(action_spec):
         net = MLP(in_features=obs_dim, out_features=n_out, num_cells=list(hidden_sizes), activation_class=act)
-        module = TensorDictModule(net, in_keys=[in_key], out_keys=["logits"])
-        dist_cls = torch.distributions.Categorical
-        if isinstance(action_spec, OneHot):
-            from torchrl.modules import OneHotCategorical
-
-            dist_cls = OneHotCategorical
-        return ProbabilisticActor(
-            module,
-            in_keys=["logits"],
-            spec=action_spec,
-            distribution_class=dist_cls,
-            return_log_prob=True,
-        )
+        return probabilistic_actor(TensorDictModule(net, in_keys=[in_key], out_keys=["logits"]), action_spec)
     if state_dependent_scale:
         net = nn.Sequential(
             MLP(in_features=obs_dim, out_features=2 * n_out, num_cells=list(hidden_sizes), activation_class=act),
@@ -77,9 +67,23 @@ def make_actor(
     else:
         net = nn.Sequential(
             MLP(in_features=obs_dim, out_features=n_out, num_cells=list(hidden_sizes), activation_class=act),
-            _StateIndependentScale(n_out),
+            # a learned log-std vector (the PPO/TRPO convention), broadcast over the batch: scale = exp(θ)
+            AddStateIndependentNormalScale(n_out, scale_mapping="exp"),
         )
-    module = TensorDictModule(net, in_keys=[in_key], out_keys=["loc", "scale"])
+    return probabilistic_actor(TensorDictModule(net, in_keys=[in_key], out_keys=["loc", "scale"]), action_spec)
+
+
+def probabilistic_actor(module: TensorDictModule, action_spec: TensorSpec) -> ProbabilisticActor:
+    """The ``ProbabilisticActor`` over a parameter module: ``logits`` → categorical (one-hot for a ``OneHot``
+    spec) for discrete actions, ``loc``/``scale`` → ``TanhNormal`` bounded by the spec for continuous ones.
+
+    Writes ``action`` and ``action_log_prob`` (the key TorchRL's PPO/SAC losses read).
+    """
+    if is_discrete(action_spec):
+        dist_cls = OneHotCategorical if isinstance(action_spec, OneHot) else torch.distributions.Categorical
+        return ProbabilisticActor(
+            module, in_keys=["logits"], spec=action_spec, distribution_class=dist_cls, return_log_prob=True
+        )
     return ProbabilisticActor(
         module,
         in_keys=["loc", "scale"],
@@ -88,17 +92,6 @@ def make_actor(
         distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
         return_log_prob=True,
     )
-
-
-class _StateIndependentScale(nn.Module):
-    """Learned log-std vector (the PPO/TRPO convention), broadcast over the batch."""
-
-    def __init__(self, n: int, init_log_std: float = 0.0) -> None:
-        super().__init__()
-        self.log_std = nn.Parameter(torch.full((n,), init_log_std))
-
-    def forward(self, loc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return loc, self.log_std.exp().expand_as(loc)
 
 
 def make_qvalue(

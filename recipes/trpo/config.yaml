@@ -6,16 +6,19 @@ device: cpu
 num_threads: 1
 total_frames: 1000000
 frames_per_batch: 2048     # per TRPO step, summed over num_envs
-num_envs: 4                # >1: a TorchRL SerialEnv (batched policy forward, same env semantics)
+# collection: auto = lean for gymnasium ids, torchrl for dm_control/... and others;
+#   lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env)
+collector: auto
+num_envs: 4
 # networks: 64x64 tanh MLPs, tanh-Gaussian policy with a state-independent log-std
 hidden_sizes: [64, 64]
 activation: tanh
 init_log_std: -0.5      # as Spinning Up; the tanh-Gaussian starts less noisy
-# advantages: torchrl.objectives.value.GAE (bootstraps on truncation, not on termination)
-gamma: 0.99
 # reward: the env's (default) or one exported by an IRL run (LearnedReward.from_run; README "A learned reward")
 reward_from: null        # a run directory of recipes/{gail,airl,gcl}/train.py
 reward_form: null        # null: the trained form; AIRL: airl (f - log pi of the new policy) | g (transferable) | f
+# advantages: torchrl.objectives.value.GAE (bootstraps on truncation, not on termination)
+gamma: 0.99
 gae_lambda: 0.97
 # TRPOLoss keyword arguments (same names and defaults as the constructor, except max_kl)
 max_kl: 0.02
@@ -41,3 +44,4 @@ run_name: null
 checkpoint_dir: null
 checkpoint_interval: 50000
 resume: false
+progress: true

@@ -18,7 +18,7 @@ from torchrl_irl.data import (
     to_demos,
     validate_demos,
 )
-from torchrl_irl.data.demos import _warned_casts
+from torchrl_irl.data.convert import _warned_casts
 from torchrl_irl.envs import make_env
 
 
