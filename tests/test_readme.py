@@ -93,3 +93,19 @@ def test_readme_reward_artefact_block(tmp_path, capsys):
     td = namespace["td"]
     assert td["next", "reward"].shape == (10, 1) and ("next", "env_reward") in td.keys(True)
     assert "AIRL reward" in capsys.readouterr().out
+
+
+def test_readme_lean_collector_block_is_a_drop_in_without_warnings(capsys):
+    """README "The fast path in your own TorchRL loop": both collectors in one loop, the TED keys a loss reads,
+    and no InitTracker FutureWarning from Collector on a make_env env."""
+    import warnings
+
+    namespace: dict = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FutureWarning)
+        exec(compile(_block("lean-collector"), "README.md:example:lean-collector", "exec"), namespace)  # noqa: S102
+    assert "yield 1000 frames" in capsys.readouterr().out
+    ted = {"observation", "action", "action_log_prob"} | {
+        ("next", k) for k in ("observation", "reward", "done", "terminated", "truncated")
+    }
+    assert ted <= set(namespace["batch"].keys(True, True)) and namespace["batch"].shape == (4, 250)

@@ -24,6 +24,7 @@ from torchrl.envs import (
     CatTensors,
     DoubleToFloat,
     EnvBase,
+    InitTracker,
     ObservationNorm,
     RewardSum,
     StepCounter,
@@ -179,6 +180,9 @@ def make_env(
         env.append_transform(StepCounter())
     if reward_sum:
         env.append_transform(RewardSum())
+    # ``is_init`` marks each episode's first step: TorchRL's Collector asks for it from every module policy (and
+    # appends it itself from torchrl 0.16); having it here keeps a plain ``Collector(env, actor)`` silent.
+    env.append_transform(InitTracker())
     if obs_norm is not None:
         env.append_transform(obs_norm.transform())
     if seed is not None:

@@ -116,6 +116,20 @@ class BatchedEvaluator:
         env_id: the env id, as for :func:`torchrl_irl.envs.make_env`.
         obs_norm: the frozen observation statistics the policy was trained with, or ``None``.
         max_steps: cap on an episode's length (the env's own time limit applies first).
+
+    Call it with a TorchRL policy (deterministic actions are taken: the distribution's mode), ``num_episodes``
+    and ``seed``; it returns an :class:`EvalResult` (``mean_return``, ``std_return``, ``returns``, ``lengths``).
+    Keep one evaluator for a run (its envs are reused) and :meth:`close` it at the end.
+
+    Examples:
+        >>> from torchrl_irl.data import load_expert, load_metadata
+        >>> evaluator = BatchedEvaluator("Pendulum-v1")
+        >>> res = evaluator(load_expert("Pendulum-v1"), num_episodes=4, seed=0)
+        >>> meta = load_metadata("Pendulum-v1")
+        >>> score = normalized_score(res.mean_return, meta["expert_return_mean"], meta["random_return_mean"])
+        >>> len(res.returns), score > 0.5
+        (4, True)
+        >>> evaluator.close()
     """
 
     def __init__(self, env_id: str, *, obs_norm=None, max_steps: int = 1000) -> None:

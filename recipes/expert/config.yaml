@@ -1,4 +1,5 @@
-# Train an expert with TorchRL and write assets/experts/<env-id>/ (weights, demos, metadata).
+# Train an expert with TorchRL and write <export root>/<env-id>/ (weights, demos, metadata); the root is
+# the one the recipes read (demo_root=null): $TORCHRL_IRL_ASSETS, else the package's assets/experts.
 # python recipes/expert/train.py env=HalfCheetah-v5 total_frames=100000
 env: Pendulum-v1
 seed: 0
@@ -28,7 +29,7 @@ clip_epsilon: 0.2
 eval_interval: 10000
 eval_episodes: 10
 num_demo_episodes: 25
-export_dir: assets/experts
+export_dir: null          # null: where every recipe looks ($TORCHRL_IRL_ASSETS, else the package's assets/experts)
 export: true
 # recipe conventions
 log_dir: runs

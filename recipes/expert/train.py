@@ -3,7 +3,9 @@
     python recipes/expert/train.py env=HalfCheetah-v5 total_frames=100000
 
 Writes ``<export_dir>/<env-id>/`` with the policy weights, 25+ deterministic demonstration episodes (TED
-memmap) and ``metadata.json`` (returns, versions, seed, frames, command, wall time). Resumable: rerun with
+memmap) and ``metadata.json`` (returns, versions, seed, frames, command, wall time). ``export_dir`` defaults to
+the root every recipe reads (:func:`~torchrl_irl.data.assets_dir`: ``$TORCHRL_IRL_ASSETS``, else the package's
+``assets/experts``), whatever the working directory; the root is logged at the end and kept in summary.json. Resumable: rerun with
 ``resume=true`` and it continues from the newest checkpoint (replay buffer, optimisers, RNG included).
 """
 
@@ -22,7 +24,7 @@ from torchrl.objectives import ClipPPOLoss, SACLoss, SoftUpdate
 from torchrl.objectives.value import GAE
 from tqdm import tqdm
 
-from torchrl_irl.data.experts import export_expert
+from torchrl_irl.data.experts import assets_dir, expert_dir, export_expert
 from torchrl_irl.envs import make_env
 from torchrl_irl.eval import evaluate
 from torchrl_irl.networks import is_discrete, make_actor, make_qvalue, make_value
@@ -134,11 +136,13 @@ def main(argv: list[str]) -> dict:
     ckpt.save(progress["frames"], force=True)
     summary = {"env": cfg.env, "algo": algo, "frames": progress["frames"], "wall_time_s": progress["wall_time_s"]}
     if cfg.export:
+        # the root the recipes read unless told otherwise (demo_root=): never a path relative to the working dir
+        export_root = Path(cfg.export_dir) if cfg.export_dir else assets_dir()
         meta = export_expert(
             cfg.env,
             actor,
             arch={"hidden_sizes": list(hidden), "in_key": "observation"},
-            export_dir=cfg.export_dir,
+            export_dir=export_root,
             seed=cfg.seed,
             frames=progress["frames"],
             wall_time_s=progress["wall_time_s"],
@@ -150,7 +154,15 @@ def main(argv: list[str]) -> dict:
             num_demo_episodes=cfg.num_demo_episodes,
         )
         summary.update(
-            {"expert_return_mean": meta["expert_return_mean"], "random_return_mean": meta["random_return_mean"]}
+            {
+                "expert_return_mean": meta["expert_return_mean"],
+                "random_return_mean": meta["random_return_mean"],
+                "export_root": str(export_root.resolve()),
+            }
+        )
+        hint = "" if export_root.resolve() == assets_dir().resolve() else f" (pass demo_root={export_root.resolve()})"
+        logger.info(
+            "expert for %s exported to %s: the recipes read it%s", cfg.env, expert_dir(cfg.env, export_root), hint
         )
     else:
         with set_exploration_type(ExplorationType.DETERMINISTIC):

@@ -71,3 +71,25 @@ def test_ppo_expert_recipe_smoke(recipe, tmp_path):
     )
     assert summary["algo"] == "ppo" and summary["frames"] == 256
     assert torch.isfinite(torch.tensor(summary["eval_return"]))
+
+
+def test_expert_exports_where_the_recipes_look(recipe, tmp_path, monkeypatch):
+    """An expert trained from another working directory lands in the root the recipes read; GAIL and BC run on it."""
+    from tests.recipes._adversarial import TINY as ADV_TINY
+    from tests.recipes.test_bc_recipe import TINY as BC_TINY
+    from torchrl_irl.data import assets_dir
+
+    root = tmp_path / "my_assets"
+    monkeypatch.setenv("TORCHRL_IRL_ASSETS", str(root))
+    monkeypatch.chdir(tmp_path)  # not the repository: a ./assets/experts export would be invisible
+    assert assets_dir() == root
+    summary = recipe("expert").main(["env=Pendulum-v1", f"log_dir={tmp_path}", *TINY, "total_frames=300"])
+    assert summary["export_root"] == str(root.resolve()) and (root / "Pendulum-v1" / "metadata.json").exists()
+    assert not (tmp_path / "assets").exists()
+    gail = recipe("gail").main(
+        [*ADV_TINY, "num_demos=2", "discriminator_hidden_sizes=[16]", "total_frames=256", f"log_dir={tmp_path}"]
+    )
+    assert gail["demo_transitions"] == 400 and gail["expert_return_mean"] == summary["expert_return_mean"]
+    bc = [a for a in BC_TINY if not a.startswith("num_demos=")]
+    out = recipe("bc").main([*bc, "num_demos=2", "val_fraction=0.5", "num_steps=50", f"log_dir={tmp_path}"])
+    assert out["expert_return_mean"] == summary["expert_return_mean"]

@@ -66,11 +66,28 @@ def available_experts(root: str | os.PathLike | None = None) -> list[str]:
 
 
 def load_metadata(env_id: str, root: str | os.PathLike | None = None) -> dict[str, Any]:
+    """The metadata of the expert for ``env_id`` under ``root`` (default :func:`assets_dir`), as a dict.
+
+    Keys: ``expert_return_mean`` / ``expert_return_std`` (deterministic episodes) and ``random_return_mean``
+    (the 1 and 0 of :func:`~torchrl_irl.eval.normalized_score`), ``demo_episodes``, ``demo_transitions``,
+    ``demo_return_mean``, ``spec`` (observation / action specs), ``arch``, ``algo``, ``seed``, ``frames``,
+    ``command`` (reproduces the expert), ``versions``, ``wall_time_s``.
+
+    Raises:
+        FileNotFoundError: no expert for ``env_id`` under ``root`` (the message lists those there and the fix).
+
+    Examples:
+        >>> meta = load_metadata("Pendulum-v1")
+        >>> meta["expert_return_mean"] > meta["random_return_mean"], meta["spec"]["action_shape"]
+        (True, [1])
+    """
     path = expert_dir(env_id, root) / METADATA_FILE
     if not path.exists():
         raise FileNotFoundError(
-            f"env={env_id!r}: no shipped expert at {path.parent}. Shipped: {available_experts(root)}. "
-            f"Train one with: python recipes/expert/train.py env={env_id}"
+            f"env={env_id!r}: no shipped expert at {path.parent}. Experts in {Path(root or assets_dir())}: "
+            f"{available_experts(root)} (another root: demo_root=... or $TORCHRL_IRL_ASSETS). Train one with: "
+            f"python recipes/expert/train.py env={env_id} (it exports to that root); for your own demonstrations "
+            "without an expert use demo_path=<dir> (README 'Your own demonstrations')."
         )
     return json.loads(path.read_text())
 
