@@ -47,16 +47,19 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--state-only", nargs="+", default=["false", "true"])
     parser.add_argument("--total-frames", type=int, default=122880)
+    parser.add_argument("--retrain-frames", type=int, default=None, help="fresh policies' budget (default: same)")
     parser.add_argument("--out", default="retrain_on_reward")
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
     meta = load_metadata(args.env)
     airl, trpo = load_recipe("airl"), load_recipe("trpo")
     budget = [f"total_frames={args.total_frames}", f"eval_interval={args.total_frames}"]
+    retrain_frames = args.retrain_frames or args.total_frames
+    retrain_budget = [f"total_frames={retrain_frames}", f"eval_interval={retrain_frames}"]
     rows, raw = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for seed in args.seeds:
-            base = trpo.main([f"env={args.env}", f"seed={seed}", *POLICY, *budget, f"log_dir={tmp}/env{seed}"])
+            base = trpo.main([f"env={args.env}", f"seed={seed}", *POLICY, *retrain_budget, f"log_dir={tmp}/env{seed}"])
             raw.append({"variant": "env reward", "form": "env", "seed": seed, "summary": base})
             for state_only in args.state_only:
                 t0 = time.perf_counter()
@@ -81,7 +84,7 @@ def main() -> None:
                             f"env={args.env}",
                             f"seed={seed}",
                             *POLICY,
-                            *budget,
+                            *retrain_budget,
                             f"reward_from={run_dir}",
                             f"reward_form={form}",
                             f"log_dir={tmp}/retrain{state_only}{form}{seed}",
@@ -104,19 +107,21 @@ def main() -> None:
         rows.append(f"| {v} ({g}) | {cell(v, 'trained')} | {cell(v, 'airl')} | {cell(v, 'f')} | {cell(v, 'g')} |")
     table = "\n".join(
         [
-            f"### A fresh TRPO policy on an exported AIRL reward: {args.env}, {args.total_frames} env steps per run",
+            f"### A fresh TRPO policy on an exported AIRL reward: {args.env}, AIRL {args.total_frames} env steps, "
+            f"fresh policies {retrain_frames}",
             "",
             f"Expert-normalised score of the final deterministic policy (mean ± std over seeds {args.seeds}); the "
             "first column is the AIRL run that learned the reward (its own policy), the others a fresh TRPO "
-            "policy trained from scratch on `LearnedReward.from_run(run, form=...)` with the same settings and "
-            "budget.",
+            "policy trained from scratch on `LearnedReward.from_run(run, form=...)` with the same settings (TRPO on "
+            "the env reward: the same budget as the fresh policies).",
             "",
             "| reward | AIRL's own policy | fresh policy, form `airl` (f − log π_new) | form `f` | form `g` |",
             "|---|---|---|---|---|",
             *rows,
             "",
             f"`python benchmarks/retrain_on_reward.py --env {args.env} --seeds {' '.join(map(str, args.seeds))} "
-            f"--state-only {' '.join(args.state_only)} --total-frames {args.total_frames}`; {stamp()}.",
+            f"--state-only {' '.join(args.state_only)} --total-frames {args.total_frames} --retrain-frames "
+            f"{retrain_frames} --out {args.out}`; {stamp()}.",
         ]
     )
     write_result(f"{args.out}.md", table + "\n")
