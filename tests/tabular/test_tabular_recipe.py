@@ -93,3 +93,17 @@ def test_bad_overrides(recipe, tmp_path):
         recipe.main(["features=onehot", f"log_dir={tmp_path}"])
     with pytest.raises(ValueError, match="unknown config key"):
         recipe.main(["grid=4", f"log_dir={tmp_path}"])
+
+
+def test_core_install_without_matplotlib_skips_the_figures_with_a_notice(recipe, tmp_path, monkeypatch, caplog):
+    """``pip install -e .`` has no matplotlib: the run finishes, says so in one line, and writes no PNG."""
+    import logging
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # as if not installed: import fails, find_spec is None
+    with caplog.at_level(logging.WARNING):
+        summary = recipe.main([*TINY, "algo=linear", "num_iterations=2", f"log_dir={tmp_path}"])
+    run_dir = tmp_path / "maxent-linear_objectworld_seed0"
+    assert summary["iterations"] == 2 and (run_dir / "summary.json").exists()
+    assert not list(run_dir.glob("*.png"))
+    notices = [r.getMessage() for r in caplog.records if "matplotlib is not installed" in r.getMessage()]
+    assert len(notices) == 1 and "pip install matplotlib" in notices[0]
