@@ -25,6 +25,7 @@ from tensordict import TensorDict
 from tqdm import tqdm
 
 from torchrl_irl.rewards.artefact import REWARD_DIR, build_reward_network, export_reward, reward_network_spec
+from torchrl_irl.rewards.heatmap import colour_image
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.tabular import (
     DeepReward,
@@ -319,6 +320,11 @@ def main(argv: list[str] | None = None) -> dict:
 
     torch.save(reward.detach().cpu(), run.run_dir / "learned_reward.pt")
     export_table_reward(cfg, run, mdp, reward, progress["iteration"])
+    if mdp.grid_shape is not None and reward.numel() == mdp.num_states:  # pictures in TensorBoard (no matplotlib)
+        h, w = mdp.grid_shape
+        writer = run.logger.experiment
+        writer.add_image("reward/heatmap", colour_image(reward.detach().reshape(h, w)), progress["iteration"])
+        writer.add_image("reward/heatmap_true", colour_image(mdp.reward.reshape(h, w)), progress["iteration"])
     title = f"{cfg.algo} on {cfg.env} {cfg.grid_size}x{cfg.grid_size}, {cfg.num_demos} demos: EVD {ev['evd']:.3f}"
     if importlib.util.find_spec("matplotlib") is None:  # the core install has no plotting
         logger.warning("matplotlib is not installed: rewards.png and evd_curve.png skipped (pip install matplotlib).")

@@ -38,3 +38,14 @@ def read_scalars(run_dir: Path) -> dict[str, list[tuple[int, float]]]:
         for tag in acc.Tags()["scalars"]:
             out.setdefault(tag, []).extend((e.step, e.value) for e in acc.Scalars(tag))
     return out
+
+
+def image_tags(run_dir: Path) -> set[str]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    tags: set[str] = set()
+    for f in tb_event_files(run_dir):
+        acc = EventAccumulator(str(f))
+        acc.Reload()
+        tags.update(acc.Tags()["images"])
+    return tags

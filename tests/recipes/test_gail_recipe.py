@@ -16,7 +16,7 @@ from tests.recipes._adversarial import (
     poisoned_expert_root,
     read_component,
 )
-from tests.recipes.conftest import read_scalars, tb_event_files
+from tests.recipes.conftest import image_tags, read_scalars, tb_event_files
 from torchrl_irl.data import available_experts
 
 pytestmark = pytest.mark.skipif("Pendulum-v1" not in available_experts(), reason="Pendulum-v1 expert not shipped")
@@ -54,6 +54,7 @@ def test_gail_recipe_smoke_logs_checkpoints_and_summary(recipe, tmp_path, optimi
     assert tb_event_files(run_dir)
     assert read_component(run_dir, "state")["frames"] == 512
     assert_reward_export(run_dir, 512, "discriminator")
+    assert {"reward/heatmap", "reward/heatmap_true"} <= image_tags(run_dir)  # the (θ, θ̇) pictures
 
 
 @pytest.mark.parametrize("optimizer", ["trpo", "ppo"])

@@ -68,6 +68,9 @@ def test_smoke_writes_summary_events_pngs(recipe, tmp_path):
 
     assert torch.equal(reward.compute_reward(TensorDict({"state": states}, batch_size=[table.shape[0]])), table)
     assert reward.artefact["frames"] == 4 and reward.in_keys == ["state"]
+    from tests.recipes.conftest import image_tags
+
+    assert {"reward/heatmap", "reward/heatmap_true"} <= image_tags(run_dir)
     assert any((run_dir / "checkpoints").iterdir())
     assert torch.load(run_dir / "learned_reward.pt").shape == (36,)
 

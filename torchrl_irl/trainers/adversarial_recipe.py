@@ -31,7 +31,9 @@ from torchrl_irl.modules import policy_log_prob
 from torchrl_irl.networks import is_discrete, make_actor, make_value
 from torchrl_irl.objectives.trpo import TRPOLoss
 from torchrl_irl.rewards.absorbing import AbsorbingState
-from torchrl_irl.rewards.artefact import REWARD_DIR, export_reward
+from torchrl_irl.rewards.artefact import REWARD_DIR, export_reward, read_reward
+from torchrl_irl.rewards.heatmap import colour_image, pendulum_reward_grid, pendulum_true_reward_grid
+from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers.adversarial import AdversarialState, AdversarialTrainer, check_fixed_horizon
 from torchrl_irl.trainers.common import GeneratorState, RunContext, write_summary
 from torchrl_irl.trainers.updates import PPOUpdate, TRPOUpdate
@@ -44,6 +46,7 @@ __all__ = [
     "build_collector",
     "build_policy_update",
     "finish_adversarial",
+    "log_pendulum_heatmaps",
     "make_absorbing_state",
     "make_actor_critic",
     "prepare_demos",
@@ -458,6 +461,18 @@ def build_collector(
     raise ValueError(f"collector: expected 'lean' or 'torchrl', got {kind!r}.")
 
 
+def log_pendulum_heatmaps(run: RunContext, step: int) -> None:
+    """TensorBoard images of the exported reward over Pendulum's (θ, θ̇) plane (``reward/heatmap``; AIRL: its
+    unshaped ``g``) beside the env's own reward (``reward/heatmap_true``); columns θ ∈ [−π, π], rows θ̇ from 8 to −8.
+    """
+    spec, _ = read_reward(run.run_dir)
+    form = "g" if spec["network"]["builder"] == "AIRLRewardNet" else None
+    reward = LearnedReward.from_run(run.run_dir, form=form, normalize="none")
+    writer = run.logger.experiment
+    writer.add_image("reward/heatmap", colour_image(pendulum_reward_grid(reward)), step)
+    writer.add_image("reward/heatmap_true", colour_image(pendulum_true_reward_grid()), step)
+
+
 def finish_adversarial(
     cfg: Any,
     run: RunContext,
@@ -503,6 +518,8 @@ def finish_adversarial(
     }
     if result.normalized_score is None:
         out["score_note"] = RAW_RETURN_NOTE
+    if cfg.env == "Pendulum-v1" and (run.run_dir / REWARD_DIR).exists():
+        log_pendulum_heatmaps(run, state.frames)
     write_summary(run.run_dir, out)
     run.close()
     logger.info(
