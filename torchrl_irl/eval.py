@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
@@ -19,9 +20,12 @@ __all__ = [
     "RAW_RETURN_NOTE",
     "BatchedEvaluator",
     "EvalResult",
+    "configure_headless_rendering",
     "evaluate",
     "evaluate_batched",
+    "gif_summary",
     "normalized_score",
+    "render_episode",
     "score_from_metadata",
 ]
 
@@ -233,3 +237,97 @@ def evaluate_batched(
         return evaluator(policy, num_episodes=num_episodes, seed=seed)
     finally:
         evaluator.close()
+
+
+def configure_headless_rendering() -> str:
+    """Select MuJoCo's software renderer (``MUJOCO_GL=osmesa``, Debian's ``libosmesa6``) when no display is set.
+
+    Call it before the first renderer is made (:func:`render_episode` does); an explicit ``MUJOCO_GL`` is kept.
+    Returns the backend in use.
+    """
+    if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+        os.environ["MUJOCO_GL"] = "osmesa"
+    if os.environ.get("MUJOCO_GL") == "osmesa":
+        os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+    return os.environ.get("MUJOCO_GL", "glfw")
+
+
+@torch.no_grad()
+def render_episode(
+    policy: Callable[[TensorDictBase], TensorDictBase],
+    env_id: str,
+    *,
+    obs_norm=None,
+    max_steps: int = 200,
+    width: int = 96,
+    height: int = 96,
+    seed: int = 0,
+) -> torch.Tensor:
+    """One deterministic episode of a gymnasium env, rendered: ``uint8 [T, H, W, 3]`` (first ``max_steps`` steps).
+
+    The policy sees what :class:`BatchedEvaluator` feeds it (float32 ``observation``, ``observation_norm`` with
+    ``obs_norm``). MuJoCo envs render offscreen; without a display :func:`configure_headless_rendering` selects
+    OSMesa (Debian: ``apt-get install libosmesa6``).
+
+    Raises:
+        ValueError: ``env_id`` is not a gymnasium id (dm-control videos are not supported yet).
+        RuntimeError: the env cannot render here (the message says what to install).
+    """
+    import gymnasium as gym
+
+    if parse_env_id(env_id)[0] != "gym":
+        raise ValueError(f"render_episode: gymnasium ids only for now, got {env_id!r}.")
+    configure_headless_rendering()  # read when the renderer is made, below
+    try:
+        env = gym.make(env_id, render_mode="rgb_array", width=width, height=height)
+    except TypeError:  # envs without a configurable frame size (classic control)
+        env = gym.make(env_id, render_mode="rgb_array")
+    try:
+        obs, _ = env.reset(seed=seed)
+        frames = []
+        try:
+            frames.append(env.render())
+        except Exception as err:  # noqa: BLE001 - renderers raise many types; the message below is the point
+            raise RuntimeError(
+                f"render_episode: {env_id} cannot render on this machine ({type(err).__name__}: {err}). Without a "
+                "display install Debian's libosmesa6 (apt-get install libosmesa6) and run with MUJOCO_GL=osmesa; "
+                "classic-control envs need pygame."
+            ) from err
+        discrete = isinstance(env.action_space, gym.spaces.Discrete)
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            for _ in range(max_steps):
+                x = torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0)
+                td = TensorDict({"observation": x}, batch_size=[1])
+                if obs_norm is not None:
+                    td[NORM_KEY] = (x - obs_norm.loc) / obs_norm.scale
+                action = policy(td)["action"][0]
+                if discrete:
+                    action = action.argmax(-1) if action.ndim else action
+                obs, _, terminated, truncated, _ = env.step(action.numpy())
+                frames.append(env.render())
+                if terminated or truncated:
+                    break
+    finally:
+        env.close()
+    return torch.as_tensor(np.stack(frames))
+
+
+def gif_summary(tag: str, frames: torch.Tensor, *, fps: int = 25):
+    """A TensorBoard summary holding ``frames`` (``uint8 [T, H, W, 3]``) as an animated GIF -- what
+    ``SummaryWriter.add_video`` writes, encoded with Pillow (a TensorBoard dependency) instead of moviepy.
+
+    Write it with ``writer.file_writer.add_summary(gif_summary(...), step)``; TensorBoard shows it under Images.
+    """
+    import io
+
+    from PIL import Image
+    from tensorboard.compat.proto.summary_pb2 import Summary
+
+    if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != torch.uint8:
+        raise ValueError(f"frames: expected uint8 [T, H, W, 3], got {frames.dtype} {tuple(frames.shape)}.")
+    images = [Image.fromarray(f.numpy()) for f in frames]
+    buf = io.BytesIO()
+    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+    t, h, w, c = frames.shape
+    image = Summary.Image(height=h, width=w, colorspace=c, encoded_image_string=buf.getvalue())
+    return Summary(value=[Summary.Value(tag=tag, image=image)])

@@ -63,6 +63,8 @@ absorbing_state: true          # with allow_variable_horizon: price the steps af
 eval_interval: 20480
 eval_episodes: 5
 final_eval_episodes: 10
+video: false             # a rendered deterministic episode in TensorBoard (MuJoCo ids; headless: apt-get install libosmesa6)
+video_max_steps: 200
 # recipe conventions
 log_dir: runs
 run_name: null

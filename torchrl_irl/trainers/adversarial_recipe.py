@@ -26,7 +26,14 @@ from torchrl.objectives.value import GAE
 from torchrl_irl.collectors import GymVectorCollector
 from torchrl_irl.data import STEP_KEY, validate_demos
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, env_horizon, make_env, parse_env_id
-from torchrl_irl.eval import RAW_RETURN_NOTE, BatchedEvaluator, EvalResult, score_from_metadata
+from torchrl_irl.eval import (
+    RAW_RETURN_NOTE,
+    BatchedEvaluator,
+    EvalResult,
+    gif_summary,
+    render_episode,
+    score_from_metadata,
+)
 from torchrl_irl.modules import policy_log_prob
 from torchrl_irl.networks import is_discrete, make_actor, make_value
 from torchrl_irl.objectives.trpo import TRPOLoss
@@ -332,6 +339,10 @@ def run_adversarial(
 
     final = evaluator(actor, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 20_000)
     evaluator.close()
+    if cfg.get("video"):  # a short deterministic episode as an animated image in TensorBoard (eval/video)
+        frames = render_episode(actor, cfg.env, obs_norm=obs_norm, max_steps=cfg.video_max_steps, seed=cfg.seed)
+        run.logger.experiment.file_writer.add_summary(gif_summary("eval/video", frames), state.frames)
+        logger.info("eval/video: %d frames written to TensorBoard", frames.shape[0])
     score = score_from_metadata(final.mean_return, meta)
     return AdversarialRunResult(state, final, score, expert_r, random_r, frames_at_start)
 
