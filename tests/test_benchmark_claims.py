@@ -57,8 +57,7 @@ def test_default_commands_were_measured_with_todays_configs():
     measured = {row["recipe"] for row in rows}
     assert measured == set(defaults.METRICS), f"recipes without a measured default: {set(defaults.METRICS) - measured}"
     for row in rows:
-        now = defaults.result_config(row["recipe"])
-        changed = sorted(k for k in set(now) | set(row["config"]) if now.get(k) != row["config"].get(k))
+        changed = defaults.config_changes(row["config"], defaults.result_config(row["recipe"]))
         assert not changed, (
             f"recipes/{row['recipe']}/config.yaml changed since its default was measured (seed {row['seed']}, commit "
             f"{row['commit']}): {changed}. Rerun: python benchmarks/defaults.py --recipes {row['recipe']} --reuse"
@@ -66,4 +65,6 @@ def test_default_commands_were_measured_with_todays_configs():
         assert row["command"] == f"python recipes/{row['recipe']}/train.py " + " ".join(
             defaults.default_command(row["recipe"], row["seed"])
         )
-        assert re.fullmatch(r"[0-9a-f]{7,}", row["commit"]), f"{row['recipe']} seed {row['seed']}: dirty or unknown commit"
+        assert re.fullmatch(r"[0-9a-f]{7,}", row["commit"]), (
+            f"{row['recipe']} seed {row['seed']}: dirty or unknown commit"
+        )
