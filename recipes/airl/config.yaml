@@ -64,7 +64,7 @@ eval_interval: 20480
 eval_episodes: 5
 final_eval_episodes: 10
 video: false             # a rendered deterministic episode in TensorBoard (MuJoCo ids; headless: apt-get install libosmesa6)
-video_max_steps: 200
+video_max_steps: null      # null: 200 steps
 # recipe conventions
 log_dir: runs
 run_name: null

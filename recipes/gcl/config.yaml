@@ -75,7 +75,7 @@ eval_interval: 16000
 eval_episodes: 5
 final_eval_episodes: 10
 video: false             # a rendered deterministic episode in TensorBoard (MuJoCo ids; headless: apt-get install libosmesa6)
-video_max_steps: 200
+video_max_steps: null      # null: 200 steps
 heldout_demos: 10           # last N shipped episodes, never trained on, for the reward-correlation metric
 random_episodes: 10         # random-policy episodes for the reward-correlation metric
 # recipe conventions

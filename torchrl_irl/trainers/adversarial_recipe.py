@@ -340,7 +340,7 @@ def run_adversarial(
     final = evaluator(actor, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 20_000)
     evaluator.close()
     if cfg.get("video"):  # a short deterministic episode as an animated image in TensorBoard (eval/video)
-        frames = render_episode(actor, cfg.env, obs_norm=obs_norm, max_steps=cfg.video_max_steps, seed=cfg.seed)
+        frames = render_episode(actor, cfg.env, obs_norm=obs_norm, max_steps=cfg.video_max_steps or 200, seed=cfg.seed)
         run.logger.experiment.file_writer.add_summary(gif_summary("eval/video", frames), state.frames)
         logger.info("eval/video: %d frames written to TensorBoard", frames.shape[0])
     score = score_from_metadata(final.mean_return, meta)
