@@ -17,8 +17,12 @@ policy) → final deterministic evaluation on the env reward → summary.json.
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
+    from torchrl_irl.cli import preflight
+
+    preflight(__file__)
+
 import logging
-import sys
 from pathlib import Path
 
 import torch
@@ -28,7 +32,7 @@ from torchrl_irl.envs import NORM_KEY, make_env
 from torchrl_irl.objectives.airl import AIRLDiscriminatorLoss
 from torchrl_irl.rewards.artefact import build_reward_network, reward_network_spec
 from torchrl_irl.rewards.transform import LearnedReward
-from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything
+from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything
 from torchrl_irl.trainers.adversarial_recipe import (
     RewardExport,
     finish_adversarial,
@@ -61,7 +65,9 @@ def main(argv: list[str] | None = None) -> dict:
     absorbing = make_absorbing_state(cfg, demos)  # None unless allow_variable_horizon and absorbing_state
     demos = subsample(demos, cfg.subsample_every, generator=torch.Generator().manual_seed(cfg.seed))
     probe_env = make_env(cfg.env)
-    demos, obs_norm = prepare_demos(demos, cfg.env, probe_env, batch_size=cfg.discriminator_batch_size)
+    demos, obs_norm = prepare_demos(
+        demos, cfg.env, probe_env, batch_size=cfg.discriminator_batch_size, subsampled=cfg.subsample_every > 1
+    )
 
     # -- networks: the policy, the value function and the reward network read observation_norm -----------------
     action_spec = probe_env.action_spec_unbatched
@@ -147,5 +153,4 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    main(sys.argv[1:])
+    run_cli(main)

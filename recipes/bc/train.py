@@ -8,18 +8,23 @@ Reads top to bottom: config → demos (validated, split by episode) → shared o
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
+    from torchrl_irl.cli import preflight
+
+    preflight(__file__)
+
 import logging
-import sys
 from pathlib import Path
 
 import torch
 
 from torchrl_irl.data import load_demo_source, select_episodes, subsample, validate_demos
+from torchrl_irl.data.validate import time_limit
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
 from torchrl_irl.eval import RAW_RETURN_NOTE, BatchedEvaluator, score_from_metadata
 from torchrl_irl.networks import make_actor
 from torchrl_irl.objectives import BehaviorCloningLoss
-from torchrl_irl.trainers import GeneratorState, RunContext, load_config, seed_everything, write_summary
+from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.bc import BCState, split_episodes, train_bc
 
 logger = logging.getLogger("recipes.bc")
@@ -39,7 +44,13 @@ def main(argv: list[str] | None = None) -> dict:
     train, val = split_episodes(demos, cfg.val_fraction, generator=gen)
     train = subsample(train, cfg.subsample_every, generator=gen)
     probe_env = make_env(cfg.env)
-    train = validate_demos(train, env=probe_env, source=f"{cfg.env} demos", batch_size=cfg.batch_size)
+    train = validate_demos(
+        train,
+        env=probe_env,
+        source=f"{cfg.env} demos",
+        batch_size=cfg.batch_size,
+        max_episode_steps=time_limit(cfg.env),
+    )
 
     # One frozen normaliser for demos and env: the policy reads `observation_norm` in both.
     obs_norm = ObsNormStats.from_observations(train["observation"]) if cfg.normalize_obs else None
@@ -127,5 +138,4 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    main(sys.argv[1:])
+    run_cli(main)

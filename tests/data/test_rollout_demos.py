@@ -126,6 +126,11 @@ def test_demo_source_layout(rollouts, tmp_path):
     with pytest.raises(ValueError, match=r"demos come from env 'Pendulum-v1', the run uses env='CartPole-v1'"):
         load_demo_source("CartPole-v1", demo_path=scored)
     (plain / "metadata.json").write_text('{"expert_return_mean": 1.0}')
+    with pytest.raises(ValueError, match=r"\['metadata.json'\] are not in integrity.json"):  # not written by save_demos
+        load_demo_source("Pendulum-v1", demo_path=plain)
+    from torchrl_irl.integrity import write_manifest
+
+    write_manifest(plain)  # a user who trusts the file they wrote by hand
     with pytest.raises(ValueError, match=r"random_return_mean"):
         load_demo_source("Pendulum-v1", demo_path=plain)
     with pytest.raises(FileNotFoundError, match=r"no demonstration set at"):

@@ -35,7 +35,7 @@ def test_auto_collector_choice():
 def test_adversarial_recipe_on_dm_control(recipe, tmp_path, algo):
     if algo == "gcl":  # one 1000-step episode per env per batch (GCL compares whole trajectories)
         args = _without(GCL_TINY, "env=", "frames_per_batch", "random_episodes", "heldout", "eval_", "checkpoint_")
-        args += ["frames_per_batch=2000", "total_frames=2000", "heldout_demos=0", "random_episodes=0"]
+        args += ["frames_per_batch=2000", "total_frames=2000", "heldout_demos=0", "random_episodes=1"]
         args += ["eval_interval=2000", "checkpoint_interval=2000"]
         frames = 2000
     else:

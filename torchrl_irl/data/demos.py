@@ -46,7 +46,8 @@ from tqdm import tqdm
 
 from torchrl_irl.data.convert import to_demos
 from torchrl_irl.data.keys import DEMO_KEYS, EPISODE_KEY, METADATA_FILE, SPEC_FILE, STEP_KEY
-from torchrl_irl.data.validate import check_batch_size, validate_demos
+from torchrl_irl.data.validate import check_batch_size, check_demo_env, validate_demos
+from torchrl_irl.integrity import load_memmap_safe, read_json, verify_manifest, write_manifest
 
 logger = logging.getLogger(__name__)
 
@@ -143,6 +144,7 @@ def save_demos(
     spec: dict | None = None,
     metadata: dict | None = None,
     drop_incomplete: bool = False,
+    validate: bool = True,
 ) -> Path:
     """Write demonstrations as a TensorDict memmap directory, atomically (a crash leaves the old copy intact).
 
@@ -155,9 +157,13 @@ def save_demos(
         metadata: optional ``{"expert_return_mean": ..., "random_return_mean": ...}`` written as
             ``metadata.json``, for expert-normalised scores in the recipes (``demo_path=``).
         drop_incomplete: passed to :func:`to_demos`.
+        validate: check the set before writing (default). ``False`` writes it as it is -- only to plant bad data
+            in a test: :func:`load_demos` will refuse what fails validation.
 
     Raises:
         ValueError: the data cannot be made into whole TED episodes (the message says how to fix it).
+
+    An ``integrity.json`` beside ``data/`` records every file's size and SHA-256; :func:`load_demos` checks it.
     """
     path = Path(path)
     if metadata is not None:
@@ -168,7 +174,8 @@ def save_demos(
                 "(the returns that score 1 and 0), or metadata=None to report raw returns."
             )
     demos = to_demos(demos, drop_incomplete=drop_incomplete, source=str(path))
-    demos = validate_demos(demos, source=str(path))
+    if validate:
+        demos = validate_demos(demos, source=str(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.stage-"))
     try:
@@ -177,6 +184,7 @@ def save_demos(
             (stage / SPEC_FILE).write_text(json.dumps(spec, indent=2, sort_keys=True))
         if metadata is not None:
             (stage / METADATA_FILE).write_text(json.dumps(metadata, indent=2, sort_keys=True))
+        write_manifest(stage)  # sizes + SHA-256 of every file, checked by load_demos
         if path.exists():
             old = path.with_name(f".{path.name}.old")
             if old.exists():
@@ -192,11 +200,22 @@ def save_demos(
     return path
 
 
-def load_demos(path: str | os.PathLike, *, validate: bool = True) -> TensorDict:
+def load_demos(
+    path: str | os.PathLike, *, validate: bool = True, env_id: str | None = None, spec: dict | None = None
+) -> TensorDict:
     """Load a demo set saved by :func:`save_demos` into memory.
 
     With ``validate=True`` the structural checks of :func:`~torchrl_irl.data.validate_demos` that need no env
     run at load time (keys, shapes, dtypes, finiteness, episode boundaries).
+
+    Every file is first checked against the set's ``integrity.json`` (sizes and SHA-256), then the memmaps are
+    read with pickle refused and copied into RAM (the files stay untouched). With ``env_id`` (and ``spec``),
+    the env id (and spec) stored in ``demo_spec.json`` must match (:func:`~torchrl_irl.data.validate.check_demo_env`).
+
+    Raises:
+        FileNotFoundError: no set at ``path``.
+        IntegrityError: a file is truncated, altered, missing or planted, holds pickled content, or its JSON
+            metadata is garbage; the message names the file.
     """
     path = Path(path)
     data = path / "data"
@@ -205,7 +224,15 @@ def load_demos(path: str | os.PathLike, *, validate: bool = True) -> TensorDict:
             f"demos: no demonstration set at {path} (expected a memmap directory {data}). "
             "Write one with torchrl_irl.data.save_demos or recipes/expert/train.py."
         )
-    td = TensorDict.load_memmap(data).clone()  # into RAM; the files stay untouched
+    fix = (
+        f"Do not train on it: restore {path} (a shipped set: git checkout assets/; re-export an expert with "
+        "recipes/expert/train.py) or save your demos again with torchrl_irl.data.save_demos. Only for a set you "
+        f"trust and that predates the manifests: torchrl_irl.integrity.write_manifest({str(path)!r})."
+    )
+    verify_manifest(path, fix=fix)
+    if env_id is not None:
+        check_demo_env(load_demo_spec(path), env_id, spec, source=str(path / SPEC_FILE))
+    td = load_memmap_safe(data, fix=fix)
     if validate:
         td = validate_demos(td, source=str(path))
     return td
@@ -213,7 +240,7 @@ def load_demos(path: str | os.PathLike, *, validate: bool = True) -> TensorDict:
 
 def load_demo_spec(path: str | os.PathLike) -> dict | None:
     f = Path(path) / SPEC_FILE
-    return json.loads(f.read_text()) if f.exists() else None
+    return read_json(f, what="demo spec", fix="Restore it or save the demos again.") if f.exists() else None
 
 
 def select_episodes(demos: TensorDictBase, n: int) -> TensorDictBase:

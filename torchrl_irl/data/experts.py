@@ -19,11 +19,14 @@ from typing import Any
 import torch
 from torchrl.modules import ProbabilisticActor
 
+from torchrl_irl.cli import check_env_id
+from torchrl_irl.config_schema import ConfigError
 from torchrl_irl.data.demos import collect_demos, episode_returns, load_demo_spec, load_demos, save_demos
 from torchrl_irl.data.keys import METADATA_FILE
-from torchrl_irl.data.validate import spec_summary
+from torchrl_irl.data.validate import DemoValidationError, spec_summary
 from torchrl_irl.envs import make_env
 from torchrl_irl.eval import evaluate
+from torchrl_irl.integrity import read_json, verify_manifest, write_manifest
 from torchrl_irl.networks import make_actor
 
 logger = logging.getLogger(__name__)
@@ -60,9 +63,23 @@ def available_experts(root: str | os.PathLike | None = None) -> list[str]:
     base = Path(root or assets_dir())
     if not base.exists():
         return []
-    return sorted(
-        json.loads((d / METADATA_FILE).read_text())["env_id"] for d in base.iterdir() if (d / METADATA_FILE).exists()
-    )
+    return sorted(_read_metadata(d / METADATA_FILE)["env_id"] for d in base.iterdir() if (d / METADATA_FILE).exists())
+
+
+def _read_metadata(path: Path) -> dict[str, Any]:
+    meta = read_json(path, what="expert metadata", fix="Restore it (git checkout assets/) or re-export the expert.")
+    if not isinstance(meta, dict) or "env_id" not in meta:
+        raise ValueError(f"expert metadata {path}: expected a JSON object with 'env_id', got {type(meta).__name__}.")
+    return meta
+
+
+def _unknown_env_id(env_id: str) -> str:
+    """``"<why gymnasium does not know env_id>. "`` or ``""`` (a missing expert of a real env is another fix)."""
+    try:
+        check_env_id(env_id)
+    except ConfigError as err:
+        return f"{err} "
+    return ""
 
 
 def load_metadata(env_id: str, root: str | os.PathLike | None = None) -> dict[str, Any]:
@@ -83,13 +100,15 @@ def load_metadata(env_id: str, root: str | os.PathLike | None = None) -> dict[st
     """
     path = expert_dir(env_id, root) / METADATA_FILE
     if not path.exists():
+        unknown = _unknown_env_id(env_id)
         raise FileNotFoundError(
-            f"env={env_id!r}: no shipped expert at {path.parent}. Experts in {Path(root or assets_dir())}: "
-            f"{available_experts(root)} (another root: demo_root=... or $TORCHRL_IRL_ASSETS). Train one with: "
-            f"python recipes/expert/train.py env={env_id} (it exports to that root); for your own demonstrations "
-            "without an expert use demo_path=<dir> (README 'Your own demonstrations')."
+            f"{unknown}env={env_id!r}: no shipped expert at {path.parent}. Experts in "
+            f"{Path(root or assets_dir())}: {available_experts(root)} (another root: demo_root=... or "
+            f"$TORCHRL_IRL_ASSETS). Train one with: python recipes/expert/train.py env={env_id} (it exports to "
+            "that root); for your own demonstrations without an expert use demo_path=<dir> (README 'Your own "
+            "demonstrations')."
         )
-    return json.loads(path.read_text())
+    return _read_metadata(path)
 
 
 def _build_actor(meta: dict[str, Any], env) -> ProbabilisticActor:
@@ -117,16 +136,31 @@ def load_expert(env_id: str, *, root: str | os.PathLike | None = None, env=None)
                 f"{meta['spec'][key]}. Make the env with torchrl_irl.envs.make_env({env_id!r})."
             )
     actor = _build_actor(meta, env)
-    state = torch.load(expert_dir(env_id, root) / WEIGHTS_FILE, map_location="cpu", weights_only=True)
+    folder = expert_dir(env_id, root)
+    verify_manifest(
+        folder,
+        ignore=(DEMOS_DIR,),
+        fix=f"Restore {folder} (shipped: git checkout assets/) or re-export with recipes/expert/train.py env={env_id}.",
+    )
+    state = torch.load(folder / WEIGHTS_FILE, map_location="cpu", weights_only=True)
     actor.load_state_dict(state)
     actor.eval().requires_grad_(False)
     return actor
 
 
 def load_expert_demos(env_id: str, *, root: str | os.PathLike | None = None):
-    """The shipped demonstrations for ``env_id`` (validated flat TED TensorDict)."""
-    load_metadata(env_id, root)  # clear error if nothing is shipped
-    return load_demos(expert_dir(env_id, root) / DEMOS_DIR)
+    """The shipped demonstrations for ``env_id`` (validated flat TED TensorDict).
+
+    The env id and spec stored with the demos (``demo_spec.json``) must be ``env_id``'s and the expert's.
+    """
+    meta = load_metadata(env_id, root)  # clear error if nothing is shipped
+    folder = expert_dir(env_id, root) / DEMOS_DIR
+    if meta.get("env_id") != env_id:
+        raise DemoValidationError(
+            f"{folder.parent / METADATA_FILE}: records env {meta.get('env_id')!r}, found under {env_id!r}. "
+            f"Use the expert of {env_id!r} (python recipes/expert/train.py env={env_id})."
+        )
+    return load_demos(folder, env_id=env_id, spec=meta.get("spec"))
 
 
 def load_demo_source(
@@ -248,6 +282,7 @@ def export_expert(
     with os.fdopen(fd, "w") as f:
         json.dump(meta, f, indent=2)
     os.replace(tmp, out / METADATA_FILE)
+    write_manifest(out, ignore=(DEMOS_DIR,))  # demos/ has its own
     logger.info(
         "exported expert %s: return %.1f ± %.1f (random %.1f)", env_id, res.mean_return, res.std_return, rnd.mean_return
     )

@@ -25,6 +25,7 @@ from torchrl.objectives.value import GAE
 
 from torchrl_irl.collectors import GymVectorCollector
 from torchrl_irl.data import STEP_KEY, validate_demos
+from torchrl_irl.data.validate import time_limit
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, env_horizon, make_env, parse_env_id
 from torchrl_irl.eval import (
     RAW_RETURN_NOTE,
@@ -105,12 +106,20 @@ def make_absorbing_state(cfg: Any, episodes: TensorDictBase) -> AbsorbingState |
 
 
 def prepare_demos(
-    demos: TensorDictBase, env_id: str, probe_env: EnvBase, *, batch_size: int
+    demos: TensorDictBase, env_id: str, probe_env: EnvBase, *, batch_size: int, subsampled: bool = False
 ) -> tuple[TensorDictBase, ObsNormStats]:
     """Validate ``demos`` against the env, drop their env reward (an IRL learner never reads it), and fit the
     frozen observation normaliser the agent's env and the demos share; ``observation_norm`` is written in place.
     """
-    demos = validate_demos(demos, env=probe_env, source=f"{env_id} demos", batch_size=batch_size)
+    limit = time_limit(env_id)
+    demos = validate_demos(
+        demos,
+        env=probe_env,
+        source=f"{env_id} demos",
+        batch_size=batch_size,
+        max_episode_steps=limit,
+        complete_episodes=not subsampled,  # a subsample of a set validated whole at load may drop the last step
+    )
     demos = demos.exclude(("next", "reward"))
     obs_norm = ObsNormStats.from_observations(demos["observation"])
     obs_norm.apply(demos)  # observation_norm, root and next: the same statistics as the agent's env
