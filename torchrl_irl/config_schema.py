@@ -57,6 +57,9 @@ NULLABLE: dict[str, str] = {
     "num_workers": "int",
     "ray_address": "str",
     "dual_lr": "float",
+    "video_max_steps": "int",
+    "reward_from": "str",
+    "reward_form": "str",
 }
 # lists of names (not sizes)
 _STR_LISTS = {"resume_override"}

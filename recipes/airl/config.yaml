@@ -10,12 +10,14 @@ num_threads: 1
 num_demos: 10            # first N shipped episodes
 subsample_every: 1       # keep every k-th transition of each episode (the GAIL paper: 20)
 demo_root: null          # directory of experts (default: assets/experts)
+demo_path: null          # your own demo directory (README "Your own demonstrations"); overrides the shipped demos
 total_frames: 122880
-# collection: lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env);
-# multisync = TorchRL MultiSyncCollector, num_workers processes; ray = TorchRL RayCollector, num_workers Ray actors
-# (pip install -e ".[ray]"; local on 127.0.0.1 unless ray_address); async = TorchRL MultiAsyncCollector, one worker
-# collecting during the update (batches one update stale). All but lean restart episodes on resume.
-collector: lean
+# collection: auto = lean for gymnasium ids, torchrl for dm_control/... and others;
+#   lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env);
+#   multisync = TorchRL MultiSyncCollector, num_workers processes; ray = TorchRL RayCollector, num_workers Ray actors
+#   (pip install -e ".[ray]"; local on 127.0.0.1 unless ray_address); async = TorchRL MultiAsyncCollector, one worker
+#   collecting during the update (batches one update stale). All but lean restart episodes on resume.
+collector: auto
 num_envs: 8
 num_workers: null         # multisync / ray: worker processes, each steps num_envs // num_workers envs (null: 1)
 ray_address: null         # ray: an existing cluster ("<head-ip>:6379"); null starts a local instance on 127.0.0.1
@@ -66,6 +68,8 @@ absorbing_state: true          # with allow_variable_horizon: price the steps af
 eval_interval: 20480
 eval_episodes: 5
 final_eval_episodes: 10
+video: false             # a rendered deterministic episode in TensorBoard (MuJoCo ids; headless: apt-get install libosmesa6)
+video_max_steps: null      # null: 200 steps
 # recipe conventions
 log_dir: runs
 run_name: null

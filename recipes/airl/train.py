@@ -27,13 +27,14 @@ from pathlib import Path
 
 import torch
 
-from torchrl_irl.data import load_expert_demos, load_metadata, select_episodes, subsample
+from torchrl_irl.data import load_demo_source, select_episodes, subsample
 from torchrl_irl.envs import NORM_KEY, make_env
 from torchrl_irl.objectives.airl import AIRLDiscriminatorLoss
-from torchrl_irl.rewards.networks import AIRLRewardNet
+from torchrl_irl.rewards.artefact import build_reward_network, reward_network_spec
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything
 from torchrl_irl.trainers.adversarial_recipe import (
+    RewardExport,
     finish_adversarial,
     make_absorbing_state,
     make_actor_critic,
@@ -56,10 +57,11 @@ def main(argv: list[str] | None = None) -> dict:
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
     run = RunContext(cfg, "airl")
-    meta = load_metadata(cfg.env, cfg.demo_root)
+    # shipped expert demos, or the user's own (demo_path=; meta None without metadata.json: raw-return scores)
+    all_demos, meta = load_demo_source(cfg.env, demo_path=cfg.demo_path, root=cfg.demo_root)
 
     # -- demonstrations: first N episodes, validated; the expert's env reward is dropped, never read ------------
-    demos = select_episodes(load_expert_demos(cfg.env, root=cfg.demo_root), cfg.num_demos)
+    demos = select_episodes(all_demos, cfg.num_demos)
     absorbing = make_absorbing_state(cfg, demos)  # None unless allow_variable_horizon and absorbing_state
     demos = subsample(demos, cfg.subsample_every, generator=torch.Generator().manual_seed(cfg.seed))
     probe_env = make_env(cfg.env)
@@ -73,16 +75,18 @@ def main(argv: list[str] | None = None) -> dict:
     actor, critic = make_actor_critic(cfg, action_spec, obs_dim)
     set_log_std(actor, cfg.init_log_std)
     action_dim, num_discrete = reward_model_action_args(action_spec)
-    reward_net = AIRLRewardNet(
+    reward_spec = reward_network_spec(
+        "AIRLRewardNet",
         obs_dim,
         action_dim,
         discount=cfg.gamma,
         state_only=cfg.state_only,
         num_discrete_actions=num_discrete,
-        g_hidden_sizes=tuple(cfg.g_hidden_sizes),
-        h_hidden_sizes=tuple(cfg.h_hidden_sizes),
+        g_hidden_sizes=list(cfg.g_hidden_sizes),
+        h_hidden_sizes=list(cfg.h_hidden_sizes),
         observation_key=NORM_KEY,
     )
+    reward_net = build_reward_network(reward_spec)  # built from the spec it is exported with
 
     # -- the discriminator's loss and update, and the learned reward -------------------------------------------
     disc_generator = torch.Generator().manual_seed(cfg.seed + 1)
@@ -131,6 +135,11 @@ def main(argv: list[str] | None = None) -> dict:
             "reward_transform": reward,
             "discriminator_generator": GeneratorState(disc_generator),
         },
+        reward_export=RewardExport(
+            reward_spec,
+            f"AIRL reward f = g({'s' if cfg.state_only else 's,a'}) + γh(s') − h(s) on {cfg.env}, trained form 'airl' "
+            f"(f − log π; form 'g' is the transferable part), seed {cfg.seed}",
+        ),
     )
     return finish_adversarial(
         cfg,

@@ -23,13 +23,14 @@ from pathlib import Path
 
 import torch
 
-from torchrl_irl.data import load_expert_demos, load_metadata, select_episodes, subsample
+from torchrl_irl.data import load_demo_source, select_episodes, subsample
 from torchrl_irl.envs import NORM_KEY, make_env
 from torchrl_irl.objectives.gail import GAILDiscriminatorLoss
-from torchrl_irl.rewards.networks import make_discriminator
+from torchrl_irl.rewards.artefact import build_reward_network, reward_network_spec
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything
 from torchrl_irl.trainers.adversarial_recipe import (
+    RewardExport,
     finish_adversarial,
     make_absorbing_state,
     make_actor_critic,
@@ -52,10 +53,11 @@ def main(argv: list[str] | None = None) -> dict:
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
     run = RunContext(cfg, "gail")
-    meta = load_metadata(cfg.env, cfg.demo_root)
+    # shipped expert demos, or the user's own (demo_path=; meta None without metadata.json: raw-return scores)
+    all_demos, meta = load_demo_source(cfg.env, demo_path=cfg.demo_path, root=cfg.demo_root)
 
     # -- demonstrations: first N episodes, validated; the expert's env reward is dropped, never read ------------
-    demos = select_episodes(load_expert_demos(cfg.env, root=cfg.demo_root), cfg.num_demos)
+    demos = select_episodes(all_demos, cfg.num_demos)
     absorbing = make_absorbing_state(cfg, demos)  # None unless allow_variable_horizon and absorbing_state
     demos = subsample(demos, cfg.subsample_every, generator=torch.Generator().manual_seed(cfg.seed))
     probe_env = make_env(cfg.env)
@@ -69,14 +71,16 @@ def main(argv: list[str] | None = None) -> dict:
     actor, critic = make_actor_critic(cfg, action_spec, obs_dim)
     set_log_std(actor, cfg.init_log_std)
     action_dim, num_discrete = reward_model_action_args(action_spec)
-    discriminator = make_discriminator(
+    disc_spec = reward_network_spec(
+        "make_discriminator",
         obs_dim,
         action_dim,
         inputs=cfg.discriminator_inputs,
         num_discrete_actions=num_discrete,
-        hidden_sizes=tuple(cfg.discriminator_hidden_sizes),
+        hidden_sizes=list(cfg.discriminator_hidden_sizes),
         observation_key=NORM_KEY,
     )
+    discriminator = build_reward_network(disc_spec)  # built from the spec it is exported with
 
     # -- the discriminator's loss and update, and the learned reward -------------------------------------------
     disc_generator = torch.Generator().manual_seed(cfg.seed + 1)
@@ -120,6 +124,11 @@ def main(argv: list[str] | None = None) -> dict:
             "reward_transform": reward,
             "discriminator_generator": GeneratorState(disc_generator),
         },
+        reward_export=RewardExport(
+            disc_spec,
+            f"GAIL discriminator D({cfg.discriminator_inputs}) on {cfg.env}, reward form {cfg.reward_form!r} "
+            f"(gail: -log(1-D)), seed {cfg.seed}",
+        ),
     )
     return finish_adversarial(cfg, run, "gail", argv, demos, result, summary={"absorbing_state": absorbing is not None})
 

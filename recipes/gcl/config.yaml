@@ -9,14 +9,16 @@ device: cpu
 num_threads: 1
 num_demos: 10            # first N shipped episodes (training)
 demo_root: null          # directory of experts (default: assets/experts)
+demo_path: null          # your own demo directory (README "Your own demonstrations"); overrides the shipped demos
 total_frames: 150000
 horizon: null            # H of the trajectories compared by the cost loss; null = the env's time limit
-# collection: lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env);
-# multisync = TorchRL MultiSyncCollector, num_workers processes; ray = TorchRL RayCollector, num_workers Ray actors
-# (pip install -e ".[ray]"; local on 127.0.0.1 unless ray_address); async = TorchRL MultiAsyncCollector, one worker
-# collecting during the update (batches one update stale). All but lean restart episodes on resume.
+# collection: auto = lean for gymnasium ids, torchrl for dm_control/... and others;
+#   lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env);
+#   multisync = TorchRL MultiSyncCollector, num_workers processes; ray = TorchRL RayCollector, num_workers Ray actors
+#   (pip install -e ".[ray]"; local on 127.0.0.1 unless ray_address); async = TorchRL MultiAsyncCollector, one worker
+#   collecting during the update (batches one update stale). All but lean restart episodes on resume.
 # frames_per_batch = num_envs * H keeps every episode inside one batch (one sampling policy per trajectory).
-collector: lean
+collector: auto
 num_envs: 8
 num_workers: null         # multisync / ray: worker processes, each steps num_envs // num_workers envs (null: 1)
 ray_address: null         # ray: an existing cluster ("<head-ip>:6379"); null starts a local instance on 127.0.0.1
@@ -77,6 +79,8 @@ allow_variable_horizon: false  # terminations: absorbing steps of learned cost (
 eval_interval: 16000
 eval_episodes: 5
 final_eval_episodes: 10
+video: false             # a rendered deterministic episode in TensorBoard (MuJoCo ids; headless: apt-get install libosmesa6)
+video_max_steps: null      # null: 200 steps
 heldout_demos: 10           # last N shipped episodes, never trained on, for the reward-correlation metric
 random_episodes: 10         # random-policy episodes for the reward-correlation metric
 # recipe conventions

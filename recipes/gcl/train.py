@@ -26,17 +26,19 @@ from pathlib import Path
 
 import torch
 
-from torchrl_irl.data import load_expert_demos, load_metadata, num_episodes, select_episodes
+from torchrl_irl.data import load_demo_source, num_episodes, select_episodes
 from torchrl_irl.data.demos import EPISODE_KEY
 from torchrl_irl.data.trajectories import TrajectoryAssembler, episodes_to_trajectories
 from torchrl_irl.envs import NORM_KEY, env_horizon, make_env
 from torchrl_irl.metrics import collect_random_transitions, reward_fn_from_module, reward_recovery
 from torchrl_irl.objectives.gcl import GCLCostLoss
 from torchrl_irl.objectives.gcl_samples import SampleBank
-from torchrl_irl.rewards.cost import GCL_REWARD_KEY, CostNetwork, CostReward
+from torchrl_irl.rewards.artefact import build_reward_network, reward_network_spec
+from torchrl_irl.rewards.cost import GCL_REWARD_KEY, CostReward
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything
 from torchrl_irl.trainers.adversarial_recipe import (
+    RewardExport,
     finish_adversarial,
     make_actor_critic,
     prepare_demos,
@@ -62,11 +64,11 @@ def main(argv: list[str] | None = None) -> dict:
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
     run = RunContext(cfg, "gcl")
-    meta = load_metadata(cfg.env, cfg.demo_root)
     horizon = env_horizon(cfg.env, cfg.horizon)
 
     # -- demonstrations: first N episodes for training, the last heldout_demos for the reward metric only -------
-    all_demos = load_expert_demos(cfg.env, root=cfg.demo_root)
+    # shipped expert demos, or the user's own (demo_path=; meta None without metadata.json: raw-return scores)
+    all_demos, meta = load_demo_source(cfg.env, demo_path=cfg.demo_path, root=cfg.demo_root)
     available = num_episodes(all_demos)
     if cfg.num_demos + cfg.heldout_demos > available:
         raise ValueError(
@@ -88,15 +90,17 @@ def main(argv: list[str] | None = None) -> dict:
     obs_dim = probe_env.observation_spec["observation"].shape[-1]
     actor, critic = make_actor_critic(cfg, action_spec, obs_dim)
     action_dim, num_discrete = reward_model_action_args(action_spec)
-    cost = CostNetwork(
+    cost_spec = reward_network_spec(
+        "CostNetwork",
         obs_dim,
         action_dim,
         inputs=cfg.cost_inputs,
         head=cfg.cost_head,
         num_discrete_actions=num_discrete,
-        hidden_sizes=tuple(cfg.cost_hidden_sizes),
+        hidden_sizes=list(cfg.cost_hidden_sizes),
         observation_key=NORM_KEY,
     )
+    cost = build_reward_network(cost_spec)  # built from the spec it is exported with
 
     # -- demo density d̂ (BC) and, optionally, the initial sampler from demonstrations (Algorithm 1, line 1) -----
     density_fit = FitFlag()
@@ -145,12 +149,12 @@ def main(argv: list[str] | None = None) -> dict:
     )
 
     # -- the sampler's reward r = −c − α log π (+ the absorbing tail on terminations), advantages, policy step ---
-    reward_view = CostReward(
-        cost,
-        entropy_weight=cfg.entropy_weight,
-        horizon=horizon if cfg.allow_variable_horizon else None,
-        discount=cfg.gamma,
-    )
+    reward_view_kwargs = {
+        "entropy_weight": cfg.entropy_weight,
+        "horizon": horizon if cfg.allow_variable_horizon else None,
+        "discount": cfg.gamma,
+    }
+    reward_view = CostReward(cost, **reward_view_kwargs)
     reward = LearnedReward(
         reward_view, form="f", in_key=GCL_REWARD_KEY, normalize=cfg.reward_normalize, clip=cfg.reward_clip
     )
@@ -181,6 +185,10 @@ def main(argv: list[str] | None = None) -> dict:
         components=components,
         # the carried-over steps belong to episodes the new collector does not continue
         on_torchrl_resume=assembler.reset,
+        reward_export=RewardExport(
+            reward_network_spec("CostReward", inner=cost_spec, **reward_view_kwargs),
+            f"GCL reward −c({cfg.cost_inputs}) − α·log π (α={cfg.entropy_weight}) on {cfg.env}, seed {cfg.seed}",
+        ),
     )
 
     # -- final evaluation (deterministic policy, env reward), reward recovery, summary ---------------------------

@@ -6,11 +6,12 @@ device: cpu
 num_threads: 1
 total_frames: 1000000
 frames_per_batch: 2048     # per TRPO step, summed over num_envs
-# collection: lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env);
-# multisync = TorchRL MultiSyncCollector, num_workers processes; ray = TorchRL RayCollector, num_workers Ray actors
-# (pip install -e ".[ray]"; local on 127.0.0.1 unless ray_address); async = TorchRL MultiAsyncCollector, one worker
-# collecting during the update (batches one update stale). All but lean restart episodes on resume.
-collector: lean
+# collection: auto = lean for gymnasium ids, torchrl for dm_control/... and others;
+#   lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env);
+#   multisync = TorchRL MultiSyncCollector, num_workers processes; ray = TorchRL RayCollector, num_workers Ray actors
+#   (pip install -e ".[ray]"; local on 127.0.0.1 unless ray_address); async = TorchRL MultiAsyncCollector, one worker
+#   collecting during the update (batches one update stale). All but lean restart episodes on resume.
+collector: auto
 num_envs: 4
 num_workers: null         # multisync / ray: worker processes, each steps num_envs // num_workers envs (null: 1)
 ray_address: null         # ray: an existing cluster ("<head-ip>:6379"); null starts a local instance on 127.0.0.1
@@ -18,6 +19,9 @@ ray_address: null         # ray: an existing cluster ("<head-ip>:6379"); null st
 hidden_sizes: [64, 64]
 activation: tanh
 init_log_std: -0.5      # as Spinning Up; the tanh-Gaussian starts less noisy
+# reward: the env's (default) or one exported by an IRL run (LearnedReward.from_run; README "A learned reward")
+reward_from: null        # a run directory of recipes/{gail,airl,gcl}/train.py
+reward_form: null        # null: the trained form; AIRL: airl (f - log pi of the new policy) | g (transferable) | f
 # advantages: torchrl.objectives.value.GAE (bootstraps on truncation, not on termination)
 gamma: 0.99
 gae_lambda: 0.97

@@ -1,6 +1,13 @@
-"""TRPO on the env's true reward, as a plain TorchRL loop: collector -> GAE -> TRPO step -> value fit.
+"""TRPO on the env's true reward -- or on a learned one -- as a plain TorchRL loop: collector -> GAE -> TRPO step
+-> value fit.
 
     python recipes/trpo/train.py env=HalfCheetah-v5 total_frames=1000000
+    python recipes/trpo/train.py env=Pendulum-v1 reward_from=runs/airl_Pendulum-v1_seed0 reward_form=airl \
+        gamma=0.95 gae_lambda=0.95 num_envs=8 frames_per_batch=2048 init_log_std=0 total_frames=122880
+
+With ``reward_from=<run dir>`` the policy is trained on the reward that IRL run exported
+(:meth:`~torchrl_irl.rewards.transform.LearnedReward.from_run`, every batch relabelled before GAE); the env reward
+is kept for evaluation only (``("next","env_reward")``, the evaluation and ``train/episode_return``).
 
 The policy step is the same :class:`~torchrl_irl.trainers.updates.TRPOUpdate` the GAIL/AIRL/GCL recipes use
 (:func:`~torchrl_irl.trainers.adversarial_recipe.build_policy_update`), on the same collectors
@@ -30,8 +37,14 @@ from tqdm import tqdm
 from torchrl_irl.envs import make_env
 from torchrl_irl.eval import BatchedEvaluator
 from torchrl_irl.networks import make_actor, make_value
+from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything, write_summary
-from torchrl_irl.trainers.adversarial_recipe import build_collector, build_policy_update, set_log_std
+from torchrl_irl.trainers.adversarial_recipe import (
+    build_collector,
+    build_policy_update,
+    resolve_collector,
+    set_log_std,
+)
 
 logger = logging.getLogger("recipes.trpo")
 
@@ -63,6 +76,10 @@ def main(argv: list[str]) -> dict:
     update, update_components = build_policy_update("trpo", actor, critic, cfg, generator=policy_generator)
     gae = GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False)
     evaluator = BatchedEvaluator(cfg.env)  # all episodes in lock-step
+    # a learned reward exported by an IRL run relabels every batch before GAE (forms: LearnedReward.from_run)
+    learned = LearnedReward.from_run(cfg.reward_from, form=cfg.reward_form) if cfg.reward_from else None
+    if learned is not None:
+        logger.info("training on the reward of %s: %s (form %r)", cfg.reward_from, learned.description, learned.form)
 
     def collector_for(kind: str, total: int, seed: int):
         return build_collector(
@@ -81,7 +98,7 @@ def main(argv: list[str]) -> dict:
     # -- run directory, checkpoints (restored in place on resume=true) ------------------------------------------
     run = RunContext(cfg, "trpo")
     progress = {"frames": 0, "batches": 0, "wall_time_s": 0.0, "eval_curve": []}
-    lean = cfg.collector == "lean"
+    lean = resolve_collector(cfg.collector, cfg.env) == "lean"
     collector = collector_for("lean", cfg.total_frames, cfg.seed) if lean else None
     components = {
         "actor": actor,
@@ -106,6 +123,8 @@ def main(argv: list[str]) -> dict:
         n = batch.numel()
         progress["frames"] += n
         progress["batches"] += 1
+        if learned is not None:
+            batch = learned(batch)  # ("next","reward") learned; the env's moves to ("next","env_reward")
         with torch.no_grad():
             gae(batch)
         info = update(batch)
@@ -113,6 +132,7 @@ def main(argv: list[str]) -> dict:
         t_updated = time.perf_counter()
         metrics = {
             **info,
+            "train/reward_mean": batch["next", "reward"].mean().item(),
             "perf/env_steps_per_s": n / (t_updated - t_batch),
             "perf/update_fraction": (t_updated - t_collected) / (t_updated - t_batch),
         }
@@ -152,7 +172,7 @@ def main(argv: list[str]) -> dict:
         "env": cfg.env,
         "algo": "trpo",
         "seed": cfg.seed,
-        "collector": cfg.collector,
+        "collector": resolve_collector(cfg.collector, cfg.env),
         "env_steps": progress["frames"],
         "env_steps_this_session": progress["frames"] - start_frames,
         "policy_steps": progress["batches"],
@@ -164,6 +184,9 @@ def main(argv: list[str]) -> dict:
         "wall_time_s": wall,
         "env_steps_per_s": progress["frames"] / max(wall, 1e-9),
         "command": "python recipes/trpo/train.py " + " ".join(argv),
+        "reward_from": cfg.reward_from,
+        "reward_form": learned.form if learned is not None else "env",
+        "reward_description": learned.description if learned is not None else "the env's own reward",
     }
     write_summary(run.run_dir, summary)
     run.close()

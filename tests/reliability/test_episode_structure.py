@@ -25,7 +25,7 @@ def _tampered_root(tmp_path: Path, edit) -> Path:
     demo_dir = root / PENDULUM / "demos"
     demos = load_demos(demo_dir)
     demos = edit(demos)
-    save_demos(demos, demo_dir, spec=load_demo_spec(demo_dir))
+    save_demos(demos, demo_dir, spec=load_demo_spec(demo_dir), validate=False)  # planted: bad on purpose
     return root
 
 

@@ -58,6 +58,19 @@ def test_smoke_writes_summary_events_pngs(recipe, tmp_path):
     for png in ("rewards.png", "evd_curve.png"):
         data = (run_dir / png).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
+    # the learned reward is an artefact: a LearnedReward on FiniteMDPEnv's state key, the trained table exactly
+    from torchrl_irl.rewards.transform import LearnedReward
+
+    reward = LearnedReward.from_run(run_dir)
+    table = torch.load(run_dir / "learned_reward.pt", weights_only=True).reshape(-1, 1).to(torch.float32)
+    states = torch.arange(table.shape[0])
+    from tensordict import TensorDict
+
+    assert torch.equal(reward.compute_reward(TensorDict({"state": states}, batch_size=[table.shape[0]])), table)
+    assert reward.artefact["frames"] == 4 and reward.in_keys == ["state"]
+    from tests.recipes.conftest import image_tags
+
+    assert {"reward/heatmap", "reward/heatmap_true"} <= image_tags(run_dir)
     assert any((run_dir / "checkpoints").iterdir())
     assert torch.load(run_dir / "learned_reward.pt").shape == (36,)
 
@@ -83,3 +96,17 @@ def test_bad_overrides(recipe, tmp_path):
         recipe.main(["features=onehot", f"log_dir={tmp_path}"])
     with pytest.raises(ValueError, match="unknown config key"):
         recipe.main(["grid=4", f"log_dir={tmp_path}"])
+
+
+def test_core_install_without_matplotlib_skips_the_figures_with_a_notice(recipe, tmp_path, monkeypatch, caplog):
+    """``pip install -e .`` has no matplotlib: the run finishes, says so in one line, and writes no PNG."""
+    import logging
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # as if not installed: import fails, find_spec is None
+    with caplog.at_level(logging.WARNING):
+        summary = recipe.main([*TINY, "algo=linear", "num_iterations=2", f"log_dir={tmp_path}"])
+    run_dir = tmp_path / "maxent-linear_objectworld_seed0"
+    assert summary["iterations"] == 2 and (run_dir / "summary.json").exists()
+    assert not list(run_dir.glob("*.png"))
+    notices = [r.getMessage() for r in caplog.records if "matplotlib is not installed" in r.getMessage()]
+    assert len(notices) == 1 and "pip install matplotlib" in notices[0]

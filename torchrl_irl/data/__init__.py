@@ -12,12 +12,14 @@ from torchrl_irl.data.demos import (
     save_demos,
     select_episodes,
     subsample,
+    to_demos,
 )
 from torchrl_irl.data.experts import (
     assets_dir,
     available_experts,
     expert_dir,
     export_expert,
+    load_demo_source,
     load_expert,
     load_expert_demos,
     load_metadata,
@@ -47,6 +49,7 @@ __all__ = [
     "expert_dir",
     "export_expert",
     "infer_truncation",
+    "load_demo_source",
     "load_demos",
     "load_expert",
     "load_expert_demos",
@@ -56,5 +59,6 @@ __all__ = [
     "select_episodes",
     "spec_summary",
     "subsample",
+    "to_demos",
     "validate_demos",
 ]

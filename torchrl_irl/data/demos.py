@@ -13,6 +13,18 @@ A demonstration set is a flat TensorDict of transitions with batch size ``[N]``:
     ("next", "truncated")       bool    [N, 1]
 
 Each episode's last transition has ``done`` set (by termination or by the time limit).
+
+Any TED TensorDict a TorchRL rollout or collector produces becomes such a set with :func:`to_demos` (episode
+and step ids derived from ``done`` when absent; a list of rollouts is concatenated); :func:`save_demos`
+calls it, so ``save_demos(env.rollout(...), path)`` writes a set :func:`load_demos` reads back.
+
+A user's own demonstration directory (what ``demo_path=`` of every recipe reads)::
+
+    my_demos/
+        data/            the TED memmap written by save_demos (required)
+        demo_spec.json   env id and specs (optional; written by save_demos(..., spec=...))
+        metadata.json    optional: {"expert_return_mean": R_expert, "random_return_mean": R_random};
+                         without it a recipe reports the raw return (no expert-normalised score)
 """
 
 from __future__ import annotations
@@ -22,7 +34,7 @@ import logging
 import os
 import shutil
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import torch
@@ -32,7 +44,8 @@ from torchrl.data.replay_buffers import RandomSampler
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 from tqdm import tqdm
 
-from torchrl_irl.data.keys import DEMO_KEYS, EPISODE_KEY, SPEC_FILE, STEP_KEY
+from torchrl_irl.data.convert import to_demos
+from torchrl_irl.data.keys import DEMO_KEYS, EPISODE_KEY, METADATA_FILE, SPEC_FILE, STEP_KEY
 from torchrl_irl.data.validate import check_batch_size, check_demo_env, validate_demos
 from torchrl_irl.integrity import load_memmap_safe, read_json, verify_manifest, write_manifest
 
@@ -51,6 +64,7 @@ __all__ = [
     "select_episodes",
     "subsample",
     "to_demo_format",
+    "to_demos",
 ]
 
 
@@ -123,18 +137,53 @@ def episode_returns(demos: TensorDictBase) -> torch.Tensor:
     return out
 
 
-def save_demos(demos: TensorDictBase, path: str | os.PathLike, *, spec: dict | None = None) -> Path:
-    """Write ``demos`` as a TensorDict memmap directory, atomically (a crash leaves the old copy intact).
+def save_demos(
+    demos: TensorDictBase | Sequence[TensorDictBase],
+    path: str | os.PathLike,
+    *,
+    spec: dict | None = None,
+    metadata: dict | None = None,
+    drop_incomplete: bool = False,
+    validate: bool = True,
+) -> Path:
+    """Write demonstrations as a TensorDict memmap directory, atomically (a crash leaves the old copy intact).
+
+    ``demos`` is a demo set or anything :func:`to_demos` accepts (a rollout, a collector batch, a list of
+    rollouts); it is converted and validated (structure: keys, dtypes, finiteness, whole episodes) *before*
+    anything is written, so what is saved always loads with :func:`load_demos`.
+
+    Keyword Args:
+        spec: the env's spec summary (+ ``env_id``), written as ``demo_spec.json``.
+        metadata: optional ``{"expert_return_mean": ..., "random_return_mean": ...}`` written as
+            ``metadata.json``, for expert-normalised scores in the recipes (``demo_path=``).
+        drop_incomplete: passed to :func:`to_demos`.
+        validate: check the set before writing (default). ``False`` writes it as it is -- only to plant bad data
+            in a test: :func:`load_demos` will refuse what fails validation.
+
+    Raises:
+        ValueError: the data cannot be made into whole TED episodes (the message says how to fix it).
 
     An ``integrity.json`` beside ``data/`` records every file's size and SHA-256; :func:`load_demos` checks it.
     """
     path = Path(path)
+    if metadata is not None:
+        missing = [k for k in ("expert_return_mean", "random_return_mean") if k not in metadata]
+        if missing:
+            raise ValueError(
+                f"metadata for {path}: keys {missing} missing; expected expert_return_mean and random_return_mean "
+                "(the returns that score 1 and 0), or metadata=None to report raw returns."
+            )
+    demos = to_demos(demos, drop_incomplete=drop_incomplete, source=str(path))
+    if validate:
+        demos = validate_demos(demos, source=str(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.stage-"))
     try:
         demos.detach().cpu().memmap_(stage / "data")
         if spec is not None:
             (stage / SPEC_FILE).write_text(json.dumps(spec, indent=2, sort_keys=True))
+        if metadata is not None:
+            (stage / METADATA_FILE).write_text(json.dumps(metadata, indent=2, sort_keys=True))
         write_manifest(stage)  # sizes + SHA-256 of every file, checked by load_demos
         if path.exists():
             old = path.with_name(f".{path.name}.old")
@@ -185,7 +234,7 @@ def load_demos(
         check_demo_env(load_demo_spec(path), env_id, spec, source=str(path / SPEC_FILE))
     td = load_memmap_safe(data, fix=fix)
     if validate:
-        validate_demos(td, source=str(path))
+        td = validate_demos(td, source=str(path))
     return td
 
 

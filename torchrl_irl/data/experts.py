@@ -21,7 +21,8 @@ from torchrl.modules import ProbabilisticActor
 
 from torchrl_irl.cli import check_env_id
 from torchrl_irl.config_schema import ConfigError
-from torchrl_irl.data.demos import collect_demos, episode_returns, load_demos, save_demos
+from torchrl_irl.data.demos import collect_demos, episode_returns, load_demo_spec, load_demos, save_demos
+from torchrl_irl.data.keys import METADATA_FILE
 from torchrl_irl.data.validate import DemoValidationError, spec_summary
 from torchrl_irl.envs import make_env
 from torchrl_irl.eval import evaluate
@@ -31,7 +32,7 @@ from torchrl_irl.networks import make_actor
 logger = logging.getLogger(__name__)
 
 WEIGHTS_FILE = "policy.pt"
-METADATA_FILE = "metadata.json"
+
 DEMOS_DIR = "demos"
 
 __all__ = [
@@ -40,6 +41,7 @@ __all__ = [
     "expert_dir",
     "export_expert",
     "load_expert",
+    "load_demo_source",
     "load_expert_demos",
     "load_metadata",
 ]
@@ -81,12 +83,30 @@ def _unknown_env_id(env_id: str) -> str:
 
 
 def load_metadata(env_id: str, root: str | os.PathLike | None = None) -> dict[str, Any]:
+    """The metadata of the expert for ``env_id`` under ``root`` (default :func:`assets_dir`), as a dict.
+
+    Keys: ``expert_return_mean`` / ``expert_return_std`` (deterministic episodes) and ``random_return_mean``
+    (the 1 and 0 of :func:`~torchrl_irl.eval.normalized_score`), ``demo_episodes``, ``demo_transitions``,
+    ``demo_return_mean``, ``spec`` (observation / action specs), ``arch``, ``algo``, ``seed``, ``frames``,
+    ``command`` (reproduces the expert), ``versions``, ``wall_time_s``.
+
+    Raises:
+        FileNotFoundError: no expert for ``env_id`` under ``root`` (the message lists those there and the fix).
+
+    Examples:
+        >>> meta = load_metadata("Pendulum-v1")
+        >>> meta["expert_return_mean"] > meta["random_return_mean"], meta["spec"]["action_shape"]
+        (True, [1])
+    """
     path = expert_dir(env_id, root) / METADATA_FILE
     if not path.exists():
         unknown = _unknown_env_id(env_id)
         raise FileNotFoundError(
-            f"{unknown}env={env_id!r}: no shipped expert at {path.parent}. Shipped: {available_experts(root)}. "
-            f"Train one with: python recipes/expert/train.py env={env_id}"
+            f"{unknown}env={env_id!r}: no shipped expert at {path.parent}. Experts in "
+            f"{Path(root or assets_dir())}: {available_experts(root)} (another root: demo_root=... or "
+            f"$TORCHRL_IRL_ASSETS). Train one with: python recipes/expert/train.py env={env_id} (it exports to "
+            "that root); for your own demonstrations without an expert use demo_path=<dir> (README 'Your own "
+            "demonstrations')."
         )
     return _read_metadata(path)
 
@@ -141,6 +161,50 @@ def load_expert_demos(env_id: str, *, root: str | os.PathLike | None = None):
             f"Use the expert of {env_id!r} (python recipes/expert/train.py env={env_id})."
         )
     return load_demos(folder, env_id=env_id, spec=meta.get("spec"))
+
+
+def load_demo_source(
+    env_id: str, *, demo_path: str | os.PathLike | None = None, root: str | os.PathLike | None = None
+) -> tuple[Any, dict[str, Any] | None]:
+    """The demonstrations a recipe trains on and the returns that score them: ``(demos, metadata or None)``.
+
+    Without ``demo_path``: the shipped expert's demos and metadata under ``root`` (:func:`assets_dir`). With
+    ``demo_path``: a user's own directory in the layout of :mod:`torchrl_irl.data.demos` (``data/`` from
+    :func:`~torchrl_irl.data.save_demos`, optional ``metadata.json`` with ``expert_return_mean`` and
+    ``random_return_mean``). The metadata is ``None`` when that file is absent: recipes then report the raw
+    return, since an expert-normalised score needs the returns that score 1 and 0.
+
+    Raises:
+        FileNotFoundError: no demos at ``demo_path`` (or no shipped expert for ``env_id``).
+        ValueError: ``metadata.json`` lacks a return, or ``demo_spec.json`` names another env.
+    """
+    if demo_path is None:
+        return load_expert_demos(env_id, root=root), load_metadata(env_id, root)
+    path = Path(demo_path)
+    demos = load_demos(path)
+    spec = load_demo_spec(path)
+    if spec is not None and spec.get("env_id") not in (None, env_id):
+        raise ValueError(
+            f"demo_path={str(path)!r}: demo_spec.json says these demos come from env {spec['env_id']!r}, the run "
+            f"uses env={env_id!r}. Pass env={spec['env_id']} or demos of this env."
+        )
+    meta_file = path / METADATA_FILE
+    if not meta_file.exists():
+        logger.warning(
+            "demo_path=%s has no %s: scores are reported as raw returns (an expert-normalised score needs "
+            "expert_return_mean and random_return_mean).",
+            path,
+            METADATA_FILE,
+        )
+        return demos, None
+    meta = json.loads(meta_file.read_text())
+    missing = [k for k in ("expert_return_mean", "random_return_mean") if k not in meta]
+    if missing:
+        raise ValueError(
+            f"{meta_file}: keys {missing} missing; expected expert_return_mean and random_return_mean (the returns "
+            "that score 1 and 0), or remove the file to report raw returns."
+        )
+    return demos, meta
 
 
 def _versions() -> dict[str, str]:

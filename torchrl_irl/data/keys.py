@@ -20,5 +20,6 @@ DEMO_KEYS = (
     ("next", "truncated"),
 )
 SPEC_FILE = "demo_spec.json"
+METADATA_FILE = "metadata.json"  # optional in a user's demo directory: expert/random returns
 
-__all__ = ["DEMO_KEYS", "EPISODE_KEY", "SPEC_FILE", "STEP_KEY"]
+__all__ = ["DEMO_KEYS", "EPISODE_KEY", "METADATA_FILE", "SPEC_FILE", "STEP_KEY"]

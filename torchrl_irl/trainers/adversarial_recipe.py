@@ -23,14 +23,25 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from torchrl_irl.collectors import GymVectorCollector
-from torchrl_irl.data import validate_demos
+from torchrl_irl.data import STEP_KEY, validate_demos
 from torchrl_irl.data.validate import time_limit
 from torchrl_irl.distributed import COLLECTOR_KINDS, make_torchrl_collector
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, env_horizon, parse_env_id
-from torchrl_irl.eval import BatchedEvaluator, EvalResult, normalized_score
+from torchrl_irl.eval import (
+    RAW_RETURN_NOTE,
+    BatchedEvaluator,
+    EvalResult,
+    gif_summary,
+    render_episode,
+    score_from_metadata,
+)
+from torchrl_irl.modules import policy_log_prob
 from torchrl_irl.networks import is_discrete, make_actor, make_value
 from torchrl_irl.objectives.trpo import TRPOLoss
 from torchrl_irl.rewards.absorbing import AbsorbingState
+from torchrl_irl.rewards.artefact import REWARD_DIR, export_reward, read_reward
+from torchrl_irl.rewards.heatmap import colour_image, pendulum_reward_grid, pendulum_true_reward_grid
+from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers.adversarial import AdversarialState, AdversarialTrainer, check_fixed_horizon
 from torchrl_irl.trainers.common import GeneratorState, RunContext, write_summary
 from torchrl_irl.trainers.updates import PPOUpdate, TRPOUpdate
@@ -39,16 +50,43 @@ logger = logging.getLogger(__name__)
 
 __all__ = [
     "AdversarialRunResult",
+    "RewardExport",
     "build_collector",
     "build_policy_update",
     "finish_adversarial",
+    "log_pendulum_heatmaps",
     "make_absorbing_state",
     "make_actor_critic",
     "prepare_demos",
+    "resolve_collector",
     "reward_model_action_args",
     "run_adversarial",
     "set_log_std",
 ]
+
+
+COLLECTORS = ("auto", *COLLECTOR_KINDS)
+
+
+def resolve_collector(kind: str, env_id: str) -> str:
+    """``collector=auto`` (the default): ``"lean"`` (:class:`~torchrl_irl.trainers.adversarial.GymVectorCollector`,
+    ~30× TorchRL's ``Collector`` on MuJoCo, exact resume) for gymnasium ids, ``"torchrl"`` (TorchRL's
+    ``Collector`` over :func:`~torchrl_irl.envs.make_env`) for dm-control and anything else; any other kind of
+    :data:`~torchrl_irl.distributed.COLLECTOR_KINDS` is taken as it is.
+
+    Raises:
+        ValueError: an unknown kind, or ``"lean"`` for an env the lean collector cannot step.
+    """
+    if kind not in COLLECTORS:
+        raise ValueError(f"collector: expected one of {COLLECTORS}, got {kind!r}. Use collector=auto.")
+    gym = parse_env_id(env_id)[0] == "gym"
+    if kind == "auto":
+        return "lean" if gym else "torchrl"
+    if kind == "lean" and not gym:
+        raise ValueError(
+            f"collector=lean steps gymnasium envs only, got env={env_id!r}; use collector=auto (or torchrl)."
+        )
+    return kind
 
 
 def make_absorbing_state(cfg: Any, episodes: TensorDictBase) -> AbsorbingState | None:
@@ -74,7 +112,7 @@ def prepare_demos(
     frozen observation normaliser the agent's env and the demos share; ``observation_norm`` is written in place.
     """
     limit = time_limit(env_id)
-    validate_demos(
+    demos = validate_demos(
         demos,
         env=probe_env,
         source=f"{env_id} demos",
@@ -136,14 +174,38 @@ def reward_model_action_args(action_spec: TensorSpec) -> tuple[int | None, int |
 
 
 @dataclass
+class RewardExport:
+    """What :func:`run_adversarial` needs to export the learned reward (``<run dir>/reward``, see
+    :mod:`torchrl_irl.rewards.artefact`): the spec the reward network was built from and a one-line description."""
+
+    network_spec: dict[str, Any]
+    description: str
+
+
+def reward_probe(demos: TensorDictBase, actor: Any, reward: Any, num: int = 64) -> TensorDictBase:
+    """``num`` demo transitions spread over the set, with raw observations and every key an exported reward may
+    read (``action_log_prob`` under ``actor``, ``("next","step_count")``): the probe stored beside the reward."""
+    idx = torch.linspace(0, demos.shape[0] - 1, min(num, demos.shape[0])).long()
+    rows = demos[idx]
+    keys = ["observation", "action", STEP_KEY]
+    keys += [("next", k) for k in ("observation", "terminated", "truncated", "done")]
+    probe = rows.select(*keys).clone()
+    probe.set(("next", "step_count"), (rows.get(STEP_KEY) + 1).reshape(-1, 1))
+    with torch.no_grad():
+        log_prob, _ = policy_log_prob(actor, rows.clone(), action_bound_eps=reward.action_bound_eps)
+    probe.set(reward.log_prob_key, log_prob.reshape(-1, 1) if log_prob.ndim == 1 else log_prob)
+    return probe
+
+
+@dataclass
 class AdversarialRunResult:
     """What :func:`run_adversarial` leaves: the loop's state and the final evaluation."""
 
     state: AdversarialState
     final: EvalResult
-    normalized_score: float
-    expert_return: float
-    random_return: float
+    normalized_score: float | None
+    expert_return: float | None
+    random_return: float | None
     frames_at_start: int
 
 
@@ -155,12 +217,13 @@ def run_adversarial(
     critic: TensorDictModule,
     obs_norm: ObsNormStats,
     demos: TensorDictBase,
-    meta: dict,
+    meta: dict | None,
     update: Any,
     reward: Any,
     policy_generator: torch.Generator,
     components: dict[str, Any],
     on_torchrl_resume: Callable[[], None] | None = None,
+    reward_export: RewardExport | None = None,
 ) -> AdversarialRunResult:
     """Build the policy optimiser, collector and checkpointer, run the adversarial loop, evaluate.
 
@@ -174,19 +237,22 @@ def run_adversarial(
         actor, critic: the policy and value network.
         obs_norm: the frozen statistics shared by the env and the demos; a resumed run must restore the same.
         demos: the expert demonstrations (no env reward).
-        meta: the expert's metadata (``expert_return_mean``, ``random_return_mean``).
+        meta: the expert's metadata (``expert_return_mean``, ``random_return_mean``); ``None`` for a user's demos
+            without returns (the score is then the raw return).
         update: the reward model's update (``reward_update`` of the trainer).
         reward: the learned-reward transform.
         policy_generator: the policy optimiser's minibatch generator (checkpointed).
         components: the algorithm's own checkpoint components (reward model, its optimiser, generators...).
         on_torchrl_resume: called when a collector other than ``lean`` resumes (episodes in progress restart).
+        reward_export: when given, the learned reward is exported to ``<run dir>/reward`` at every checkpoint
+            and at the end (:meth:`~torchrl_irl.rewards.transform.LearnedReward.from_run` loads it).
     """
     policy_update, policy_components = build_policy_update(
         cfg.policy_optimizer, actor, critic, cfg, generator=policy_generator
     )
     gae = GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False)
     state = AdversarialState()
-    lean = cfg.collector == "lean"
+    lean = resolve_collector(cfg.collector, cfg.env) == "lean"
 
     def collector_for(kind: str, total: int, seed: int) -> Any:
         return build_collector(
@@ -235,15 +301,35 @@ def run_adversarial(
     ):
         state.saw_termination = True
 
-    expert_r, random_r = meta["expert_return_mean"], meta["random_return_mean"]
+    expert_r = meta["expert_return_mean"] if meta is not None else None
+    random_r = meta["random_return_mean"] if meta is not None else None
     evaluator = BatchedEvaluator(cfg.env, obs_norm=obs_norm)  # all episodes in lock-step
 
     def eval_fn() -> dict[str, float]:
         res = evaluator(actor, num_episodes=cfg.eval_episodes, seed=cfg.seed + 10_000)
-        return {
-            "eval/return": res.mean_return,
-            "eval/normalized_score": normalized_score(res.mean_return, expert_r, random_r),
-        }
+        out = {"eval/return": res.mean_return}
+        if meta is not None:
+            out["eval/normalized_score"] = score_from_metadata(res.mean_return, meta)
+        return out
+
+    def export(frames: int) -> None:
+        if reward_export is None:
+            return
+        probe = reward_probe(demos, actor, reward)  # log π of the policy as it is now, like the reward's
+        export_reward(
+            run.run_dir / REWARD_DIR,
+            reward,
+            network_spec=reward_export.network_spec,
+            description=f"{reward_export.description}; {frames} env steps",
+            obs_norm=obs_norm,
+            probe=probe,
+            env_id=cfg.env,
+            frames=frames,
+        )
+
+    def checkpoint(frames: int) -> None:
+        if ckpt.save(frames) is not None:
+            export(frames)
 
     trainer = AdversarialTrainer(
         collector,
@@ -256,17 +342,22 @@ def run_adversarial(
         eval_fn=eval_fn,
         eval_interval=cfg.eval_interval,
         log_fn=run.log,
-        checkpoint_fn=ckpt.save,
+        checkpoint_fn=checkpoint,
         progress=cfg.progress,
         total_frames=cfg.total_frames,
     )
     trainer.train()
     collector.shutdown()
     ckpt.save(state.frames, force=True)
+    export(state.frames)
 
     final = evaluator(actor, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 20_000)
     evaluator.close()
-    score = normalized_score(final.mean_return, expert_r, random_r)
+    if cfg.get("video"):  # a short deterministic episode as an animated image in TensorBoard (eval/video)
+        frames = render_episode(actor, cfg.env, obs_norm=obs_norm, max_steps=cfg.video_max_steps or 200, seed=cfg.seed)
+        run.logger.experiment.file_writer.add_summary(gif_summary("eval/video", frames), state.frames)
+        logger.info("eval/video: %d frames written to TensorBoard", frames.shape[0])
+    score = score_from_metadata(final.mean_return, meta)
     return AdversarialRunResult(state, final, score, expert_r, random_r, frames_at_start)
 
 
@@ -367,15 +458,15 @@ def build_collector(
     ``kind="lean"``: a :class:`GymVectorCollector` (gymnasium ids; exact resume); ``"torchrl"``: TorchRL's
     ``Collector`` over ``make_env`` (a ``SerialEnv`` when ``num_envs > 1``; any env id); ``"multisync"``: TorchRL's
     ``MultiSyncCollector`` with ``num_workers`` processes; ``"ray"``: TorchRL's ``RayCollector`` with ``num_workers``
-    Ray actors (local on 127.0.0.1, or the cluster at ``ray_address``). All yield ``[num_envs, T]`` TED batches;
-    all but ``lean`` restart the episodes in progress on resume.
+    Ray actors (local on 127.0.0.1, or the cluster at ``ray_address``); ``"auto"``: ``lean`` for gymnasium ids,
+    ``torchrl`` for anything else (:func:`resolve_collector`). All yield ``[num_envs, T]`` TED batches; all but
+    ``lean`` restart the episodes in progress on resume.
 
     ``total_frames`` is the run's total for ``"lean"`` (the collector checkpoints its own frame count) and the
     frames still to collect for the others.
     """
+    kind = resolve_collector(kind, env_id)
     if kind == "lean":
-        if parse_env_id(env_id)[0] != "gym":
-            raise ValueError(f"collector='lean' steps gymnasium envs only; use collector=torchrl for {env_id!r}.")
         return GymVectorCollector(
             env_id,
             actor,
@@ -399,6 +490,18 @@ def build_collector(
         num_workers=num_workers,
         ray_address=ray_address,
     )
+
+
+def log_pendulum_heatmaps(run: RunContext, step: int) -> None:
+    """TensorBoard images of the exported reward over Pendulum's (θ, θ̇) plane (``reward/heatmap``; AIRL: its
+    unshaped ``g``) beside the env's own reward (``reward/heatmap_true``); columns θ ∈ [−π, π], rows θ̇ from 8 to −8.
+    """
+    spec, _ = read_reward(run.run_dir)
+    form = "g" if spec["network"]["builder"] == "AIRLRewardNet" else None
+    reward = LearnedReward.from_run(run.run_dir, form=form, normalize="none")
+    writer = run.logger.experiment
+    writer.add_image("reward/heatmap", colour_image(pendulum_reward_grid(reward)), step)
+    writer.add_image("reward/heatmap_true", colour_image(pendulum_true_reward_grid()), step)
 
 
 def finish_adversarial(
@@ -440,17 +543,23 @@ def finish_adversarial(
         "saw_termination": state.saw_termination,
         "allow_variable_horizon": bool(cfg.get("allow_variable_horizon", False)),
         "command": f"python recipes/{algo}/train.py " + " ".join(argv),
+        "demo_path": cfg.get("demo_path"),
+        "collector": resolve_collector(cfg.collector, cfg.env),
         **(summary or {}),
     }
+    if result.normalized_score is None:
+        out["score_note"] = RAW_RETURN_NOTE
+    if cfg.env == "Pendulum-v1" and (run.run_dir / REWARD_DIR).exists():
+        log_pendulum_heatmaps(run, state.frames)
     write_summary(run.run_dir, out)
     run.close()
     logger.info(
-        "%s %s: return %.1f ± %.1f, normalised score %.3f, %d env steps in %.0f s",
+        "%s %s: return %.1f ± %.1f, normalised score %s, %d env steps in %.0f s",
         algo.upper(),
         cfg.env,
         res.mean_return,
         res.std_return,
-        result.normalized_score,
+        "n/a (raw return)" if result.normalized_score is None else f"{result.normalized_score:.3f}",
         state.frames,
         state.wall_time_s,
     )
