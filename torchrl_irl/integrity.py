@@ -26,6 +26,7 @@ import hashlib
 import json
 import os
 import pickletools
+import shutil
 import tempfile
 from collections.abc import Iterable
 from pathlib import Path
@@ -40,6 +41,8 @@ __all__ = [
     "file_sha256",
     "is_plain_data_pickle",
     "load_memmap_safe",
+    "open_memmap_safe",
+    "replace_directory",
     "read_json",
     "verify_manifest",
     "write_manifest",
@@ -162,14 +165,14 @@ def is_plain_data_pickle(path: str | os.PathLike) -> bool:
         return False
 
 
-def load_memmap_safe(path: str | os.PathLike, *, fix: str = "") -> TensorDict:
-    """Load a TensorDict memmap directory into memory, refusing pickled leaves and files of the wrong size.
+def open_memmap_safe(path: str | os.PathLike, *, fix: str = "") -> TensorDict:
+    """Open a TensorDict memmap directory in place, read-only, refusing pickled leaves and files of the wrong size.
 
-    The memmaps are opened read-only (a leaf whose ``meta.json`` shape exceeds its file is an error, never a
-    zero-filled extension of the file), then cloned into RAM.
+    A leaf whose ``meta.json`` shape exceeds its file is an error, never a zero-filled extension of the file; the
+    leaves stay the mapped files (nothing is copied): :func:`load_memmap_safe` is this plus a copy into RAM.
 
     Raises:
-        IntegrityError: a pickled non-tensor leaf, unreadable metadata, or a leaf inconsistent with its file.
+        IntegrityError: a pickled or non-tensor leaf, unreadable metadata, or a leaf inconsistent with its file.
     """
     path = Path(path)
     for meta in sorted(path.rglob("meta.json")):
@@ -188,8 +191,30 @@ def load_memmap_safe(path: str | os.PathLike, *, fix: str = "") -> TensorDict:
         raise IntegrityError(f"{path}: unreadable TensorDict memmap ({err}). {fix}".rstrip()) from err
     except (ValueError, OSError, TypeError, KeyError) as err:
         raise IntegrityError(f"{path}: unreadable TensorDict memmap ({type(err).__name__}: {err}). {fix}") from err
-    out = td.clone()
-    for key, value in out.items(include_nested=True, leaves_only=True):
+    for key, value in td.items(include_nested=True, leaves_only=True):
         if not isinstance(value, torch.Tensor):
             raise IntegrityError(f"{path}: leaf {key!r} is a {type(value).__name__}, not a tensor. {fix}".rstrip())
-    return out
+    return td
+
+
+def load_memmap_safe(path: str | os.PathLike, *, fix: str = "") -> TensorDict:
+    """:func:`open_memmap_safe`, copied into RAM (the files stay untouched)."""
+    return open_memmap_safe(path, fix=fix).clone()
+
+
+def replace_directory(stage: str | os.PathLike, path: str | os.PathLike) -> None:
+    """Move a fully written ``stage`` directory to ``path``, replacing what is there in one rename.
+
+    An existing ``path`` is renamed aside first and removed only after the new one is in place, so a crash leaves
+    either the old or the new directory at ``path``, never a mix.
+    """
+    stage, path = Path(stage), Path(path)
+    if not path.exists():
+        os.replace(stage, path)
+        return
+    old = path.with_name(f".{path.name}.old")
+    if old.exists():
+        shutil.rmtree(old)
+    os.replace(path, old)
+    os.replace(stage, path)
+    shutil.rmtree(old)

@@ -23,6 +23,7 @@ from torchrl_irl.data.memmap import (
     save_demos_chunked,
 )
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
+from torchrl_irl.integrity import IntegrityError, write_manifest
 from torchrl_irl.networks import make_actor, make_value
 from torchrl_irl.objectives.bc import BehaviorCloningLoss
 from torchrl_irl.objectives.gail import GAILDiscriminatorLoss
@@ -101,8 +102,20 @@ def test_chunked_validation_names_the_rows(tmp_path):
     obs[3 * 2_000 + 5] = np.nan  # transition 2001 (3 floats per row)
     obs.flush()
     del obs
+    with pytest.raises(IntegrityError, match="observation.memmap"):  # edited after the write: the manifest says so
+        open_demos(path, chunk_size=2_000)
+    write_manifest(path)  # a set the user vouches for, NaN included: validation still refuses it, naming the rows
     with pytest.raises(DemoValidationError, match=r"rows 2000:4000.*NaN"):
         open_demos(path, chunk_size=2_000)
+
+
+def test_open_demos_refuses_a_planted_pickle(tmp_path):
+    path = tmp_path / "set"
+    save_demos_chunked(pendulum_chunks(2_000, 1_000), path, num_transitions=2_000)
+    (path / "data" / "payload.pickle").write_bytes(b"not even a real pickle")
+    write_manifest(path)  # even with the manifest rewritten to match, pickled content is refused unread
+    with pytest.raises(IntegrityError, match="pickled content"):
+        open_demos(path)
 
 
 def test_chunked_write_refuses_a_wrong_count(tmp_path):

@@ -47,7 +47,7 @@ from tqdm import tqdm
 from torchrl_irl.data.convert import to_demos
 from torchrl_irl.data.keys import DEMO_KEYS, EPISODE_KEY, METADATA_FILE, SPEC_FILE, STEP_KEY
 from torchrl_irl.data.validate import check_batch_size, check_demo_env, validate_demos
-from torchrl_irl.integrity import load_memmap_safe, read_json, verify_manifest, write_manifest
+from torchrl_irl.integrity import load_memmap_safe, read_json, replace_directory, verify_manifest, write_manifest
 
 logger = logging.getLogger(__name__)
 
@@ -185,15 +185,7 @@ def save_demos(
         if metadata is not None:
             (stage / METADATA_FILE).write_text(json.dumps(metadata, indent=2, sort_keys=True))
         write_manifest(stage)  # sizes + SHA-256 of every file, checked by load_demos
-        if path.exists():
-            old = path.with_name(f".{path.name}.old")
-            if old.exists():
-                shutil.rmtree(old)
-            os.replace(path, old)
-            os.replace(stage, path)
-            shutil.rmtree(old)
-        else:
-            os.replace(stage, path)
+        replace_directory(stage, path)
     finally:
         if stage.exists():
             shutil.rmtree(stage)

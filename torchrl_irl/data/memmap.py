@@ -33,6 +33,7 @@ from tensordict import MemoryMappedTensor, TensorDict, TensorDictBase
 from torchrl_irl.data.keys import EPISODE_KEY
 from torchrl_irl.data.validate import DemoValidationError, validate_demos
 from torchrl_irl.envs import NORM_KEY, ObsNormStats
+from torchrl_irl.integrity import open_memmap_safe, replace_directory, verify_manifest, write_manifest
 
 logger = logging.getLogger(__name__)
 
@@ -78,9 +79,8 @@ def save_demos_chunked(chunks: Iterable[TensorDictBase], path: str | os.PathLike
         if written != num_transitions:
             raise ValueError(f"chunks: {written} rows written, expected num_transitions={num_transitions}.")
         del out
-        if path.exists():
-            shutil.rmtree(path)
-        os.replace(stage, path)
+        write_manifest(stage)  # sizes + SHA-256 of every file, checked by open_demos and load_demos
+        replace_directory(stage, path)
     finally:
         if stage.exists():
             shutil.rmtree(stage)
@@ -119,6 +119,7 @@ def open_demos(
 
     Raises:
         FileNotFoundError: no memmap directory at ``path``.
+        IntegrityError: a file is truncated, altered, missing or planted, or holds pickled content.
         DemoValidationError: a chunk fails validation (the message names the rows).
     """
     path = Path(path)
@@ -128,7 +129,12 @@ def open_demos(
             f"demos: no demonstration set at {path} (expected a memmap directory {data}). "
             "Write one with torchrl_irl.data.memmap.save_demos_chunked or torchrl_irl.data.save_demos."
         )
-    demos = TensorDict.load_memmap(data)
+    fix = (
+        f"Do not train on it: write the set again with save_demos_chunked, or, only for a set you trust that "
+        f"predates the manifests, torchrl_irl.integrity.write_manifest({str(path)!r})."
+    )
+    verify_manifest(path, fix=fix)  # one hashing pass over the files (~0.5 s per 175 MB here), no copy kept
+    demos = open_memmap_safe(data, fix=fix)
     if validate:
         if demos.batch_dims != 1 or demos.shape[0] == 0:
             validate_demos(demos, source=str(path))  # raises the specific message

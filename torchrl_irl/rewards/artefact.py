@@ -33,6 +33,7 @@ from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
 from torchrl_irl.envs import NORM_KEY
+from torchrl_irl.integrity import replace_directory
 from torchrl_irl.rewards.absorbing import AbsorbingState
 from torchrl_irl.rewards.cost import CostNetwork, CostReward
 from torchrl_irl.rewards.networks import AIRLRewardNet, make_discriminator
@@ -273,15 +274,7 @@ def export_reward(
     try:
         torch.save(state, stage / STATE_FILE)
         (stage / SPEC_FILE).write_text(json.dumps(spec, indent=2) + "\n")
-        if directory.exists():
-            old = directory.with_name(f".{directory.name}.old")
-            if old.exists():
-                shutil.rmtree(old)
-            os.replace(directory, old)
-            os.replace(stage, directory)
-            shutil.rmtree(old)
-        else:
-            os.replace(stage, directory)
+        replace_directory(stage, directory)
     finally:
         if stage.exists():
             shutil.rmtree(stage)
