@@ -3,8 +3,7 @@
 Layers, lowest first (a module may import its own package and any lower layer, never a higher one)::
 
     integrity, config_schema  →  envs, networks, tabular, cli  →  modules  →  eval, collectors, distributed  →  data
-        →  rewards, metrics, dagger, control
-        →  objectives, conditional  →  trainers
+        →  rewards, metrics, dagger, control  →  objectives, conditional  →  trainers
 
 ``recipes/`` and ``benchmarks/`` sit above all of them. The test parses every module (so a function-local or
 ``TYPE_CHECKING``-only import cannot hide an upward edge) and also imports each one.

@@ -27,7 +27,7 @@ def test_auto_collector_choice():
     assert resolve_collector("torchrl", "Pendulum-v1") == "torchrl"
     with pytest.raises(ValueError, match=r"collector=lean steps gymnasium envs only.*collector=auto"):
         resolve_collector("lean", ENV)
-    with pytest.raises(ValueError, match=r"expected one of \('auto', 'lean', 'torchrl'\)"):
+    with pytest.raises(ValueError, match=r"expected one of \('auto', 'lean', 'torchrl', 'multisync', 'ray', 'async'\)"):
         resolve_collector("fast", ENV)
 
 
