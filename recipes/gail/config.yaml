@@ -17,19 +17,19 @@ total_frames: 122880
 #   multisync = TorchRL MultiSyncCollector, num_workers processes; ray = TorchRL RayCollector, num_workers Ray actors
 #   (pip install -e ".[ray]"; local on 127.0.0.1 unless ray_address); async = TorchRL MultiAsyncCollector, one worker
 #   collecting during the update (batches one update stale). All but lean restart episodes on resume.
-collector: auto
+collector: auto          # auto | lean | torchrl | multisync | ray | async
 num_envs: 8
 num_workers: null         # multisync / ray: worker processes, each steps num_envs // num_workers envs (null: 1)
 ray_address: null         # ray: an existing cluster ("<head-ip>:6379"); null starts a local instance on 127.0.0.1
 frames_per_batch: 2048   # summed over num_envs
 # policy and value networks (observation_norm input: frozen statistics of the demos)
 hidden_sizes: [64, 64]
-activation: tanh
+activation: tanh         # tanh | relu
 init_log_std: 0.0        # state-independent log-std of the tanh-Gaussian policy
 gamma: 0.95
 gae_lambda: 0.95
 normalize_advantage: true
-loss_critic_type: l2
+loss_critic_type: l2     # l2 | l1 | smooth_l1
 policy_optimizer: trpo   # trpo (torchrl_irl TRPOLoss, as the GAIL paper) | ppo (torchrl ClipPPOLoss)
 # PPO (ClipPPOLoss arguments + the minibatch loop)
 lr: 3.0e-4

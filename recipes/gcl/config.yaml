@@ -18,20 +18,20 @@ horizon: null            # H of the trajectories compared by the cost loss; null
 #   (pip install -e ".[ray]"; local on 127.0.0.1 unless ray_address); async = TorchRL MultiAsyncCollector, one worker
 #   collecting during the update (batches one update stale). All but lean restart episodes on resume.
 # frames_per_batch = num_envs * H keeps every episode inside one batch (one sampling policy per trajectory).
-collector: auto
+collector: auto          # auto | lean | torchrl | multisync | ray | async
 num_envs: 8
 num_workers: null         # multisync / ray: worker processes, each steps num_envs // num_workers envs (null: 1)
 ray_address: null         # ray: an existing cluster ("<head-ip>:6379"); null starts a local instance on 127.0.0.1
 frames_per_batch: 1600
 # policy and value networks (observation_norm input: frozen statistics of the demos)
 hidden_sizes: [64, 64]
-activation: tanh
+activation: tanh         # tanh | relu
 init_log_std: 0.0        # state-independent log-std of the tanh-Gaussian policy
-init_policy: random      # random | bc (Algorithm 1, line 1: "from demonstrations"; the BC fit of demo_density)
+init_policy: random      # random | bc (Algorithm 1, line 1: "from demonstrations", the BC fit of demo_density)
 gamma: 0.95
 gae_lambda: 0.95
 normalize_advantage: true
-loss_critic_type: l2
+loss_critic_type: l2     # l2 | l1 | smooth_l1
 policy_optimizer: ppo    # ppo (torchrl ClipPPOLoss) | trpo (torchrl_irl TRPOLoss)
 # PPO (ClipPPOLoss arguments + the minibatch loop)
 lr: 3.0e-4

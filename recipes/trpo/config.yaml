@@ -11,13 +11,13 @@ frames_per_batch: 2048     # per TRPO step, summed over num_envs
 #   multisync = TorchRL MultiSyncCollector, num_workers processes; ray = TorchRL RayCollector, num_workers Ray actors
 #   (pip install -e ".[ray]"; local on 127.0.0.1 unless ray_address); async = TorchRL MultiAsyncCollector, one worker
 #   collecting during the update (batches one update stale). All but lean restart episodes on resume.
-collector: auto
+collector: auto          # auto | lean | torchrl | multisync | ray | async
 num_envs: 4
 num_workers: null         # multisync / ray: worker processes, each steps num_envs // num_workers envs (null: 1)
 ray_address: null         # ray: an existing cluster ("<head-ip>:6379"); null starts a local instance on 127.0.0.1
 # networks: 64x64 tanh MLPs, tanh-Gaussian policy with a state-independent log-std
 hidden_sizes: [64, 64]
-activation: tanh
+activation: tanh         # tanh | relu
 init_log_std: -0.5      # as Spinning Up; the tanh-Gaussian starts less noisy
 # reward: the env's (default) or one exported by an IRL run (LearnedReward.from_run; README "A learned reward")
 reward_from: null        # a run directory of recipes/{gail,airl,gcl}/train.py
@@ -34,7 +34,7 @@ backtrack_iters: 10
 backtrack_coeff: 0.8
 entropy_coeff: 0.0
 normalize_advantage: true
-loss_critic_type: l2
+loss_critic_type: l2     # l2 | l1 | smooth_l1
 # value function, fitted with Adam after each TRPO step
 critic_lr: 1.0e-3
 critic_epochs: 5
