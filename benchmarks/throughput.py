@@ -27,9 +27,12 @@ the right shapes (throughput does not depend on what is imitated).
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import multiprocessing
+import os
 import statistics
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 
@@ -336,7 +339,16 @@ def main() -> None:
     text = format_results(args.env, results, raw, args.iterations, args.repeats, args.modes, args.optimizer)
     print(text)  # noqa: T201 - benchmarks report on stdout
     name = f"throughput_{args.env}" if args.env != "HalfCheetah-v5" else "throughput"
-    write_result(name + ("_trpo" if args.optimizer == "trpo" else "") + ".md", text)
+    name += "_trpo" if args.optimizer == "trpo" else ""
+    write_result(name + ".md", text)
+    raw_record = {  # every repeat of every mode, not only the best one the table shows
+        "command": "python benchmarks/throughput.py " + " ".join(sys.argv[1:]),
+        "stamp": stamp(),
+        "load_average_at_end": list(os.getloadavg()),
+        "raw_gym_steps_per_s": raws,
+        "runs": {f"{mode}{'+compile' if compile else ''}": runs[(mode, compile)] for mode, compile in variants},
+    }
+    write_result(name + "_raw.json", json.dumps(raw_record, indent=1, default=float) + "\n")
 
 
 if __name__ == "__main__":
