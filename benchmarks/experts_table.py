@@ -17,6 +17,7 @@ FLOORS = {
     "HalfCheetah-v5": 4000,
     "Hopper-v5": 3000,
     "dm_control/cheetah-run": 400,
+    "InvertedPendulum-v5": 950,
 }
 
 

@@ -18,6 +18,7 @@ REQUIRED = {
     "HalfCheetah-v5": 4000,
     "Hopper-v5": 3000,
     "dm_control/cheetah-run": 400,
+    "InvertedPendulum-v5": 950,
 }
 # Full deterministic episodes per env (seconds each on a shared core; cheetah-run has no batched path).
 FLOOR_EPISODES = {
@@ -26,6 +27,7 @@ FLOOR_EPISODES = {
     "HalfCheetah-v5": 5,
     "Hopper-v5": 20,
     "dm_control/cheetah-run": 3,
+    "InvertedPendulum-v5": 5,
 }
 #: Hopper's expert falls in some episodes (1000-1700 then): its floor is per episode, on this share of them.
 HOPPER_SHARE = 0.75
@@ -79,7 +81,7 @@ def test_shipped_expert_meets_its_floor_on_full_episodes(env_id):
     assert ok, f"{env_id} expert below its floor {REQUIRED[env_id]}: returns {returns}"
 
 
-@pytest.mark.parametrize("env_id", sorted({"Pendulum-v1", "CartPole-v1"} & set(SHIPPED)))
+@pytest.mark.parametrize("env_id", sorted({"Pendulum-v1", "CartPole-v1", "InvertedPendulum-v5"} & set(SHIPPED)))
 def test_floor_check_rejects_an_untrained_policy(env_id):
     """The check can fail: an untrained actor of the expert's own architecture is far below the floor."""
     meta = load_metadata(env_id)
