@@ -28,7 +28,7 @@ num_steps_initial: 2000
 num_steps_per_round: 1000
 batch_size: 256
 lr: 1.0e-3
-loss_type: auto            # auto | nll | cross_entropy | mse
+loss_type: auto            # auto (continuous: mse on the deterministic action; discrete: cross_entropy) | nll | cross_entropy | mse
 entropy_coeff: 1.0e-3
 l2_coeff: 0.0
 policy: auto               # auto (branched if the env has a command) | mlp | branched

@@ -217,6 +217,37 @@ def _check_shared(loss: BehaviorCloningLoss, mixture: MixturePolicy) -> None:
         )
 
 
+def _resolve_point_label_loss(loss: BehaviorCloningLoss, dataset: AggregatedDataset) -> None:
+    """Train continuous actions by MSE on the deterministic action: DAgger's labels are points, ``π*(s)``.
+
+    Every label is the expert's deterministic action (ExpertRelabel's default; the shipped demos are deterministic
+    rollouts too), so the Gaussian/TanhNormal likelihood of the labels has no finite optimum: ``σ → 0``, the
+    gradient on the mean grows as ``1/σ²`` and the last iterate of each round jumps between a fit and a miss
+    (measured on one InvertedPendulum-v5 demo: the action MSE of the NLL fit swings 2e-4 ↔ 0.1 ↔ 0.27 from one
+    few-hundred-step stretch to the next, so whichever round ends on a swing validates at a return of 12-20 instead
+    of 1000). The deterministic action (what the mixture and the validation run) fitted by MSE has a finite
+    optimum, the expert's action, and is stable from round to round. ``loss_type="auto"`` resolves to ``"mse"``
+    here for bounded continuous actions; an explicit ``"nll"`` is kept, with a warning.
+    """
+    if not len(dataset) or loss._low is None:  # discrete (or unbounded) actions keep their loss
+        return
+    labels = dataset.as_tensordict()[dataset.label_key]
+    if not labels.is_floating_point() or loss._resolve_type(labels) != "nll":
+        return
+    if loss.loss_type == "auto":
+        loss.loss_type = "mse"
+        logger.info(
+            "train_dagger: loss_type='auto' on continuous expert labels: fitting the deterministic action by MSE "
+            "(the NLL of point labels drives the scale to 0 and the fit oscillates from round to round)."
+        )
+    else:
+        logger.warning(
+            "train_dagger: loss_type='nll' on DAgger's deterministic expert labels: the likelihood has no finite "
+            "optimum (scale -> 0), so the fit oscillates and a round can end on a miss. Use loss_type='auto' or "
+            "'mse'."
+        )
+
+
 def train_dagger(
     loss: BehaviorCloningLoss,
     optimizer: torch.optim.Optimizer,
@@ -247,7 +278,9 @@ def train_dagger(
 
     Args:
         loss: the BC loss on the learner, reading the label ``dataset.label_key``
-            (``loss.set_keys(action="expert_action")``).
+            (``loss.set_keys(action="expert_action")``). With ``loss_type="auto"`` and bounded continuous
+            actions it is switched to ``"mse"`` on the deterministic action (the labels are points, whose
+            likelihood has no finite optimum; see ``_resolve_point_label_loss``).
         optimizer: optimiser of the loss' parameters.
         dataset: holds the initial demos as round 0 (``dataset.add(demos, round_index=0, label_from="action")``).
         mixture: ``MixturePolicy(expert, learner)`` with the learner trained by ``loss``.
@@ -296,6 +329,7 @@ def train_dagger(
             f"frames_per_batch: expected a divisor of frames_per_round={frames_per_round}, got {frames_per_batch}."
         )
     _check_shared(loss, mixture)
+    _resolve_point_label_loss(loss, dataset)
     actor = loss.actor_network
     scratch = copy.deepcopy(actor)
     if archive.initial is None:
