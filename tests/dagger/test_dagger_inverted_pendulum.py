@@ -41,7 +41,8 @@ def test_first_aggregation_keeps_the_expert_level(tmp_path):
     """Round 0 (BC on one demo) and round 1 (β=1: the expert's own labelled data added) both validate >= 0.9.
 
     Recipe defaults except the number of rounds and the evaluation budget. Before the fix (seed 0, these
-    settings): round 0 12, round 1 106 (return; normalised 0.01 / 0.10). After: 1000 / 1000.
+    settings; the old behaviour is ``loss_type=nll``): round 0 1000, round 1 21.0 (agreement 0.94 / 0.07), best
+    round 0. After: 1000 / 1000 (agreement 1.00 / 1.00), best round 1.
     """
     summary = load_recipe("dagger").main(
         [
