@@ -6,6 +6,7 @@ import importlib.util
 import platform
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import torch
@@ -72,3 +73,21 @@ def write_result(name: str, text: str) -> Path:
     path = RESULTS / name
     path.write_text(text)
     return path
+
+
+def raw_gym_steps_per_s(env_id: str, steps: int = 3000) -> tuple[float, float]:
+    """Random-action gymnasium stepping (wall, CPU), the yardstick of the machine's load.
+
+    Needs only gymnasium: benchmarks/imitation_gail.py calls it inside imitation's own venv.
+    """
+    import gymnasium as gym
+
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    t, c = time.perf_counter(), time.process_time()
+    for _ in range(steps):
+        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        if term or trunc:
+            env.reset()
+    return steps / (time.perf_counter() - t), steps / (time.process_time() - c)

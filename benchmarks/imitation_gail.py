@@ -33,21 +33,10 @@ import time
 import gymnasium as gym
 import numpy as np
 import torch
+from _common import raw_gym_steps_per_s  # _common needs torch and gymnasium only
 
 FRAMES_PER_ROUND = 2048
 NUM_ENVS = 8
-
-
-def raw_gym_steps_per_s(env_id: str, steps: int = 3000) -> tuple[float, float]:
-    env = gym.make(env_id)
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    t, c = time.perf_counter(), time.process_time()
-    for _ in range(steps):
-        _, _, term, trunc, _ = env.step(env.action_space.sample())
-        if term or trunc:
-            env.reset()
-    return steps / (time.perf_counter() - t), steps / (time.process_time() - c)
 
 
 def main() -> None:

@@ -37,7 +37,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 
 import torch
-from _common import stamp, write_result
+from _common import raw_gym_steps_per_s, stamp, write_result
 from tensordict import TensorDict
 from tensordict.nn import InteractionType
 from torchrl.collectors import Collector
@@ -83,21 +83,6 @@ MODES = ("torchrl", "lean", "gymenv", "multisync-1", "multisync-2", "async-1", "
 
 class _Cfg(dict):
     __getattr__ = dict.__getitem__
-
-
-def raw_gym_steps_per_s(env_id: str, steps: int = 3000) -> tuple[float, float]:
-    """Random-action gymnasium stepping (wall, CPU), the yardstick of the machine's load."""
-    import gymnasium as gym
-
-    env = gym.make(env_id)
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    t, c = time.perf_counter(), time.process_time()
-    for _ in range(steps):
-        _, _, term, trunc, _ = env.step(env.action_space.sample())
-        if term or trunc:
-            env.reset()
-    return steps / (time.perf_counter() - t), steps / (time.process_time() - c)
 
 
 def _demos(env_id: str, env, obs_norm_from: int = 4):
