@@ -36,12 +36,19 @@ def fail(err: BaseException, *, debug: bool) -> None:
     raise SystemExit(EXIT_USAGE)
 
 
+#: Env ids of the library's own TorchRL envs (``torchrl_irl.conditional.env.POINT_MASS_ENV_ID``; cli sits below
+#: that package, so the id is repeated here and ``tests/test_cli_env_ids.py`` keeps the two equal).
+OWN_ENV_IDS = ("PointMassNav-v0",)
+
+
 def check_env_id(env_id: str) -> None:
-    """Refuse an env id that neither gymnasium nor the dm-control naming knows, with the closest ids.
+    """Refuse an env id that neither gymnasium, the dm-control naming nor the library's own envs know.
 
     Raises:
-        ConfigError: the id is unknown.
+        ConfigError: the id is unknown (the message lists the closest ids).
     """
+    if env_id in OWN_ENV_IDS:
+        return
     if env_id.startswith(DM_CONTROL_PREFIX):
         if "-" not in env_id[len(DM_CONTROL_PREFIX) :]:
             raise ConfigError(f"env={env_id}: expected dm_control/<domain>-<task>, e.g. env=dm_control/cheetah-run.")
