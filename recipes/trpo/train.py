@@ -40,8 +40,8 @@ from torchrl_irl.networks import make_actor, make_value
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.adversarial_recipe import (
-    build_collector,
     build_policy_update,
+    collector_from_config,
     resolve_collector,
     set_log_std,
 )
@@ -82,18 +82,7 @@ def main(argv: list[str]) -> dict:
         logger.info("training on the reward of %s: %s (form %r)", cfg.reward_from, learned.description, learned.form)
 
     def collector_for(kind: str, total: int, seed: int):
-        return build_collector(
-            kind,
-            cfg.env,
-            actor,
-            obs_norm=None,
-            num_envs=cfg.num_envs,
-            frames_per_batch=cfg.frames_per_batch,
-            total_frames=total,
-            seed=seed,
-            num_workers=cfg.num_workers or 1,
-            ray_address=cfg.ray_address,
-        )
+        return collector_from_config(cfg, actor, kind=kind, obs_norm=None, total_frames=total, seed=seed)
 
     # -- run directory, checkpoints (restored in place on resume=true) ------------------------------------------
     run = RunContext(cfg, "trpo")

@@ -52,6 +52,7 @@ __all__ = [
     "AdversarialRunResult",
     "RewardExport",
     "build_collector",
+    "collector_from_config",
     "build_policy_update",
     "finish_adversarial",
     "log_pendulum_heatmaps",
@@ -255,18 +256,7 @@ def run_adversarial(
     lean = resolve_collector(cfg.collector, cfg.env) == "lean"
 
     def collector_for(kind: str, total: int, seed: int) -> Any:
-        return build_collector(
-            kind,
-            cfg.env,
-            actor,
-            obs_norm=obs_norm,
-            num_envs=cfg.num_envs,
-            frames_per_batch=cfg.frames_per_batch,
-            total_frames=total,
-            seed=seed,
-            num_workers=cfg.get("num_workers") or 1,
-            ray_address=cfg.get("ray_address", None),
-        )
+        return collector_from_config(cfg, actor, kind=kind, obs_norm=obs_norm, total_frames=total, seed=seed)
 
     collector = collector_for("lean", cfg.total_frames, cfg.seed) if lean else None
     saved_norm = ObsNormStats.from_state_dict(obs_norm.state_dict())
@@ -438,6 +428,32 @@ def build_policy_update(
         )
         return update, {"policy_loss": loss, "critic_optim": optimizer, "trpo": update}
     raise ValueError(f"policy_optimizer: expected 'ppo' or 'trpo', got {kind!r}.")
+
+
+def collector_from_config(
+    cfg: Any,
+    actor: ProbabilisticTensorDictSequential,
+    *,
+    kind: str,
+    obs_norm: ObsNormStats | None,
+    total_frames: int,
+    seed: int,
+) -> GymVectorCollector | Any:
+    """:func:`build_collector` with the recipe fields ``env``, ``num_envs``, ``frames_per_batch``, ``num_workers``
+    (null: 1) and ``ray_address`` read from ``cfg``; the kind, budget and seed vary between a fresh run and a resume.
+    """
+    return build_collector(
+        kind,
+        cfg.env,
+        actor,
+        obs_norm=obs_norm,
+        num_envs=cfg.num_envs,
+        frames_per_batch=cfg.frames_per_batch,
+        total_frames=total_frames,
+        seed=seed,
+        num_workers=cfg.get("num_workers") or 1,
+        ray_address=cfg.get("ray_address", None),
+    )
 
 
 def build_collector(
