@@ -1,6 +1,7 @@
 # TRPO (Schulman et al. 2015) on the env's true reward.
 # python recipes/trpo/train.py env=HalfCheetah-v5 total_frames=1000000
 env: HalfCheetah-v5
+dynamics: ""             # changed physics (torchrl_irl.envs.parse_dynamics), e.g. m=2.0 for Pendulum-v1; "" = as registered
 seed: 0
 device: cpu
 num_threads: 1

@@ -34,14 +34,14 @@ import torch
 from torchrl.objectives.value import GAE
 from tqdm import tqdm
 
-from torchrl_irl.envs import make_env
+from torchrl_irl.envs import dynamics_env_id, make_env
 from torchrl_irl.eval import BatchedEvaluator
 from torchrl_irl.networks import make_actor, make_value
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.adversarial_recipe import (
+    build_collector,
     build_policy_update,
-    collector_from_config,
     resolve_collector,
     set_log_std,
 )
@@ -58,9 +58,15 @@ def main(argv: list[str]) -> dict:
         raise ValueError(f"frames_per_batch ({cfg.frames_per_batch}) must be a multiple of num_envs ({cfg.num_envs}).")
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
+    env_id = dynamics_env_id(cfg.env, cfg.dynamics)  # cfg.env itself unless dynamics= edits the physics
+    if env_id != cfg.env and resolve_collector(cfg.collector, env_id) not in ("lean", "torchrl"):
+        raise ValueError(
+            f"collector={cfg.collector}: a changed-dynamics env is registered in this process only; use collector=lean "
+            "or collector=torchrl with dynamics=..."
+        )
 
     # -- networks and the policy update (TRPOLoss + value fit, as in the adversarial recipes) --------------------
-    probe_env = make_env(cfg.env)
+    probe_env = make_env(env_id)
     obs_dim = probe_env.observation_spec["observation"].shape[-1]
     actor = make_actor(
         probe_env.action_spec_unbatched,
@@ -75,19 +81,30 @@ def main(argv: list[str]) -> dict:
     policy_generator = torch.Generator().manual_seed(cfg.seed + 2)
     update, update_components = build_policy_update("trpo", actor, critic, cfg, generator=policy_generator)
     gae = GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False)
-    evaluator = BatchedEvaluator(cfg.env)  # all episodes in lock-step
+    evaluator = BatchedEvaluator(env_id)  # all episodes in lock-step
     # a learned reward exported by an IRL run relabels every batch before GAE (forms: LearnedReward.from_run)
     learned = LearnedReward.from_run(cfg.reward_from, form=cfg.reward_form) if cfg.reward_from else None
     if learned is not None:
         logger.info("training on the reward of %s: %s (form %r)", cfg.reward_from, learned.description, learned.form)
 
     def collector_for(kind: str, total: int, seed: int):
-        return collector_from_config(cfg, actor, kind=kind, obs_norm=None, total_frames=total, seed=seed)
+        return build_collector(
+            kind,
+            env_id,
+            actor,
+            obs_norm=None,
+            num_envs=cfg.num_envs,
+            frames_per_batch=cfg.frames_per_batch,
+            total_frames=total,
+            seed=seed,
+            num_workers=cfg.get("num_workers") or 1,
+            ray_address=cfg.get("ray_address", None),
+        )
 
     # -- run directory, checkpoints (restored in place on resume=true) ------------------------------------------
     run = RunContext(cfg, "trpo")
     progress = {"frames": 0, "batches": 0, "wall_time_s": 0.0, "eval_curve": []}
-    lean = resolve_collector(cfg.collector, cfg.env) == "lean"
+    lean = resolve_collector(cfg.collector, env_id) == "lean"
     collector = collector_for("lean", cfg.total_frames, cfg.seed) if lean else None
     components = {
         "actor": actor,
@@ -159,6 +176,8 @@ def main(argv: list[str]) -> dict:
     wall = start_wall + run.elapsed()
     summary = {
         "env": cfg.env,
+        "env_id": env_id,
+        "dynamics": cfg.dynamics,
         "algo": "trpo",
         "seed": cfg.seed,
         "collector": resolve_collector(cfg.collector, cfg.env),

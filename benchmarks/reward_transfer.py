@@ -1,0 +1,165 @@
+"""Re-use and transfer of learned rewards (AIRL, Fu et al. 2018, arXiv:1710.11248, the transfer table).
+
+    python benchmarks/reward_transfer.py                                  # Pendulum-v1, seed 0, pole 1.5x heavier
+    python benchmarks/reward_transfer.py --seeds 0 1 2 --log-root runs/reward_transfer --reuse
+
+For each seed: three IRL runs with the recipe defaults (AIRL ``state_only=true``: ``g(s)``; AIRL
+``state_only=false``: ``g(s, a)``; GAIL: ``−log(1 − D(s, a))``), then, on the env as it was (re-use) and on the env
+with changed dynamics (``--dynamics``, transfer), a fresh policy trained from scratch on each reward *alone*
+(``recipes/reward_transfer/train.py reward_from=<run>``, AIRL's policy settings, MaxEnt RL with
+``entropy_alpha=--alpha``; the AIRL ``g(s)`` reward also with plain RL, ``entropy_alpha=0``, the contrast), beside
+TRPO on the changed env's true reward (``recipes/trpo/train.py dynamics=...``).
+
+Reported: the final deterministic policy's true return, normalised as ``(R − R_random) / (R_ref − R_random)``:
+on the unchanged env ``R_ref`` is the shipped expert's return; on the changed env (where no expert exists) it is the
+true-reward TRPO policy of the same seed on the changed env, and ``R_random`` a uniform-random policy there. The
+table goes to ``benchmarks/results/<out>.md`` with the commit and machine, every summary to ``<out>_raw.json``
+(written after each run, so an interrupted benchmark leaves its partial results).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import time
+from pathlib import Path
+
+from _common import RESULTS, commit, load_recipe, machine, mean_std, stamp, write_result
+
+from torchrl_irl.data import load_metadata
+from torchrl_irl.envs import make_env
+from torchrl_irl.eval import evaluate, normalized_score
+
+# The AIRL recipe's Pendulum policy settings (the reward_transfer defaults), for the true-reward TRPO reference too.
+POLICY = ["gamma=0.95", "gae_lambda=0.95", "num_envs=8", "frames_per_batch=2048", "max_kl=0.02", "init_log_std=0.0"]
+SOURCES = {  # name -> (recipe, overrides, reward form a fresh policy trains on)
+    "AIRL g(s)": ("airl", ["state_only=true"], "g"),
+    "AIRL g(s, a)": ("airl", ["state_only=false"], "g"),
+    "GAIL": ("gail", [], "gail"),
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="Pendulum-v1")
+    parser.add_argument("--dynamics", default="m=1.5", help="the changed env (torchrl_irl.envs.parse_dynamics)")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--alpha", type=float, default=0.3, help="MaxEnt temperature of the fresh policies")
+    parser.add_argument("--retrain-frames", type=int, default=368640, help="each fresh policy's env steps")
+    parser.add_argument("--log-root", default="runs/bench_reward_transfer")
+    parser.add_argument("--reuse", action="store_true", help="skip runs whose summary.json exists under --log-root")
+    parser.add_argument("--out", default="reward_transfer")
+    args = parser.parse_args()
+    logging.basicConfig(level=logging.WARNING)
+    root = Path(args.log_root)
+    raw_path = RESULTS / f"{args.out}_raw.json"
+    meta = load_metadata(args.env)
+    budget = [f"total_frames={args.retrain_frames}", f"eval_interval={args.retrain_frames}", "progress=false"]
+    rows: list[dict] = []
+    settings = {"same env": "", f"changed: {args.dynamics}": args.dynamics}
+
+    def run(recipe: str, overrides: list[str], log_dir: Path, algo: str) -> dict:
+        summary_path = log_dir / f"{algo}_{args.env}_seed{seed}" / "summary.json"
+        if args.reuse and summary_path.exists():
+            return json.loads(summary_path.read_text())
+        t0 = time.perf_counter()
+        out = load_recipe(recipe).main([*overrides, f"log_dir={log_dir}", "overwrite=true"])
+        logging.warning("%s %s: %.0f s", recipe, " ".join(overrides), time.perf_counter() - t0)
+        return out
+
+    def record(**row) -> None:
+        rows.append(row)
+        raw_path.write_text(
+            json.dumps(
+                {"commit": commit(), "machine": machine(), "args": vars(args), "rows": rows}, indent=2, default=float
+            )
+        )
+
+    for seed in args.seeds:
+        sources = {}
+        for name, (recipe, overrides, _) in SOURCES.items():
+            log_dir = root / f"src_{recipe}_{'_'.join(overrides) or 'default'}_seed{seed}"
+            summary = run(recipe, [f"env={args.env}", f"seed={seed}", *overrides, "progress=false"], log_dir, recipe)
+            sources[name] = log_dir / f"{recipe}_{args.env}_seed{seed}"
+            record(kind="source", source=name, seed=seed, summary=summary)
+        for setting, dynamics in settings.items():
+            tag = dynamics.replace("=", "").replace(",", "_").replace(":", "_") or "same"
+            env_args = [f"env={args.env}", f"seed={seed}", f"dynamics={dynamics}"]
+            random_return = evaluate(
+                None, make_env(args.env, dynamics=dynamics), num_episodes=20, seed=seed
+            ).mean_return
+            if dynamics:  # the reference of the changed env (the unchanged one has the shipped expert)
+                true = run("trpo", [*env_args, *POLICY, *budget], root / f"true_{tag}_seed{seed}", "trpo")
+                record(kind="true", setting=setting, seed=seed, random_return=random_return, summary=true)
+            for name, (_, _, form) in SOURCES.items():
+                for alpha in (0.0, args.alpha) if name == "AIRL g(s)" else (args.alpha,):
+                    log_dir = root / f"fresh_{tag}_{name.replace(' ', '').replace(',', '')}_a{alpha}_seed{seed}"
+                    overrides = [*env_args, f"reward_from={sources[name]}", f"reward_form={form}"]
+                    summary = run(
+                        "reward_transfer", [*overrides, f"entropy_alpha={alpha}", *budget], log_dir, "reward_transfer"
+                    )
+                    record(
+                        kind="fresh",
+                        setting=setting,
+                        source=name,
+                        alpha=alpha,
+                        seed=seed,
+                        random_return=random_return,
+                        summary=summary,
+                    )
+
+    def ref(setting: str, seed: int) -> tuple[float, float]:
+        """(reference return, random return) of a setting: the shipped expert unchanged, true-reward TRPO changed."""
+        if setting == "same env":
+            return meta["expert_return_mean"], meta["random_return_mean"]
+        row = next(r for r in rows if r["kind"] == "true" and r["setting"] == setting and r["seed"] == seed)
+        return row["summary"]["final_eval_return"], row["random_return"]
+
+    def score(row: dict) -> float:
+        return normalized_score(row["summary"]["final_eval_return"], *ref(row["setting"], row["seed"]))
+
+    def cell(rows_: list[dict]) -> str:
+        if not rows_:
+            return "—"
+        returns = [r["summary"]["final_eval_return"] for r in rows_]
+        return f"{mean_std([score(r) for r in rows_])} ({sum(returns) / len(returns):.0f})"
+
+    header = "| reward the fresh policy trains on | MaxEnt α | " + " | ".join(settings) + " |"
+    lines = [header, "|---|---|" + "---|" * len(settings)]
+    true_cells = [cell([r for r in rows if r["kind"] == "true" and r["setting"] == s]) for s in settings]
+    true_cells[0] = f"1 (the shipped expert, {meta['expert_return_mean']:.0f})"
+    lines.append("| true env reward (TRPO) | 0 | " + " | ".join(true_cells) + " |")
+    for name in SOURCES:
+        for alpha in (0.0, args.alpha) if name == "AIRL g(s)" else (args.alpha,):
+            picked = [r for r in rows if r["kind"] == "fresh" and r["source"] == name and r["alpha"] == alpha]
+            cells = [cell([r for r in picked if r["setting"] == s]) for s in settings]
+            lines.append(f"| {name} (form `{SOURCES[name][2]}`) | {alpha:g} | " + " | ".join(cells) + " |")
+    expert = meta["expert_return_mean"]
+    refs = ", ".join(
+        f"seed {seed}: true-reward TRPO {ref(list(settings)[1], seed)[0]:.0f}, random {ref(list(settings)[1], seed)[1]:.0f}"
+        for seed in args.seeds
+    )
+    table = "\n".join(
+        [
+            f"### Re-use and transfer of learned rewards: {args.env}, fresh policies {args.retrain_frames} env steps",
+            "",
+            f"Normalised score of the final deterministic policy on the TRUE reward, mean ± std over seeds {args.seeds} "
+            "(mean return in brackets); each learned reward comes from a recipe-default IRL run of the same seed "
+            "and trains a fresh TRPO policy alone (`recipes/reward_transfer`). Same env: 0 = random, 1 = the shipped "
+            f"expert ({expert:.0f}). Changed env (`dynamics={args.dynamics}`): 0 = random, 1 = TRPO on the true reward "
+            f"of the changed env ({refs}).",
+            "",
+            *lines,
+            "",
+            f"`python benchmarks/reward_transfer.py --env {args.env} --dynamics {args.dynamics} --seeds "
+            f"{' '.join(map(str, args.seeds))} --alpha {args.alpha:g} --retrain-frames "
+            f"{args.retrain_frames} --out {args.out}`; {stamp()}.",
+        ]
+    )
+    write_result(f"{args.out}.md", table + "\n")
+    print(table)  # noqa: T201 - a benchmark script's output
+
+
+if __name__ == "__main__":
+    main()
