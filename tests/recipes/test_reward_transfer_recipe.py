@@ -127,3 +127,14 @@ def test_runs_on_changed_dynamics(recipe, tmp_path, source):
     assert out["env_id"] == "torchrl_irl_dynamics/Pendulum-m_2.0-v1" and out["dynamics"] == "m=2.0"
     assert out["normalized_score"] is None  # the shipped expert is no reference for another pole
     assert out["final_eval_return"] < 0
+
+
+def test_trpo_true_reward_reference_on_changed_dynamics(recipe, tmp_path):
+    """recipes/trpo dynamics=...: the true-reward policy of the changed env (the transfer table's reference)."""
+    args = [*TINY, "env=Pendulum-v1", "total_frames=400", "gamma=0.95"]
+    changed = recipe("trpo").main([*args, "dynamics=m=2.0", f"log_dir={tmp_path / 'changed'}"])
+    plain = recipe("trpo").main([*args, f"log_dir={tmp_path / 'plain'}"])
+    assert changed["env_id"] == "torchrl_irl_dynamics/Pendulum-m_2.0-v1" and plain["env_id"] == "Pendulum-v1"
+    assert changed["final_eval_return"] != plain["final_eval_return"]  # same seed and weights, another pole
+    with pytest.raises(ValueError, match="registered in this process only"):
+        recipe("trpo").main([*args, "dynamics=m=2.0", "collector=multisync", f"log_dir={tmp_path / 'ms'}"])
