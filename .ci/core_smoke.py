@@ -49,6 +49,9 @@ SMOKE["bc"] += ["final_eval_episodes=1", "hidden_sizes=[16,16]"]
 SMOKE["dagger"] += ["num_steps_initial=40", "num_steps_per_round=20", "val_episodes=4", "final_eval_episodes=4"]
 SMOKE["trpo"] += ["hidden_sizes=[16,16]", "critic_epochs=1", "eval_episodes=1", "final_eval_episodes=1"]
 SMOKE["expert"] += ["batch_size=32", "eval_interval=100000", "eval_episodes=1", "hidden_sizes=[16,16]"]
+# a fresh policy on the reward the airl smoke run above exported ({tmp}: this run's temporary directory)
+SMOKE["reward_transfer"] = [a for a in SMOKE["trpo"] if not a.startswith("total")]
+SMOKE["reward_transfer"] += ["total_frames=400", "progress=false", "reward_from={tmp}/airl/airl_Pendulum-v1_seed0"]
 
 # Run a recipe file as __main__ with some top-level packages made unimportable (the --block simulation), as
 # when they are not installed.
@@ -72,7 +75,7 @@ def main() -> int:
         for name in args.recipes:
             script = str(ROOT / "recipes" / name / "train.py")
             log_dir = Path(tmp) / name
-            overrides = [*SMOKE[name], "num_threads=1", f"log_dir={log_dir}"]
+            overrides = [*(a.format(tmp=tmp) for a in SMOKE[name]), "num_threads=1", f"log_dir={log_dir}"]
             if args.block:
                 cmd = [sys.executable, "-c", _BLOCKED_MAIN, ",".join(args.block), script, *overrides]
             else:
