@@ -2,6 +2,7 @@
 
     python benchmarks/reward_transfer.py                                  # Pendulum-v1, seed 0, pole 1.5x heavier
     python benchmarks/reward_transfer.py --seeds 0 1 2 --log-root runs/reward_transfer --reuse
+    python benchmarks/reward_transfer.py --seeds 0 1 2 --sources "AIRL g(s)" --same-env-only --out reward_transfer_seeds
 
 For each seed: three IRL runs with the recipe defaults (AIRL ``state_only=true``: ``g(s)``; AIRL
 ``state_only=false``: ``g(s, a)``; GAIL: ``−log(1 − D(s, a))``), then, on the env as it was (re-use) and on the env
@@ -49,20 +50,27 @@ def main() -> None:
     parser.add_argument("--retrain-frames", type=int, default=368640, help="each fresh policy's env steps")
     parser.add_argument("--log-root", default="runs/bench_reward_transfer")
     parser.add_argument("--reuse", action="store_true", help="skip runs whose summary.json exists under --log-root")
+    parser.add_argument("--sources", nargs="+", default=list(SOURCES), choices=list(SOURCES), help="rewards measured")
+    parser.add_argument("--same-env-only", action="store_true", help="re-use only (no changed-dynamics column)")
     parser.add_argument("--out", default="reward_transfer")
     args = parser.parse_args()
+    sources_measured = {name: SOURCES[name] for name in args.sources}
     logging.basicConfig(level=logging.WARNING)
     root = Path(args.log_root)
     raw_path = RESULTS / f"{args.out}_raw.json"
     meta = load_metadata(args.env)
     budget = [f"total_frames={args.retrain_frames}", f"eval_interval={args.retrain_frames}", "progress=false"]
     rows: list[dict] = []
-    settings = {"same env": "", f"changed: {args.dynamics}": args.dynamics}
+    settings = {"same env": ""}
+    if not args.same_env_only:
+        settings[f"changed: {args.dynamics}"] = args.dynamics
 
     def run(recipe: str, overrides: list[str], log_dir: Path, algo: str) -> dict:
         summary_path = log_dir / f"{algo}_{args.env}_seed{seed}" / "summary.json"
-        if args.reuse and summary_path.exists():
-            return json.loads(summary_path.read_text())
+        if (
+            args.reuse and summary_path.exists()
+        ):  # measured by an earlier invocation: its commit is in the summary's run
+            return {**json.loads(summary_path.read_text()), "reused_from": str(summary_path)}
         t0 = time.perf_counter()
         out = load_recipe(recipe).main([*overrides, f"log_dir={log_dir}", "overwrite=true"])
         logging.warning("%s %s: %.0f s", recipe, " ".join(overrides), time.perf_counter() - t0)
@@ -78,7 +86,7 @@ def main() -> None:
 
     for seed in args.seeds:
         sources = {}
-        for name, (recipe, overrides, _) in SOURCES.items():
+        for name, (recipe, overrides, _) in sources_measured.items():
             log_dir = root / f"src_{recipe}_{'_'.join(overrides) or 'default'}_seed{seed}"
             summary = run(recipe, [f"env={args.env}", f"seed={seed}", *overrides, "progress=false"], log_dir, recipe)
             sources[name] = log_dir / f"{recipe}_{args.env}_seed{seed}"
@@ -92,7 +100,7 @@ def main() -> None:
             if dynamics:  # the reference of the changed env (the unchanged one has the shipped expert)
                 true = run("trpo", [*env_args, *POLICY, *budget], root / f"true_{tag}_seed{seed}", "trpo")
                 record(kind="true", setting=setting, seed=seed, random_return=random_return, summary=true)
-            for name, (_, _, form) in SOURCES.items():
+            for name, (_, _, form) in sources_measured.items():
                 for alpha in (0.0, args.alpha) if name == "AIRL g(s)" else (args.alpha,):
                     log_dir = root / f"fresh_{tag}_{name.replace(' ', '').replace(',', '')}_a{alpha}_seed{seed}"
                     overrides = [*env_args, f"reward_from={sources[name]}", f"reward_form={form}"]
@@ -130,7 +138,7 @@ def main() -> None:
     true_cells = [cell([r for r in rows if r["kind"] == "true" and r["setting"] == s]) for s in settings]
     true_cells[0] = f"1 (the shipped expert, {meta['expert_return_mean']:.0f})"
     lines.append("| true env reward (TRPO) | 0 | " + " | ".join(true_cells) + " |")
-    for name in SOURCES:
+    for name in sources_measured:
         for alpha in (0.0, args.alpha) if name == "AIRL g(s)" else (args.alpha,):
             picked = [r for r in rows if r["kind"] == "fresh" and r["source"] == name and r["alpha"] == alpha]
             cells = [cell([r for r in picked if r["setting"] == s]) for s in settings]
@@ -139,6 +147,7 @@ def main() -> None:
     refs = ", ".join(
         f"seed {seed}: true-reward TRPO {ref(list(settings)[1], seed)[0]:.0f}, random {ref(list(settings)[1], seed)[1]:.0f}"
         for seed in args.seeds
+        if len(settings) > 1
     )
     table = "\n".join(
         [
@@ -147,14 +156,21 @@ def main() -> None:
             f"Normalised score of the final deterministic policy on the TRUE reward, mean ± std over seeds {args.seeds} "
             "(mean return in brackets); each learned reward comes from a recipe-default IRL run of the same seed "
             "and trains a fresh TRPO policy alone (`recipes/reward_transfer`). Same env: 0 = random, 1 = the shipped "
-            f"expert ({expert:.0f}). Changed env (`dynamics={args.dynamics}`): 0 = random, 1 = TRPO on the true reward "
-            f"of the changed env ({refs}).",
+            f"expert ({expert:.0f})."
+            + (
+                f" Changed env (`dynamics={args.dynamics}`): 0 = random, 1 = TRPO on the true reward of the changed env "
+                f"({refs})."
+                if refs
+                else ""
+            ),
             "",
             *lines,
             "",
             f"`python benchmarks/reward_transfer.py --env {args.env} --dynamics {args.dynamics} --seeds "
             f"{' '.join(map(str, args.seeds))} --alpha {args.alpha:g} --retrain-frames "
-            f"{args.retrain_frames} --out {args.out}`; {stamp()}.",
+            f"{args.retrain_frames} --sources {' '.join(repr(n) for n in args.sources)}"
+            + (" --same-env-only" if args.same_env_only else "")
+            + f" --out {args.out}`; {stamp()}.",
         ]
     )
     write_result(f"{args.out}.md", table + "\n")
