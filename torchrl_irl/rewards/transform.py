@@ -267,6 +267,9 @@ class LearnedReward(Transform):
         training reward, but ``log π`` must be the *new* policy's (pass ``actor=`` or collect with a policy that
         writes ``action_log_prob``); ``"g"`` (state-only AIRL: ``g(s)``) is the disentangled reward, the part that
         transfers to new dynamics; ``"f"`` keeps the shaping of the old policy's value and transfers poorly.
+        AIRL recovers its reward under the *maximum-entropy* objective: train on ``g`` with MaxEnt RL,
+        ``g − α log π(a|s)`` (``recipes/reward_transfer`` ``entropy_alpha=``); with plain RL a fresh policy can stall
+        in a local optimum of ``g`` (README "Re-use and transfer of a learned reward").
 
         Args:
             path: a run directory (or its ``reward/`` directory).
