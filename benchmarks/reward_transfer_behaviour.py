@@ -41,7 +41,11 @@ def behaviour(row: dict, g_source: Path, episodes: int = 5) -> dict[str, float]:
     run_dir = Path(_arg(command, "log_dir")) / f"{algo}_{summary['env']}_seed{summary['seed']}"
     env = make_env(summary["env"], dynamics=summary.get("dynamics") or None)
     actor = make_actor(
-        env.action_spec_unbatched, env.observation_spec["observation"].shape[-1], state_dependent_scale=False
+        env.action_spec_unbatched,
+        env.observation_spec["observation"].shape[-1],
+        hidden_sizes=(64, 64),
+        activation="tanh",
+        state_dependent_scale=False,
     )
     newest = sorted((run_dir / "checkpoints").glob("checkpoint-*"))[-1]
     actor.load_state_dict(Checkpoint.read_component(newest, "actor"))
