@@ -1,8 +1,8 @@
 """Seeded learning check behind the README's reward re-use claim (slow: about 3 minutes on 2 idle cores).
 
 AIRL's state-only reward g(s) (recipe defaults, seed 0) trains a fresh TRPO policy to the expert on Pendulum-v1 under
-MaxEnt RL (entropy_alpha=0.3), and plain RL on the same reward (entropy_alpha=0) does not: the measured contrast of
-benchmarks/reward_transfer.py.
+MaxEnt RL (entropy_alpha=0.3), and on this seed plain RL on the same reward (entropy_alpha=0) does not (it spins the
+pole): the seed-0 contrast of benchmarks/reward_transfer.py (0.93 vs -0.31; over seeds 0-2 plain RL gives 0.43 ± 0.55).
 """
 
 from __future__ import annotations
