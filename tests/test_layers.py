@@ -2,7 +2,7 @@
 
 Layers, lowest first (a module may import its own package and any lower layer, never a higher one)::
 
-    integrity, config_schema  →  envs, networks, tabular, cli  →  modules  →  eval, collectors, distributed  →  data
+    integrity, config_schema, devices  →  envs, networks, tabular, cli  →  modules  →  eval, collectors, distributed  →  data
         →  rewards, metrics, dagger, control  →  objectives, conditional  →  trainers
 
 ``recipes/`` and ``benchmarks/`` sit above all of them. The test parses every module (so a function-local or
@@ -20,7 +20,7 @@ import pytest
 import torchrl_irl
 
 LAYERS = [
-    {"integrity", "config_schema"},
+    {"integrity", "config_schema", "devices"},
     {"envs", "networks", "tabular", "cli"},
     {"modules"},
     {"eval", "collectors", "distributed"},

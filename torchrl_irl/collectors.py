@@ -20,6 +20,7 @@ import torch
 from tensordict import TensorDict
 from tensordict.nn import ProbabilisticTensorDictSequential
 
+from torchrl_irl.devices import to_device
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, episode_seed
 from torchrl_irl.modules import TensorActor
 
@@ -56,6 +57,8 @@ class GymVectorCollector:
         obs_norm: frozen observation statistics; the policy then reads ``observation_norm``.
         seed: seeds the episodes (and nothing else: actions use torch's global generator, as TorchRL's).
         make_env_fn: ``env_id -> gymnasium.Env`` (default ``gymnasium.make``).
+        device: where the policy runs and the batches are delivered (``None``: the CPU). The envs step on the CPU:
+            each step's observations move to the device and the actions back; the batch moves once, at the end.
 
     Examples:
         >>> from torchrl_irl.envs import make_env
@@ -77,6 +80,7 @@ class GymVectorCollector:
         obs_norm: ObsNormStats | None = None,
         seed: int = 0,
         make_env_fn: Callable[[str], Any] | None = None,
+        device: torch.device | str | None = None,
     ) -> None:
         import gymnasium as gym
 
@@ -101,6 +105,7 @@ class GymVectorCollector:
         self.total_frames = total_frames
         self.obs_norm = obs_norm
         self.seed = int(seed)
+        self.device = device
         self.frames = 0
         self._episodes_started = 0
         self._episode_seeds = [0] * num_envs
@@ -155,10 +160,10 @@ class GymVectorCollector:
         actor = self.actor
         for t in range(t_max):
             cur = torch.from_numpy(self._obs)
-            action, p = actor.sample(self._normalise(cur) if self.obs_norm is not None else cur)
+            action, p = actor.sample(to_device(self._normalise(cur) if self.obs_norm is not None else cur, self.device))
             actions.append(action)
             params.append(p)
-            act_np = action.numpy()
+            act_np = action.cpu().numpy()  # the envs step on the CPU
             obs[:, t] = self._obs
             for i, env in enumerate(self.envs):
                 o, r, term, trunc, _ = env.step(self._env_action(act_np[i]))
@@ -203,7 +208,7 @@ class GymVectorCollector:
             root[NORM_KEY] = self._normalise(obs_t)
             nxt[NORM_KEY] = self._normalise(next_obs_t)
         root["next"] = TensorDict(nxt, batch_size=[n, t_max])
-        return TensorDict(root, batch_size=[n, t_max])
+        return to_device(TensorDict(root, batch_size=[n, t_max]), self.device)  # once per batch
 
     # ------------------------------------------------------------------ TorchRL collector API
     def update_policy_weights_(self, *args: object, **kwargs: object) -> None:

@@ -175,6 +175,7 @@ def make_torchrl_collector(
     seed: int,
     num_workers: int = 1,
     ray_address: str | None = None,
+    device: torch.device | str | None = None,
 ) -> Any:
     """A TorchRL collector for ``kind`` in ``("torchrl", "multisync", "ray", "async")`` yielding ``[num_envs, T]``.
 
@@ -193,6 +194,9 @@ def make_torchrl_collector(
         seed: worker ``i`` seeds its envs with ``seed + 10_000 * i``.
         num_workers: processes or Ray actors (``multisync``, ``ray``); must divide ``num_envs``.
         ray_address: an existing Ray cluster (``kind="ray"``); ``None`` starts a local one on 127.0.0.1.
+        device: the learner's device (``None``: the CPU). Off the CPU, TorchRL's own ``policy_device`` and
+            ``storing_device`` run the policy there and deliver the batches there, with ``env_device="cpu"``: the
+            envs step on the CPU. ``kind="ray"`` runs on the CPU only for now (its workers hold no GPU).
 
     Raises:
         ValueError: an unknown ``kind``, or sizes that do not split evenly over workers and envs.
@@ -216,7 +220,13 @@ def make_torchrl_collector(
             f"frames_per_batch: expected a multiple of num_envs={num_envs}, got {frames_per_batch} "
             "(every env contributes the same number of steps to a batch)."
         )
+    on_device = device is not None and torch.device(device).type != "cpu"
     if kind == "ray":
+        if on_device:
+            raise ValueError(
+                f"collector=ray with device={device}: the Ray workers run on the CPU only for now. Use "
+                "collector=lean, torchrl or multisync with a GPU learner, or device=cpu with collector=ray."
+            )
         require_ray()  # before any work: the message names the extra
     per_worker = num_envs // num_workers
     env_fns = [
@@ -227,6 +237,8 @@ def make_torchrl_collector(
         "total_frames": total_frames,
         "exploration_type": InteractionType.RANDOM,
     }
+    if on_device:  # the policy and the stored batch on the learner's device, the envs on the CPU
+        common.update(policy_device=device, env_device="cpu", storing_device=device)
     if kind == "torchrl":
         return Collector(env_fns[0](), actor, auto_register_policy_transforms=False, **common)
     if kind == "multisync":

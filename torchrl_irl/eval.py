@@ -12,6 +12,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 
+from torchrl_irl.devices import module_device, to_device
 from torchrl_irl.envs import NORM_KEY, episode_seed, make_env, parse_env_id
 
 logger = logging.getLogger(__name__)
@@ -186,16 +187,17 @@ class BatchedEvaluator:
         returns = np.zeros(num_episodes)
         lengths = np.zeros(num_episodes, dtype=np.int64)
         live = list(range(num_episodes))
+        device = module_device(policy)  # a GPU policy: observations go there, actions come back to the CPU
         with set_exploration_type(exploration):
             while live:
                 x = torch.as_tensor(np.stack([obs[i] for i in live]), dtype=torch.float32)
                 td = TensorDict({"observation": x}, batch_size=[len(live)])
                 if self.obs_norm is not None:
                     td[NORM_KEY] = (x - self.obs_norm.loc) / self.obs_norm.scale
-                action = policy(td)["action"]
+                action = policy(to_device(td, device))["action"]
                 if discrete:
                     action = action.argmax(-1) if action.ndim > 1 else action  # one-hot -> index
-                action = action.numpy()
+                action = action.cpu().numpy()
                 still = []
                 for j, i in enumerate(live):
                     o, r, terminated, truncated, _ = envs[i].step(action[j])
@@ -300,10 +302,10 @@ def render_episode(
                 td = TensorDict({"observation": x}, batch_size=[1])
                 if obs_norm is not None:
                     td[NORM_KEY] = (x - obs_norm.loc) / obs_norm.scale
-                action = policy(td)["action"][0]
+                action = policy(to_device(td, module_device(policy)))["action"][0]
                 if discrete:
                     action = action.argmax(-1) if action.ndim else action
-                obs, _, terminated, truncated, _ = env.step(action.numpy())
+                obs, _, terminated, truncated, _ = env.step(action.cpu().numpy())
                 frames.append(env.render())
                 if terminated or truncated:
                     break

@@ -24,6 +24,7 @@ from pathlib import Path
 import torch
 
 from torchrl_irl.data import load_demo_source, select_episodes, subsample
+from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.envs import NORM_KEY, make_env
 from torchrl_irl.objectives.gail import GAILDiscriminatorLoss
 from torchrl_irl.rewards.artefact import build_reward_network, reward_network_spec
@@ -48,8 +49,7 @@ def main(argv: list[str] | None = None) -> dict:
     # -- config -------------------------------------------------------------------------------------------------
     argv = list(argv or [])
     cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
-    if cfg.device != "cpu":
-        raise ValueError(f"device: this recipe runs on 'cpu' only for now, got {cfg.device!r}.")
+    device = resolve_device(cfg.device)  # the learner's; the envs step on the CPU
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
     run = RunContext(cfg, "gail")
@@ -58,17 +58,23 @@ def main(argv: list[str] | None = None) -> dict:
 
     # -- demonstrations: first N episodes, validated; the expert's env reward is dropped, never read ------------
     demos = select_episodes(all_demos, cfg.num_demos)
-    absorbing = make_absorbing_state(cfg, demos)  # None unless allow_variable_horizon and absorbing_state
+    # None unless allow_variable_horizon and absorbing_state
+    absorbing = to_device(make_absorbing_state(cfg, demos), device)
     demos = subsample(demos, cfg.subsample_every, generator=torch.Generator().manual_seed(cfg.seed))
     probe_env = make_env(cfg.env)
     demos, obs_norm = prepare_demos(
-        demos, cfg.env, probe_env, batch_size=cfg.discriminator_batch_size, subsampled=cfg.subsample_every > 1
+        demos,
+        cfg.env,
+        probe_env,
+        batch_size=cfg.discriminator_batch_size,
+        subsampled=cfg.subsample_every > 1,
+        device=device,
     )
 
     # -- networks: the policy, the value function and the discriminator read observation_norm -------------------
     action_spec = probe_env.action_spec_unbatched
     obs_dim = probe_env.observation_spec["observation"].shape[-1]
-    actor, critic = make_actor_critic(cfg, action_spec, obs_dim)
+    actor, critic = make_actor_critic(cfg, action_spec, obs_dim, device=device)
     set_log_std(actor, cfg.init_log_std)
     action_dim, num_discrete = reward_model_action_args(action_spec)
     disc_spec = reward_network_spec(
@@ -80,7 +86,7 @@ def main(argv: list[str] | None = None) -> dict:
         hidden_sizes=list(cfg.discriminator_hidden_sizes),
         observation_key=NORM_KEY,
     )
-    discriminator = build_reward_network(disc_spec)  # built from the spec it is exported with
+    discriminator = to_device(build_reward_network(disc_spec), device)  # built from the spec it is exported with
 
     # -- the discriminator's loss and update, and the learned reward -------------------------------------------
     disc_generator = torch.Generator().manual_seed(cfg.seed + 1)
@@ -93,16 +99,20 @@ def main(argv: list[str] | None = None) -> dict:
         entropy_coeff=cfg.discriminator_entropy_coeff,
         generator=disc_generator,
     )
+    to_device(disc_loss, device)  # its own buffers beside the networks
     disc_optim = torch.optim.Adam(disc_loss.parameters(), lr=cfg.discriminator_lr)
     disc_update = DiscriminatorUpdate(
         disc_loss, disc_optim, expert=demos, num_updates=cfg.num_discriminator_updates, absorbing=absorbing
     )
-    reward = LearnedReward(
-        discriminator,
-        form=cfg.reward_form,
-        normalize=cfg.reward_normalize,
-        clip=cfg.reward_clip,
-        absorbing=absorbing,
+    reward = to_device(
+        LearnedReward(
+            discriminator,
+            form=cfg.reward_form,
+            normalize=cfg.reward_normalize,
+            clip=cfg.reward_clip,
+            absorbing=absorbing,
+        ),
+        device,
     )
 
     # -- the shared loop: collect → discriminator → relabel → GAE → policy; then the final evaluation ---------

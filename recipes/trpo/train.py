@@ -34,6 +34,7 @@ import torch
 from torchrl.objectives.value import GAE
 from tqdm import tqdm
 
+from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.envs import make_env
 from torchrl_irl.eval import BatchedEvaluator
 from torchrl_irl.networks import make_actor, make_value
@@ -52,8 +53,7 @@ logger = logging.getLogger("recipes.trpo")
 def main(argv: list[str]) -> dict:
     # -- config -------------------------------------------------------------------------------------------------
     cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
-    if cfg.device != "cpu":
-        raise ValueError(f"device: this recipe runs on 'cpu' only for now, got {cfg.device!r}.")
+    device = resolve_device(cfg.device)  # the learner's; the envs step on the CPU
     if cfg.frames_per_batch % cfg.num_envs:
         raise ValueError(f"frames_per_batch ({cfg.frames_per_batch}) must be a multiple of num_envs ({cfg.num_envs}).")
     torch.set_num_threads(cfg.num_threads)
@@ -70,14 +70,17 @@ def main(argv: list[str]) -> dict:
         state_dependent_scale=False,
     )
     probe_env.close()
+    actor = to_device(actor, device)
     set_log_std(actor, cfg.init_log_std)
-    critic = make_value(obs_dim, hidden_sizes=tuple(cfg.hidden_sizes))
+    critic = to_device(make_value(obs_dim, hidden_sizes=tuple(cfg.hidden_sizes)), device)
     policy_generator = torch.Generator().manual_seed(cfg.seed + 2)
     update, update_components = build_policy_update("trpo", actor, critic, cfg, generator=policy_generator)
-    gae = GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False)
+    gae = to_device(GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False), device)
     evaluator = BatchedEvaluator(cfg.env)  # all episodes in lock-step
     # a learned reward exported by an IRL run relabels every batch before GAE (forms: LearnedReward.from_run)
-    learned = LearnedReward.from_run(cfg.reward_from, form=cfg.reward_form) if cfg.reward_from else None
+    learned = (
+        to_device(LearnedReward.from_run(cfg.reward_from, form=cfg.reward_form), device) if cfg.reward_from else None
+    )
     if learned is not None:
         logger.info("training on the reward of %s: %s (form %r)", cfg.reward_from, learned.description, learned.form)
 
@@ -109,6 +112,7 @@ def main(argv: list[str]) -> dict:
     t_batch = time.perf_counter()
     for batch in collector:
         t_collected = time.perf_counter()
+        batch = to_device(batch, device)  # once per batch (the lean and torchrl collectors already deliver there)
         n = batch.numel()
         progress["frames"] += n
         progress["batches"] += 1

@@ -48,6 +48,7 @@ import torch
 from tensordict import TensorDictBase
 from tqdm import tqdm
 
+from torchrl_irl.devices import check_on_device, to_device
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers.updates import PPOUpdate, TRPOUpdate
 
@@ -177,6 +178,9 @@ class AdversarialTrainer:
         progress: show a tqdm bar.
         total_frames: for the progress bar.
         on_batch: optional ``(batch, metrics) -> None`` hook, after the policy update (tests, extra logging).
+        device: the learner's device (``None``: wherever the batches come). Each batch moves there once, as it
+            arrives (a no-op for collectors that deliver on it); on the first batch every part of the loop is
+            checked to be there (:func:`~torchrl_irl.devices.check_on_device`, naming a part left behind).
     """
 
     def __init__(
@@ -196,6 +200,7 @@ class AdversarialTrainer:
         progress: bool = True,
         total_frames: int | None = None,
         on_batch: Callable[[TensorDictBase, dict[str, float]], None] | None = None,
+        device: torch.device | str | None = None,
     ) -> None:
         self.collector = collector
         self.reward_update = reward_update
@@ -211,6 +216,8 @@ class AdversarialTrainer:
         self.progress = progress
         self.total_frames = total_frames
         self.on_batch = on_batch
+        self.device = device
+        self._device_checked = False
         self.timer = StageTimer()
 
     def _evaluate(self, metrics: dict[str, float]) -> None:
@@ -244,6 +251,10 @@ class AdversarialTrainer:
                 batch = next(iterator, None)
             if batch is None:
                 break
+            if self.device is not None:
+                batch = to_device(batch, self.device)
+                if not self._device_checked:
+                    self._check_devices(batch)
             n = batch.numel()
             st.frames += n
             st.batches += 1
@@ -299,6 +310,19 @@ class AdversarialTrainer:
         st.wall_time_s = time.perf_counter() - t_start
         pbar.close()
         return st
+
+    def _check_devices(self, batch: TensorDictBase) -> None:
+        parts = {"batch": batch, "reward_transform": self.reward_transform, "value_estimator": self.value_estimator}
+        for name in (
+            "loss",
+            "expert",
+            "absorbing",
+        ):  # a discriminator / cost update's loss and demos, the policy update's loss
+            for owner, value in (("reward_update", self.reward_update), ("policy_update", self.policy_update)):
+                if getattr(value, name, None) is not None:
+                    parts[f"{owner}.{name}"] = getattr(value, name)
+        check_on_device(self.device, **parts)
+        self._device_checked = True
 
     def _batch_metrics(self, batch: TensorDictBase) -> dict[str, float]:
         rt = self.reward_transform

@@ -25,6 +25,7 @@ from torchrl.objectives.value import GAE
 from torchrl_irl.collectors import GymVectorCollector
 from torchrl_irl.data import STEP_KEY, validate_demos
 from torchrl_irl.data.validate import time_limit
+from torchrl_irl.devices import module_device, resolve_device, to_device
 from torchrl_irl.distributed import COLLECTOR_KINDS, make_torchrl_collector
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, env_horizon, parse_env_id
 from torchrl_irl.eval import (
@@ -107,10 +108,19 @@ def make_absorbing_state(cfg: Any, episodes: TensorDictBase) -> AbsorbingState |
 
 
 def prepare_demos(
-    demos: TensorDictBase, env_id: str, probe_env: EnvBase, *, batch_size: int, subsampled: bool = False
+    demos: TensorDictBase,
+    env_id: str,
+    probe_env: EnvBase,
+    *,
+    batch_size: int,
+    subsampled: bool = False,
+    device: torch.device | str | None = None,
 ) -> tuple[TensorDictBase, ObsNormStats]:
     """Validate ``demos`` against the env, drop their env reward (an IRL learner never reads it), and fit the
     frozen observation normaliser the agent's env and the demos share; ``observation_norm`` is written in place.
+
+    All of it happens on the CPU; the prepared demos then move to ``device`` once (the statistics stay on the CPU,
+    where the envs normalise their observations).
     """
     limit = time_limit(env_id)
     demos = validate_demos(
@@ -124,7 +134,7 @@ def prepare_demos(
     demos = demos.exclude(("next", "reward"))
     obs_norm = ObsNormStats.from_observations(demos["observation"])
     obs_norm.apply(demos)  # observation_norm, root and next: the same statistics as the agent's env
-    return demos, obs_norm
+    return to_device(demos, device), obs_norm
 
 
 def set_log_std(actor: torch.nn.Module, value: float) -> bool:
@@ -143,8 +153,10 @@ def set_log_std(actor: torch.nn.Module, value: float) -> bool:
     return found
 
 
-def make_actor_critic(cfg: Any, action_spec: TensorSpec, obs_dim: int) -> tuple[Any, TensorDictModule]:
-    """The policy (state-independent log-std) and value network, both reading ``observation_norm``.
+def make_actor_critic(
+    cfg: Any, action_spec: TensorSpec, obs_dim: int, *, device: torch.device | str | None = None
+) -> tuple[Any, TensorDictModule]:
+    """The policy (state-independent log-std) and value network, both reading ``observation_norm``, on ``device``.
 
     ``cfg`` provides ``hidden_sizes`` and ``activation``.
     """
@@ -157,7 +169,7 @@ def make_actor_critic(cfg: Any, action_spec: TensorSpec, obs_dim: int) -> tuple[
         state_dependent_scale=False,
     )
     critic = make_value(obs_dim, hidden_sizes=tuple(cfg.hidden_sizes), in_key=NORM_KEY)
-    return actor, critic
+    return to_device(actor, device), to_device(critic, device)
 
 
 def reward_model_action_args(action_spec: TensorSpec) -> tuple[int | None, int | None]:
@@ -195,7 +207,7 @@ def reward_probe(demos: TensorDictBase, actor: Any, reward: Any, num: int = 64) 
     with torch.no_grad():
         log_prob, _ = policy_log_prob(actor, rows.clone(), action_bound_eps=reward.action_bound_eps)
     probe.set(reward.log_prob_key, log_prob.reshape(-1, 1) if log_prob.ndim == 1 else log_prob)
-    return probe
+    return probe if probe.device is None or probe.device.type == "cpu" else probe.cpu()  # stored device-agnostic
 
 
 @dataclass
@@ -251,7 +263,8 @@ def run_adversarial(
     policy_update, policy_components = build_policy_update(
         cfg.policy_optimizer, actor, critic, cfg, generator=policy_generator
     )
-    gae = GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False)
+    device = module_device(actor)
+    gae = to_device(GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False), device)
     state = AdversarialState()
     lean = resolve_collector(cfg.collector, cfg.env) == "lean"
 
@@ -335,6 +348,7 @@ def run_adversarial(
         checkpoint_fn=checkpoint,
         progress=cfg.progress,
         total_frames=cfg.total_frames,
+        device=device,
     )
     trainer.train()
     collector.shutdown()
@@ -391,6 +405,7 @@ def build_policy_update(
             loss_critic_type=cfg.loss_critic_type,
             normalize_advantage=cfg.normalize_advantage,
         )
+        to_device(loss, module_device(actor))  # the loss's own buffers (clip bounds, coefficients) beside the nets
         # fused: one kernel for all parameters (the same Adam update, far less per-step overhead on CPU).
         optimizer = torch.optim.Adam(loss.parameters(), lr=cfg.lr, fused=True)
         update = PPOUpdate(
@@ -418,6 +433,7 @@ def build_policy_update(
             normalize_advantage=cfg.normalize_advantage,
             loss_critic_type=cfg.loss_critic_type,
         )
+        to_device(loss, module_device(actor))
         optimizer = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr)
         update = TRPOUpdate(
             loss,
@@ -440,7 +456,8 @@ def collector_from_config(
     seed: int,
 ) -> GymVectorCollector | Any:
     """:func:`build_collector` with the recipe fields ``env``, ``num_envs``, ``frames_per_batch``, ``num_workers``
-    (null: 1) and ``ray_address`` read from ``cfg``; the kind, budget and seed vary between a fresh run and a resume.
+    (null: 1), ``ray_address`` and ``device`` read from ``cfg``; the kind, budget and seed vary between a fresh run
+    and a resume.
     """
     return build_collector(
         kind,
@@ -453,6 +470,7 @@ def collector_from_config(
         seed=seed,
         num_workers=cfg.get("num_workers") or 1,
         ray_address=cfg.get("ray_address", None),
+        device=resolve_device(cfg.get("device", "cpu")),
     )
 
 
@@ -468,6 +486,7 @@ def build_collector(
     seed: int,
     num_workers: int = 1,
     ray_address: str | None = None,
+    device: torch.device | str | None = None,
 ) -> GymVectorCollector | Any:
     """The recipes' one collector choice (:mod:`torchrl_irl.distributed` has the table).
 
@@ -479,7 +498,8 @@ def build_collector(
     ``lean`` restart the episodes in progress on resume.
 
     ``total_frames`` is the run's total for ``"lean"`` (the collector checkpoints its own frame count) and the
-    frames still to collect for the others.
+    frames still to collect for the others. ``device`` is the learner's: the policy runs there and the batches are
+    delivered there, the envs step on the CPU.
     """
     kind = resolve_collector(kind, env_id)
     if kind == "lean":
@@ -491,6 +511,7 @@ def build_collector(
             total_frames=total_frames,
             obs_norm=obs_norm,
             seed=seed,
+            device=device,
         )
     if kind not in COLLECTOR_KINDS:
         raise ValueError(f"collector: expected one of {COLLECTOR_KINDS}, got {kind!r}.")
@@ -505,6 +526,7 @@ def build_collector(
         seed=seed,
         num_workers=num_workers,
         ray_address=ray_address,
+        device=device,
     )
 
 

@@ -66,6 +66,22 @@ __all__ = [
 ]
 
 
+class PortableRNGState(GlobalRNGState):
+    """TorchRL's :class:`~torchrl.checkpoint.GlobalRNGState` that a CPU machine can restore from a GPU run.
+
+    A checkpoint written by a run on ``device=cuda`` holds the CUDA generators' state as well; TorchRL refuses to
+    load it where CUDA is unavailable. Here the Python, NumPy and torch CPU streams are restored and the CUDA one is
+    dropped with a warning: what ran on the GPU's generator (the policy's action samples on a GPU learner) draws
+    from the CPU's on resume, so a resume across devices continues the run but is not bitwise.
+    """
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        if "torch_cuda" in state_dict and not torch.cuda.is_available():
+            logger.warning("resume: the checkpoint's CUDA generator state is not restored (no CUDA here).")
+            state_dict = {k: v for k, v in state_dict.items() if k != "torch_cuda"}
+        super().load_state_dict(state_dict)
+
+
 class GeneratorState:
     """Checkpoint adapter for a local :class:`torch.Generator` (minibatch sampling, splits)."""
 
@@ -330,7 +346,7 @@ class RunContext:
         saved through :class:`~torchrl_irl.trainers.rundir.VerifiedAdapter` (sizes + SHA-256, pickle refused).
         """
         checkpoint = Checkpoint()
-        for name, value in {"rng": GlobalRNGState(), **components}.items():
+        for name, value in {"rng": PortableRNGState(), **components}.items():
             checkpoint.register(name, value, adapter=VerifiedAdapter.for_component(value))
         run = _StoppableCheckpointer(
             self,
@@ -340,7 +356,9 @@ class RunContext:
             keep_last=2,
             resume_path=self._resume_path,
         )
-        run.restore()
+        # device-agnostic: every tensor is read onto the CPU, then copied into the modules and optimisers wherever
+        # they live (a GPU run resumes on a CPU and vice versa); generators' states must be CPU tensors anyway
+        run.restore(map_location="cpu")
         self._checkpointer = run
         return run
 
