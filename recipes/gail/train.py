@@ -63,13 +63,9 @@ def main(argv: list[str] | None = None) -> dict:
     demos = subsample(demos, cfg.subsample_every, generator=torch.Generator().manual_seed(cfg.seed))
     probe_env = make_env(cfg.env)
     demos, obs_norm = prepare_demos(
-        demos,
-        cfg.env,
-        probe_env,
-        batch_size=cfg.discriminator_batch_size,
-        subsampled=cfg.subsample_every > 1,
-        device=device,
+        demos, cfg.env, probe_env, batch_size=cfg.discriminator_batch_size, subsampled=cfg.subsample_every > 1
     )
+    demos = to_device(demos, device)  # once, validated and normalised on the CPU (obs_norm stays there, as the envs)
 
     # -- networks: the policy, the value function and the discriminator read observation_norm -------------------
     action_spec = probe_env.action_spec_unbatched

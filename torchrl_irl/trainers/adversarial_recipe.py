@@ -108,19 +108,10 @@ def make_absorbing_state(cfg: Any, episodes: TensorDictBase) -> AbsorbingState |
 
 
 def prepare_demos(
-    demos: TensorDictBase,
-    env_id: str,
-    probe_env: EnvBase,
-    *,
-    batch_size: int,
-    subsampled: bool = False,
-    device: torch.device | str | None = None,
+    demos: TensorDictBase, env_id: str, probe_env: EnvBase, *, batch_size: int, subsampled: bool = False
 ) -> tuple[TensorDictBase, ObsNormStats]:
     """Validate ``demos`` against the env, drop their env reward (an IRL learner never reads it), and fit the
     frozen observation normaliser the agent's env and the demos share; ``observation_norm`` is written in place.
-
-    All of it happens on the CPU; the prepared demos then move to ``device`` once (the statistics stay on the CPU,
-    where the envs normalise their observations).
     """
     limit = time_limit(env_id)
     demos = validate_demos(
@@ -134,7 +125,7 @@ def prepare_demos(
     demos = demos.exclude(("next", "reward"))
     obs_norm = ObsNormStats.from_observations(demos["observation"])
     obs_norm.apply(demos)  # observation_norm, root and next: the same statistics as the agent's env
-    return to_device(demos, device), obs_norm
+    return demos, obs_norm
 
 
 def set_log_std(actor: torch.nn.Module, value: float) -> bool:
