@@ -28,7 +28,15 @@ import torch
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["DEVICE_CHOICES", "DeviceMismatchError", "check_on_device", "module_device", "resolve_device", "to_device"]
+__all__ = [
+    "DEVICE_CHOICES",
+    "DeviceMismatchError",
+    "check_on_device",
+    "cpu_only_device",
+    "module_device",
+    "resolve_device",
+    "to_device",
+]
 
 #: What ``device=`` accepts (``cuda:N`` picks the N-th GPU).
 DEVICE_CHOICES = ("cpu", "cuda", "cuda:N", "auto")
@@ -75,6 +83,25 @@ def resolve_device(spec: str | torch.device, *, key: str = "device") -> torch.de
     count = torch.cuda.device_count()
     if device.index is not None and device.index >= count:
         raise ValueError(f"{key}={spec!r}: this machine has {count} CUDA device(s) (cuda:0..cuda:{count - 1}).")
+    return device
+
+
+def cpu_only_device(spec: str | torch.device, *, who: str, key: str = "device") -> torch.device:
+    """:func:`resolve_device` for a recipe whose learner runs on the CPU only (for now): ``cpu`` and ``auto`` give
+    the CPU (``auto`` says so in the log), an explicit ``cuda`` is an error naming the recipe and the fix.
+
+    Raises:
+        ValueError: as :func:`resolve_device`, or a GPU asked for by name.
+    """
+    if str(spec).strip().lower() == "auto":
+        logger.info("%s=auto: %s runs its learner on the CPU (no GPU path yet)", key, who)
+        return torch.device("cpu")
+    device = resolve_device(spec, key=key)
+    if device.type != "cpu":
+        raise ValueError(
+            f"{key}={spec!r}: {who} runs its learner on the CPU only for now (no GPU path yet). Use {key}=cpu or "
+            f"{key}=auto; the GAIL, AIRL, TRPO and BC recipes run on a GPU."
+        )
     return device
 
 

@@ -20,6 +20,7 @@ import torch
 
 from torchrl_irl.data import load_demo_source, select_episodes, subsample, validate_demos
 from torchrl_irl.data.validate import time_limit
+from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
 from torchrl_irl.eval import RAW_RETURN_NOTE, BatchedEvaluator, score_from_metadata
 from torchrl_irl.networks import make_actor
@@ -32,6 +33,7 @@ logger = logging.getLogger("recipes.bc")
 
 def main(argv: list[str] | None = None) -> dict:
     cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
+    device = resolve_device(cfg.device)  # the learner's; the evaluation envs step on the CPU
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
     run = RunContext(cfg, "bc")
@@ -59,12 +61,15 @@ def main(argv: list[str] | None = None) -> dict:
         obs_norm.apply(train)
         if val is not None:
             obs_norm.apply(val)
+    train, val = to_device(train, device), to_device(val, device)  # once, validated and normalised on the CPU
     evaluator = BatchedEvaluator(cfg.env, obs_norm=obs_norm)  # all episodes in lock-step
 
     obs_dim = probe_env.observation_spec["observation"].shape[-1]
     actor = make_actor(probe_env.action_spec, obs_dim, hidden_sizes=tuple(cfg.hidden_sizes), in_key=in_key)
     best_actor = make_actor(probe_env.action_spec, obs_dim, hidden_sizes=tuple(cfg.hidden_sizes), in_key=in_key)
+    actor, best_actor = to_device(actor, device), to_device(best_actor, device)
     loss = BehaviorCloningLoss(actor, loss_type=cfg.loss_type, entropy_coeff=cfg.entropy_coeff, l2_coeff=cfg.l2_coeff)
+    loss = to_device(loss, device)
     optim = torch.optim.Adam(loss.parameters(), lr=cfg.lr)
     state = BCState()
     components = {

@@ -33,6 +33,7 @@ from torchrl_irl.conditional import (
     success_rate_per_command,
 )
 from torchrl_irl.data import validate_demos
+from torchrl_irl.devices import cpu_only_device
 from torchrl_irl.objectives import BehaviorCloningLoss
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.bc import BCState, split_episodes, train_bc
@@ -44,8 +45,7 @@ def main(argv: list[str] | None = None) -> dict:
     cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
     if cfg.env != POINT_MASS_ENV_ID:
         raise ValueError(f"env: this recipe runs the command-conditioned task {POINT_MASS_ENV_ID!r}, got {cfg.env!r}.")
-    if cfg.device != "cpu":
-        raise ValueError(f"device: this recipe runs on 'cpu', got {cfg.device!r}.")
+    cpu_only_device(cfg.device, who="the conditional recipe")  # cpu | auto; an explicit cuda is an error naming the fix
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
     run = RunContext(cfg, f"conditional_{cfg.policy}")

@@ -45,6 +45,7 @@ from torchrl_irl.data import (
     validate_demos,
 )
 from torchrl_irl.data.validate import time_limit
+from torchrl_irl.devices import cpu_only_device
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
 from torchrl_irl.eval import normalized_score
 from torchrl_irl.networks import is_discrete, make_actor
@@ -56,8 +57,7 @@ logger = logging.getLogger("recipes.dagger")
 
 
 def _check_config(cfg) -> None:
-    if cfg.device != "cpu":
-        raise ValueError(f"device: this recipe runs on 'cpu' (env stepping dominates), got {cfg.device!r}.")
+    cpu_only_device(cfg.device, who="the DAgger recipe")  # cpu | auto; an explicit cuda is an error naming the fix
     if cfg.num_demos < 1:
         raise ValueError(f"num_demos: DAgger starts from BC on >= 1 expert episode, got {cfg.num_demos}.")
     if cfg.total_frames is not None:

@@ -29,6 +29,7 @@ from torchrl.objectives.value import GAE
 from tqdm import tqdm
 
 from torchrl_irl.data.experts import assets_dir, expert_dir, export_expert
+from torchrl_irl.devices import cpu_only_device
 from torchrl_irl.envs import make_env
 from torchrl_irl.eval import evaluate
 from torchrl_irl.networks import is_discrete, make_actor, make_qvalue, make_value
@@ -39,6 +40,7 @@ logger = logging.getLogger("recipes.expert")
 
 def main(argv: list[str]) -> dict:
     cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
+    cpu_only_device(cfg.device, who="the expert recipe")  # cpu | auto; an explicit cuda is an error naming the fix
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
     env = make_env(cfg.env, seed=cfg.seed)

@@ -29,6 +29,7 @@ import torch
 from torchrl_irl.data import load_demo_source, num_episodes, select_episodes
 from torchrl_irl.data.demos import EPISODE_KEY
 from torchrl_irl.data.trajectories import TrajectoryAssembler, episodes_to_trajectories
+from torchrl_irl.devices import cpu_only_device
 from torchrl_irl.envs import NORM_KEY, env_horizon, make_env
 from torchrl_irl.metrics import collect_random_transitions, reward_fn_from_module, reward_recovery
 from torchrl_irl.objectives.gcl import GCLCostLoss
@@ -55,8 +56,7 @@ def main(argv: list[str] | None = None) -> dict:
     # -- config -------------------------------------------------------------------------------------------------
     argv = list(argv or [])
     cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
-    if cfg.device != "cpu":
-        raise ValueError(f"device: this recipe runs on 'cpu' only for now, got {cfg.device!r}.")
+    cpu_only_device(cfg.device, who="the GCL recipe")  # cpu | auto; an explicit cuda is an error naming the fix
     for name in ("proposal", "demo_density", "init_policy"):
         allowed = {"proposal": ("mixture", "own"), "demo_density": ("bc", "sampler"), "init_policy": ("random", "bc")}
         if cfg[name] not in allowed[name]:

@@ -27,6 +27,7 @@ from torch import nn
 from tqdm import tqdm
 
 from torchrl_irl.control.tasks import make_task
+from torchrl_irl.devices import cpu_only_device
 from torchrl_irl.objectives.gps import GPSPolicyLoss
 from torchrl_irl.trainers import RunContext, load_config, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.gps import (
@@ -50,8 +51,7 @@ def main(argv: list[str] | None = None) -> dict:
     # -- config -------------------------------------------------------------------------------------------------
     argv = list(argv or [])
     cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
-    if cfg.device != "cpu":
-        raise ValueError(f"device: this recipe runs on 'cpu' only for now, got {cfg.device!r}.")
+    cpu_only_device(cfg.device, who="the GPS recipe")  # cpu | auto; an explicit cuda is an error naming the fix
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
     run = RunContext(cfg, "gps")

@@ -28,6 +28,7 @@ from omegaconf import DictConfig
 from tensordict import TensorDict
 from tqdm import tqdm
 
+from torchrl_irl.devices import cpu_only_device
 from torchrl_irl.rewards.artefact import REWARD_DIR, build_reward_network, export_reward, reward_network_spec
 from torchrl_irl.rewards.heatmap import colour_image
 from torchrl_irl.rewards.transform import LearnedReward
@@ -67,8 +68,7 @@ def check_config(cfg: DictConfig) -> None:
     allowed = WORLDS[cfg.env]
     if allowed is not None and cfg.features not in allowed:
         raise ValueError(f"features: {cfg.env} supports {allowed}, got {cfg.features!r}. Fix: features={allowed[0]}.")
-    if cfg.device != "cpu":
-        raise ValueError(f"device: the tabular DP runs on CPU, got device={cfg.device!r}. Fix: device=cpu.")
+    cpu_only_device(cfg.device, who="the MaxEnt recipe")  # cpu | auto; an explicit cuda is an error naming the fix
     if cfg.dtype not in ("float64", "float32"):
         raise ValueError(f"dtype: expected float64 or float32, got {cfg.dtype!r}.")
     for key in ("num_iterations", "num_demos", "eval_interval", "checkpoint_interval"):

@@ -156,7 +156,7 @@ class BehaviorCloningLoss(LossModule):
                 else:
                     pred = self.actor_network(inputs).get("action")
                 per_sample = (pred - expert_action).pow(2).reshape(*batch, -1).sum(-1)
-                entropy = torch.zeros(batch)
+                entropy = torch.zeros(batch, device=per_sample.device)
                 loss_bc = per_sample
                 out["action_mse"] = per_sample.detach().mean()
             else:

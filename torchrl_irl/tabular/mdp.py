@@ -38,6 +38,7 @@ Example:
 
 from __future__ import annotations
 
+import copy
 import logging
 from dataclasses import dataclass
 from typing import Any
@@ -182,6 +183,11 @@ class FiniteMDP:
         return self.successor_probs.dim() == 2
 
     @property
+    def device(self) -> torch.device:
+        """Where the MDP's tensors live (and so where its solvers run): see :meth:`to`."""
+        return self.successor_probs.device
+
+    @property
     def feature_dim(self) -> int:
         return int(self.features.shape[-1])
 
@@ -199,7 +205,7 @@ class FiniteMDP:
         n = self.horizon if num_steps is None else num_steps
         if n is None:
             raise ValueError("num_steps: required for an infinite-horizon MDP (horizon=None). Fix: pass num_steps.")
-        return self.discount ** torch.arange(n, dtype=self.dtype)
+        return self.discount ** torch.arange(n, dtype=self.dtype, device=self.device)
 
     def __repr__(self) -> str:
         probs = "shared (A, K)" if self.shared_successor_probs else "(S, A, K)"
@@ -307,7 +313,7 @@ class FiniteMDP:
         """Move a per-slot mass ``(K, S)`` (slot ``k`` of state ``s``) onto the successor states; ``(S,)``."""
         flat = slot_mass_ks.reshape(-1)
         if self._pred_flat is None:
-            out = torch.zeros(self.num_states, dtype=flat.dtype)
+            out = torch.zeros(self.num_states, dtype=flat.dtype, device=flat.device)
             return out.scatter_add_(0, self._succ_ks_flat, flat)
         if self._pred_padded:  # padding entries point one past the end, at a 0
             flat = torch.cat([flat, flat.new_zeros(1)])
@@ -320,11 +326,11 @@ class FiniteMDP:
 
     def expected_next(self, values: Tensor) -> Tensor:
         """``E[V(s') | s, a] = sum_s' p(s'|s,a) V(s')`` for a value vector ``(S,)``; returns ``(S, A)``."""
-        return self.backup_as(torch.zeros(1, 1, dtype=values.dtype), values, 1.0).T
+        return self.backup_as(values.new_zeros(1, 1), values, 1.0).T
 
     def log_expected_exp_next(self, values: Tensor) -> Tensor:
         """``log sum_s' p(s'|s,a) exp V(s')`` in log space (``logsumexp`` over the successor slots); ``(S, A)``."""
-        return self.log_backup_as(torch.zeros(1, 1, dtype=values.dtype), values).T
+        return self.log_backup_as(values.new_zeros(1, 1), values).T
 
     def push_forward(self, state_action_mass: Tensor) -> Tensor:
         """``mu'(s') = sum_{s,a} m(s,a) p(s'|s,a)`` for a mass ``m`` of shape ``(S, A)``; returns ``(S,)``."""
@@ -380,8 +386,18 @@ class FiniteMDP:
             return torch.einsum("sa,sad->d", state_action_visitation, self.features)
         return state_action_visitation.sum(-1) @ self.features
 
-    def to(self, dtype: torch.dtype) -> FiniteMDP:
-        """A copy of this MDP with every floating tensor in ``dtype``."""
+    def to(self, dtype: torch.dtype | None = None, *, device: torch.device | str | None = None) -> FiniteMDP:
+        """A copy of this MDP with every floating tensor in ``dtype`` and every tensor on ``device``.
+
+        The copy is built and validated on the CPU, then its tensors (the operators precomputed for the solvers
+        included) move to ``device``; the solvers allocate their buffers on :attr:`device`, so a DP iteration
+        runs there (``benchmarks/gpu.py`` times one on a GPU).
+        """
+        if dtype is None:
+            dtype = self.dtype
+        if device is not None and self.device != torch.device(device):
+            base = self if self.device.type == "cpu" else self._moved(torch.device("cpu"))
+            return base.to(dtype)._moved(torch.device(device))
         return FiniteMDP(
             successors=self.successors,
             successor_probs=self.successor_probs.to(dtype),
@@ -395,6 +411,13 @@ class FiniteMDP:
             info=self.info,
             atol=max(_default_atol(dtype), _default_atol(self.dtype)),
         )
+
+    def _moved(self, device: torch.device) -> FiniteMDP:
+        out = copy.copy(self)
+        for name, value in vars(out).items():
+            if isinstance(value, Tensor):
+                setattr(out, name, value.to(device))
+        return out
 
 
 # ---------------------------------------------------------------------- validation helpers

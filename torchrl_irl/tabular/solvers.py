@@ -114,12 +114,14 @@ class ValueResult:
         return self.values[0] if self.values.dim() == 2 else self.values
 
 
-def _buffer(workspace: dict[str, Tensor] | None, name: str, shape: tuple[int, ...], dtype: torch.dtype) -> Tensor:
+def _buffer(
+    workspace: dict[str, Tensor] | None, name: str, shape: tuple[int, ...], dtype: torch.dtype, device: torch.device
+) -> Tensor:
     if workspace is None:
-        return torch.empty(shape, dtype=dtype)
+        return torch.empty(shape, dtype=dtype, device=device)
     buf = workspace.get(name)
-    if buf is None or tuple(buf.shape) != shape or buf.dtype != dtype:
-        buf = torch.empty(shape, dtype=dtype)
+    if buf is None or tuple(buf.shape) != shape or buf.dtype != dtype or buf.device != device:
+        buf = torch.empty(shape, dtype=dtype, device=device)
         workspace[name] = buf
     return buf
 
@@ -189,8 +191,8 @@ def soft_value_iteration(
     reward_as = _action_major(reward)
     if mdp.horizon is not None:
         horizon = mdp.horizon
-        log_policy = _buffer(workspace, "log_policy_as", (horizon, a, s), mdp.dtype)
-        values = _buffer(workspace, "values", (horizon, s), mdp.dtype)
+        log_policy = _buffer(workspace, "log_policy_as", (horizon, a, s), mdp.dtype, mdp.device)
+        values = _buffer(workspace, "values", (horizon, s), mdp.dtype, mdp.device)
         for t in range(horizon - 1, -1, -1):
             if t == horizon - 1:
                 q = reward_as.expand(a, s)  # Q_{T-1} = r: nothing follows the last action
@@ -204,7 +206,7 @@ def soft_value_iteration(
         return SoftValueResult(log_policy, values, reward, variant, horizon, True)
 
     tol = _default_tol(mdp) if tol is None else tol
-    v = torch.zeros(s, dtype=mdp.dtype)
+    v = torch.zeros(s, dtype=mdp.dtype, device=mdp.device)
     converged = False
     it, delta = 0, float("inf")
     for it in range(1, max_iterations + 1):  # noqa: B007 - `it` is reported below
@@ -249,17 +251,17 @@ def value_iteration(
     reward = mdp.check_reward(reward)
     s, a = mdp.num_states, mdp.num_actions
     reward_as = _action_major(reward)
-    eye = torch.eye(a, dtype=mdp.dtype)
+    eye = torch.eye(a, dtype=mdp.dtype, device=mdp.device)
     if mdp.horizon is not None:
         horizon = mdp.horizon
-        values = torch.empty(horizon, s, dtype=mdp.dtype)
-        actions = torch.empty(horizon, s, dtype=torch.long)
+        values = torch.empty(horizon, s, dtype=mdp.dtype, device=mdp.device)
+        actions = torch.empty(horizon, s, dtype=torch.long, device=mdp.device)
         for t in range(horizon - 1, -1, -1):
             q = reward_as.expand(a, s) if t == horizon - 1 else mdp.backup_as(reward_as, values[t + 1], mdp.discount)
             torch.max(q, dim=0, out=(values[t], actions[t]))
         return ValueResult(values, eye[actions], horizon, True)
     tol = _default_tol(mdp) if tol is None else tol
-    v = torch.zeros(s, dtype=mdp.dtype)
+    v = torch.zeros(s, dtype=mdp.dtype, device=mdp.device)
     converged = False
     it, delta = 0, float("inf")
     for it in range(1, max_iterations + 1):  # noqa: B007
@@ -277,7 +279,7 @@ def value_iteration(
 
 def uniform_policy(mdp: FiniteMDP) -> Tensor:
     """The uniformly random stationary policy ``(S, A)``."""
-    return torch.full((mdp.num_states, mdp.num_actions), 1.0 / mdp.num_actions, dtype=mdp.dtype)
+    return torch.full((mdp.num_states, mdp.num_actions), 1.0 / mdp.num_actions, dtype=mdp.dtype, device=mdp.device)
 
 
 def check_policy(mdp: FiniteMDP, policy: Tensor, name: str = "policy") -> Tensor:
@@ -325,14 +327,14 @@ def policy_evaluation(
     s, a = mdp.num_states, mdp.num_actions
     if mdp.horizon is not None:
         horizon = mdp.horizon
-        values = torch.empty(horizon, s, dtype=mdp.dtype)
+        values = torch.empty(horizon, s, dtype=mdp.dtype, device=mdp.device)
         for t in range(horizon - 1, -1, -1):
             pi = policy_as[t] if policy_as.dim() == 3 else policy_as
             q = reward_as.expand(a, s) if t == horizon - 1 else mdp.backup_as(reward_as, values[t + 1], mdp.discount)
             torch.sum(pi * q, 0, out=values[t])
         return values
     tol = _default_tol(mdp) if tol is None else tol
-    v = torch.zeros(s, dtype=mdp.dtype)
+    v = torch.zeros(s, dtype=mdp.dtype, device=mdp.device)
     delta = float("inf")
     for _ in range(max_iterations):
         v_new = (policy_as * mdp.backup_as(reward_as, v, mdp.discount)).sum(0)
@@ -372,7 +374,11 @@ def _forward(
     """
     s, a = mdp.num_states, mdp.num_actions
     mu = mdp.initial_distribution if mu0 is None else mu0
-    out = torch.empty(num_steps, a, s, dtype=mdp.dtype) if per_step else torch.zeros(a, s, dtype=mdp.dtype)
+    out = (
+        torch.empty(num_steps, a, s, dtype=mdp.dtype, device=mdp.device)
+        if per_step
+        else torch.zeros(a, s, dtype=mdp.dtype, device=mdp.device)
+    )
     weight = 1.0
     for t in range(num_steps):
         d = policy_at(t) * mu  # (A, S): mu_t(s) pi_t(a|s)
