@@ -151,3 +151,22 @@ def test_gail_resumes_across_devices(first, second, tmp_path):
     mod.main([*args, "total_frames=256", f"device={first}"])
     resumed = mod.main([*args, "total_frames=512", "resume=true", f"device={second}"])
     assert resumed["env_steps"] == 512 and resumed["batches"] == 2
+
+
+@NO_CUDA
+def test_gpu_benchmark_fails_fast_without_cuda():
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run(
+        [sys.executable, str(root / "benchmarks" / "gpu.py"), "--devices", "cuda,cpu", "--out", "/dev/null"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=root,
+        env={**os.environ, "PYTHONPATH": str(root)},
+    )
+    assert out.returncode != 0 and "CUDA is not available" in out.stderr and "--devices=cpu" in out.stderr
