@@ -28,6 +28,7 @@ from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
 
 from torchrl_irl.data.demos import EPISODE_KEY, collect_demos
+from torchrl_irl.devices import module_device, to_device
 from torchrl_irl.envs import make_env, parse_env_id
 
 logger = logging.getLogger(__name__)
@@ -114,9 +115,9 @@ def reward_fn_from_module(
                 f"{sorted(map(str, transitions.keys(True, True)))}); normalise evaluation data with the run's "
                 "ObsNormStats (ObsNormStats.apply)."
             )
-        out = module(transitions.select(*keys).copy()).get(out_key)
+        out = module(to_device(transitions.select(*keys).copy(), module_device(module))).get(out_key)
         out = transform(out) if transform is not None else out
-        return out.reshape(transitions.batch_size)
+        return out.reshape(transitions.batch_size).cpu()  # a GPU network's rewards, compared on the CPU
 
     return fn
 

@@ -29,7 +29,7 @@ import torch
 from torchrl_irl.data import load_demo_source, num_episodes, select_episodes
 from torchrl_irl.data.demos import EPISODE_KEY
 from torchrl_irl.data.trajectories import TrajectoryAssembler, episodes_to_trajectories
-from torchrl_irl.devices import cpu_only_device
+from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.envs import NORM_KEY, env_horizon, make_env
 from torchrl_irl.metrics import collect_random_transitions, reward_fn_from_module, reward_recovery
 from torchrl_irl.objectives.gcl import GCLCostLoss
@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> dict:
     # -- config -------------------------------------------------------------------------------------------------
     argv = list(argv or [])
     cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
-    cpu_only_device(cfg.device, who="the GCL recipe")  # cpu | auto; an explicit cuda is an error naming the fix
+    device = resolve_device(cfg.device)  # the learner's (policy, cost, D_samp's scoring); the envs step on the CPU
     for name in ("proposal", "demo_density", "init_policy"):
         allowed = {"proposal": ("mixture", "own"), "demo_density": ("bc", "sampler"), "init_policy": ("random", "bc")}
         if cfg[name] not in allowed[name]:
@@ -84,11 +84,12 @@ def main(argv: list[str] | None = None) -> dict:
     )
     probe_env = make_env(cfg.env)
     demos, obs_norm = prepare_demos(demos, cfg.env, probe_env, batch_size=cfg.demo_batch_size)
+    demos = to_device(demos, device)  # once, validated and normalised on the CPU (obs_norm stays there, as the envs)
 
     # -- networks: policy, value function and cost read observation_norm ---------------------------------------
     action_spec = probe_env.action_spec_unbatched
     obs_dim = probe_env.observation_spec["observation"].shape[-1]
-    actor, critic = make_actor_critic(cfg, action_spec, obs_dim)
+    actor, critic = make_actor_critic(cfg, action_spec, obs_dim, device=device)
     action_dim, num_discrete = reward_model_action_args(action_spec)
     cost_spec = reward_network_spec(
         "CostNetwork",
@@ -100,7 +101,7 @@ def main(argv: list[str] | None = None) -> dict:
         hidden_sizes=list(cfg.cost_hidden_sizes),
         observation_key=NORM_KEY,
     )
-    cost = build_reward_network(cost_spec)  # built from the spec it is exported with
+    cost = to_device(build_reward_network(cost_spec), device)  # built from the spec it is exported with
 
     # -- demo density d̂ (BC) and, optionally, the initial sampler from demonstrations (Algorithm 1, line 1) -----
     density_fit = FitFlag()
@@ -117,6 +118,7 @@ def main(argv: list[str] | None = None) -> dict:
     # -- D_samp, the cost loss and Algorithm 2 ------------------------------------------------------------------
     traj_keys = list(dict.fromkeys([NORM_KEY, "action", *[k for k in cost.in_keys]]))
     demo_traj, _ = episodes_to_trajectories(demos, horizon, traj_keys, where=f"{cfg.env} demos")
+    demo_traj = to_device(demo_traj, device)
     per_batch = max(cfg.frames_per_batch // horizon, 1) + cfg.num_envs
     bank = SampleBank(
         actor,
@@ -133,6 +135,7 @@ def main(argv: list[str] | None = None) -> dict:
         mono_weight=cfg.mono_weight,
         mono_offset=cfg.mono_offset,
     )
+    to_device(cost_loss, device)
     cost_optim = torch.optim.Adam(cost_loss.parameters(), lr=cfg.cost_lr, weight_decay=cfg.cost_weight_decay)
     cost_generator = torch.Generator().manual_seed(cfg.seed + 1)
     policy_generator = torch.Generator().manual_seed(cfg.seed + 2)
@@ -154,10 +157,11 @@ def main(argv: list[str] | None = None) -> dict:
         "horizon": horizon if cfg.allow_variable_horizon else None,
         "discount": cfg.gamma,
     }
-    reward_view = CostReward(cost, **reward_view_kwargs)
+    reward_view = to_device(CostReward(cost, **reward_view_kwargs), device)
     reward = LearnedReward(
         reward_view, form="f", in_key=GCL_REWARD_KEY, normalize=cfg.reward_normalize, clip=cfg.reward_clip
     )
+    reward = to_device(reward, device)
 
     # -- the loop (Algorithm 1): collect from q_k → cost update (Algorithm 2) → relabel → GAE → q_{k+1} ---------
     components = {

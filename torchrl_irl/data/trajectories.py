@@ -90,11 +90,13 @@ def _pad(steps: TensorDictBase, horizon: int, terminated: bool) -> TensorDict:
     """One episode ``[L]`` → ``[H]`` with ``mask`` / ``absorbing``; ``L ≤ H`` (terminated if ``L < H``)."""
     length = steps.shape[0]
     out = TensorDict({}, batch_size=[horizon])
+    device = None
     for key in steps.keys(True, True):
         value = steps.get(key)
         pad = value.new_zeros((horizon - length, *value.shape[1:]))
         out.set(key, torch.cat([value, pad]) if length < horizon else value)
-    real = torch.arange(horizon) < length
+        device = value.device
+    real = torch.arange(horizon, device=device) < length  # beside the steps (a GPU learner's batches)
     out.set(MASK_KEY, real | bool(terminated))
     out.set(ABSORBING_KEY, ~real & bool(terminated))
     return out

@@ -122,7 +122,7 @@ def effective_sample_size(log_weights: torch.Tensor) -> torch.Tensor:
 
 def _pair_mask(mask: torch.Tensor | None, shape: torch.Size, lag: int) -> torch.Tensor:
     if mask is None:
-        return torch.ones(shape[0], shape[1] - lag, dtype=torch.bool)
+        return torch.ones(shape[0], shape[1] - lag, dtype=torch.bool)  # moved beside the costs by the caller
     ok = mask.reshape(shape).bool()
     out = ok[:, lag:]
     for k in range(lag):
@@ -376,7 +376,7 @@ class GCLCostLoss(LossModule):
             # under the key the cost network reads (CostNetwork.absorbing_key), whatever this loss calls it
             cost_in.set(getattr(self.cost_network, "absorbing_key", self.tensor_keys.absorbing), absorbing)
         mask = data.get(self.tensor_keys.mask, None)
-        mask = torch.ones(n, h, dtype=torch.bool) if mask is None else mask.reshape(n, h).bool()
+        mask = torch.ones(n, h, dtype=torch.bool, device=data.device) if mask is None else mask.reshape(n, h).bool()
         log_q = None
         if with_log_q:
             log_q = data.get(self.tensor_keys.log_q).detach()

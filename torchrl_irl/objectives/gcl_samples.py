@@ -22,6 +22,7 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.data.replay_buffers import RandomSampler
 
 from torchrl_irl.data.trajectories import ABSORBING_KEY, MASK_KEY, TrajectoryInfo
+from torchrl_irl.devices import module_device, to_device
 from torchrl_irl.modules import TensorActor, clamp_to_bounds
 
 logger = logging.getLogger(__name__)
@@ -44,6 +45,8 @@ class _PolicyEvaluator:
 
     @torch.no_grad()
     def step_log_prob(self, observation: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        device = module_device(self.actor)  # trajectories stored on the CPU, the policy on the learner's device
+        observation, action = to_device(observation, device), to_device(action, device)
         dist = self.tensor_actor.dist(observation)
         action, clamped = clamp_to_bounds(dist, action, observation.shape[:1], self.action_bound_eps)
         return dist.log_prob(action).reshape(observation.shape[0]).to(torch.float64), clamped
@@ -93,7 +96,7 @@ def _trajectory_log_prob(
     clamped = 0
     for part in rows.split(chunk_size):
         lp, cl = evaluator.step_log_prob(obs[part], action[part])
-        step[part] = lp
+        step[part.cpu()] = lp.cpu()  # the bank's bookkeeping (log q tables) stays on the CPU
         clamped += int(cl.sum())
     return step.reshape(n, h).sum(-1), clamped
 

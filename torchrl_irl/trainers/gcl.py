@@ -26,6 +26,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential
 
 from torchrl_irl.data.trajectories import TrajectoryAssembler
+from torchrl_irl.devices import to_device
 from torchrl_irl.objectives.bc import BehaviorCloningLoss
 from torchrl_irl.objectives.gcl import GCLCostLoss
 from torchrl_irl.objectives.gcl_samples import SampleBank
@@ -183,7 +184,7 @@ class GCLCostUpdate:
         keys = self.loss.tensor_keys
         demo = bank.demos[demo_idx].clone()
         demo.set(keys.log_q, log_q_d[demo_idx].unsqueeze(-1).expand(*demo.shape).clone())
-        samples = bank.trajectories(samp_idx)
+        samples = to_device(bank.trajectories(samp_idx), bank.demos.device)  # the bank stores on the CPU
         samples.set(keys.log_q, log_q_s.unsqueeze(-1).expand(*samples.shape).clone())
         # log_q is per trajectory; stored per step ([n, H], constant along H) to live in the [n, H] TensorDicts.
         return TensorDict({keys.demo: demo, keys.samples: samples})
