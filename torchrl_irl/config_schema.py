@@ -55,6 +55,7 @@ NULLABLE: dict[str, str] = {
     "run_name": "str",
     "export_dir": "str",
     "num_workers": "int",
+    "collector": "str",
     "ray_address": "str",
     "dual_lr": "float",
     "video_max_steps": "int",

@@ -58,6 +58,7 @@ __all__ = [
     "RAY_INSTALL_HINT",
     "RAY_LOOPBACK_ENV",
     "init_ray",
+    "make_multisync_collector",
     "make_torchrl_collector",
     "ray_available",
     "require_ray",
@@ -276,6 +277,45 @@ def make_torchrl_collector(
     collector.owns_runtime = owns_runtime
     collector.update_policy_weights_()  # the first batch runs the driver's current weights too
     return collector
+
+
+def make_multisync_collector(
+    env_fns: list[Any],
+    policy_factories: list[Any],
+    *,
+    frames_per_batch: int,
+    total_frames: int,
+    exploration_type: InteractionType = InteractionType.RANDOM,
+    postproc: Any = None,
+) -> MultiSyncCollector:
+    """TorchRL's ``MultiSyncCollector`` with one worker process per ``env_fns[i]``, each building its own policy
+    with ``policy_factories[i]()`` (TorchRL's ``policy_factory``): a policy whose workers must differ (DAgger's
+    β-mixture draws its coins from a generator seeded per worker) or that needs no weight push (built afresh for
+    every batch of rounds). ``postproc`` runs in this process on the gathered batch (DAgger's expert labels).
+
+    Batches are the workers' outputs concatenated along the first dimension (``cat_results=0``); each worker
+    collects ``frames_per_batch // len(env_fns)`` frames of every batch.
+
+    Raises:
+        ValueError: ``frames_per_batch`` not a multiple of the worker count, or lists of different lengths.
+    """
+    if len(env_fns) != len(policy_factories) or not env_fns:
+        raise ValueError(f"expected one policy factory per worker env, got {len(policy_factories)} for {len(env_fns)}.")
+    if frames_per_batch % len(env_fns):
+        raise ValueError(
+            f"frames_per_batch: expected a multiple of num_workers={len(env_fns)}, got {frames_per_batch} (every "
+            "worker collects the same number of frames)."
+        )
+    return MultiSyncCollector(
+        env_fns,
+        policy=None,
+        policy_factory=policy_factories,
+        frames_per_batch=frames_per_batch,
+        total_frames=total_frames,
+        exploration_type=exploration_type,
+        postproc=postproc,
+        cat_results=0,
+    )
 
 
 class _RayObjectStoreWeightPush(RayWeightUpdater):

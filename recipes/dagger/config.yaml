@@ -15,6 +15,8 @@ frames_per_round: 1000     # env steps sampled with π_i and labelled by the exp
 total_frames: null         # if set: num_rounds = total_frames / frames_per_round
 frames_per_batch: null     # collector batch (one expert call per batch); null: one batch per round
 num_envs: 1                # vectorised envs (PointMassNav-v0 only; gymnasium envs: 1)
+collector: null            # null: TorchRL's Collector in this process (as before); multisync: TorchRL MultiSyncCollector
+num_workers: null          # multisync: worker processes (gymnasium ids: one env each; PointMassNav-v0: num_envs split)
 beta_schedule: expert_first  # constant | linear | exponential | expert_first
 beta: null                 # constant: β
 beta_start: null           # linear: β_1 (default 1)

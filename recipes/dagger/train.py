@@ -32,6 +32,7 @@ from torchrl_irl.conditional import (
     collect_command_demos,
     make_conditional_actor,
     make_scripted_expert,
+    point_mass_env,
     success_rate_per_command,
 )
 from torchrl_irl.dagger import AggregatedDataset, ExpertRelabel, MixturePolicy, make_schedule
@@ -45,19 +46,36 @@ from torchrl_irl.data import (
     validate_demos,
 )
 from torchrl_irl.data.validate import time_limit
-from torchrl_irl.devices import cpu_only_device
+from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
 from torchrl_irl.eval import normalized_score
 from torchrl_irl.networks import is_discrete, make_actor
 from torchrl_irl.objectives import BehaviorCloningLoss
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything, write_summary
-from torchrl_irl.trainers.dagger import DAggerState, PolicyArchive, agreement_rate, train_dagger, validate_policy
+from torchrl_irl.trainers.dagger import (
+    DAGGER_COLLECTORS,
+    DAggerState,
+    PolicyArchive,
+    agreement_rate,
+    train_dagger,
+    validate_policy,
+)
 
 logger = logging.getLogger("recipes.dagger")
 
 
 def _check_config(cfg) -> None:
-    cpu_only_device(cfg.device, who="the DAgger recipe")  # cpu | auto; an explicit cuda is an error naming the fix
+    resolve_device(cfg.device)  # checked before any work; main() moves the learner there
+    if cfg.collector not in (None, *DAGGER_COLLECTORS):
+        raise ValueError(
+            f"collector: expected null (TorchRL's Collector in this process) or one of {DAGGER_COLLECTORS}, got "
+            f"{cfg.collector!r}. Use collector=multisync num_workers=N for worker processes."
+        )
+    workers = cfg.num_workers or 1
+    if cfg.num_workers is not None and cfg.collector != "multisync":
+        raise ValueError(f"num_workers: set with collector=multisync only, got collector={cfg.collector!r}.")
+    if cfg.env == POINT_MASS_ENV_ID and cfg.num_envs % workers:  # gymnasium ids: one env per worker
+        raise ValueError(f"num_workers: expected a divisor of num_envs={cfg.num_envs}, got {workers}.")
     if cfg.num_demos < 1:
         raise ValueError(f"num_demos: DAgger starts from BC on >= 1 expert episode, got {cfg.num_demos}.")
     if cfg.total_frames is not None:
@@ -123,13 +141,16 @@ def main(argv: list[str] | None = None) -> dict:
 
     def env_factory(batch: int, seed: int):
         if point_mass:
-            env = PointMassNavEnv((batch,) if batch > 1 else (), seed=seed)
-            if obs_norm is not None:
-                from torchrl.envs import TransformedEnv
-
-                env = TransformedEnv(env, obs_norm.transform())
-            return env
+            return point_mass_env(batch, seed=seed, obs_norm=obs_norm)
         return make_env(cfg.env, seed=seed, obs_norm=obs_norm)
+
+    # collector=multisync: one worker's envs, built in its process (num_envs split over the workers)
+    workers = cfg.num_workers or 1
+    worker_env = (
+        partial(point_mass_env, cfg.num_envs // workers, obs_norm=obs_norm)
+        if point_mass
+        else partial(make_env, cfg.env, obs_norm=obs_norm)
+    )
 
     collect_env = env_factory(cfg.num_envs, cfg.seed)
     val_env = env_factory(cfg.val_episodes if point_mass else 1, cfg.seed + 1000)
@@ -156,8 +177,10 @@ def main(argv: list[str] | None = None) -> dict:
             )
         return make_actor(action_spec, obs_dim, hidden_sizes=tuple(cfg.hidden_sizes), in_key=in_key)
 
-    actor, best_actor = make_learner(), make_learner()
+    device = resolve_device(cfg.device)  # the learner's: BC on the device; rollouts through a CPU copy of it
+    actor, best_actor = to_device(make_learner(), device), to_device(make_learner(), device)
     loss = BehaviorCloningLoss(actor, loss_type=cfg.loss_type, entropy_coeff=cfg.entropy_coeff, l2_coeff=cfg.l2_coeff)
+    loss = to_device(loss, device)
     optim = torch.optim.Adam(loss.parameters(), lr=cfg.lr)
 
     # -- DAgger parts ----------------------------------------------------------------------------------------
@@ -255,6 +278,9 @@ def main(argv: list[str] | None = None) -> dict:
         generator=gen,
         agreement_fn=agreement,
         callback=on_round,
+        collector=cfg.collector or "torchrl",
+        num_workers=workers,
+        env_fn=worker_env,
     )
     ckpt.save(state.round + 1, force=True)
 

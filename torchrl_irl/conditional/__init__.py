@@ -18,6 +18,7 @@ from torchrl_irl.conditional.env import (
     PointMassNavEnv,
     ScriptedNavExpert,
     make_scripted_expert,
+    point_mass_env,
 )
 from torchrl_irl.conditional.policy import POLICY_KINDS, BranchedNet, CommandInputNet, make_conditional_actor
 
@@ -34,5 +35,6 @@ __all__ = [
     "collect_command_demos",
     "make_conditional_actor",
     "make_scripted_expert",
+    "point_mass_env",
     "success_rate_per_command",
 ]

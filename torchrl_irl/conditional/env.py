@@ -15,7 +15,9 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
-from torchrl.envs import EnvBase
+from torchrl.envs import EnvBase, TransformedEnv
+
+from torchrl_irl.envs import ObsNormStats
 
 logger = logging.getLogger(__name__)
 
@@ -27,6 +29,7 @@ __all__ = [
     "PointMassNavEnv",
     "ScriptedNavExpert",
     "make_scripted_expert",
+    "point_mass_env",
 ]
 
 POINT_MASS_ENV_ID = "PointMassNav-v0"
@@ -236,3 +239,11 @@ def make_scripted_expert(
     return TensorDictModule(
         ScriptedNavExpert(goals, kp=kp, kd=kd), in_keys=["observation", COMMAND_KEY], out_keys=["action"]
     )
+
+
+def point_mass_env(num_envs: int = 1, *, seed: int | None = None, obs_norm: ObsNormStats | None = None) -> EnvBase:
+    """``PointMassNavEnv`` (batched ``[num_envs]`` when ``num_envs > 1``), seeded, with ``observation_norm`` written
+    by ``obs_norm``'s frozen statistics when given; module-level, so a worker process can build it
+    (``functools.partial(point_mass_env, 4, obs_norm=stats)``)."""
+    env = PointMassNavEnv((num_envs,) if num_envs > 1 else (), seed=seed)
+    return TransformedEnv(env, obs_norm.transform()) if obs_norm is not None else env

@@ -10,6 +10,7 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 
 from torchrl_irl.data.demos import EPISODE_KEY, STEP_KEY
+from torchrl_irl.devices import module_device
 
 logger = logging.getLogger(__name__)
 
@@ -61,10 +62,11 @@ def rollout_episodes(
         env.set_seed(seed)
     batch = env.batch_size
     episodes = []
+    cast = module_device(policy).type != "cpu"  # a GPU policy on CPU envs: TorchRL moves each step across
     with set_exploration_type(exploration):
         if len(batch) == 0:
             for ep in range(num_episodes):
-                td = env.rollout(max_steps, policy, break_when_any_done=True)
+                td = env.rollout(max_steps, policy, break_when_any_done=True, auto_cast_to_device=cast)
                 if not bool(td[-1]["next", "done"].all()):
                     raise RuntimeError(
                         f"rollout_episodes: episode {ep} did not end within max_steps={max_steps}; raise "
@@ -74,7 +76,7 @@ def rollout_episodes(
         elif len(batch) == 1:
             ep = 0
             while ep < num_episodes:
-                td = env.rollout(max_steps, policy, break_when_any_done=False)
+                td = env.rollout(max_steps, policy, break_when_any_done=False, auto_cast_to_device=cast)
                 done = td["next", "done"]
                 finished = done.reshape(*td.shape, -1).any(-1).any(-1)
                 if not bool(finished.all()):

@@ -19,6 +19,7 @@ baseline DAgger must beat). Everything is checkpointable at round boundaries.
 from __future__ import annotations
 
 import copy
+import functools
 import logging
 import math
 from collections.abc import Callable
@@ -27,6 +28,7 @@ from pathlib import Path
 
 import torch
 from tensordict.nn import TensorDictModuleBase
+from torchrl.collectors import Collector
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 from tqdm import tqdm
 
@@ -36,13 +38,19 @@ from torchrl_irl.dagger.relabel import ExpertRelabel
 from torchrl_irl.dagger.rollouts import rollout_episodes
 from torchrl_irl.dagger.schedules import BetaSchedule
 from torchrl_irl.data.demos import episode_returns
+from torchrl_irl.devices import module_device, to_device
+from torchrl_irl.distributed import make_multisync_collector
+from torchrl_irl.envs import episode_seed
 from torchrl_irl.eval import normalized_score
 from torchrl_irl.objectives.bc import BehaviorCloningLoss
 from torchrl_irl.trainers.bc import BCState, train_bc
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["DAggerState", "PolicyArchive", "agreement_rate", "train_dagger", "validate_policy"]
+__all__ = ["DAGGER_COLLECTORS", "DAggerState", "PolicyArchive", "agreement_rate", "train_dagger", "validate_policy"]
+
+#: The ``collector=`` choices that fit DAgger's rollouts (see :func:`train_dagger`).
+DAGGER_COLLECTORS = ("torchrl", "multisync")
 
 
 @dataclass
@@ -112,7 +120,7 @@ class PolicyArchive:
         for i, state in sorted(self.weights.items()):
             path = directory / f"round_{i:03d}.pt"
             tmp = path.with_suffix(".pt.tmp")
-            torch.save(state, tmp)
+            torch.save({k: v.cpu() for k, v in state.items()}, tmp)  # device-agnostic files
             tmp.replace(path)
             paths.append(path)
         return paths
@@ -273,6 +281,9 @@ def train_dagger(
     agreement_fn: Callable[[torch.Tensor, torch.Tensor], float] | None = None,
     callback: Callable[[int, dict], None] | None = None,
     progress: bool = True,
+    collector: str = "torchrl",
+    num_workers: int = 1,
+    env_fn: Callable[..., EnvBase] | None = None,
 ) -> DAggerState:
     """Run DAgger from ``state.round + 1`` to ``num_rounds`` (round 0 = BC on the dataset's initial demos).
 
@@ -308,6 +319,20 @@ def train_dagger(
         agreement_fn: ``(learner_action, expert_action) -> rate``, for the agreement on collected states.
         callback: ``callback(round, metrics)`` after each round (the recipe logs and checkpoints there).
         progress: tqdm bars.
+        collector: how each round's rollouts are collected (:data:`DAGGER_COLLECTORS`): ``"torchrl"`` (default),
+            TorchRL's ``Collector`` on ``collect_env`` in this process; ``"multisync"``, TorchRL's
+            ``MultiSyncCollector`` over ``num_workers`` processes, worker ``w`` stepping ``env_fn(seed=...)`` (seeded
+            ``collect_seed + i + 10_000·w`` in round ``i``) with its own copy of the β-mixture (the learner as it is
+            at the round's start, its coins seeded from ``(collect_seed + i, w)``); the expert labels are written
+            here, on the gathered batch. The other adversarial choices do not fit: ``lean`` steps a
+            :class:`~torchrl_irl.modules.TensorActor` policy, not a mixture with an expert; ``async`` would collect
+            with the previous round's learner; ``ray`` is not wired for DAgger yet.
+        num_workers: worker processes of ``collector="multisync"``.
+        env_fn: ``env_fn(seed=...)`` builds one worker's env (picklable, e.g. ``functools.partial(make_env, id)``);
+            needed by ``collector="multisync"``.
+
+    The learner may live on another device than the envs (a GPU): it collects through a CPU copy of itself (its
+    weights do not change during a round), and each BC fit moves the aggregated dataset to its device once.
 
     Metrics passed to ``callback`` (and kept in ``state.history``) per round: ``dagger/beta``,
     ``dagger/dataset_size``, ``dagger/labelled_steps``, ``dagger/expert_acted_fraction`` (share of the round's
@@ -328,9 +353,17 @@ def train_dagger(
         raise ValueError(
             f"frames_per_batch: expected a divisor of frames_per_round={frames_per_round}, got {frames_per_batch}."
         )
+    if collector not in DAGGER_COLLECTORS:
+        raise ValueError(
+            f"collector: DAgger's rollouts run through one of {DAGGER_COLLECTORS}, got {collector!r} (lean needs a "
+            "TensorActor policy, not the β-mixture; async would collect with a stale learner)."
+        )
+    if collector == "multisync" and (env_fn is None or num_workers < 1):
+        raise ValueError(f"collector='multisync' needs env_fn and num_workers >= 1, got {env_fn}, {num_workers}.")
     _check_shared(loss, mixture)
     _resolve_point_label_loss(loss, dataset)
     actor = loss.actor_network
+    device = module_device(actor)
     scratch = copy.deepcopy(actor)
     if archive.initial is None:
         archive.initial = PolicyArchive._copy(actor)
@@ -352,7 +385,7 @@ def train_dagger(
             )
         train_bc(
             loss,
-            dataset.as_tensordict(),
+            to_device(dataset.as_tensordict(), device),  # once per fit (a no-op on the CPU)
             None,
             optimizer,
             num_steps=num_steps,
@@ -396,23 +429,26 @@ def train_dagger(
         metrics["dagger/beta"] = 1.0  # the initial demos are the expert's own
         finish(0, metrics)
         pbar.update(1)
-    from torchrl.collectors import Collector
-
     for i in range(state.round + 1, num_rounds + 1):
         beta = schedule(i)
         mixture.beta = beta
-        collect_env.set_seed(collect_seed + i)
-        collector = Collector(
-            collect_env,
-            mixture,
-            frames_per_batch=frames_per_batch,
-            total_frames=frames_per_round,
-            postproc=relabel,
-            exploration_type=ExplorationType.DETERMINISTIC,
-            auto_register_policy_transforms=False,
-        )
-        batches = [batch.reshape(-1) for batch in collector]
-        collector.shutdown()
+        if collector == "multisync":
+            rollouts = _multisync_rollouts(
+                mixture, relabel, env_fn, num_workers, frames_per_batch, frames_per_round, collect_seed + i
+            )
+        else:
+            collect_env.set_seed(collect_seed + i)
+            rollouts = Collector(
+                collect_env,
+                _on_cpu(mixture),
+                frames_per_batch=frames_per_batch,
+                total_frames=frames_per_round,
+                postproc=relabel,
+                exploration_type=ExplorationType.DETERMINISTIC,
+                auto_register_policy_transforms=False,
+            )
+        batches = [batch.reshape(-1) for batch in rollouts]
+        rollouts.shutdown()
         data = torch.cat(batches, 0)[:frames_per_round]
         metrics = {
             "dagger/beta": beta,
@@ -420,7 +456,7 @@ def train_dagger(
         }
         if agreement_fn is not None:
             with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-                learner_action = actor(data.select(*actor.in_keys).copy())["action"]
+                learner_action = actor(to_device(data.select(*actor.in_keys).copy(), device))["action"].cpu()
             metrics["dagger/agreement_collected"] = agreement_fn(learner_action, data[dataset.label_key])
         dataset.add(data, round_index=i)
         state.labelled_steps += data.shape[0]
@@ -430,3 +466,48 @@ def train_dagger(
         pbar.update(1)
     pbar.close()
     return state
+
+
+def _on_cpu(mixture: MixturePolicy) -> MixturePolicy:
+    """``mixture`` itself when its learner is on the CPU; else a mixture over a CPU copy of the learner sharing
+    ``mixture``'s generator (the envs step on the CPU; the learner's weights do not change during a round)."""
+    if module_device(mixture.learner).type == "cpu":
+        return mixture
+    out = MixturePolicy(
+        mixture.expert,
+        copy.deepcopy(mixture.learner).to("cpu"),
+        beta=mixture.beta,
+        generator=mixture.generator,
+        action_key=mixture.action_key,
+        expert_acted_key=mixture.expert_acted_key,
+        exploration_type=mixture.exploration_type,
+    )
+    return out
+
+
+def _worker_mixture(mixture: MixturePolicy, coin_seed: int) -> MixturePolicy:
+    """One multisync worker's β-mixture: ``mixture``'s expert and learner (its pickled copy), its own coins."""
+    out = copy.copy(mixture)
+    out.generator = torch.Generator().manual_seed(coin_seed)
+    return out
+
+
+def _multisync_rollouts(
+    mixture: MixturePolicy,
+    relabel: ExpertRelabel,
+    env_fn: Callable[..., EnvBase],
+    num_workers: int,
+    frames_per_batch: int,
+    frames_per_round: int,
+    seed: int,
+):
+    """One round's rollouts over ``num_workers`` TorchRL worker processes (see :func:`train_dagger`)."""
+    mixture = _on_cpu(mixture)
+    return make_multisync_collector(
+        [functools.partial(env_fn, seed=seed + 10_000 * w) for w in range(num_workers)],
+        [functools.partial(_worker_mixture, mixture, episode_seed(seed, w)) for w in range(num_workers)],
+        frames_per_batch=frames_per_batch,
+        total_frames=frames_per_round,
+        exploration_type=ExplorationType.DETERMINISTIC,
+        postproc=relabel,
+    )
