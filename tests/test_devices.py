@@ -20,7 +20,7 @@ CUDA = torch.cuda.is_available()
 NO_CUDA = pytest.mark.skipif(CUDA, reason="checks the answer on a machine without CUDA")
 NEEDS_CUDA = pytest.mark.skipif(not CUDA, reason="needs a CUDA GPU (torch.cuda.is_available() is False)")
 RECIPES = ("gail", "airl", "gcl", "trpo", "bc", "dagger", "conditional", "maxent", "gps", "expert")
-GPU_RECIPES = ("gail", "airl", "gcl", "trpo", "bc")
+GPU_RECIPES = ("gail", "airl", "gcl", "trpo", "bc", "dagger", "conditional", "expert")
 
 
 def test_resolve_device_accepts_the_documented_values():
@@ -133,6 +133,9 @@ def _tiny(name: str) -> list[str]:
         "trpo": "tests.recipes.test_trpo_recipe",
         "bc": "tests.recipes.test_bc_recipe",
         "gcl": "tests.recipes.test_gcl_recipe",
+        "dagger": "tests.dagger.test_dagger_recipe",
+        "conditional": "tests.conditional.test_conditional_recipe",
+        "expert": "tests.recipes.test_expert_recipe",
     }[name]
     return list(getattr(importlib.import_module(module), {"gail": "GAIL_TINY", "airl": "AIRL_TINY"}.get(name, "TINY")))
 

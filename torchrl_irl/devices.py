@@ -100,7 +100,7 @@ def cpu_only_device(spec: str | torch.device, *, who: str, key: str = "device") 
     if device.type != "cpu":
         raise ValueError(
             f"{key}={spec!r}: {who} runs its learner on the CPU only for now (no GPU path yet). Use {key}=cpu or "
-            f"{key}=auto; the GAIL, AIRL, GCL, TRPO and BC recipes run on a GPU."
+            f"{key}=auto; every other recipe's learner runs on a GPU."
         )
     return device
 

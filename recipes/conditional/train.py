@@ -33,7 +33,7 @@ from torchrl_irl.conditional import (
     success_rate_per_command,
 )
 from torchrl_irl.data import validate_demos
-from torchrl_irl.devices import cpu_only_device
+from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.objectives import BehaviorCloningLoss
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.bc import BCState, split_episodes, train_bc
@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> dict:
     cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
     if cfg.env != POINT_MASS_ENV_ID:
         raise ValueError(f"env: this recipe runs the command-conditioned task {POINT_MASS_ENV_ID!r}, got {cfg.env!r}.")
-    cpu_only_device(cfg.device, who="the conditional recipe")  # cpu | auto; an explicit cuda is an error naming the fix
+    device = resolve_device(cfg.device)  # the learner's; the point-mass envs step on the CPU
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
     run = RunContext(cfg, f"conditional_{cfg.policy}")
@@ -71,8 +71,9 @@ def main(argv: list[str] | None = None) -> dict:
             head_sizes=tuple(cfg.head_sizes),
         )
 
-    actor, best_actor = make_policy(), make_policy()
+    actor, best_actor = to_device(make_policy(), device), to_device(make_policy(), device)
     loss = BehaviorCloningLoss(actor, loss_type=cfg.loss_type, entropy_coeff=cfg.entropy_coeff, l2_coeff=cfg.l2_coeff)
+    loss = to_device(loss, device)
     optim = torch.optim.Adam(loss.parameters(), lr=cfg.lr)
     state = BCState()
     ckpt = run.checkpointer(
@@ -92,8 +93,8 @@ def main(argv: list[str] | None = None) -> dict:
 
     train_bc(
         loss,
-        train,
-        val,
+        to_device(train, device),  # once, after the split on the CPU
+        to_device(val, device),
         optim,
         num_steps=cfg.num_steps,
         batch_size=min(cfg.batch_size, train.shape[0]),

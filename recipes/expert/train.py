@@ -16,6 +16,7 @@ if __name__ == "__main__":  # --help and bad overrides are answered before the h
 
     preflight(__file__)
 
+import copy
 import logging
 from pathlib import Path
 
@@ -29,7 +30,7 @@ from torchrl.objectives.value import GAE
 from tqdm import tqdm
 
 from torchrl_irl.data.experts import assets_dir, expert_dir, export_expert
-from torchrl_irl.devices import cpu_only_device
+from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.envs import make_env
 from torchrl_irl.eval import evaluate
 from torchrl_irl.networks import is_discrete, make_actor, make_qvalue, make_value
@@ -40,7 +41,7 @@ logger = logging.getLogger("recipes.expert")
 
 def main(argv: list[str]) -> dict:
     cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
-    cpu_only_device(cfg.device, who="the expert recipe")  # cpu | auto; an explicit cuda is an error naming the fix
+    device = resolve_device(cfg.device)  # the learner's; the envs step on the CPU
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
     env = make_env(cfg.env, seed=cfg.seed)
@@ -59,11 +60,13 @@ def main(argv: list[str]) -> dict:
             td = env.reset()
             actor(td)
             qvalue(td)
+        actor, qvalue = to_device(actor, device), to_device(qvalue, device)
         loss = SACLoss(actor, qvalue, num_qvalue_nets=2, loss_function="l2", action_spec=env.action_spec)
         loss.make_value_estimator(gamma=cfg.gamma)
+        loss = to_device(loss, device)
         target = SoftUpdate(loss, tau=cfg.tau)
         optim = torch.optim.Adam(loss.parameters(), lr=cfg.lr)
-        buffer = ReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size), batch_size=cfg.batch_size)
+        buffer = ReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size, device=device), batch_size=cfg.batch_size)
         components = {"loss": loss, "optim": optim, "replay_buffer": buffer, "progress": progress}
     else:
         critic = make_value(obs_dim, hidden_sizes=hidden)
@@ -71,10 +74,12 @@ def main(argv: list[str]) -> dict:
             td = env.reset()
             actor(td)
             critic(td)
+        actor, critic = to_device(actor, device), to_device(critic, device)
         loss = ClipPPOLoss(
             actor, critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.ppo_entropy_coeff, normalize_advantage=True
         )
-        gae = GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False)
+        loss = to_device(loss, device)
+        gae = to_device(GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False), device)
         optim = torch.optim.Adam(loss.parameters(), lr=cfg.ppo_lr)
         components = {"loss": loss, "optim": optim, "progress": progress}
     ckpt = run.checkpointer(cfg.checkpoint_interval, **components)
@@ -91,6 +96,10 @@ def main(argv: list[str]) -> dict:
             init_random_frames=max(0, cfg.init_random_frames - progress["frames"]) if algo == "sac" else None,
             exploration_type=InteractionType.RANDOM,
             auto_register_policy_transforms=False,
+            # off the CPU: the policy and the stored batch on the learner's device, the env on the CPU
+            **(
+                {} if device.type == "cpu" else {"policy_device": device, "env_device": "cpu", "storing_device": device}
+            ),
         )
         next_eval = (progress["frames"] // cfg.eval_interval + 1) * cfg.eval_interval
         for batch in collector:
@@ -146,7 +155,7 @@ def main(argv: list[str]) -> dict:
         export_root = Path(cfg.export_dir) if cfg.export_dir else assets_dir()
         meta = export_expert(
             cfg.env,
-            actor,
+            actor if device.type == "cpu" else copy.deepcopy(actor).to("cpu"),  # CPU weights, CPU demo rollouts
             arch={"hidden_sizes": list(hidden), "in_key": "observation"},
             export_dir=export_root,
             seed=cfg.seed,
