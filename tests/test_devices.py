@@ -20,7 +20,7 @@ CUDA = torch.cuda.is_available()
 NO_CUDA = pytest.mark.skipif(CUDA, reason="checks the answer on a machine without CUDA")
 NEEDS_CUDA = pytest.mark.skipif(not CUDA, reason="needs a CUDA GPU (torch.cuda.is_available() is False)")
 RECIPES = ("gail", "airl", "gcl", "trpo", "bc", "dagger", "conditional", "maxent", "gps", "expert")
-GPU_RECIPES = ("gail", "airl", "gcl", "trpo", "bc", "dagger", "conditional", "expert")
+GPU_RECIPES = ("gail", "airl", "gcl", "trpo", "bc", "dagger", "conditional", "expert", "maxent")
 
 
 def test_resolve_device_accepts_the_documented_values():
@@ -51,10 +51,13 @@ def test_every_recipe_rejects_a_bad_device_before_any_work(name, tmp_path):
     assert not any(tmp_path.iterdir()), "no run directory for a config error"
 
 
-@pytest.mark.parametrize("name", sorted(set(RECIPES) - set(GPU_RECIPES)))
-def test_cpu_only_recipes_refuse_an_explicit_cuda_with_the_fix(name, tmp_path):
+@pytest.mark.parametrize(
+    ("name", "extra"),
+    [*((n, []) for n in sorted(set(RECIPES) - set(GPU_RECIPES))), ("maxent", ["algo=apprenticeship"])],
+)
+def test_cpu_only_learners_refuse_an_explicit_cuda_with_the_fix(name, extra, tmp_path):
     with pytest.raises(ValueError, match="device=auto|CUDA is not available"):
-        load_recipe(name).main(["device=cuda", f"log_dir={tmp_path}"])
+        load_recipe(name).main([*extra, "device=cuda", f"log_dir={tmp_path}"])
 
 
 def test_to_device_leaves_cpu_values_untouched_and_moves_action_bounds():
@@ -136,6 +139,7 @@ def _tiny(name: str) -> list[str]:
         "dagger": "tests.dagger.test_dagger_recipe",
         "conditional": "tests.conditional.test_conditional_recipe",
         "expert": "tests.recipes.test_expert_recipe",
+        "maxent": "tests.tabular.test_tabular_recipe",
     }[name]
     return list(getattr(importlib.import_module(module), {"gail": "GAIL_TINY", "airl": "AIRL_TINY"}.get(name, "TINY")))
 

@@ -28,7 +28,7 @@ from omegaconf import DictConfig
 from tensordict import TensorDict
 from tqdm import tqdm
 
-from torchrl_irl.devices import cpu_only_device
+from torchrl_irl.devices import cpu_only_device, resolve_device, to_device
 from torchrl_irl.rewards.artefact import REWARD_DIR, build_reward_network, export_reward, reward_network_spec
 from torchrl_irl.rewards.heatmap import colour_image
 from torchrl_irl.rewards.transform import LearnedReward
@@ -68,7 +68,10 @@ def check_config(cfg: DictConfig) -> None:
     allowed = WORLDS[cfg.env]
     if allowed is not None and cfg.features not in allowed:
         raise ValueError(f"features: {cfg.env} supports {allowed}, got {cfg.features!r}. Fix: features={allowed[0]}.")
-    cpu_only_device(cfg.device, who="the MaxEnt recipe")  # cpu | auto; an explicit cuda is an error naming the fix
+    if cfg.algo == "apprenticeship":  # its own value iterations and QP stay on the CPU
+        cpu_only_device(cfg.device, who="algo=apprenticeship")
+    else:
+        resolve_device(cfg.device)  # MaxEnt / Deep MaxEnt: the DP and the reward model on the device
     if cfg.dtype not in ("float64", "float32"):
         raise ValueError(f"dtype: expected float64 or float32, got {cfg.dtype!r}.")
     for key in ("num_iterations", "num_demos", "eval_interval", "checkpoint_interval"):
@@ -122,7 +125,7 @@ def learned_policy(mdp: FiniteMDP, learner) -> tuple[torch.Tensor, dict]:
     if isinstance(learner, ProjectionApprenticeship):
         res = learner.result()
         return res.reward, {"policy": res.policies, "mixture_weights": res.mixture_weights}
-    reward = learner.reward()
+    reward = learner.reward().cpu()  # evaluated on the CPU copy of the MDP
     return reward, {"learned_reward": reward}
 
 
@@ -237,7 +240,9 @@ def main(argv: list[str] | None = None) -> dict:
     logger.info("%s: %s; %d demos of %d steps", cfg.env, mdp, cfg.num_demos, demos.length)
 
     run = RunContext(cfg, f"maxent-{cfg.algo}")
-    learner = make_learner(cfg, mdp, demos)
+    # the learner's MDP: on the device (built, sampled and validated on the CPU, evaluated there too)
+    device = torch.device("cpu") if cfg.algo == "apprenticeship" else resolve_device(cfg.device)
+    learner = make_learner(cfg, mdp if device.type == "cpu" else mdp.to(device=device), demos)
     progress = {"iteration": 0, "evd_history": []}
     if isinstance(learner, MaxEntIRL):
         components = {"reward_model": learner.reward_model, "optimizer": learner.optimizer, "progress": progress}
@@ -246,7 +251,8 @@ def main(argv: list[str] | None = None) -> dict:
     ckpt = run.checkpointer(cfg.checkpoint_interval, **components)
     if isinstance(learner, MaxEntIRL):
         learner.iteration = progress["iteration"]
-        demo_stats, start = demo_visitation(mdp, demos), learner.start_distribution(demos)
+        demo_stats = to_device(demo_visitation(mdp, demos), device)
+        start = to_device(demos.start_distribution(mdp) if learner.start == "demos" else None, device)
 
     # Iterations: one exact backward pass (soft value iteration) + forward pass (visitation) + update each.
     pbar = tqdm(

@@ -304,6 +304,7 @@ class MaxEntIRL:
         self.mdp = mdp
         self.variant = variant
         self.reward_model = LinearReward(mdp.feature_dim, dtype=mdp.dtype) if reward_model is None else reward_model
+        self.reward_model.to(mdp.device)  # beside the MDP (FiniteMDP.to(device=...)): the DP runs there
         with torch.no_grad():
             r = self.reward_model(mdp.features)
         mdp.check_reward(r, "reward_model(mdp.features)")
