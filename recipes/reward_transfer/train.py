@@ -40,6 +40,7 @@ from torchrl.objectives.value import GAE
 from tqdm import tqdm
 
 from torchrl_irl.data import load_metadata
+from torchrl_irl.devices import cpu_only_device
 from torchrl_irl.envs import dynamics_env_id, make_env
 from torchrl_irl.eval import BatchedEvaluator, normalized_score
 from torchrl_irl.networks import make_actor, make_value
@@ -85,8 +86,7 @@ def load_transfer_reward(cfg) -> LearnedReward:
 def main(argv: list[str]) -> dict:
     # -- config -------------------------------------------------------------------------------------------------
     cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
-    if cfg.device != "cpu":
-        raise ValueError(f"device: this recipe runs on 'cpu' only for now, got {cfg.device!r}.")
+    cpu_only_device(cfg.device, who="recipes/reward_transfer")  # cpu | auto (the CPU); cuda: an error with the fix
     if cfg.frames_per_batch % cfg.num_envs:
         raise ValueError(f"frames_per_batch ({cfg.frames_per_batch}) must be a multiple of num_envs ({cfg.num_envs}).")
     if cfg.entropy_alpha < 0:
