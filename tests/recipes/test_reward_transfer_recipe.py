@@ -57,6 +57,8 @@ def test_refuses_to_run_without_a_learned_reward(recipe, tmp_path, source):
         train.main([*TINY, f"reward_from={source}", "reward_form=airl", "entropy_alpha=0.5", f"log_dir={tmp_path}"])
     with pytest.raises(ValueError, match="was learned on 'Pendulum-v1'"):
         train.main([*TINY, "env=HalfCheetah-v5", f"reward_from={source}", f"log_dir={tmp_path}"])
+    with pytest.raises(ValueError, match="device"):
+        train.main([*TINY, f"reward_from={source}", "device=gpu", f"log_dir={tmp_path}"])
     assert not any(tmp_path.iterdir())  # refused before a run directory was made
 
 
