@@ -1,0 +1,154 @@
+"""DAC (Kostrikov et al. 2019, arXiv:1809.02925): GAIL's discriminator with TorchRL's SACLoss on a replay of agent steps.
+
+    python recipes/dac/train.py                                   # Pendulum-v1, 12k env steps
+    python recipes/dac/train.py env=InvertedPendulum-v5           # terminations: absorbing states
+    python recipes/dac/train.py env=HalfCheetah-v5 num_demos=4 total_frames=300000 buffer_size=300000 eval_interval=10000
+
+Reads top to bottom: config → demos (validated; their env reward dropped) → one frozen observation normaliser
+from the demos → the demos as replay rows (absorbing entries after terminations) → actor, twin Q, discriminator
+→ learned reward (the replay's sample-time transform: every sampled batch is priced by the discriminator as it is
+then) → SACLoss + SoftUpdate, discriminator loss → the off-policy loop
+(:class:`~torchrl_irl.trainers.dac.DACTrainer`: collect → replay → discriminator step → SAC step) → final
+deterministic evaluation on the env reward → summary.json.
+
+Why a recipe of its own rather than ``policy_optimizer=sac`` in the GAIL/AIRL recipes: the on-policy loop relabels
+each collected batch once and runs GAE; here nothing is relabelled at collection, the reward is computed per
+sampled batch, the critic is a twin Q with targets, the discriminator's agent side is the replay, and terminations
+become absorbing *transitions* rather than the closed-form correction of
+:class:`~torchrl_irl.rewards.absorbing.AbsorbingState`. Sharing one config would leave a dozen keys of each
+optimiser dead under the other.
+"""
+
+from __future__ import annotations
+
+if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
+    from torchrl_irl.cli import preflight
+
+    preflight(__file__)
+
+import logging
+from pathlib import Path
+
+import torch
+from torchrl.objectives import SACLoss, SoftUpdate
+
+from torchrl_irl.data import load_demo_source, select_episodes, subsample
+from torchrl_irl.envs import NORM_KEY, make_env
+from torchrl_irl.networks import is_discrete, make_actor
+from torchrl_irl.objectives.gail import GAILDiscriminatorLoss
+from torchrl_irl.rewards.artefact import build_reward_network, reward_network_spec
+from torchrl_irl.rewards.networks import LOGITS_KEY
+from torchrl_irl.rewards.transform import LearnedReward
+from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything
+from torchrl_irl.trainers.adversarial_recipe import prepare_demos
+from torchrl_irl.trainers.dac import run_dac
+from torchrl_irl.trainers.dac_data import (
+    DAC_OBS_KEY,
+    dac_transitions,
+    make_agent_replay,
+    make_dac_qvalue,
+    uniform_random_actor,
+)
+from torchrl_irl.trainers.updates import DiscriminatorUpdate
+from torchrl_irl.trainers.updates_sac import SACUpdate
+
+logger = logging.getLogger("recipes.dac")
+
+
+def main(argv: list[str] | None = None) -> dict:
+    # -- config -------------------------------------------------------------------------------------------------
+    argv = list(argv or [])
+    cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
+    if cfg.device != "cpu":
+        raise ValueError(f"device: this recipe runs on 'cpu' only for now, got {cfg.device!r}.")
+    torch.set_num_threads(cfg.num_threads)
+    seed_everything(cfg.seed)
+    run = RunContext(cfg, "dac")
+    all_demos, meta = load_demo_source(cfg.env, demo_path=cfg.demo_path, root=cfg.demo_root)
+
+    # -- demonstrations: first N episodes, validated, env reward dropped; as replay rows with absorbing entries --
+    demos = select_episodes(all_demos, cfg.num_demos)
+    demos = subsample(demos, cfg.subsample_every, generator=torch.Generator().manual_seed(cfg.seed))
+    probe_env = make_env(cfg.env)
+    action_spec = probe_env.action_spec_unbatched
+    if is_discrete(action_spec):
+        raise ValueError(f"dac: SAC needs continuous actions, {cfg.env} has {type(action_spec).__name__} actions.")
+    demos, obs_norm = prepare_demos(
+        demos, cfg.env, probe_env, batch_size=cfg.discriminator_batch_size, subsampled=cfg.subsample_every > 1
+    )
+    expert = dac_transitions(demos, absorbing=cfg.absorbing_state)
+
+    # -- networks: policy on observation_norm; twin Q and discriminator on [observation_norm, absorbing] -------
+    obs_dim = probe_env.observation_spec["observation"].shape[-1]
+    action_dim = action_spec.shape[-1]
+    hidden = tuple(cfg.hidden_sizes)
+    actor = make_actor(action_spec, obs_dim, hidden_sizes=hidden, activation=cfg.activation, in_key=NORM_KEY)
+    qvalue = make_dac_qvalue(obs_dim, action_dim, hidden_sizes=hidden)
+    disc_spec = reward_network_spec(
+        "make_discriminator",
+        obs_dim + 1,
+        action_dim,
+        inputs=cfg.discriminator_inputs,
+        hidden_sizes=list(cfg.discriminator_hidden_sizes),
+        observation_key=DAC_OBS_KEY,
+    )
+    discriminator = build_reward_network(disc_spec)
+
+    # -- the learned reward, applied to every sampled batch; the replay it prices ------------------------------
+    # DAC's reward log D - log(1 - D) is the logit itself: LearnedReward's identity form on the logit.
+    form, in_key = ("f", LOGITS_KEY) if cfg.reward_form == "logit" else (cfg.reward_form, None)
+    reward = LearnedReward(discriminator, form=form, in_key=in_key, normalize="none")
+    replay = make_agent_replay(cfg.buffer_size, cfg.batch_size, reward)
+
+    # -- losses and updates: discriminator (replay vs demos, gradient penalty), SAC ----------------------------
+    disc_generator = torch.Generator().manual_seed(cfg.seed + 1)
+    disc_loss = GAILDiscriminatorLoss(
+        discriminator,
+        expert_batch_size=cfg.discriminator_batch_size,
+        agent_batch_size=None,  # the replay sample is already uniform
+        gradient_penalty_coeff=cfg.gradient_penalty_coeff,
+        entropy_coeff=cfg.discriminator_entropy_coeff,
+        generator=disc_generator,
+    )
+    disc_optim = torch.optim.Adam(disc_loss.parameters(), lr=cfg.discriminator_lr)
+    disc_update = DiscriminatorUpdate(disc_loss, disc_optim, expert=expert, num_updates=1)
+    sac_loss = SACLoss(
+        actor,
+        qvalue,
+        num_qvalue_nets=2,
+        loss_function="l2",
+        alpha_init=cfg.alpha_init,
+        action_spec=action_spec,
+        reduction="none",  # per-row losses: absorbing rows are masked out of the actor loss
+        scalar_output_mode="exclude",
+    )
+    sac_loss.make_value_estimator(gamma=cfg.gamma)
+    target = SoftUpdate(sac_loss, tau=cfg.tau)
+    sac_optim = torch.optim.Adam(sac_loss.parameters(), lr=cfg.lr)
+    sac_update = SACUpdate(sac_loss, sac_optim, target, replay)
+
+    # -- the off-policy loop, then the final evaluation ---------------------------------------------------------
+    return run_dac(
+        cfg,
+        run,
+        argv,
+        actor=actor,
+        warmup_actor=uniform_random_actor(action_spec),
+        obs_norm=obs_norm,
+        meta=meta,
+        replay=replay,
+        discriminator_update=disc_update,
+        sac_update=sac_update,
+        demo_transitions=int(demos.shape[0]),
+        components={
+            "sac_loss": sac_loss,
+            "sac_optim": sac_optim,
+            "discriminator": discriminator,
+            "discriminator_optim": disc_optim,
+            "discriminator_generator": GeneratorState(disc_generator),
+        },
+    )
+
+
+if __name__ == "__main__":
+    run_cli(main)
