@@ -1,0 +1,209 @@
+"""DAC's parts: absorbing transitions, bootstrapping by flag, the reward priced per sampled batch, absorbing rows priced."""
+
+from __future__ import annotations
+
+import copy
+import warnings
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.objectives import SACLoss, SoftUpdate
+
+from torchrl_irl.collectors import GymVectorCollector
+from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
+from torchrl_irl.networks import make_actor
+from torchrl_irl.objectives.gail import GAILDiscriminatorLoss
+from torchrl_irl.rewards.networks import LOGITS_KEY, make_discriminator
+from torchrl_irl.rewards.transform import LearnedReward
+from torchrl_irl.trainers.dac import DACTrainer
+from torchrl_irl.trainers.dac_data import (
+    ABSORBING_KEY,
+    DAC_OBS_KEY,
+    dac_transitions,
+    make_agent_replay,
+    make_dac_qvalue,
+    uniform_random_actor,
+)
+from torchrl_irl.trainers.updates import DiscriminatorUpdate
+from torchrl_irl.trainers.updates_sac import SACUpdate
+
+
+def _ted(terminated: list[bool], truncated: list[bool], obs_dim: int = 2) -> TensorDict:
+    n = len(terminated)
+    return TensorDict(
+        {
+            NORM_KEY: torch.arange(n * obs_dim, dtype=torch.float32).reshape(n, obs_dim) + 1,
+            "action": torch.full((n, 1), 0.5),
+            "next": {
+                NORM_KEY: -torch.arange(n * obs_dim, dtype=torch.float32).reshape(n, obs_dim) - 1,
+                "terminated": torch.tensor(terminated).unsqueeze(-1),
+                "truncated": torch.tensor(truncated).unsqueeze(-1),
+            },
+        },
+        [n],
+    )
+
+
+def test_terminated_goes_to_absorbing_truncated_keeps_its_next_state():
+    td = _ted([False, True, False], [False, False, True])
+    rows = dac_transitions(td, absorbing=True)
+    assert rows.batch_size == (4,)  # one absorbing self-loop appended for the one termination
+    assert rows[ABSORBING_KEY].squeeze(-1).tolist() == [False, False, False, True]
+    assert rows["next", ABSORBING_KEY].squeeze(-1).tolist() == [False, True, False, True]
+    absorbing_obs = torch.tensor([0.0, 0.0, 1.0])
+    # the terminating transition: next state is s_a, no longer 'terminated' (it bootstraps into Q(s_a))
+    assert torch.equal(rows["next", DAC_OBS_KEY][1], absorbing_obs)
+    assert not rows["next", "terminated"].any() and not rows["next", "done"][1].item()
+    # the self-loop: s_a -> s_a with a zero action, bootstrapping
+    assert torch.equal(rows[DAC_OBS_KEY][3], absorbing_obs) and torch.equal(rows["action"][3], torch.zeros(1))
+    # the truncated transition keeps its real next state and its flag; real states carry indicator 0
+    assert rows["next", "truncated"].squeeze(-1).tolist() == [False, False, True, False]
+    assert torch.equal(rows["next", DAC_OBS_KEY][2], torch.cat([td["next", NORM_KEY][2], torch.zeros(1)]))
+    assert torch.equal(rows[DAC_OBS_KEY][:3, :2], td[NORM_KEY]) and not rows[DAC_OBS_KEY][:3, 2].any()
+    assert ("next", "reward") not in rows.keys(True)  # nothing priced at storage time
+
+    plain = dac_transitions(td, absorbing=False)
+    assert plain.batch_size == (3,) and plain["next", "terminated"].squeeze(-1).tolist() == [False, True, False]
+    assert not plain["next", ABSORBING_KEY].any()
+
+
+def test_dac_transitions_names_missing_keys():
+    with pytest.raises(KeyError, match="observation_norm"):
+        dac_transitions(TensorDict({"action": torch.zeros(2, 1)}, [2]), absorbing=True)
+
+
+def _sac(obs_dim: int = 2, seed: int = 0):
+    torch.manual_seed(seed)
+    spec = make_env("Pendulum-v1").action_spec_unbatched
+    actor = make_actor(spec, obs_dim, hidden_sizes=(8,), in_key=NORM_KEY)
+    qvalue = make_dac_qvalue(obs_dim, 1, hidden_sizes=(8,))
+    loss = SACLoss(
+        actor,
+        qvalue,
+        num_qvalue_nets=2,
+        loss_function="l2",
+        action_spec=spec,
+        reduction="none",
+        scalar_output_mode="exclude",
+    )
+    loss.make_value_estimator(gamma=0.9)
+    return loss, actor
+
+
+def test_truncated_and_absorbing_bootstrap_terminated_does_not():
+    """Q ≡ 1 everywhere and α ≈ 0: the target is r + γ·1 where it bootstraps and r where it does not."""
+    loss, _ = _sac()
+    with torch.no_grad():
+        for name, p in loss.named_parameters():
+            if "qvalue" in name:
+                p.zero_()
+                if name.endswith("bias") and p.shape == (2, 1):  # the output layer's bias of both Q-nets
+                    p.fill_(1.0)
+        loss.log_alpha.fill_(-50.0)
+    with warnings.catch_warnings():  # tau=1 (a hard copy) is legitimate here; TorchRL warns about it
+        warnings.simplefilter("ignore")
+        SoftUpdate(loss, tau=1.0).step()  # targets = the online nets
+    td = _ted([False, True, False], [False, False, True])
+    for absorbing, expected in ((True, [0.9, 0.9, 0.9, 0.9]), (False, [0.9, 0.0, 0.9])):
+        rows = dac_transitions(td, absorbing=absorbing)
+        rows.set(("next", "reward"), torch.zeros(rows.shape[0], 1))
+        q_loss = loss(rows)["loss_qvalue"]  # Σ over the 2 Q-nets of (Q − y)², Q = 1
+        torch.testing.assert_close(q_loss, 2 * (1 - torch.tensor(expected)) ** 2)
+
+
+def _tiny_run(env_id: str, *, absorbing: bool, frames: int, seed: int = 0):
+    """A tiny DACTrainer over the lean collector; returns the trainer, the discriminator and the SAC batches seen."""
+    torch.manual_seed(seed)
+    probe = make_env(env_id)
+    spec = probe.action_spec_unbatched
+    obs_dim = probe.observation_spec["observation"].shape[-1]
+    obs_norm = ObsNormStats(loc=torch.zeros(obs_dim), scale=torch.ones(obs_dim))
+    actor = make_actor(spec, obs_dim, hidden_sizes=(16,), in_key=NORM_KEY)
+    qvalue = make_dac_qvalue(obs_dim, spec.shape[-1], hidden_sizes=(16,))
+    disc = make_discriminator(obs_dim + 1, spec.shape[-1], hidden_sizes=(16,), observation_key=DAC_OBS_KEY)
+    reward = LearnedReward(disc, form="f", in_key=LOGITS_KEY)
+    replay = make_agent_replay(10_000, 32, reward)
+    expert_td = _ted([False] * 63 + [True], [False] * 64, obs_dim)
+    expert_td["action"] = torch.zeros(64, spec.shape[-1])
+    expert = dac_transitions(expert_td, absorbing=absorbing)
+    disc_loss = GAILDiscriminatorLoss(disc, expert_batch_size=32, agent_batch_size=None, gradient_penalty_coeff=10.0)
+    disc_update = DiscriminatorUpdate(
+        disc_loss, torch.optim.Adam(disc_loss.parameters(), lr=1e-2), expert=expert, num_updates=1
+    )
+    loss = SACLoss(
+        actor,
+        qvalue,
+        num_qvalue_nets=2,
+        loss_function="l2",
+        action_spec=spec,
+        reduction="none",
+        scalar_output_mode="exclude",
+    )
+    loss.make_value_estimator(gamma=0.99)
+    sac = SACUpdate(loss, torch.optim.Adam(loss.parameters(), lr=1e-3), SoftUpdate(loss, tau=0.05), replay)
+    collector = GymVectorCollector(
+        env_id, actor, num_envs=1, frames_per_batch=20, total_frames=frames, obs_norm=obs_norm, seed=seed
+    )
+    trainer = DACTrainer(
+        collector,
+        replay=replay,
+        discriminator_update=disc_update,
+        sac_update=sac,
+        actor=actor,
+        warmup_actor=uniform_random_actor(spec),
+        init_random_frames=20,
+        utd_ratio=0.5,
+        discriminator_every=1,
+        discriminator_batch_size=32,
+        absorbing=absorbing,
+        progress=False,
+    )
+    seen: list[dict] = []
+    snapshot = copy.deepcopy(disc)  # the discriminator as it was when the first rows were collected
+
+    def record(module, args):
+        batch = args[0]
+        with torch.no_grad():  # the discriminator *now*, i.e. after this round's discriminator step
+            now = disc(batch.select(*disc.in_keys).copy())[LOGITS_KEY]
+            then = snapshot(batch.select(*disc.in_keys).copy())[LOGITS_KEY]
+        seen.append({"batch": batch.clone(), "now": now, "then": then, "disc_steps": trainer.state.discriminator_steps})
+
+    loss.register_forward_pre_hook(record)
+    return trainer, seen
+
+
+def test_sac_reward_is_the_current_discriminator_on_the_sampled_batch():
+    trainer, seen = _tiny_run("Pendulum-v1", absorbing=True, frames=80)
+    trainer.train()
+    assert trainer.state.sac_steps == 30 and len(seen) == 30  # (80 − 20) · 0.5
+    for rec in seen:
+        assert rec["disc_steps"] >= 1
+        torch.testing.assert_close(rec["batch"]["next", "reward"], rec["now"], rtol=0, atol=0)
+    # the discriminator moved (lr 1e-2): the price is not the one a stored reward would have kept
+    assert not torch.allclose(seen[-1]["batch"]["next", "reward"], seen[-1]["then"])
+
+
+def test_absorbing_transitions_are_stored_sampled_and_priced():
+    """InvertedPendulum under random actions falls within a few dozen steps: every fall adds an absorbing row."""
+    trainer, seen = _tiny_run("InvertedPendulum-v5", absorbing=True, frames=200, seed=1)
+    trainer.train()
+    st = trainer.state
+    assert st.saw_termination and st.absorbing_entries >= 3
+    stored = trainer.replay[:]  # without the sample-time transform
+    assert int(stored[ABSORBING_KEY].sum()) == st.absorbing_entries == int(stored["next", ABSORBING_KEY].sum()) // 2
+    rows = [r for r in seen if r["batch"][ABSORBING_KEY].any()]
+    assert rows, "no SAC batch sampled an absorbing row"
+    for rec in rows:
+        mask = rec["batch"][ABSORBING_KEY].squeeze(-1)
+        reward = rec["batch"]["next", "reward"][mask]
+        torch.testing.assert_close(reward, rec["now"][mask], rtol=0, atol=0)
+        assert torch.allclose(reward, reward[0].expand_as(reward))  # one state, one action (0): one price
+        obs = rec["batch"][DAC_OBS_KEY][mask]
+        assert torch.equal(obs[:, -1], torch.ones(len(obs))) and not obs[:, :-1].any()
+
+
+def test_terminations_without_absorbing_state_raise():
+    trainer, _ = _tiny_run("InvertedPendulum-v5", absorbing=False, frames=200, seed=1)
+    with pytest.raises(ValueError, match="variable horizon"):
+        trainer.train()
