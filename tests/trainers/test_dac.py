@@ -190,7 +190,7 @@ def test_absorbing_transitions_are_stored_sampled_and_priced():
     trainer.train()
     st = trainer.state
     assert st.saw_termination and st.absorbing_entries >= 3
-    stored = trainer.replay[:]  # without the sample-time transform
+    stored = trainer.replay.storage[: len(trainer.replay)]  # the stored rows, without the sample-time pricing
     assert int(stored[ABSORBING_KEY].sum()) == st.absorbing_entries == int(stored["next", ABSORBING_KEY].sum()) // 2
     rows = [r for r in seen if r["batch"][ABSORBING_KEY].any()]
     assert rows, "no SAC batch sampled an absorbing row"
