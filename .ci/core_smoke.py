@@ -49,6 +49,9 @@ SMOKE["bc"] += ["final_eval_episodes=1", "hidden_sizes=[16,16]"]
 SMOKE["dagger"] += ["num_steps_initial=40", "num_steps_per_round=20", "val_episodes=4", "final_eval_episodes=4"]
 SMOKE["trpo"] += ["hidden_sizes=[16,16]", "critic_epochs=1", "eval_episodes=1", "final_eval_episodes=1"]
 SMOKE["expert"] += ["batch_size=32", "eval_interval=100000", "eval_episodes=1", "hidden_sizes=[16,16]"]
+SMOKE["dac"] = ["env=Pendulum-v1", "num_demos=2", "total_frames=200", "init_random_frames=100", "frames_per_batch=50"]
+SMOKE["dac"] += ["hidden_sizes=[16,16]", "batch_size=32", "discriminator_batch_size=32", "buffer_size=200"]
+SMOKE["dac"] += ["eval_interval=200", "eval_episodes=1", "final_eval_episodes=1", "progress=false"]
 
 # Run a recipe file as __main__ with some top-level packages made unimportable (the --block simulation), as
 # when they are not installed.
