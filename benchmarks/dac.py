@@ -18,6 +18,7 @@ import argparse
 import json
 import logging
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -134,7 +135,7 @@ def main() -> None:
     parser.add_argument("--extra", nargs="*", default=[], help="more recipe overrides (key=value)")
     parser.add_argument("--render-only", action="store_true", help="render the raw JSON from the run as it is")
     a = parser.parse_args()
-    a.argv = [x for x in os.sys.argv[1:] if x != "--render-only"]
+    a.argv = [x for x in sys.argv[1:] if x != "--render-only"]
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     log_dir = ROOT / "runs" / "benchmarks"
     name = _run_name(a.env, a.num_demos, a.seed)
