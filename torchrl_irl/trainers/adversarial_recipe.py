@@ -418,7 +418,7 @@ def build_policy_update(
             normalize_advantage=cfg.normalize_advantage,
             loss_critic_type=cfg.loss_critic_type,
         )
-        optimizer = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr)
+        optimizer = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr, fused=True)  # as PPO: one kernel
         update = TRPOUpdate(
             loss,
             optimizer,

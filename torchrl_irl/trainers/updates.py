@@ -21,12 +21,14 @@ import torch
 import torchrl
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule
+from tensordict.nn.distributions import AddStateIndependentNormalScale
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.utils import distance_loss
 
 from torchrl_irl.modules import TensorActor, analytic_entropy
 from torchrl_irl.objectives.trpo import TRPOLoss
 from torchrl_irl.rewards.absorbing import AbsorbingState
+from torchrl_irl.trainers.backprop import FlatGrads, FusedAdamStep, TanhMLP, l2_value_grad
 
 logger = logging.getLogger(__name__)
 
@@ -173,6 +175,14 @@ class PPOUpdate:
     ``tests/trainers/test_adversarial.py`` checks that both paths give the same parameters. Otherwise, or with
     ``fast=False``, ``loss(minibatch)`` is called on TensorDict minibatches.
 
+    With ``manual_backward=True`` (the default) and tanh MLPs for both networks (``make_actor(...,
+    activation="tanh", state_dependent_scale=False)``, ``make_value``), an ``"l2"`` critic loss and no compilation,
+    the fast path also skips autograd: the same objective's gradient is written out
+    (:mod:`torchrl_irl.trainers.backprop`) into one flat gradient buffer that holds every parameter's ``.grad``,
+    the norm is clipped on that buffer, and ``optimizer`` steps as usual. It computes the same gradients as
+    autograd up to float rounding (tested against ``ClipPPOLoss``, clipped and unclipped ratios, a clamped scale).
+    ``manual_reason`` says why it is off when it is.
+
     Args:
         loss: the ClipPPOLoss (its actor and critic are the trained modules).
         optimizer: over ``loss.parameters()``.
@@ -184,7 +194,8 @@ class PPOUpdate:
         generator: random source of the permutations (checkpoint it).
         fast: use the tensor-level path when the configuration allows it.
         compile: ``torch.compile`` the fast path's minibatch loss (pays a one-off compilation, tens of seconds on a
-            laptop CPU; ``benchmarks/throughput.py --compile`` measures whether it pays back).
+            laptop CPU; ``benchmarks/throughput.py --compile`` measures whether it pays back). Implies autograd.
+        manual_backward: on the fast path, use the written-out gradients when the networks allow it.
     """
 
     def __init__(
@@ -198,6 +209,7 @@ class PPOUpdate:
         generator: torch.Generator | None = None,
         fast: bool = True,
         compile: bool = False,
+        manual_backward: bool = True,
     ) -> None:
         if num_epochs < 1 or minibatch_size < 1:
             raise ValueError(f"ppo_epochs and minibatch_size must be >= 1, got {num_epochs}, {minibatch_size}.")
@@ -228,6 +240,29 @@ class PPOUpdate:
             logger.warning(
                 "PPOUpdate: compile=True needs the tensor fast path (%s); running eagerly.", self.fast_reason
             )
+        self.manual_reason = (
+            "fast path off"
+            if not self.fast
+            else "manual_backward=False"
+            if not manual_backward
+            else "compile=True"
+            if compile
+            else self._manual_unsupported()
+        )
+        self.manual = self.manual_reason is None
+        if manual_backward and self.fast and not self.manual:
+            logger.info("PPOUpdate: written-out gradients off (%s); the fast path uses autograd.", self.manual_reason)
+        if self.manual:
+            actor_net = self.actor.net
+            self._actor_mlp, self._critic_mlp = TanhMLP(actor_net[0]), TanhMLP(self.critic_net)
+            self._log_std = actor_net[1].state_independent_scale
+            self._scale_lb = float(actor_net[1].scale_lb)
+            self._grads = FlatGrads(self.params)
+            self._grad_actor = self._grads.of(self._actor_mlp.parameters())
+            self._grad_critic = self._grads.of(self._critic_mlp.parameters())
+            (self._grad_log_std,) = self._grads.of([self._log_std])
+            # a fused torch.optim.Adam (the recipes') is stepped through its kernel; any other optimiser by step()
+            self._adam = None if FusedAdamStep.unsupported(optimizer) else FusedAdamStep(optimizer)
 
     def _fast_unsupported(self) -> str | None:
         loss = self.loss
@@ -266,6 +301,30 @@ class PPOUpdate:
             return "critic writes other keys than the loss's value key"
         return None
 
+    def _manual_unsupported(self) -> str | None:
+        net = self.actor.net
+        if not self.actor.tanh_normal or self.actor._dist_args != [("loc", 0), ("scale", 1)]:
+            return "the actor is not a TanhNormal over (loc, scale)"
+        if not (isinstance(net, torch.nn.Sequential) and len(net) == 2):
+            return "the actor network is not Sequential(MLP, AddStateIndependentNormalScale)"
+        head = net[1]
+        if type(head) is not AddStateIndependentNormalScale or head.scale_mapping != "exp":
+            return "the actor's scale is not AddStateIndependentNormalScale(scale_mapping='exp')"
+        if not isinstance(head.state_independent_scale, torch.nn.Parameter) or head._forward_hooks:
+            return "the actor's log-std is not a plain parameter"
+        for what, mlp in (("actor", net[0]), ("critic", self.critic_net)):
+            reason = TanhMLP.unsupported(mlp)
+            if reason is not None:
+                return f"{what}: {reason}"
+        if self.loss.loss_critic_type != "l2":
+            return f"loss_critic_type={self.loss.loss_critic_type!r} (written out for 'l2')"
+        owned = [*TanhMLP(net[0]).parameters(), head.state_independent_scale, *TanhMLP(self.critic_net).parameters()]
+        if len({id(p) for p in owned}) != len(owned) or {id(p) for p in owned} != {id(p) for p in self.params}:
+            return "the trained parameters are not exactly the actor MLP, its log-std and the critic MLP"
+        if len({(p.dtype, p.device) for p in owned}) != 1:
+            return "parameters of several dtypes or devices"
+        return None
+
     def __call__(self, batch: TensorDictBase) -> dict[str, float]:
         keys = self.loss.tensor_keys
         flat = batch.reshape(-1)
@@ -288,12 +347,29 @@ class PPOUpdate:
                 )
             )
             data = flat.select(*needed)
+        if self.manual:
+            self._grads.install()  # a zero_grad(set_to_none=True) elsewhere may have dropped the views
+            if self._adam is not None:
+                self._adam.refresh()  # a resume may have replaced the optimiser's state tensors
+            step = self.optimizer.step if self._adam is None else self._adam.step
         for _ in range(self.num_epochs):
             perm = torch.randperm(n, generator=self.generator)
             if self.fast:
                 # One gather per epoch; the minibatches are then contiguous slices (the same rows as perm.split).
                 shuffled = {k: v[perm] for k, v in data.items()}
+            if self.manual:
+                shuffled["advantage"] = self._normalized_advantages(shuffled["advantage"])
             for start, idx in zip(range(0, n, self.minibatch_size), perm.split(self.minibatch_size), strict=True):
+                if self.manual:
+                    mb = {k: v[start : start + self.minibatch_size] for k, v in shuffled.items()}
+                    total, diag = self._manual_minibatch(mb, *self._clip_bounds, self.loss.critic_coeff)
+                    if not self.guard.ok(total):
+                        continue
+                    if self.max_grad_norm is not None:
+                        logs["grad_norm"].append(self._grads.clip_norm_(self.max_grad_norm))
+                    step()
+                    logs["diag"].append(diag)
+                    continue
                 if self.fast:
                     mb = {k: v[start : start + self.minibatch_size] for k, v in shuffled.items()}
                     total, diag = self._minibatch_loss(mb, *self._clip_bounds, self.loss.critic_coeff)
@@ -379,6 +455,70 @@ class PPOUpdate:
         return loss_objective + loss_critic, diag
 
 
+    def _normalized_advantages(self, advantage: torch.Tensor) -> torch.Tensor:
+        """ClipPPOLoss's per-minibatch standardisation (unbiased std, clamped at float32 resolution) of every
+        minibatch of an epoch's shuffled advantages at once: full minibatches as one ``[k, minibatch, ...]`` view."""
+        if not self.loss.normalize_advantage:
+            return advantage
+        eps = torch.finfo(torch.float).resolution
+        out = torch.empty_like(advantage)
+        size, n = self.minibatch_size, advantage.shape[0]
+        full = n // size * size
+        if full:
+            blocks = advantage[:full].reshape(n // size, size, *advantage.shape[1:])
+            dims = tuple(range(1, blocks.ndim))
+            mean, std = blocks.mean(dims, keepdim=True), blocks.std(dims, keepdim=True).clamp_min(eps)
+            out[:full] = ((blocks - mean) / std).reshape(full, *advantage.shape[1:])
+        if full < n:
+            rest = advantage[full:]
+            out[full:] = (rest - rest.mean()) / rest.std().clamp_min(eps) if rest.numel() > 1 else rest
+        return out
+
+    @torch.no_grad()
+    def _manual_minibatch(
+        self, mb: dict[str, torch.Tensor], clip_low: torch.Tensor, clip_high: torch.Tensor, critic_coeff: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`_minibatch_loss_eager`'s objective and its gradient, written into the flat ``.grad`` buffer.
+
+        Note:
+            With ``u = atanh``-inverted actions, ``d = u − loc``, ``σ = max(exp θ, lb)`` and
+            ``log π = Σ_j [−d_j²/(2σ_j²) − log σ_j] − const − C(a)``: ``∂ log π/∂loc = d/σ²`` and
+            ``∂ log π/∂θ = (d²/σ² − 1)·[exp θ ≥ lb]``. For ``w = log π − log π_old`` the clipped objective
+            ``−mean(min(e^w A, e^{clip(w)} A))`` has ``∂/∂w = −m e^w A / B`` with ``m = 1`` inside the clip range
+            (both terms are equal there), and outside it ``m = 1`` where the unclipped term is the smaller, ``0``
+            where it is the larger -- autograd's rules for ``minimum`` and ``clamp`` (zero gradient outside
+            ``[low, high]``). Autograd splits a tie outside the range (``m = ½``); such a tie needs ``A = 0``,
+            where the gradient is 0 either way, so ``m = [e^w A ≤ e^{clip(w)} A]`` covers every case.
+        """
+        advantage = mb["advantage"]  # standardised per minibatch by _normalized_advantages
+        loc, actor_inputs = self._actor_mlp.forward(mb["actor_in"])
+        raw_scale = self._log_std.exp()
+        scale = raw_scale.clamp_min(self._scale_lb)
+        inv_var = scale.square().reciprocal()
+        diff = mb["lp_u"] - loc
+        diff_sq = diff.square()
+        log_prob = (
+            (diff_sq * (-0.5 * inv_var)).sum(-1)
+            - (scale.log().sum() + diff.shape[-1] * math.log(math.sqrt(2 * math.pi)))
+            - mb["lp_jacobian"]
+        )
+        log_weight = (log_prob - mb["log_prob"]).unsqueeze(-1)
+        gain1 = log_weight.exp() * advantage
+        log_weight_clip = log_weight.clamp(clip_low, clip_high)
+        gain2 = log_weight_clip.exp() * advantage
+        loss_objective = -torch.minimum(gain1, gain2).mean()
+        d_log_prob = (gain1 * (gain1 <= gain2)).squeeze(-1).mul_(-1.0 / gain1.shape[0])
+        self._actor_mlp.backward(d_log_prob.unsqueeze(-1) * diff * inv_var, actor_inputs, self._grad_actor)
+        d_log_std = (d_log_prob @ diff_sq) * inv_var - d_log_prob.sum()
+        torch.mul(d_log_std, raw_scale >= self._scale_lb, out=self._grad_log_std)
+        value, critic_inputs = self._critic_mlp.forward(mb["critic_in"])
+        loss_critic, d_value = l2_value_grad(value, mb["value_target"], critic_coeff)
+        self._critic_mlp.backward(d_value, critic_inputs, self._grad_critic)
+        clip_fraction = (log_weight_clip != log_weight).to(log_weight.dtype).mean()
+        diag = torch.stack([loss_objective, loss_critic, (-log_weight).mean(), clip_fraction])
+        return loss_objective + loss_critic, diag
+
+
 class TRPOUpdate:
     """One :meth:`TRPOLoss.policy_step` (natural-gradient step under a KL bound) and a separate value fit.
 
@@ -390,6 +530,9 @@ class TRPOUpdate:
         critic_epochs: passes of minibatch regression on ``loss_critic`` after the policy step.
         critic_minibatch_size: transitions per value step.
         generator: random source of the permutations (checkpoint it).
+        manual_backward: fit a tanh-MLP critic (``make_value``) with an ``"l2"``, ``"mean"`` loss by written-out
+            gradients (:mod:`torchrl_irl.trainers.backprop`) on plain-tensor minibatches, the same rows and the same
+            loss as ``loss.loss_critic`` on TensorDict minibatches (tested); ``manual_reason`` says why not.
     """
 
     def __init__(
@@ -400,6 +543,7 @@ class TRPOUpdate:
         critic_epochs: int,
         critic_minibatch_size: int,
         generator: torch.Generator | None = None,
+        manual_backward: bool = True,
     ) -> None:
         self.loss = loss
         self.critic_optimizer = critic_optimizer
@@ -407,22 +551,45 @@ class TRPOUpdate:
         self.critic_minibatch_size = int(critic_minibatch_size)
         self.generator = generator
         self.rejected_steps = 0
+        self.manual_reason = self._manual_unsupported() if manual_backward else "manual_backward=False"
+        self.manual = self.manual_reason is None
+        if manual_backward and not self.manual:
+            logger.info("TRPOUpdate: written-out value-fit gradients off (%s).", self.manual_reason)
+        if self.manual:
+            critic = loss.critic_network
+            self._critic_mlp, self._critic_in_key = TanhMLP(critic.module), critic.in_keys[0]
+            self._grads = FlatGrads(self._critic_mlp.parameters())
+            self._grad_views = self._grads.views
+            self._adam = None if FusedAdamStep.unsupported(critic_optimizer) else FusedAdamStep(critic_optimizer)
+
+    def _manual_unsupported(self) -> str | None:
+        loss, critic = self.loss, self.loss.critic_network
+        if not isinstance(critic, TensorDictModule) or len(critic.in_keys) != 1:
+            return "the critic is not a one-input TensorDictModule"
+        if list(critic.out_keys) != [loss.tensor_keys.value]:
+            return "the critic writes other keys than the loss's value key"
+        reason = TanhMLP.unsupported(critic.module)
+        if reason is not None:
+            return f"critic: {reason}"
+        if loss.loss_critic_type != "l2" or loss.reduction != "mean":
+            return f"loss_critic_type={loss.loss_critic_type!r}, reduction={loss.reduction!r} (needs 'l2', 'mean')"
+        owned = {id(p) for p in TanhMLP(critic.module).parameters()}
+        trained = {id(p) for group in self.critic_optimizer.param_groups for p in group["params"]}
+        if owned != trained:
+            return "the critic optimiser's parameters are not exactly the critic MLP's"
+        return None
 
     def __call__(self, batch: TensorDictBase) -> dict[str, float]:
         info = self.loss.policy_step(batch)
         self.rejected_steps += int(not bool(info["step_accepted"]))
         keys = self.loss.tensor_keys
         flat = batch.reshape(-1)
-        data = flat.select(*self.loss.critic_network.in_keys, keys.value_target)
         n = flat.batch_size[0]
-        critic_losses = []
-        for _ in range(self.critic_epochs):
-            for idx in torch.randperm(n, generator=self.generator).split(self.critic_minibatch_size):
-                value_loss = self.loss.loss_critic(data[idx])
-                self.critic_optimizer.zero_grad(set_to_none=True)
-                value_loss.backward()
-                self.critic_optimizer.step()
-                critic_losses.append(value_loss.detach())
+        target = flat.get(keys.value_target)
+        if self.manual and target.shape == (n, 1):
+            critic_losses = self._manual_value_fit(flat.get(self._critic_in_key), target, n)
+        else:
+            critic_losses = self._value_fit(flat.select(*self.loss.critic_network.in_keys, keys.value_target), n)
         return {
             "policy/kl": float(info["kl"]),
             "policy/entropy": float(info["entropy"]),
@@ -434,6 +601,37 @@ class TRPOUpdate:
             "policy/actual_improvement": float(info["actual_improvement"]),
             "policy/rejected_steps": float(self.rejected_steps),
         }
+
+    def _value_fit(self, data: TensorDictBase, n: int) -> list[torch.Tensor]:
+        critic_losses = []
+        for _ in range(self.critic_epochs):
+            for idx in torch.randperm(n, generator=self.generator).split(self.critic_minibatch_size):
+                value_loss = self.loss.loss_critic(data[idx])
+                self.critic_optimizer.zero_grad(set_to_none=True)
+                value_loss.backward()
+                self.critic_optimizer.step()
+                critic_losses.append(value_loss.detach())
+        return critic_losses
+
+    @torch.no_grad()
+    def _manual_value_fit(self, critic_in: torch.Tensor, target: torch.Tensor, n: int) -> list[torch.Tensor]:
+        # The rows of _value_fit (one permutation per epoch, split into minibatches), gathered once per epoch.
+        self._grads.install()
+        if self._adam is not None:
+            self._adam.refresh()
+        step = self.critic_optimizer.step if self._adam is None else self._adam.step
+        size = self.critic_minibatch_size
+        critic_losses = []
+        for _ in range(self.critic_epochs):
+            perm = torch.randperm(n, generator=self.generator)
+            xs, ts = critic_in[perm], target.detach()[perm]
+            for start in range(0, n, size):
+                value, inputs = self._critic_mlp.forward(xs[start : start + size])
+                value_loss, d_value = l2_value_grad(value, ts[start : start + size])
+                self._critic_mlp.backward(d_value, inputs, self._grad_views)
+                step()
+                critic_losses.append(value_loss)
+        return critic_losses
 
     def state_dict(self) -> dict[str, int]:
         return {"rejected_steps": self.rejected_steps}
