@@ -29,12 +29,14 @@ def test_tanh_mlp_backward_is_autograd(cells):
     net = MLP(in_features=5, out_features=3, num_cells=cells, activation_class=nn.Tanh)
     mlp = TanhMLP(net)
     x, grad_out = torch.randn(32, 5), torch.randn(32, 3)
-    out, inputs = mlp.forward(x)
+    with torch.no_grad():
+        out, inputs = mlp.forward(x)
     ref = net(x)
     torch.testing.assert_close(out, ref, rtol=0, atol=1e-6)
     ref.backward(grad_out)
     grads = [torch.empty_like(p) for p in mlp.parameters()]
-    mlp.backward(grad_out, inputs, grads)
+    with torch.no_grad():
+        mlp.backward(grad_out, inputs, grads)
     for g, p in zip(grads, mlp.parameters(), strict=True):
         torch.testing.assert_close(g, p.grad, rtol=1e-5, atol=1e-6)
 
@@ -170,7 +172,8 @@ def test_manual_ppo_gradient_is_clip_ppo_loss_gradient(clamped_scale):
     ref = torch.autograd.grad(out["loss_objective"] + out["loss_critic"], params)
     data = update._fast_data(td)
     data["advantage"] = update._normalized_advantages(data["advantage"])
-    total, diag = update._manual_minibatch(data, *loss._clip_bounds, loss.critic_coeff)
+    with torch.no_grad():
+        total, diag = update._manual_minibatch(data, *loss._clip_bounds, loss.critic_coeff)
     torch.testing.assert_close(total, (out["loss_objective"] + out["loss_critic"]).detach(), rtol=1e-5, atol=1e-6)
     torch.testing.assert_close(diag[3], out["clip_fraction"])
     for p, r in zip(params, ref, strict=True):

@@ -74,9 +74,9 @@ class TanhMLP:
         """Weights and biases, first layer first (``[W1, b1, W2, b2, ...]``)."""
         return [t for layer in self.layers for t in (layer.weight, layer.bias)]
 
-    @torch.no_grad()
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
-        """``(output, inputs of every layer)``; no autograd graph is recorded."""
+        """``(output, inputs of every layer)``. Call under ``torch.no_grad()`` (the hot paths enter it once per
+        batch, not once per call): the parameters require grad, so autograd would otherwise record a graph."""
         inputs = []
         h = x
         last = len(self.layers) - 1
@@ -87,10 +87,10 @@ class TanhMLP:
                 h = torch.tanh(h)
         return h, inputs
 
-    @torch.no_grad()
     def backward(self, grad_out: torch.Tensor, inputs: list[torch.Tensor], grads: list[torch.Tensor]) -> None:
         """Write ``∂L/∂W``, ``∂L/∂b`` of every layer into ``grads`` (ordered as :meth:`parameters`) for the output
-        gradient ``grad_out`` (``∂L/∂output``) of the :meth:`forward` call that returned ``inputs``."""
+        gradient ``grad_out`` (``∂L/∂output``) of the :meth:`forward` call that returned ``inputs``. Call under
+        ``torch.no_grad()``: ``out=`` into the ``.grad`` views of parameters is refused under autograd."""
         dz = grad_out
         for i in range(len(self.layers) - 1, -1, -1):
             h_in = inputs[i]

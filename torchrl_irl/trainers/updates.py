@@ -348,28 +348,14 @@ class PPOUpdate:
             )
             data = flat.select(*needed)
         if self.manual:
-            self._grads.install()  # a zero_grad(set_to_none=True) elsewhere may have dropped the views
-            if self._adam is not None:
-                self._adam.refresh()  # a resume may have replaced the optimiser's state tensors
-            step = self.optimizer.step if self._adam is None else self._adam.step
-        for _ in range(self.num_epochs):
+            with torch.no_grad():
+                self._manual_epochs(data, n, logs)
+        for _ in range(0 if self.manual else self.num_epochs):
             perm = torch.randperm(n, generator=self.generator)
             if self.fast:
                 # One gather per epoch; the minibatches are then contiguous slices (the same rows as perm.split).
                 shuffled = {k: v[perm] for k, v in data.items()}
-            if self.manual:
-                shuffled["advantage"] = self._normalized_advantages(shuffled["advantage"])
             for start, idx in zip(range(0, n, self.minibatch_size), perm.split(self.minibatch_size), strict=True):
-                if self.manual:
-                    mb = {k: v[start : start + self.minibatch_size] for k, v in shuffled.items()}
-                    total, diag = self._manual_minibatch(mb, *self._clip_bounds, self.loss.critic_coeff)
-                    if not self.guard.ok(total):
-                        continue
-                    if self.max_grad_norm is not None:
-                        logs["grad_norm"].append(self._grads.clip_norm_(self.max_grad_norm))
-                    step()
-                    logs["diag"].append(diag)
-                    continue
                 if self.fast:
                     mb = {k: v[start : start + self.minibatch_size] for k, v in shuffled.items()}
                     total, diag = self._minibatch_loss(mb, *self._clip_bounds, self.loss.critic_coeff)
@@ -454,6 +440,30 @@ class PPOUpdate:
             )
         return loss_objective + loss_critic, diag
 
+    def _manual_epochs(self, data: dict[str, torch.Tensor], n: int, logs: dict[str, list]) -> None:
+        """The epochs of the written-out path (under ``torch.no_grad``): the rows of the other paths (one
+        permutation per epoch, consecutive minibatches), gathered and split once per epoch."""
+        self._grads.install()  # a zero_grad(set_to_none=True) elsewhere may have dropped the views
+        if self._adam is not None:
+            self._adam.refresh()  # a resume may have replaced the optimiser's state tensors
+        step = self.optimizer.step if self._adam is None else self._adam.step
+        clip_low, clip_high = self._clip_bounds
+        critic_coeff = self.loss.critic_coeff
+        for _ in range(self.num_epochs):
+            perm = torch.randperm(n, generator=self.generator)
+            shuffled = {k: v[perm] for k, v in data.items()}
+            shuffled["advantage"] = self._normalized_advantages(shuffled["advantage"])
+            chunks = {k: v.split(self.minibatch_size) for k, v in shuffled.items()}
+            for i in range(len(chunks["advantage"])):
+                total, diag = self._manual_minibatch(
+                    {k: v[i] for k, v in chunks.items()}, clip_low, clip_high, critic_coeff
+                )
+                if not self.guard.ok(total):
+                    continue
+                if self.max_grad_norm is not None:
+                    logs["grad_norm"].append(self._grads.clip_norm_(self.max_grad_norm))
+                step()
+                logs["diag"].append(diag)
 
     def _normalized_advantages(self, advantage: torch.Tensor) -> torch.Tensor:
         """ClipPPOLoss's per-minibatch standardisation (unbiased std, clamped at float32 resolution) of every
@@ -474,11 +484,11 @@ class PPOUpdate:
             out[full:] = (rest - rest.mean()) / rest.std().clamp_min(eps) if rest.numel() > 1 else rest
         return out
 
-    @torch.no_grad()
     def _manual_minibatch(
         self, mb: dict[str, torch.Tensor], clip_low: torch.Tensor, clip_high: torch.Tensor, critic_coeff: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """:meth:`_minibatch_loss_eager`'s objective and its gradient, written into the flat ``.grad`` buffer.
+        """:meth:`_minibatch_loss_eager`'s objective and its gradient, written into the flat ``.grad`` buffer (call
+        under ``torch.no_grad()``).
 
         Note:
             With ``u = atanh``-inverted actions, ``d = u − loc``, ``σ = max(exp θ, lb)`` and
