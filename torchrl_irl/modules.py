@@ -4,6 +4,8 @@
   collector's per-step policy call, the PPO fast path's minibatch loss, GCL's trajectory log-densities);
 * :func:`analytic_kl`, :func:`analytic_entropy` -- closed forms through tanh/affine output transforms (TRPO's
   trust region, the policy entropy every update logs);
+* :class:`TanhMLP` -- a TorchRL ``MLP`` of ``Linear``/``Tanh`` layers on plain tensors, with its backward pass
+  written out (the PPO and value-fit steps of :mod:`torchrl_irl.trainers.updates`, the collector's policy call);
 * :func:`policy_log_prob`, :func:`check_stochastic_actor` -- ``log π(a|s)`` of stored actions under the current
   policy with tanh-bound actions clamped (AIRL's discriminator and ``LearnedReward(form="airl")``).
 
@@ -17,13 +19,16 @@ import math
 from collections.abc import Callable
 
 import torch
+import torch.nn.functional as F
 from tensordict import TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModule, TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torch import distributions as D
+from torch import nn
 from torchrl.modules.distributions import Delta, TanhDelta, TanhNormal
 
 __all__ = [
+    "TanhMLP",
     "TensorActor",
     "analytic_entropy",
     "analytic_kl",
@@ -205,6 +210,86 @@ def policy_log_prob(
 # --------------------------------------------------------------------------------------------------------------
 
 
+class TanhMLP:
+    """A ``Linear`` → ``Tanh`` → … → ``Linear`` network on plain tensors, with its backward pass written out.
+
+    The parameters are the module's own (shared, not copied): an optimiser stepping the module steps this too.
+
+    Args:
+        net: an ``nn.Sequential`` (e.g. TorchRL's ``MLP(..., activation_class=nn.Tanh)``) of ``nn.Linear`` layers
+            with biases and one ``nn.Tanh`` between consecutive layers, no activation after the last.
+
+    Raises:
+        TypeError: for any other structure (see :meth:`unsupported`).
+    """
+
+    def __init__(self, net: nn.Module) -> None:
+        reason = self.unsupported(net)
+        if reason is not None:
+            raise TypeError(f"TanhMLP: {reason}.")
+        self.layers: list[nn.Linear] = [m for m in net if isinstance(m, nn.Linear)]
+
+    @staticmethod
+    def unsupported(net: nn.Module) -> str | None:
+        """Why ``net`` is not a plain tanh MLP (``None`` if it is)."""
+        if not isinstance(net, nn.Sequential):
+            return f"expected an nn.Sequential of Linear/Tanh layers, got {type(net).__name__}"
+        # TorchRL's MLP reshapes its output when out_features is a shape, and concatenates several inputs.
+        if not isinstance(getattr(net, "out_features", 1), int):
+            return "the MLP's out_features is a shape (its output is reshaped)"
+        children = list(net)
+        kinds = [type(m) for m in children]
+        expected = [nn.Linear if i % 2 == 0 else nn.Tanh for i in range(len(children))]
+        if not children or kinds != expected or len(children) % 2 == 0:
+            return f"expected Linear, Tanh, Linear, ..., Linear, got {[k.__name__ for k in kinds]}"
+        for m in [net, *children]:
+            if m._forward_hooks or m._forward_pre_hooks or m._backward_hooks:
+                return f"{type(m).__name__} has hooks"
+        for m in children[::2]:
+            if m.bias is None:
+                return "a Linear layer without bias"
+        return None
+
+    def parameters(self) -> list[nn.Parameter]:
+        """Weights and biases, first layer first (``[W1, b1, W2, b2, ...]``)."""
+        return [t for layer in self.layers for t in (layer.weight, layer.bias)]
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """``(output, inputs of every layer)``. Call under ``torch.no_grad()`` (the hot paths enter it once per
+        batch, not once per call): the parameters require grad, so autograd would otherwise record a graph."""
+        inputs = []
+        h = x
+        last = len(self.layers) - 1
+        for i, layer in enumerate(self.layers):
+            inputs.append(h)
+            h = F.linear(h, layer.weight, layer.bias)
+            if i < last:
+                h = torch.tanh(h)
+        return h, inputs
+
+    def output(self, x: torch.Tensor) -> torch.Tensor:
+        """The network's output alone (no activations kept; with autograd if enabled)."""
+        last = len(self.layers) - 1
+        for i, layer in enumerate(self.layers):
+            x = F.linear(x, layer.weight, layer.bias)
+            if i < last:
+                x = torch.tanh(x)
+        return x
+
+    def backward(self, grad_out: torch.Tensor, inputs: list[torch.Tensor], grads: list[torch.Tensor]) -> None:
+        """Write ``∂L/∂W``, ``∂L/∂b`` of every layer into ``grads`` (ordered as :meth:`parameters`) for the output
+        gradient ``grad_out`` (``∂L/∂output``) of the :meth:`forward` call that returned ``inputs``. Call under
+        ``torch.no_grad()``: ``out=`` into the ``.grad`` views of parameters is refused under autograd."""
+        dz = grad_out
+        for i in range(len(self.layers) - 1, -1, -1):
+            h_in = inputs[i]
+            torch.mm(dz.t(), h_in, out=grads[2 * i])
+            torch.sum(dz, 0, out=grads[2 * i + 1])
+            if i > 0:
+                # h_in = tanh(z_{i-1}): dL/dz_{i-1} = (dz W_i) (1 - h_in²)
+                dz = torch.ops.aten.tanh_backward(torch.mm(dz, self.layers[i].weight), h_in)
+
+
 class TensorActor:
     """A TorchRL probabilistic actor run on plain tensors, with its own modules and distribution class.
 
@@ -272,6 +357,23 @@ class TensorActor:
             high = torch.as_tensor(self.distribution_kwargs.get("high", 1.0))
             self._affine = bool((high != 1.0).any() or (low != -1.0).any())
             self._affine_loc, self._affine_scale = (high + low) / 2, (high - low) / 2
+        self._plain = self._plain_head()
+
+    def _plain_head(self) -> tuple[TanhMLP, nn.Module] | None:
+        """``(mlp, scale head)`` when the network is ``Sequential(tanh MLP, AddStateIndependentNormalScale)``, as
+        ``make_actor(..., activation="tanh", state_dependent_scale=False)`` builds: :meth:`sample` then calls the
+        layers directly (the same ops as the modules, without their ``__call__`` overhead)."""
+        net = self.net
+        if not (self.tanh_normal and isinstance(net, nn.Sequential) and len(net) == 2):
+            return None
+        if [name for name, _ in self._dist_args] != ["loc", "scale"] or [i for _, i in self._dist_args] != [0, 1]:
+            return None
+        head = net[1]
+        if type(head).__name__ != "AddStateIndependentNormalScale" or head.scale_mapping != "exp":
+            return None
+        if head._forward_hooks or head._forward_pre_hooks or net._forward_hooks or net._forward_pre_hooks:
+            return None
+        return (TanhMLP(net[0]), head) if TanhMLP.unsupported(net[0]) is None else None
 
     def params(self, observation: torch.Tensor) -> dict[str, torch.Tensor]:
         """The distribution's keyword arguments (e.g. ``loc``, ``scale``) at ``observation``, with autograd."""
@@ -290,7 +392,13 @@ class TensorActor:
     @torch.no_grad()
     def sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """A random action at ``observation`` and the distribution parameters it was drawn from."""
-        params = self.params(observation)
+        if self._plain is not None:  # AddStateIndependentNormalScale.forward: exp of the expanded log-std, clamped
+            mlp, head = self._plain
+            loc = mlp.output(observation)
+            scale = head.state_independent_scale.expand_as(loc).exp().clamp_min(head.scale_lb)
+            params = {"loc": loc, "scale": scale}
+        else:
+            params = self.params(observation)
         if not self.tanh_normal:
             return self.dist_from(params).sample(), params
         # TanhNormal.sample: Normal.sample (torch.normal), SafeTanhTransform (tanh clamped to 1 - resolution),

@@ -15,9 +15,10 @@ from torchrl.modules import MLP
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.utils import distance_loss
 
+from torchrl_irl.modules import TanhMLP
 from torchrl_irl.networks import make_actor, make_value
 from torchrl_irl.objectives.trpo import TRPOLoss
-from torchrl_irl.trainers.backprop import FlatGrads, FusedAdamStep, TanhMLP, l2_value_grad
+from torchrl_irl.trainers.backprop import FlatGrads, FusedAdamStep, l2_value_grad, normalized_advantages
 from torchrl_irl.trainers.updates import PPOUpdate, TRPOUpdate
 
 OBS, ACT = 17, 6  # HalfCheetah's shapes
@@ -171,7 +172,7 @@ def test_manual_ppo_gradient_is_clip_ppo_loss_gradient(clamped_scale):
     params = update.params
     ref = torch.autograd.grad(out["loss_objective"] + out["loss_critic"], params)
     data = update._fast_data(td)
-    data["advantage"] = update._normalized_advantages(data["advantage"])
+    data["advantage"] = normalized_advantages(data["advantage"], 64)
     with torch.no_grad():
         total, diag = update._manual_minibatch(data, *loss._clip_bounds, loss.critic_coeff)
     torch.testing.assert_close(total, (out["loss_objective"] + out["loss_critic"]).detach(), rtol=1e-5, atol=1e-6)
@@ -181,7 +182,7 @@ def test_manual_ppo_gradient_is_clip_ppo_loss_gradient(clamped_scale):
         # the log-prob's terms ~1e8 before they cancel)
         torch.testing.assert_close(p.grad, r, rtol=1e-4, atol=1e-5 * float(r.abs().max()))
     if clamped_scale:
-        assert float(update._grad_log_std[0]) == 0.0
+        assert float(update._written.grad_log_std[0]) == 0.0
 
 
 def test_manual_ppo_update_equals_clip_ppo_loss_update():
@@ -211,10 +212,8 @@ def test_manual_ppo_update_equals_clip_ppo_loss_update():
 
 
 def test_normalized_advantages_are_per_minibatch():
-    actor, critic = _nets()
-    update = PPOUpdate(_ppo(actor, critic, normalize_advantage=True), None, num_epochs=1, minibatch_size=64)
     adv = torch.randn(300, 1)
-    ours = update._normalized_advantages(adv)
+    ours = normalized_advantages(adv, 64)
     eps = torch.finfo(torch.float).resolution
     for chunk, got in zip(adv.split(64), ours.split(64), strict=True):
         torch.testing.assert_close(got, (chunk - chunk.mean()) / chunk.std().clamp_min(eps))

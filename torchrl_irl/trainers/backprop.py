@@ -3,14 +3,19 @@
 At the throughput benchmark's sizes (64×64 tanh networks, minibatches of 64) a PPO minibatch step on autograd is
 about 1 ms on a laptop CPU, almost all of it per-op overhead: recording the graph, the engine's bookkeeping, and
 about 40 tiny kernels forward and 60 backward. A ``Linear``/``Tanh`` stack has a backward pass short enough to
-write out: :class:`TanhMLP` runs a TorchRL :class:`~torchrl.modules.MLP` forward on plain tensors without autograd
-and back-propagates a given output gradient into gradient buffers, one ``addmm``/``mm``/``sum``/``tanh_backward``
-per layer. The optimiser is still the caller's ``torch.optim`` optimiser, stepped on ``.grad`` fields that are
+write out: :class:`~torchrl_irl.modules.TanhMLP` (in :mod:`torchrl_irl.modules`, beside the other plain-tensor views
+of TorchRL modules) runs a TorchRL :class:`~torchrl.modules.MLP` forward on plain tensors without autograd and
+back-propagates a given output gradient into gradient buffers, one ``linear``/``mm``/``sum``/``tanh_backward`` per
+layer. The optimiser is still the caller's ``torch.optim`` optimiser, stepped on ``.grad`` fields that are
 views of one flat buffer (so clipping the norm is one reduction and one multiply).
 
-* :class:`TanhMLP` -- forward with cached activations, and the backward of any output gradient;
+* :class:`~torchrl_irl.modules.TanhMLP` (re-exported) -- forward with cached activations, and the backward of
+  any output gradient;
 * :class:`FlatGrads` -- one contiguous buffer whose slices are the parameters' ``.grad``;
 * :func:`l2_value_grad` -- the mean squared value error and its gradient w.r.t. the value;
+* :class:`WrittenOutPPO` -- ClipPPOLoss's clipped objective + value loss and their gradient for a
+  ``make_actor(..., activation="tanh", state_dependent_scale=False)`` actor and a ``make_value`` critic, and
+  :func:`normalized_advantages`, its per-minibatch advantage standardisation for a whole epoch at once;
 * :class:`FusedAdamStep` -- ``step()`` of a ``torch.optim.Adam(fused=True)`` straight to its kernel (without
   the optimiser's per-call Python: hooks, grouping, profiler records), bitwise the same update (tested).
 
@@ -21,84 +26,14 @@ them are checked against TorchRL's ``ClipPPOLoss`` and the TensorDict value fit 
 
 from __future__ import annotations
 
+import math
+
 import torch
-import torch.nn.functional as F
-from torch import nn
+from tensordict.nn.distributions import AddStateIndependentNormalScale
 
-__all__ = ["FlatGrads", "FusedAdamStep", "TanhMLP", "l2_value_grad"]
+from torchrl_irl.modules import TanhMLP, TensorActor
 
-_tanh_backward = torch.ops.aten.tanh_backward
-
-
-class TanhMLP:
-    """A ``Linear`` → ``Tanh`` → … → ``Linear`` network on plain tensors, with its backward pass written out.
-
-    The parameters are the module's own (shared, not copied): an optimiser stepping the module steps this too.
-
-    Args:
-        net: an ``nn.Sequential`` (e.g. TorchRL's ``MLP(..., activation_class=nn.Tanh)``) of ``nn.Linear`` layers
-            with biases and one ``nn.Tanh`` between consecutive layers, no activation after the last.
-
-    Raises:
-        TypeError: for any other structure (see :meth:`unsupported`).
-    """
-
-    def __init__(self, net: nn.Module) -> None:
-        reason = self.unsupported(net)
-        if reason is not None:
-            raise TypeError(f"TanhMLP: {reason}.")
-        self.layers: list[nn.Linear] = [m for m in net if isinstance(m, nn.Linear)]
-
-    @staticmethod
-    def unsupported(net: nn.Module) -> str | None:
-        """Why ``net`` is not a plain tanh MLP (``None`` if it is)."""
-        if not isinstance(net, nn.Sequential):
-            return f"expected an nn.Sequential of Linear/Tanh layers, got {type(net).__name__}"
-        # TorchRL's MLP reshapes its output when out_features is a shape, and concatenates several inputs.
-        if not isinstance(getattr(net, "out_features", 1), int):
-            return "the MLP's out_features is a shape (its output is reshaped)"
-        children = list(net)
-        kinds = [type(m) for m in children]
-        expected = [nn.Linear if i % 2 == 0 else nn.Tanh for i in range(len(children))]
-        if not children or kinds != expected or len(children) % 2 == 0:
-            return f"expected Linear, Tanh, Linear, ..., Linear, got {[k.__name__ for k in kinds]}"
-        for m in [net, *children]:
-            if m._forward_hooks or m._forward_pre_hooks or m._backward_hooks:
-                return f"{type(m).__name__} has hooks"
-        for m in children[::2]:
-            if m.bias is None:
-                return "a Linear layer without bias"
-        return None
-
-    def parameters(self) -> list[nn.Parameter]:
-        """Weights and biases, first layer first (``[W1, b1, W2, b2, ...]``)."""
-        return [t for layer in self.layers for t in (layer.weight, layer.bias)]
-
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
-        """``(output, inputs of every layer)``. Call under ``torch.no_grad()`` (the hot paths enter it once per
-        batch, not once per call): the parameters require grad, so autograd would otherwise record a graph."""
-        inputs = []
-        h = x
-        last = len(self.layers) - 1
-        for i, layer in enumerate(self.layers):
-            inputs.append(h)
-            h = F.linear(h, layer.weight, layer.bias)
-            if i < last:
-                h = torch.tanh(h)
-        return h, inputs
-
-    def backward(self, grad_out: torch.Tensor, inputs: list[torch.Tensor], grads: list[torch.Tensor]) -> None:
-        """Write ``∂L/∂W``, ``∂L/∂b`` of every layer into ``grads`` (ordered as :meth:`parameters`) for the output
-        gradient ``grad_out`` (``∂L/∂output``) of the :meth:`forward` call that returned ``inputs``. Call under
-        ``torch.no_grad()``: ``out=`` into the ``.grad`` views of parameters is refused under autograd."""
-        dz = grad_out
-        for i in range(len(self.layers) - 1, -1, -1):
-            h_in = inputs[i]
-            torch.mm(dz.t(), h_in, out=grads[2 * i])
-            torch.sum(dz, 0, out=grads[2 * i + 1])
-            if i > 0:
-                # h_in = tanh(z_{i-1}): dL/dz_{i-1} = (dz W_i) (1 - h_in²)
-                dz = _tanh_backward(torch.mm(dz, self.layers[i].weight), h_in)
+__all__ = ["FlatGrads", "FusedAdamStep", "TanhMLP", "WrittenOutPPO", "l2_value_grad", "normalized_advantages"]
 
 
 class FlatGrads:
@@ -145,6 +80,122 @@ def l2_value_grad(
     loss = (coeff * diff.square()).mean()
     grad = diff * (coeff * 2.0 / diff.numel())
     return loss, grad
+
+
+def normalized_advantages(advantage: torch.Tensor, minibatch_size: int) -> torch.Tensor:
+    """ClipPPOLoss's per-minibatch standardisation (unbiased std, clamped at float32 resolution) of consecutive
+    minibatches of ``minibatch_size`` rows, all at once: full minibatches as one ``[k, minibatch, ...]`` view."""
+    eps = torch.finfo(torch.float).resolution
+    out = torch.empty_like(advantage)
+    size, n = minibatch_size, advantage.shape[0]
+    full = n // size * size
+    if full:
+        blocks = advantage[:full].reshape(n // size, size, *advantage.shape[1:])
+        dims = tuple(range(1, blocks.ndim))
+        mean, std = blocks.mean(dims, keepdim=True), blocks.std(dims, keepdim=True).clamp_min(eps)
+        out[:full] = ((blocks - mean) / std).reshape(full, *advantage.shape[1:])
+    if full < n:
+        rest = advantage[full:]
+        out[full:] = (rest - rest.mean()) / rest.std().clamp_min(eps) if rest.numel() > 1 else rest
+    return out
+
+
+class WrittenOutPPO:
+    """ClipPPOLoss's objective and its gradient by hand, for a tanh-MLP TanhNormal actor and a tanh-MLP critic.
+
+    The objective of ``PPOUpdate``'s tensor fast path (``ClipPPOLoss.forward`` for ``entropy_bonus=False``, no value
+    clipping, ``reduction="mean"``, an ``"l2"`` critic loss): :meth:`minibatch` returns the loss and its four
+    diagnostics and writes ``∂loss/∂θ`` of every parameter into :attr:`grads` (their ``.grad`` fields).
+
+    Args:
+        actor: the :class:`~torchrl_irl.modules.TensorActor` of a ``make_actor(..., activation="tanh",
+            state_dependent_scale=False)`` actor.
+        critic_net: the critic's tanh MLP (``make_value``'s ``module``).
+        params: the trained parameters (exactly the actor MLP's, its log-std and the critic MLP's).
+
+    Raises:
+        TypeError: for other networks (:meth:`unsupported` says why).
+    """
+
+    def __init__(self, actor: TensorActor, critic_net: torch.nn.Module, params: list[torch.Tensor]) -> None:
+        reason = self.unsupported(actor, critic_net, params)
+        if reason is not None:
+            raise TypeError(f"WrittenOutPPO: {reason}.")
+        self.actor_mlp, self.critic_mlp = TanhMLP(actor.net[0]), TanhMLP(critic_net)
+        self.log_std = actor.net[1].state_independent_scale
+        self.scale_lb = float(actor.net[1].scale_lb)
+        self.grads = FlatGrads(params)
+        self.grad_actor = self.grads.of(self.actor_mlp.parameters())
+        self.grad_critic = self.grads.of(self.critic_mlp.parameters())
+        (self.grad_log_std,) = self.grads.of([self.log_std])
+
+    @staticmethod
+    def unsupported(actor: TensorActor, critic_net: torch.nn.Module, params: list[torch.Tensor]) -> str | None:
+        """Why the networks are not covered (``None`` if they are)."""
+        net = actor.net
+        if not actor.tanh_normal or actor._dist_args != [("loc", 0), ("scale", 1)]:
+            return "the actor is not a TanhNormal over (loc, scale)"
+        if not (isinstance(net, torch.nn.Sequential) and len(net) == 2):
+            return "the actor network is not Sequential(MLP, AddStateIndependentNormalScale)"
+        head = net[1]
+        if type(head) is not AddStateIndependentNormalScale or head.scale_mapping != "exp":
+            return "the actor's scale is not AddStateIndependentNormalScale(scale_mapping='exp')"
+        if not isinstance(head.state_independent_scale, torch.nn.Parameter) or head._forward_hooks:
+            return "the actor's log-std is not a plain parameter"
+        for what, mlp in (("actor", net[0]), ("critic", critic_net)):
+            reason = TanhMLP.unsupported(mlp)
+            if reason is not None:
+                return f"{what}: {reason}"
+        owned = [*TanhMLP(net[0]).parameters(), head.state_independent_scale, *TanhMLP(critic_net).parameters()]
+        if len({id(p) for p in owned}) != len(owned) or {id(p) for p in owned} != {id(p) for p in params}:
+            return "the trained parameters are not exactly the actor MLP, its log-std and the critic MLP"
+        if len({(p.dtype, p.device) for p in owned}) != 1:
+            return "parameters of several dtypes or devices"
+        return None
+
+    def minibatch(
+        self, mb: dict[str, torch.Tensor], clip_low: torch.Tensor, clip_high: torch.Tensor, critic_coeff: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``PPOUpdate._minibatch_loss_eager``'s objective and its gradient, written into the flat ``.grad`` buffer (call
+        under ``torch.no_grad()``).
+
+        Note:
+            With ``u = atanh``-inverted actions, ``d = u − loc``, ``σ = max(exp θ, lb)`` and
+            ``log π = Σ_j [−d_j²/(2σ_j²) − log σ_j] − const − C(a)``: ``∂ log π/∂loc = d/σ²`` and
+            ``∂ log π/∂θ = (d²/σ² − 1)·[exp θ ≥ lb]``. For ``w = log π − log π_old`` the clipped objective
+            ``−mean(min(e^w A, e^{clip(w)} A))`` has ``∂/∂w = −m e^w A / B`` with ``m = 1`` inside the clip range
+            (both terms are equal there), and outside it ``m = 1`` where the unclipped term is the smaller, ``0``
+            where it is the larger -- autograd's rules for ``minimum`` and ``clamp`` (zero gradient outside
+            ``[low, high]``). Autograd splits a tie outside the range (``m = ½``); such a tie needs ``A = 0``,
+            where the gradient is 0 either way, so ``m = [e^w A ≤ e^{clip(w)} A]`` covers every case.
+        """
+        advantage = mb["advantage"]  # standardised per minibatch (normalized_advantages)
+        loc, actor_inputs = self.actor_mlp.forward(mb["actor_in"])
+        raw_scale = self.log_std.exp()
+        scale = raw_scale.clamp_min(self.scale_lb)
+        inv_var = scale.square().reciprocal()
+        diff = mb["lp_u"] - loc
+        diff_sq = diff.square()
+        log_prob = (
+            (diff_sq * (-0.5 * inv_var)).sum(-1)
+            - (scale.log().sum() + diff.shape[-1] * math.log(math.sqrt(2 * math.pi)))
+            - mb["lp_jacobian"]
+        )
+        log_weight = (log_prob - mb["log_prob"]).unsqueeze(-1)
+        gain1 = log_weight.exp() * advantage
+        log_weight_clip = log_weight.clamp(clip_low, clip_high)
+        gain2 = log_weight_clip.exp() * advantage
+        loss_objective = -torch.minimum(gain1, gain2).mean()
+        d_log_prob = (gain1 * (gain1 <= gain2)).squeeze(-1).mul_(-1.0 / gain1.shape[0])
+        self.actor_mlp.backward(d_log_prob.unsqueeze(-1) * diff * inv_var, actor_inputs, self.grad_actor)
+        d_log_std = (d_log_prob @ diff_sq) * inv_var - d_log_prob.sum()
+        torch.mul(d_log_std, raw_scale >= self.scale_lb, out=self.grad_log_std)
+        value, critic_inputs = self.critic_mlp.forward(mb["critic_in"])
+        loss_critic, d_value = l2_value_grad(value, mb["value_target"], critic_coeff)
+        self.critic_mlp.backward(d_value, critic_inputs, self.grad_critic)
+        clip_fraction = (log_weight_clip != log_weight).to(log_weight.dtype).mean()
+        diag = torch.stack([loss_objective, loss_critic, (-log_weight).mean(), clip_fraction])
+        return loss_objective + loss_critic, diag
 
 
 class FusedAdamStep:

@@ -21,14 +21,19 @@ import torch
 import torchrl
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule
-from tensordict.nn.distributions import AddStateIndependentNormalScale
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.utils import distance_loss
 
-from torchrl_irl.modules import TensorActor, analytic_entropy
+from torchrl_irl.modules import TanhMLP, TensorActor, analytic_entropy
 from torchrl_irl.objectives.trpo import TRPOLoss
 from torchrl_irl.rewards.absorbing import AbsorbingState
-from torchrl_irl.trainers.backprop import FlatGrads, FusedAdamStep, TanhMLP, l2_value_grad
+from torchrl_irl.trainers.backprop import (
+    FlatGrads,
+    FusedAdamStep,
+    WrittenOutPPO,
+    l2_value_grad,
+    normalized_advantages,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -178,7 +183,7 @@ class PPOUpdate:
     With ``manual_backward=True`` (the default) and tanh MLPs for both networks (``make_actor(...,
     activation="tanh", state_dependent_scale=False)``, ``make_value``), an ``"l2"`` critic loss and no compilation,
     the fast path also skips autograd: the same objective's gradient is written out
-    (:mod:`torchrl_irl.trainers.backprop`) into one flat gradient buffer that holds every parameter's ``.grad``,
+    (:class:`~torchrl_irl.trainers.backprop.WrittenOutPPO`) into one flat gradient buffer that holds every parameter's ``.grad``,
     the norm is clipped on that buffer, and ``optimizer`` steps as usual. It computes the same gradients as
     autograd up to float rounding (tested against ``ClipPPOLoss``, clipped and unclipped ratios, a clamped scale).
     ``manual_reason`` says why it is off when it is.
@@ -247,20 +252,16 @@ class PPOUpdate:
             if not manual_backward
             else "compile=True"
             if compile
-            else self._manual_unsupported()
+            else f"loss_critic_type={loss.loss_critic_type!r} (written out for 'l2')"
+            if loss.loss_critic_type != "l2"
+            else WrittenOutPPO.unsupported(self.actor, self.critic_net, self.params)
         )
         self.manual = self.manual_reason is None
         if manual_backward and self.fast and not self.manual:
             logger.info("PPOUpdate: written-out gradients off (%s); the fast path uses autograd.", self.manual_reason)
         if self.manual:
-            actor_net = self.actor.net
-            self._actor_mlp, self._critic_mlp = TanhMLP(actor_net[0]), TanhMLP(self.critic_net)
-            self._log_std = actor_net[1].state_independent_scale
-            self._scale_lb = float(actor_net[1].scale_lb)
-            self._grads = FlatGrads(self.params)
-            self._grad_actor = self._grads.of(self._actor_mlp.parameters())
-            self._grad_critic = self._grads.of(self._critic_mlp.parameters())
-            (self._grad_log_std,) = self._grads.of([self._log_std])
+            self._written = WrittenOutPPO(self.actor, self.critic_net, self.params)
+            self._grads, self._manual_minibatch = self._written.grads, self._written.minibatch
             # a fused torch.optim.Adam (the recipes') is stepped through its kernel; any other optimiser by step()
             self._adam = None if FusedAdamStep.unsupported(optimizer) else FusedAdamStep(optimizer)
 
@@ -299,30 +300,6 @@ class PPOUpdate:
             return "critic is not a one-input TensorDictModule"
         if list(critic.out_keys) != [loss.tensor_keys.value]:
             return "critic writes other keys than the loss's value key"
-        return None
-
-    def _manual_unsupported(self) -> str | None:
-        net = self.actor.net
-        if not self.actor.tanh_normal or self.actor._dist_args != [("loc", 0), ("scale", 1)]:
-            return "the actor is not a TanhNormal over (loc, scale)"
-        if not (isinstance(net, torch.nn.Sequential) and len(net) == 2):
-            return "the actor network is not Sequential(MLP, AddStateIndependentNormalScale)"
-        head = net[1]
-        if type(head) is not AddStateIndependentNormalScale or head.scale_mapping != "exp":
-            return "the actor's scale is not AddStateIndependentNormalScale(scale_mapping='exp')"
-        if not isinstance(head.state_independent_scale, torch.nn.Parameter) or head._forward_hooks:
-            return "the actor's log-std is not a plain parameter"
-        for what, mlp in (("actor", net[0]), ("critic", self.critic_net)):
-            reason = TanhMLP.unsupported(mlp)
-            if reason is not None:
-                return f"{what}: {reason}"
-        if self.loss.loss_critic_type != "l2":
-            return f"loss_critic_type={self.loss.loss_critic_type!r} (written out for 'l2')"
-        owned = [*TanhMLP(net[0]).parameters(), head.state_independent_scale, *TanhMLP(self.critic_net).parameters()]
-        if len({id(p) for p in owned}) != len(owned) or {id(p) for p in owned} != {id(p) for p in self.params}:
-            return "the trained parameters are not exactly the actor MLP, its log-std and the critic MLP"
-        if len({(p.dtype, p.device) for p in owned}) != 1:
-            return "parameters of several dtypes or devices"
         return None
 
     def __call__(self, batch: TensorDictBase) -> dict[str, float]:
@@ -452,7 +429,8 @@ class PPOUpdate:
         for _ in range(self.num_epochs):
             perm = torch.randperm(n, generator=self.generator)
             shuffled = {k: v[perm] for k, v in data.items()}
-            shuffled["advantage"] = self._normalized_advantages(shuffled["advantage"])
+            if self.loss.normalize_advantage:
+                shuffled["advantage"] = normalized_advantages(shuffled["advantage"], self.minibatch_size)
             chunks = {k: v.split(self.minibatch_size) for k, v in shuffled.items()}
             for i in range(len(chunks["advantage"])):
                 total, diag = self._manual_minibatch(
@@ -464,69 +442,6 @@ class PPOUpdate:
                     logs["grad_norm"].append(self._grads.clip_norm_(self.max_grad_norm))
                 step()
                 logs["diag"].append(diag)
-
-    def _normalized_advantages(self, advantage: torch.Tensor) -> torch.Tensor:
-        """ClipPPOLoss's per-minibatch standardisation (unbiased std, clamped at float32 resolution) of every
-        minibatch of an epoch's shuffled advantages at once: full minibatches as one ``[k, minibatch, ...]`` view."""
-        if not self.loss.normalize_advantage:
-            return advantage
-        eps = torch.finfo(torch.float).resolution
-        out = torch.empty_like(advantage)
-        size, n = self.minibatch_size, advantage.shape[0]
-        full = n // size * size
-        if full:
-            blocks = advantage[:full].reshape(n // size, size, *advantage.shape[1:])
-            dims = tuple(range(1, blocks.ndim))
-            mean, std = blocks.mean(dims, keepdim=True), blocks.std(dims, keepdim=True).clamp_min(eps)
-            out[:full] = ((blocks - mean) / std).reshape(full, *advantage.shape[1:])
-        if full < n:
-            rest = advantage[full:]
-            out[full:] = (rest - rest.mean()) / rest.std().clamp_min(eps) if rest.numel() > 1 else rest
-        return out
-
-    def _manual_minibatch(
-        self, mb: dict[str, torch.Tensor], clip_low: torch.Tensor, clip_high: torch.Tensor, critic_coeff: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """:meth:`_minibatch_loss_eager`'s objective and its gradient, written into the flat ``.grad`` buffer (call
-        under ``torch.no_grad()``).
-
-        Note:
-            With ``u = atanh``-inverted actions, ``d = u − loc``, ``σ = max(exp θ, lb)`` and
-            ``log π = Σ_j [−d_j²/(2σ_j²) − log σ_j] − const − C(a)``: ``∂ log π/∂loc = d/σ²`` and
-            ``∂ log π/∂θ = (d²/σ² − 1)·[exp θ ≥ lb]``. For ``w = log π − log π_old`` the clipped objective
-            ``−mean(min(e^w A, e^{clip(w)} A))`` has ``∂/∂w = −m e^w A / B`` with ``m = 1`` inside the clip range
-            (both terms are equal there), and outside it ``m = 1`` where the unclipped term is the smaller, ``0``
-            where it is the larger -- autograd's rules for ``minimum`` and ``clamp`` (zero gradient outside
-            ``[low, high]``). Autograd splits a tie outside the range (``m = ½``); such a tie needs ``A = 0``,
-            where the gradient is 0 either way, so ``m = [e^w A ≤ e^{clip(w)} A]`` covers every case.
-        """
-        advantage = mb["advantage"]  # standardised per minibatch by _normalized_advantages
-        loc, actor_inputs = self._actor_mlp.forward(mb["actor_in"])
-        raw_scale = self._log_std.exp()
-        scale = raw_scale.clamp_min(self._scale_lb)
-        inv_var = scale.square().reciprocal()
-        diff = mb["lp_u"] - loc
-        diff_sq = diff.square()
-        log_prob = (
-            (diff_sq * (-0.5 * inv_var)).sum(-1)
-            - (scale.log().sum() + diff.shape[-1] * math.log(math.sqrt(2 * math.pi)))
-            - mb["lp_jacobian"]
-        )
-        log_weight = (log_prob - mb["log_prob"]).unsqueeze(-1)
-        gain1 = log_weight.exp() * advantage
-        log_weight_clip = log_weight.clamp(clip_low, clip_high)
-        gain2 = log_weight_clip.exp() * advantage
-        loss_objective = -torch.minimum(gain1, gain2).mean()
-        d_log_prob = (gain1 * (gain1 <= gain2)).squeeze(-1).mul_(-1.0 / gain1.shape[0])
-        self._actor_mlp.backward(d_log_prob.unsqueeze(-1) * diff * inv_var, actor_inputs, self._grad_actor)
-        d_log_std = (d_log_prob @ diff_sq) * inv_var - d_log_prob.sum()
-        torch.mul(d_log_std, raw_scale >= self._scale_lb, out=self._grad_log_std)
-        value, critic_inputs = self._critic_mlp.forward(mb["critic_in"])
-        loss_critic, d_value = l2_value_grad(value, mb["value_target"], critic_coeff)
-        self._critic_mlp.backward(d_value, critic_inputs, self._grad_critic)
-        clip_fraction = (log_weight_clip != log_weight).to(log_weight.dtype).mean()
-        diag = torch.stack([loss_objective, loss_critic, (-log_weight).mean(), clip_fraction])
-        return loss_objective + loss_critic, diag
 
 
 class TRPOUpdate:
