@@ -175,7 +175,9 @@ def profile_trpo(cfg, actor, critic, batch, iterations: int) -> list[dict]:
     loss = update.loss
     clock = Clock()
     loss._natural_gradient = clock.wrap("conjugate gradient (Fisher-vector products)", loss._natural_gradient)
-    loss._objective = clock.wrap("line search (surrogate + KL trials)", loss._objective, when=lambda: not torch.is_grad_enabled())
+    loss._objective = clock.wrap(
+        "line search (surrogate + KL trials)", loss._objective, when=lambda: not torch.is_grad_enabled()
+    )
     loss.policy_step = clock.wrap("policy step", loss.policy_step)
     fit = "_manual_value_fit" if update.manual else "_value_fit"
     setattr(update, fit, clock.wrap("value fit", getattr(update, fit)))
@@ -205,10 +207,12 @@ def _median(rows: list[dict]) -> dict[str, float]:
 
 
 def render(raw: dict) -> str:
-    def table(title: str, rows: list[dict], per: str = "iteration") -> list[str]:
+    def table(title: str, rows: list[dict], steps: int = 0) -> list[str]:
         med = _median(rows)
         total = med.pop("total")
-        lines = [f"**{title}**: {total * 1e3:.1f} ms CPU per {per}", "", "| part | CPU ms | share |", "|---|---|---|"]
+        per_step = f" ({total / steps * 1e6:.0f} µs per minibatch step)" if steps else ""
+        lines = [f"**{title}**: {total * 1e3:.1f} ms CPU per iteration{per_step}", "", "| part | CPU ms | share |"]
+        lines.append("|---|---|---|")
         lines += [f"| {k} | {v * 1e3:.1f} | {v / total:.0%} |" for k, v in med.items()]
         return [*lines, ""]
 
@@ -224,8 +228,7 @@ def render(raw: dict) -> str:
         *table("Collection (lean GymVectorCollector)", raw["collection"]),
     ]
     for name, rows in raw["ppo"].items():
-        lines += table(f"PPO update, {name}", rows)
-        lines[-2] += f" ({_median(rows)['total'] / steps * 1e6:.0f} µs per minibatch step)"
+        lines += table(f"PPO update, {name}", rows, steps)
     lines += table("TRPO update", raw["trpo"])
     lines += [f"Load (`uptime`) before: {raw['uptime_before']}; after: {raw['uptime_after']}.", f"{raw['stamp']}."]
     lines += [f"Command: `{raw['command']}`", ""]

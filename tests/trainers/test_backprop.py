@@ -18,7 +18,13 @@ from torchrl.objectives.utils import distance_loss
 from torchrl_irl.modules import TanhMLP
 from torchrl_irl.networks import make_actor, make_value
 from torchrl_irl.objectives.trpo import TRPOLoss
-from torchrl_irl.trainers.backprop import FlatGrads, FusedAdamStep, l2_value_grad, normalized_advantages
+from torchrl_irl.trainers.backprop import (
+    FlatGrads,
+    FusedAdamStep,
+    WrittenOutPPO,
+    l2_value_grad,
+    normalized_advantages,
+)
 from torchrl_irl.trainers.updates import PPOUpdate, TRPOUpdate
 
 OBS, ACT = 17, 6  # HalfCheetah's shapes
@@ -171,7 +177,7 @@ def test_manual_ppo_gradient_is_clip_ppo_loss_gradient(clamped_scale):
     assert 0.2 < float(out["clip_fraction"]) < 0.8  # both branches of the clipped objective are exercised
     params = update.params
     ref = torch.autograd.grad(out["loss_objective"] + out["loss_critic"], params)
-    data = update._fast_data(td)
+    data = WrittenOutPPO.prepare(update._fast_data(td))
     data["advantage"] = normalized_advantages(data["advantage"], 64)
     with torch.no_grad():
         total, diag = update._manual_minibatch(data, *loss._clip_bounds, loss.critic_coeff)

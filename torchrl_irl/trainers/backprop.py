@@ -130,6 +130,14 @@ class WrittenOutPPO:
         (self.grad_log_std,) = self.grads.of([self.log_std])
 
     @staticmethod
+    def prepare(data: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Adds ``lw_offset``, the per-row constants of ``log π(a|s) − log π_old(a|s)``, to the fast path's batch
+        (``PPOUpdate._fast_data``: ``lp_u``, ``lp_jacobian``, ``log_prob``, ...), once per batch."""
+        action_dim = data["lp_u"].shape[-1]
+        offset = -(data["lp_jacobian"] + data["log_prob"]) - action_dim * math.log(math.sqrt(2 * math.pi))
+        return {**data, "lw_offset": offset}
+
+    @staticmethod
     def unsupported(actor: TensorActor, critic_net: torch.nn.Module, params: list[torch.Tensor]) -> str | None:
         """Why the networks are not covered (``None`` if they are)."""
         net = actor.net
@@ -175,20 +183,18 @@ class WrittenOutPPO:
         scale = raw_scale.clamp_min(self.scale_lb)
         inv_var = scale.square().reciprocal()
         diff = mb["lp_u"] - loc
-        diff_sq = diff.square()
-        log_prob = (
-            (diff_sq * (-0.5 * inv_var)).sum(-1)
-            - (scale.log().sum() + diff.shape[-1] * math.log(math.sqrt(2 * math.pi)))
-            - mb["lp_jacobian"]
-        )
-        log_weight = (log_prob - mb["log_prob"]).unsqueeze(-1)
+        d_loc = diff * inv_var  # ∂ log π / ∂loc
+        diff_sq_over_var = diff * d_loc
+        # log π − log π_old = −½ Σ d²/σ² − Σ log σ + (per-row constants: −Σ log √(2π) − C(a) − log π_old)
+        log_weight = (diff_sq_over_var.sum(-1) * -0.5 - scale.log().sum() + mb["lw_offset"]).unsqueeze(-1)
         gain1 = log_weight.exp() * advantage
         log_weight_clip = log_weight.clamp(clip_low, clip_high)
         gain2 = log_weight_clip.exp() * advantage
         loss_objective = -torch.minimum(gain1, gain2).mean()
-        d_log_prob = (gain1 * (gain1 <= gain2)).squeeze(-1).mul_(-1.0 / gain1.shape[0])
-        self.actor_mlp.backward(d_log_prob.unsqueeze(-1) * diff * inv_var, actor_inputs, self.grad_actor)
-        d_log_std = (d_log_prob @ diff_sq) * inv_var - d_log_prob.sum()
+        d_log_prob = (gain1 * (gain1 <= gain2)).mul_(-1.0 / gain1.shape[0])
+        self.actor_mlp.backward(d_log_prob * d_loc, actor_inputs, self.grad_actor)
+        d_log_prob = d_log_prob.squeeze(-1)
+        d_log_std = d_log_prob @ diff_sq_over_var - d_log_prob.sum()
         torch.mul(d_log_std, raw_scale >= self.scale_lb, out=self.grad_log_std)
         value, critic_inputs = self.critic_mlp.forward(mb["critic_in"])
         loss_critic, d_value = l2_value_grad(value, mb["value_target"], critic_coeff)

@@ -425,7 +425,8 @@ class PPOUpdate:
             self._adam.refresh()  # a resume may have replaced the optimiser's state tensors
         step = self.optimizer.step if self._adam is None else self._adam.step
         clip_low, clip_high = self._clip_bounds
-        critic_coeff = self.loss.critic_coeff
+        critic_coeff = float(self.loss.critic_coeff)  # a Python number: no tensor op per use
+        data = WrittenOutPPO.prepare(data)
         for _ in range(self.num_epochs):
             perm = torch.randperm(n, generator=self.generator)
             shuffled = {k: v[perm] for k, v in data.items()}
