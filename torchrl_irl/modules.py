@@ -276,6 +276,18 @@ class TanhMLP:
                 x = torch.tanh(x)
         return x
 
+    def jvp(self, inputs: list[torch.Tensor], tangents: list[torch.Tensor]) -> torch.Tensor:
+        """Forward-mode derivative of the output along parameter ``tangents`` (ordered as :meth:`parameters`) at the
+        :meth:`forward` call that returned ``inputs``: ``Σ_k ∂output/∂θ_k · tangent_k`` (the input held fixed).
+        Call under ``torch.no_grad()``."""
+        dz = None
+        for i, layer in enumerate(self.layers):
+            out = torch.addmm(tangents[2 * i + 1], inputs[i], tangents[2 * i].t())  # h_{i-1} V_iᵀ + v_{b_i}
+            if dz is not None:  # + (1 − h_{i-1}²) dz_{i-1} W_iᵀ
+                out = torch.addmm(out, torch.ops.aten.tanh_backward(dz, inputs[i]), layer.weight.t())
+            dz = out
+        return dz
+
     def backward(self, grad_out: torch.Tensor, inputs: list[torch.Tensor], grads: list[torch.Tensor]) -> None:
         """Write ``∂L/∂W``, ``∂L/∂b`` of every layer into ``grads`` (ordered as :meth:`parameters`) for the output
         gradient ``grad_out`` (``∂L/∂output``) of the :meth:`forward` call that returned ``inputs``. Call under

@@ -15,9 +15,15 @@ from torchrl.data import Bounded, OneHot
 from torchrl.envs import ExplorationType, set_exploration_type
 
 import torchrl_irl.objectives.trpo as trpo_module
-from torchrl_irl.modules import analytic_kl
+from torchrl_irl.modules import TensorActor, analytic_kl
 from torchrl_irl.networks import make_actor, make_value
-from torchrl_irl.objectives.trpo import TRPOLoss, conjugate_gradient, fisher_vector_product, flat_grad
+from torchrl_irl.objectives.trpo import (
+    GaussNewtonFisher,
+    TRPOLoss,
+    conjugate_gradient,
+    fisher_vector_product,
+    flat_grad,
+)
 
 OBS_DIM = 3
 
@@ -169,6 +175,61 @@ def test_fisher_vector_product_equals_explicit_kl_hessian(kind):
     # damping adds lambda * v
     damped = fisher_vector_product(kl_grad, params, v, damping=0.1)
     assert torch.allclose(damped, H @ v + 0.1 * v, atol=1e-10, rtol=1e-8)
+
+
+@pytest.mark.parametrize("clamped_scale", [False, True])
+def test_gauss_newton_fisher_product_equals_double_backprop(clamped_scale):
+    """The closed-form F v (TRPOLoss's default for a tanh-MLP Gaussian actor) == double back-propagation through the
+    mean KL, float64; a log-std clamped at the scale's lower bound gets no curvature, as in autograd."""
+    torch.manual_seed(0)
+    actor = _actor("tanh_normal", hidden=(8, 8), bound=1.0).double()
+    loss = TRPOLoss(actor, make_value(OBS_DIM, hidden_sizes=(3,)).double())
+    assert loss._gauss_newton is not None and loss.fisher_reason is None
+    params = loss.policy_parameters()
+    with torch.no_grad():
+        for p in params:
+            p.add_(0.3 * torch.randn_like(p))
+        if clamped_scale:
+            actor.module[0].module[1].state_independent_scale[0] = -20.0  # exp(-20) < 1e-4
+    td = TensorDict({"observation": torch.randn(4, 8, OBS_DIM, dtype=torch.float64)}, batch_size=[4, 8])
+    with torch.no_grad():
+        old_dist = loss.get_dist(td.clone(False))
+    kl_grad = flat_grad(analytic_kl(old_dist, loss.get_dist(td.clone(False))).mean(), params, create_graph=True)
+    fvp = loss._gauss_newton.products(td, damping=0.1)
+    for seed in range(3):
+        v = torch.randn(kl_grad.numel(), dtype=torch.float64, generator=torch.Generator().manual_seed(seed))
+        ref = fisher_vector_product(kl_grad, params, v, damping=0.1)
+        torch.testing.assert_close(fvp(v), ref, rtol=1e-10, atol=1e-12)
+    if clamped_scale:
+        v = torch.zeros_like(kl_grad)
+        v[-2] = 1.0  # the clamped log-std entry (the log-std is the last parameter)
+        assert fvp(v)[-2] == pytest.approx(0.1)  # damping only
+
+
+def test_trpo_step_with_closed_form_fisher_equals_double_backprop():
+    """A whole policy step, closed-form vs double back-propagation Fisher products: the same step (float32)."""
+    out = []
+    for fisher in ("auto", "double_backprop"):
+        loss, actor, _ = _loss(fisher_product=fisher)
+        assert (loss._gauss_newton is not None) is (fisher == "auto")
+        info = loss.policy_step(_batch(actor))
+        out.append((info, [p.detach().clone() for p in loss.policy_parameters()]))
+    (info_a, p_a), (info_b, p_b) = out
+    assert bool(info_a["step_accepted"]) and bool(info_b["step_accepted"])
+    assert int(info_a["line_search_iterations"]) == int(info_b["line_search_iterations"])
+    for a, b in zip(p_a, p_b, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-6)
+
+
+def test_closed_form_fisher_says_why_it_is_off():
+    loss, _, _ = _loss("categorical")
+    assert loss._gauss_newton is None and "TanhNormal" in loss.fisher_reason
+    assert "AddStateIndependentNormalScale" in GaussNewtonFisher.unsupported(
+        TensorActor(make_actor(Bounded(-1.0, 1.0, shape=(2,)), OBS_DIM, hidden_sizes=(4,), activation="tanh")),
+        [],
+    )
+    with pytest.raises(ValueError, match="fisher_product"):
+        _loss(fisher_product="exact")
 
 
 def test_analytic_kl_of_tanh_normals_is_base_gaussian_kl():

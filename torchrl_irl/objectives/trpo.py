@@ -59,9 +59,9 @@ been written into ``("next", "reward")``: ``gae(batch)`` → ``loss.policy_step(
 :class:`~torchrl.objectives.ClipPPOLoss` (``advantage``, ``value_target``, ``value``, ``sample_log_prob``,
 ``action``), so one ``GAE`` instance serves both optimisers.
 
-Why this file is long (~670 lines): it is one LossModule and the three numerical pieces only it uses (flat
-gradients, Fisher-vector products, conjugate gradient), each with the derivation in its docstring; splitting them
-would put the maths of one algorithm in four places.
+Why this file is long (~790 lines): it is one LossModule and the numerical pieces only it uses (flat
+gradients, Fisher-vector products by double back-propagation and in closed form, conjugate gradient), each with
+the derivation in its docstring; splitting them would put the maths of one algorithm in five places.
 """
 
 from __future__ import annotations
@@ -80,12 +80,13 @@ from torch import distributions as D
 from torchrl.objectives.common import LossModule
 from torchrl.objectives.utils import distance_loss
 
-from torchrl_irl.modules import analytic_entropy, analytic_kl
+from torchrl_irl.modules import TanhMLP, TensorActor, analytic_entropy, analytic_kl
 
 logger = logging.getLogger(__name__)
 
 __all__ = [
     "ConjugateGradientResult",
+    "GaussNewtonFisher",
     "TRPOLoss",
     "conjugate_gradient",
     "fisher_vector_product",
@@ -218,6 +219,91 @@ def conjugate_gradient(
     return ConjugateGradientResult(x, rdotr, iters)
 
 
+class GaussNewtonFisher:
+    """Closed-form Fisher-vector products of a tanh-MLP Gaussian policy with a state-independent log-std.
+
+    For ``make_actor(..., activation="tanh", state_dependent_scale=False)`` (``loc = MLP(s)``,
+    ``σ = max(exp θ, lb)``) the mean KL's Hessian at :math:`\\theta_{old}` is the Gauss-Newton matrix
+
+    .. math::
+
+        F = \\frac1N \\sum_n J_n^\\top \\mathrm{diag}(\\sigma^{-2}) J_n \\;\\oplus\\; 2\\,\\mathrm{diag}([e^{\\theta} \\ge lb]),
+
+    with :math:`J_n = \\partial\\,loc(s_n) / \\partial w` the mean network's Jacobian: the KL's gradient in
+    ``(loc, log σ)`` vanishes at the old policy, so the second-order term of the chain rule drops, and the KL of two
+    Gaussians has Hessian :math:`\\sigma^{-2}` in ``loc``, 2 in ``log σ`` and no cross term there. ``F v`` is then one
+    forward-mode pass (:meth:`~torchrl_irl.modules.TanhMLP.jvp`) and one backward pass through the mean network, on
+    activations computed once per policy step, instead of a double back-propagation through the KL per
+    conjugate-gradient iteration. ``tests/objectives/test_trpo.py`` checks it against :func:`fisher_vector_product`.
+
+    Args:
+        actor: the :class:`~torchrl_irl.modules.TensorActor` of the policy.
+        params: the policy parameters in :meth:`TRPOLoss.policy_parameters` order.
+
+    Raises:
+        TypeError: for another actor (:meth:`unsupported` says why).
+    """
+
+    def __init__(self, actor: TensorActor, params: Sequence[torch.Tensor]) -> None:
+        reason = self.unsupported(actor, params)
+        if reason is not None:
+            raise TypeError(f"GaussNewtonFisher: {reason}.")
+        self.in_key = actor.in_key
+        self.mlp = TanhMLP(actor.net[0])
+        head = actor.net[1]
+        self.log_std, self.scale_lb = head.state_independent_scale, float(head.scale_lb)
+        order = {id(p): i for i, p in enumerate(params)}
+        offsets = [0]
+        for p in params:
+            offsets.append(offsets[-1] + p.numel())
+        self._numel = offsets[-1]
+        self._slices = [(offsets[order[id(p)]], p.numel(), p.shape) for p in [*self.mlp.parameters(), self.log_std]]
+
+    @staticmethod
+    def unsupported(actor: TensorActor, params: Sequence[torch.Tensor]) -> str | None:
+        """Why the closed form does not apply (``None`` if it does)."""
+        net = actor.net
+        if not actor.tanh_normal or actor._dist_args != [("loc", 0), ("scale", 1)]:
+            return "the actor is not a TanhNormal over (loc, scale)"
+        if not (isinstance(net, torch.nn.Sequential) and len(net) == 2):
+            return "the actor network is not Sequential(MLP, AddStateIndependentNormalScale)"
+        head = net[1]
+        if type(head).__name__ != "AddStateIndependentNormalScale" or head.scale_mapping != "exp":
+            return "the actor's scale is not AddStateIndependentNormalScale(scale_mapping='exp')"
+        reason = TanhMLP.unsupported(net[0])
+        if reason is not None:
+            return reason
+        owned = [*TanhMLP(net[0]).parameters(), head.state_independent_scale]
+        if sorted(map(id, owned)) != sorted(map(id, params)):
+            return "the policy parameters are not exactly the MLP's and the log-std"
+        return None
+
+    @torch.no_grad()
+    def products(self, tensordict: TensorDictBase, damping: float) -> Callable[[torch.Tensor], torch.Tensor]:
+        """``v ↦ (F + damping·I) v`` at the current parameters, over the rows of ``tensordict``."""
+        obs = tensordict.get(self.in_key)
+        obs = obs.reshape(-1, obs.shape[-1])
+        _, inputs = self.mlp.forward(obs)
+        raw_scale = self.log_std.exp()
+        loc_weight = raw_scale.clamp_min(self.scale_lb).square().reciprocal() / obs.shape[0]  # σ⁻² / N
+        log_std_weight = 2.0 * (raw_scale >= self.scale_lb).to(obs.dtype)
+        mlp_slices, (theta_offset, theta_numel, _) = self._slices[:-1], self._slices[-1]
+
+        @torch.no_grad()
+        def fvp(vector: torch.Tensor) -> torch.Tensor:
+            vector = vector.detach()
+            out = torch.empty(self._numel, dtype=vector.dtype, device=vector.device)
+            tangents = [vector[o : o + n].view(shape) for o, n, shape in mlp_slices]
+            grads = [out[o : o + n].view(shape) for o, n, shape in mlp_slices]
+            d_loc = self.mlp.jvp(inputs, tangents)
+            self.mlp.backward(d_loc * loc_weight, inputs, grads)
+            theta = slice(theta_offset, theta_offset + theta_numel)
+            torch.mul(vector[theta], log_std_weight, out=out[theta])
+            return out.add_(vector, alpha=damping) if damping else out
+
+        return fvp
+
+
 # --------------------------------------------------------------------------------------------------------------
 # The loss module
 # --------------------------------------------------------------------------------------------------------------
@@ -263,6 +349,11 @@ class TRPOLoss(LossModule):
         loss_critic_type: ``"l2"``, ``"l1"`` or ``"smooth_l1"``. Default ``"l2"``.
         reduction: reduction of the ``loss_*`` outputs of :meth:`forward` and :meth:`loss_critic`:
             ``"none"`` (batch shape), ``"mean"`` or ``"sum"``. Default ``"mean"``.
+        fisher_product: ``"auto"`` (default) uses :class:`GaussNewtonFisher`'s closed-form products for a tanh-MLP
+            Gaussian actor with a state-independent log-std (``make_actor(..., activation="tanh",
+            state_dependent_scale=False)``) and double back-propagation (:func:`fisher_vector_product`) for any
+            other actor; ``"double_backprop"`` always uses the latter. ``fisher_reason`` says why the closed form
+            is off when it is.
 
     Keys read (rename with :meth:`set_keys`): the actor's and the critic's ``in_keys`` (e.g. ``observation``),
     ``action``, ``sample_log_prob`` (default ``"action_log_prob"``), ``advantage`` and ``value_target`` (from
@@ -348,6 +439,7 @@ class TRPOLoss(LossModule):
         normalize_advantage: bool = True,
         loss_critic_type: Literal["l2", "l1", "smooth_l1"] = "l2",
         reduction: Literal["none", "mean", "sum"] = "mean",
+        fisher_product: Literal["auto", "double_backprop"] = "auto",
     ) -> None:
         _check("max_kl", max_kl, max_kl > 0, "a positive float, e.g. 0.01")
         _check("damping", damping, damping >= 0, "a float >= 0, e.g. 0.1")
@@ -362,6 +454,12 @@ class TRPOLoss(LossModule):
         _check("backtrack_coeff", backtrack_coeff, 0 < backtrack_coeff < 1, "a float in (0, 1), e.g. 0.8")
         _check("entropy_coeff", entropy_coeff, entropy_coeff >= 0, "a float >= 0")
         _check("reduction", reduction, reduction in ("none", "mean", "sum"), "'none', 'mean' or 'sum'")
+        _check(
+            "fisher_product",
+            fisher_product,
+            fisher_product in ("auto", "double_backprop"),
+            "'auto' or 'double_backprop'",
+        )
         _check(
             "loss_critic_type",
             loss_critic_type,
@@ -394,6 +492,19 @@ class TRPOLoss(LossModule):
         self.normalize_advantage = bool(normalize_advantage)
         self.loss_critic_type = loss_critic_type
         self.reduction = reduction
+        self.fisher_product = fisher_product
+        self._gauss_newton: GaussNewtonFisher | None = None
+        if fisher_product == "auto":
+            try:
+                actor = TensorActor(actor_network)
+            except TypeError as err:
+                self.fisher_reason = str(err)
+            else:
+                self.fisher_reason = GaussNewtonFisher.unsupported(actor, self.policy_parameters())
+                if self.fisher_reason is None:
+                    self._gauss_newton = GaussNewtonFisher(actor, self.policy_parameters())
+        else:
+            self.fisher_reason = "fisher_product='double_backprop'"
 
     # -- keys -----------------------------------------------------------------------------------------------------
 
@@ -644,10 +755,13 @@ class TRPOLoss(LossModule):
         grad: torch.Tensor,
     ) -> tuple[ConjugateGradientResult, torch.Tensor]:
         """CG solution of ``(F + damping I) s = grad`` and ``s^T (F + damping I) s`` (the graph dies on return)."""
-        kl_grad = flat_grad(analytic_kl(old_dist, self.get_dist(td)).mean(), params, create_graph=True)
+        if self._gauss_newton is not None:  # closed form (GaussNewtonFisher), the same F at θ_old
+            fvp = self._gauss_newton.products(td, self.damping)
+        else:
+            kl_grad = flat_grad(analytic_kl(old_dist, self.get_dist(td)).mean(), params, create_graph=True)
 
-        def fvp(v: torch.Tensor) -> torch.Tensor:
-            return fisher_vector_product(kl_grad, params, v, damping=self.damping)
+            def fvp(v: torch.Tensor) -> torch.Tensor:
+                return fisher_vector_product(kl_grad, params, v, damping=self.damping)
 
         cg = conjugate_gradient(fvp, grad, max_iters=self.cg_iters, residual_tol=self.cg_residual_tol)
         return cg, cg.solution.dot(fvp(cg.solution)).detach()
