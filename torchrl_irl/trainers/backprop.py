@@ -46,7 +46,8 @@ class FlatGrads:
 
     def __init__(self, params: list[torch.Tensor]) -> None:
         self.params = list(params)
-        self.flat = torch.zeros(sum(p.numel() for p in self.params), dtype=self.params[0].dtype)
+        first = self.params[0]
+        self.flat = torch.zeros(sum(p.numel() for p in self.params), dtype=first.dtype, device=first.device)
         self.views: list[torch.Tensor] = []
         offset = 0
         for p in self.params:
