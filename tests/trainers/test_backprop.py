@@ -119,6 +119,21 @@ def test_fused_adam_step_is_adam_step_bitwise(weight_decay):
         assert all(torch.equal(a[k], b[k]) for k in ("exp_avg", "exp_avg_sq", "step"))
 
 
+def test_fused_adam_is_torch_adam_step_for_step():
+    """The recipes' fused Adam (PPO, and TRPO's value fit) against the default torch.optim.Adam: the same update."""
+    (p_fused, opt_fused), (p_ref, opt_ref) = _adam_pair(lr=1e-2, fused=True)
+    opt_ref = torch.optim.Adam(p_ref, lr=1e-2)
+    g = torch.Generator().manual_seed(2)
+    for _ in range(20):
+        for a, b in zip(p_fused, p_ref, strict=True):
+            a.grad = torch.randn(a.shape, generator=g)
+            b.grad = a.grad.clone()
+        opt_fused.step()
+        opt_ref.step()
+        for a, b in zip(p_fused, p_ref, strict=True):
+            torch.testing.assert_close(a, b, rtol=1e-6, atol=1e-7)
+
+
 def test_fused_adam_step_refuses_other_optimisers():
     params = [nn.Parameter(torch.randn(3))]
     assert "fused" in FusedAdamStep.unsupported(torch.optim.Adam(params, lr=1e-3))

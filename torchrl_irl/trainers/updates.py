@@ -183,10 +183,11 @@ class PPOUpdate:
     With ``manual_backward=True`` (the default) and tanh MLPs for both networks (``make_actor(...,
     activation="tanh", state_dependent_scale=False)``, ``make_value``), an ``"l2"`` critic loss and no compilation,
     the fast path also skips autograd: the same objective's gradient is written out
-    (:class:`~torchrl_irl.trainers.backprop.WrittenOutPPO`) into one flat gradient buffer that holds every parameter's ``.grad``,
-    the norm is clipped on that buffer, and ``optimizer`` steps as usual. It computes the same gradients as
-    autograd up to float rounding (tested against ``ClipPPOLoss``, clipped and unclipped ratios, a clamped scale).
-    ``manual_reason`` says why it is off when it is.
+    (:class:`~torchrl_irl.trainers.backprop.WrittenOutPPO`) into one flat gradient buffer that holds every
+    parameter's ``.grad``, the norm is clipped on that buffer, and ``optimizer`` steps as usual (a fused
+    ``torch.optim.Adam`` through its kernel, :class:`~torchrl_irl.trainers.backprop.FusedAdamStep`). It computes the
+    same gradients as autograd up to float rounding (tested against ``ClipPPOLoss``, clipped and unclipped ratios, a
+    clamped scale). ``manual_reason`` says why it is off when it is.
 
     Args:
         loss: the ClipPPOLoss (its actor and critic are the trained modules).
