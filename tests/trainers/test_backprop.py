@@ -143,6 +143,13 @@ def test_fused_adam_step_refuses_other_optimisers():
         FusedAdamStep(torch.optim.Adam(params, lr=1e-3))
 
 
+def test_fused_adam_step_is_off_on_an_unchecked_torch(monkeypatch):
+    params = [nn.Parameter(torch.randn(3))]
+    assert FusedAdamStep.unsupported(torch.optim.Adam(params, fused=True)) is None  # the installed torch is checked
+    monkeypatch.setattr(torch, "__version__", "9.0.0")
+    assert "torch 9.0.0" in FusedAdamStep.unsupported(torch.optim.Adam(params, fused=True))
+
+
 def _nets(seed=0):
     torch.manual_seed(seed)
     spec = Bounded(-1.0, 1.0, shape=(ACT,))

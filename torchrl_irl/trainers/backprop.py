@@ -205,6 +205,11 @@ class WrittenOutPPO:
         return loss_objective + loss_critic, diag
 
 
+# torch releases whose torch.optim.adam._fused_adam this reproduces (tests/trainers/test_backprop.py checks it bitwise
+# against Adam.step()); on any other release FusedAdamStep.unsupported says so and the callers use optimizer.step().
+FUSED_ADAM_TORCH = ("2.13.",)
+
+
 class FusedAdamStep:
     """``optimizer.step()`` for a ``torch.optim.Adam(..., fused=True)``, calling the fused kernel directly.
 
@@ -227,6 +232,8 @@ class FusedAdamStep:
     @staticmethod
     def unsupported(optimizer: torch.optim.Optimizer) -> str | None:
         """Why ``optimizer`` cannot be stepped here (``None`` if it can)."""
+        if not torch.__version__.startswith(FUSED_ADAM_TORCH):
+            return f"torch {torch.__version__} is not among {FUSED_ADAM_TORCH} (run tests/trainers/test_backprop.py)"
         if type(optimizer) is not torch.optim.Adam:
             return f"{type(optimizer).__name__} is not torch.optim.Adam"
         if len(optimizer.param_groups) != 1:
