@@ -24,9 +24,16 @@ from tensordict.nn import TensorDictModule
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.utils import distance_loss
 
-from torchrl_irl.modules import TensorActor, analytic_entropy
+from torchrl_irl.modules import TanhMLP, TensorActor, analytic_entropy
 from torchrl_irl.objectives.trpo import TRPOLoss
 from torchrl_irl.rewards.absorbing import AbsorbingState
+from torchrl_irl.trainers.backprop import (
+    FlatGrads,
+    FusedAdamStep,
+    WrittenOutPPO,
+    l2_value_grad,
+    normalized_advantages,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -173,6 +180,15 @@ class PPOUpdate:
     ``tests/trainers/test_adversarial.py`` checks that both paths give the same parameters. Otherwise, or with
     ``fast=False``, ``loss(minibatch)`` is called on TensorDict minibatches.
 
+    With ``manual_backward=True`` (the default) and tanh MLPs for both networks (``make_actor(...,
+    activation="tanh", state_dependent_scale=False)``, ``make_value``), an ``"l2"`` critic loss and no compilation,
+    the fast path also skips autograd: the same objective's gradient is written out
+    (:class:`~torchrl_irl.trainers.backprop.WrittenOutPPO`) into one flat gradient buffer that holds every
+    parameter's ``.grad``, the norm is clipped on that buffer, and ``optimizer`` steps as usual (a fused
+    ``torch.optim.Adam`` through its kernel, :class:`~torchrl_irl.trainers.backprop.FusedAdamStep`). It computes the
+    same gradients as autograd up to float rounding (tested against ``ClipPPOLoss``, clipped and unclipped ratios, a
+    clamped scale). ``manual_reason`` says why it is off when it is.
+
     Args:
         loss: the ClipPPOLoss (its actor and critic are the trained modules).
         optimizer: over ``loss.parameters()``.
@@ -184,7 +200,8 @@ class PPOUpdate:
         generator: random source of the permutations (checkpoint it).
         fast: use the tensor-level path when the configuration allows it.
         compile: ``torch.compile`` the fast path's minibatch loss (pays a one-off compilation, tens of seconds on a
-            laptop CPU; ``benchmarks/throughput.py --compile`` measures whether it pays back).
+            laptop CPU; ``benchmarks/throughput.py --compile`` measures whether it pays back). Implies autograd.
+        manual_backward: on the fast path, use the written-out gradients when the networks allow it.
     """
 
     def __init__(
@@ -198,6 +215,7 @@ class PPOUpdate:
         generator: torch.Generator | None = None,
         fast: bool = True,
         compile: bool = False,
+        manual_backward: bool = True,
     ) -> None:
         if num_epochs < 1 or minibatch_size < 1:
             raise ValueError(f"ppo_epochs and minibatch_size must be >= 1, got {num_epochs}, {minibatch_size}.")
@@ -228,6 +246,25 @@ class PPOUpdate:
             logger.warning(
                 "PPOUpdate: compile=True needs the tensor fast path (%s); running eagerly.", self.fast_reason
             )
+        self.manual_reason = (
+            "fast path off"
+            if not self.fast
+            else "manual_backward=False"
+            if not manual_backward
+            else "compile=True"
+            if compile
+            else f"loss_critic_type={loss.loss_critic_type!r} (written out for 'l2')"
+            if loss.loss_critic_type != "l2"
+            else WrittenOutPPO.unsupported(self.actor, self.critic_net, self.params)
+        )
+        self.manual = self.manual_reason is None
+        if manual_backward and self.fast and not self.manual:
+            logger.info("PPOUpdate: written-out gradients off (%s); the fast path uses autograd.", self.manual_reason)
+        if self.manual:
+            self._written = WrittenOutPPO(self.actor, self.critic_net, self.params)
+            self._grads, self._manual_minibatch = self._written.grads, self._written.minibatch
+            # a fused torch.optim.Adam (the recipes') is stepped through its kernel; any other optimiser by step()
+            self._adam = None if FusedAdamStep.unsupported(optimizer) else FusedAdamStep(optimizer)
 
     def _fast_unsupported(self) -> str | None:
         loss = self.loss
@@ -288,7 +325,10 @@ class PPOUpdate:
                 )
             )
             data = flat.select(*needed)
-        for _ in range(self.num_epochs):
+        if self.manual:
+            with torch.no_grad():
+                self._manual_epochs(data, n, logs)
+        for _ in range(0 if self.manual else self.num_epochs):
             perm = torch.randperm(n, generator=self.generator)
             if self.fast:
                 # One gather per epoch; the minibatches are then contiguous slices (the same rows as perm.split).
@@ -378,6 +418,33 @@ class PPOUpdate:
             )
         return loss_objective + loss_critic, diag
 
+    def _manual_epochs(self, data: dict[str, torch.Tensor], n: int, logs: dict[str, list]) -> None:
+        """The epochs of the written-out path (under ``torch.no_grad``): the rows of the other paths (one
+        permutation per epoch, consecutive minibatches), gathered and split once per epoch."""
+        self._grads.install()  # a zero_grad(set_to_none=True) elsewhere may have dropped the views
+        if self._adam is not None:
+            self._adam.refresh()  # a resume may have replaced the optimiser's state tensors
+        step = self.optimizer.step if self._adam is None else self._adam.step
+        clip_low, clip_high = self._clip_bounds
+        critic_coeff = float(self.loss.critic_coeff)  # a Python number: no tensor op per use
+        data = WrittenOutPPO.prepare(data)
+        for _ in range(self.num_epochs):
+            perm = torch.randperm(n, generator=self.generator)
+            shuffled = {k: v[perm] for k, v in data.items()}
+            if self.loss.normalize_advantage:
+                shuffled["advantage"] = normalized_advantages(shuffled["advantage"], self.minibatch_size)
+            chunks = {k: v.split(self.minibatch_size) for k, v in shuffled.items()}
+            for i in range(len(chunks["advantage"])):
+                total, diag = self._manual_minibatch(
+                    {k: v[i] for k, v in chunks.items()}, clip_low, clip_high, critic_coeff
+                )
+                if not self.guard.ok(total):
+                    continue
+                if self.max_grad_norm is not None:
+                    logs["grad_norm"].append(self._grads.clip_norm_(self.max_grad_norm))
+                step()
+                logs["diag"].append(diag)
+
 
 class TRPOUpdate:
     """One :meth:`TRPOLoss.policy_step` (natural-gradient step under a KL bound) and a separate value fit.
@@ -390,6 +457,9 @@ class TRPOUpdate:
         critic_epochs: passes of minibatch regression on ``loss_critic`` after the policy step.
         critic_minibatch_size: transitions per value step.
         generator: random source of the permutations (checkpoint it).
+        manual_backward: fit a tanh-MLP critic (``make_value``) with an ``"l2"``, ``"mean"`` loss by written-out
+            gradients (:mod:`torchrl_irl.trainers.backprop`) on plain-tensor minibatches, the same rows and the same
+            loss as ``loss.loss_critic`` on TensorDict minibatches (tested); ``manual_reason`` says why not.
     """
 
     def __init__(
@@ -400,6 +470,7 @@ class TRPOUpdate:
         critic_epochs: int,
         critic_minibatch_size: int,
         generator: torch.Generator | None = None,
+        manual_backward: bool = True,
     ) -> None:
         self.loss = loss
         self.critic_optimizer = critic_optimizer
@@ -407,22 +478,45 @@ class TRPOUpdate:
         self.critic_minibatch_size = int(critic_minibatch_size)
         self.generator = generator
         self.rejected_steps = 0
+        self.manual_reason = self._manual_unsupported() if manual_backward else "manual_backward=False"
+        self.manual = self.manual_reason is None
+        if manual_backward and not self.manual:
+            logger.info("TRPOUpdate: written-out value-fit gradients off (%s).", self.manual_reason)
+        if self.manual:
+            critic = loss.critic_network
+            self._critic_mlp, self._critic_in_key = TanhMLP(critic.module), critic.in_keys[0]
+            self._grads = FlatGrads(self._critic_mlp.parameters())
+            self._grad_views = self._grads.views
+            self._adam = None if FusedAdamStep.unsupported(critic_optimizer) else FusedAdamStep(critic_optimizer)
+
+    def _manual_unsupported(self) -> str | None:
+        loss, critic = self.loss, self.loss.critic_network
+        if not isinstance(critic, TensorDictModule) or len(critic.in_keys) != 1:
+            return "the critic is not a one-input TensorDictModule"
+        if list(critic.out_keys) != [loss.tensor_keys.value]:
+            return "the critic writes other keys than the loss's value key"
+        reason = TanhMLP.unsupported(critic.module)
+        if reason is not None:
+            return f"critic: {reason}"
+        if loss.loss_critic_type != "l2" or loss.reduction != "mean":
+            return f"loss_critic_type={loss.loss_critic_type!r}, reduction={loss.reduction!r} (needs 'l2', 'mean')"
+        owned = {id(p) for p in TanhMLP(critic.module).parameters()}
+        trained = {id(p) for group in self.critic_optimizer.param_groups for p in group["params"]}
+        if owned != trained:
+            return "the critic optimiser's parameters are not exactly the critic MLP's"
+        return None
 
     def __call__(self, batch: TensorDictBase) -> dict[str, float]:
         info = self.loss.policy_step(batch)
         self.rejected_steps += int(not bool(info["step_accepted"]))
         keys = self.loss.tensor_keys
         flat = batch.reshape(-1)
-        data = flat.select(*self.loss.critic_network.in_keys, keys.value_target)
         n = flat.batch_size[0]
-        critic_losses = []
-        for _ in range(self.critic_epochs):
-            for idx in torch.randperm(n, generator=self.generator).split(self.critic_minibatch_size):
-                value_loss = self.loss.loss_critic(data[idx])
-                self.critic_optimizer.zero_grad(set_to_none=True)
-                value_loss.backward()
-                self.critic_optimizer.step()
-                critic_losses.append(value_loss.detach())
+        target = flat.get(keys.value_target)
+        if self.manual and target.shape == (n, 1):
+            critic_losses = self._manual_value_fit(flat.get(self._critic_in_key), target, n)
+        else:
+            critic_losses = self._value_fit(flat.select(*self.loss.critic_network.in_keys, keys.value_target), n)
         return {
             "policy/kl": float(info["kl"]),
             "policy/entropy": float(info["entropy"]),
@@ -434,6 +528,37 @@ class TRPOUpdate:
             "policy/actual_improvement": float(info["actual_improvement"]),
             "policy/rejected_steps": float(self.rejected_steps),
         }
+
+    def _value_fit(self, data: TensorDictBase, n: int) -> list[torch.Tensor]:
+        critic_losses = []
+        for _ in range(self.critic_epochs):
+            for idx in torch.randperm(n, generator=self.generator).split(self.critic_minibatch_size):
+                value_loss = self.loss.loss_critic(data[idx])
+                self.critic_optimizer.zero_grad(set_to_none=True)
+                value_loss.backward()
+                self.critic_optimizer.step()
+                critic_losses.append(value_loss.detach())
+        return critic_losses
+
+    @torch.no_grad()
+    def _manual_value_fit(self, critic_in: torch.Tensor, target: torch.Tensor, n: int) -> list[torch.Tensor]:
+        # The rows of _value_fit (one permutation per epoch, split into minibatches), gathered once per epoch.
+        self._grads.install()
+        if self._adam is not None:
+            self._adam.refresh()
+        step = self.critic_optimizer.step if self._adam is None else self._adam.step
+        size = self.critic_minibatch_size
+        critic_losses = []
+        for _ in range(self.critic_epochs):
+            perm = torch.randperm(n, generator=self.generator)
+            xs, ts = critic_in[perm], target.detach()[perm]
+            for start in range(0, n, size):
+                value, inputs = self._critic_mlp.forward(xs[start : start + size])
+                value_loss, d_value = l2_value_grad(value, ts[start : start + size])
+                self._critic_mlp.backward(d_value, inputs, self._grad_views)
+                step()
+                critic_losses.append(value_loss)
+        return critic_losses
 
     def state_dict(self) -> dict[str, int]:
         return {"rejected_steps": self.rejected_steps}
