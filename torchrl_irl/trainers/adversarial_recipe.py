@@ -425,7 +425,7 @@ def build_policy_update(
             loss_critic_type=cfg.loss_critic_type,
         )
         to_device(loss, module_device(actor))
-        optimizer = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr)
+        optimizer = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr, fused=True)  # as PPO: one kernel
         update = TRPOUpdate(
             loss,
             optimizer,
