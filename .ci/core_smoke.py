@@ -52,6 +52,9 @@ SMOKE["expert"] += ["batch_size=32", "eval_interval=100000", "eval_episodes=1", 
 SMOKE["dac"] = ["env=Pendulum-v1", "num_demos=2", "total_frames=200", "init_random_frames=100", "frames_per_batch=50"]
 SMOKE["dac"] += ["hidden_sizes=[16,16]", "batch_size=32", "discriminator_batch_size=32", "buffer_size=200"]
 SMOKE["dac"] += ["eval_interval=200", "eval_episodes=1", "final_eval_episodes=1", "progress=false"]
+# a fresh policy on the reward the airl smoke run above exported ({tmp}: this run's temporary directory)
+SMOKE["reward_transfer"] = [a for a in SMOKE["trpo"] if not a.startswith("total")]
+SMOKE["reward_transfer"] += ["total_frames=400", "progress=false", "reward_from={tmp}/airl/airl_Pendulum-v1_seed0"]
 
 # Run a recipe file as __main__ with some top-level packages made unimportable (the --block simulation), as
 # when they are not installed.
@@ -75,7 +78,7 @@ def main() -> int:
         for name in args.recipes:
             script = str(ROOT / "recipes" / name / "train.py")
             log_dir = Path(tmp) / name
-            overrides = [*SMOKE[name], "num_threads=1", f"log_dir={log_dir}"]
+            overrides = [*(a.format(tmp=tmp) for a in SMOKE[name]), "num_threads=1", f"log_dir={log_dir}"]
             if args.block:
                 cmd = [sys.executable, "-c", _BLOCKED_MAIN, ",".join(args.block), script, *overrides]
             else:
