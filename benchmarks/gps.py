@@ -32,11 +32,12 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
     "pendulum": (
         "Pendulum-v1",
         [],
-        ["total_frames=100000", "num_envs=4", "gamma=0.95", "eval_interval=10000", "eval_episodes=5"],
+        ["total_frames=300000", "num_envs=4", "gamma=0.95", "eval_interval=10000", "eval_episodes=5"],
     ),
-    "inverted_pendulum": (
+    "inverted_pendulum": (  # the env's full 1000-step episodes
         "InvertedPendulum-v5",
         [
+            "horizon=1000",
             "num_conditions=4",
             "iterations=4",
             "first_ilqr_iterations=10",
@@ -45,7 +46,7 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
             "augment_noise=0.02",
             "minibatch_size=64",
         ],
-        ["total_frames=60000", "num_envs=4", "eval_interval=5000", "eval_episodes=5"],
+        ["total_frames=100000", "num_envs=4", "eval_interval=5000", "eval_episodes=5"],
     ),
     "reacher": (
         "Reacher-v5",
@@ -58,7 +59,7 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
             "augment_noise=0.02",
             "minibatch_size=64",
         ],
-        None,
+        ["total_frames=150000", "num_envs=4", "eval_interval=10000", "eval_episodes=5"],
     ),
     "pendulum_lg": (
         "Pendulum-v1",
