@@ -66,6 +66,22 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
         ["dynamics=lg", "iterations=3", "first_ilqr_iterations=3", "ilqr_iterations=3", "lg_samples=10"],
         None,
     ),
+    # the same budget as pendulum_lg; the fit's rollouts stabilised by a frozen-time LQR of the fit so far
+    # (lg_exploration=tracking; benchmarks/gps_lg.py measures why) and the policy data augmented as on MuJoCo
+    "pendulum_lg_tracking": (
+        "Pendulum-v1",
+        [
+            "dynamics=lg",
+            "lg_exploration=tracking",
+            "iterations=3",
+            "first_ilqr_iterations=3",
+            "ilqr_iterations=3",
+            "lg_samples=10",
+            "augment_samples=4",
+            "augment_noise=0.05",
+        ],
+        None,
+    ),
     # the policy without the observation standardiser (the other runs have normalize_observations=true)
     "pendulum_raw_obs": ("Pendulum-v1", ["normalize_observations=false"], None),
     "pendulum_lg_raw_obs": (

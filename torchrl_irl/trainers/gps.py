@@ -31,7 +31,15 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
 
-from torchrl_irl.control import ILQR, ILQRResult, LinearGaussianDynamics, SampledDynamics, trajectory_cost
+from torchrl_irl.control import (
+    ILQR,
+    ILQRResult,
+    LinearGaussianDynamics,
+    SampledDynamics,
+    lqr_backward,
+    quadratize,
+    trajectory_cost,
+)
 from torchrl_irl.control.lagrangian import AugmentedLagrangianCost
 from torchrl_irl.control.tasks import ControlTask
 from torchrl_irl.envs import ObsNormStats
@@ -106,6 +114,12 @@ class GuidedPolicySearch:
         augment_samples, augment_noise: extra pairs per trajectory pair for the θ-step, from the iLQR
             controller around it: ``x_t + δ`` with ``δ ~ N(0, augment_noise²)`` labelled ``u_t + K_t δ`` (GPS trains
             on samples of the trajectory distribution, not one path; Levine & Abbeel 2014). Default none.
+        lg_exploration: with ``"lg"``, the feedback of the sampled rollouts: ``"controller"`` (the last backward
+            pass's ``K_t``; zero, i.e. open loop, before the first fit) or ``"tracking"`` (a frozen-time LQR gain
+            of the fit so far: after each step ``t`` the samples' ``(x_t, u_t, x_{t+1})`` give ``A_t, B_t``, whose
+            LQR gain on the cost's curvature at ``x̄_{t+1}`` keeps the next step's samples near the nominal
+            trajectory). Open-loop samples around an unstable trajectory (a pendulum held upright) spread over the
+            whole state space within tens of steps, and a linear fit of them is not the local dynamics.
         coupling: ``False`` drops the coupling — iLQR on the task cost alone, no dual step (``λ`` stays 0) — so
             the policy step is behavioural cloning (MSE) of the same iLQR trajectories: the ablation of GPS.
         generator: for minibatch order and the ``"lg"`` exploration noise.
@@ -131,11 +145,14 @@ class GuidedPolicySearch:
         lg_noise: float = 0.1,
         augment_samples: int = 0,
         augment_noise: float = 0.0,
+        lg_exploration: str = "controller",
         coupling: bool = True,
         generator: torch.Generator | None = None,
     ) -> None:
         if dynamics not in ("model", "lg"):
             raise ValueError(f"dynamics: expected 'model' or 'lg', got {dynamics!r}.")
+        if lg_exploration not in ("controller", "tracking"):
+            raise ValueError(f"lg_exploration: expected 'controller' or 'tracking', got {lg_exploration!r}.")
         if initial_states.dim() != 2 or initial_states.shape[-1] != task.state_dim:
             raise ValueError(
                 f"initial_states: expected (B, {task.state_dim}) for {task.env_id}, got {tuple(initial_states.shape)}."
@@ -153,6 +170,8 @@ class GuidedPolicySearch:
         self.dynamics_source, self.lg_samples, self.lg_noise = dynamics, lg_samples, lg_noise
         self.coupling = coupling
         self.augment_samples, self.augment_noise = augment_samples, augment_noise
+        self.lg_exploration = lg_exploration
+        self._lg_states: torch.Tensor | None = None  # (B, N, T, n): the last fit's sampled states
         self.generator = generator if generator is not None else torch.Generator().manual_seed(0)
         self.policy = policy_function(loss.actor_network)
         B, T, m = self.x0.shape[0], task.horizon, task.action_dim
@@ -196,15 +215,58 @@ class GuidedPolicySearch:
         x = self.x0.repeat_interleave(N, 0)
         Xbar, Ubar, K = (v.repeat_interleave(N, 0) for v in (self.X, self.U, self.K))
         xs, us = [x], []
+        tracking = self.lg_exploration == "tracking"
+        if tracking:  # the cost's curvature along the nominal trajectory, and no feedback before the first fit
+            curvature = self._tracking_curvature()
+            K = torch.zeros_like(K)
         for t in range(T):
             noise = self.lg_noise * torch.randn(B * N, self.task.action_dim, generator=self.generator, dtype=x.dtype)
             u = Ubar[:, t] + (K[:, t] @ (xs[-1] - Xbar[:, t]).unsqueeze(-1)).squeeze(-1) + noise
             u = torch.maximum(torch.minimum(u, self.task.control_high), self.task.control_low)
             us.append(u)
             xs.append(sim.step(xs[-1], u, t))
+            if tracking and t + 1 < T:
+                step = LinearGaussianDynamics.fit(
+                    torch.stack(xs[-2:], 1).view(B, N, 2, -1), u.view(B, N, 1, -1), regularization=1e-6
+                )
+                gain = self._tracking_gain(step.A[:, 0], step.B[:, 0], *(c[:, t + 1] for c in curvature))
+                K[:, t + 1] = gain.repeat_interleave(N, 0)
         self.env_samples += B * N * T
         X, U = torch.stack(xs, 1), torch.stack(us, 1)
+        self._lg_states = X[:, :T].reshape(B, N, T, -1)
         return LinearGaussianDynamics.fit(X.view(B, N, T + 1, -1), U.view(B, N, T, -1), regularization=1e-6)
+
+    def _tracking_curvature(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(l_xx, l_uu)`` of the task cost along the nominal trajectory, ``(B, T, ·, ·)``, made positive definite."""
+        n = self.task.state_dim
+        _, H = quadratize(self.task.cost.running, self.X[:, : self.task.horizon], self.U)
+
+        def pd(M: torch.Tensor) -> torch.Tensor:
+            w, V = torch.linalg.eigh(M)
+            return V @ torch.diag_embed(w.clamp_min(1e-6)) @ V.transpose(-1, -2)
+
+        return pd(H[..., :n, :n]), pd(H[..., n:, n:])
+
+    @staticmethod
+    def _tracking_gain(A: torch.Tensor, B: torch.Tensor, l_xx: torch.Tensor, l_uu: torch.Tensor) -> torch.Tensor:
+        """The (near) infinite-horizon LQR gain of the frozen ``(A, B)`` on the cost ``xᵀ l_xx x + uᵀ l_uu u``:
+        a 30-step backward Riccati pass, batched over conditions."""
+        C, n, m, S = A.shape[0], A.shape[-1], B.shape[-1], 30
+        rep = lambda v: v[:, None].expand(C, S, *v.shape[1:])  # noqa: E731
+        gains = lqr_backward(
+            rep(A),
+            rep(B),
+            A.new_zeros(C, S, n),
+            A.new_zeros(C, S, m),
+            rep(l_xx),
+            rep(l_uu),
+            A.new_zeros(C, S, m, n),
+            A.new_zeros(C, n),
+            l_xx,
+            mu=1e-6,
+            raise_on_failure=False,
+        )
+        return torch.where(gains.failed[:, None, None], torch.zeros_like(gains.K[:, 0]), gains.K[:, 0])
 
     def trajectory_step(self) -> ILQRResult:
         if self.coupling:
