@@ -116,3 +116,46 @@ def test_gps_policy_reaches_ilqr_on_pendulum_from_held_out_states():
     meta = json.loads((Path(__file__).parents[2] / "assets/experts/Pendulum-v1/metadata.json").read_text())
     score = normalized_score(policy_returns.mean(), ilqr_returns.mean(), meta["random_return_mean"])
     assert score >= 0.9, (policy_returns.mean(), ilqr_returns.mean(), score)
+
+
+def _lg_fit_error(exploration: str) -> float:
+    """Median relative error of the fitted ``[A_t B_t]`` against Pendulum's autograd Jacobians along the
+    energy-pumping guess (which ends held upright: unstable), for the first fit of a ``dynamics="lg"`` run."""
+    task = make_task("Pendulum-v1", horizon=80)
+    actor = TensorDictModule(nn.Linear(3, 1), in_keys=["observation"], out_keys=["action"])
+    loss = GPSPolicyLoss(actor)
+    gps = GuidedPolicySearch(
+        task,
+        loss,
+        torch.optim.Adam(loss.parameters()),
+        task.initial_states([0, 1, 2]),
+        dynamics="lg",
+        lg_samples=8,
+        lg_exploration=exploration,
+        generator=torch.Generator().manual_seed(0),
+    )
+    fit = gps._fit_lg()
+    F_x, F_u = task.dynamics.linearize(gps.X[:, : task.horizon], gps.U)
+    true = torch.cat([F_x, F_u], -1)
+    err = (torch.cat([fit.A, fit.B], -1) - true).flatten(-2).norm(dim=-1) / true.flatten(-2).norm(dim=-1)
+    assert gps.env_samples == 3 * 8 * task.horizon  # every simulator step of the fit is counted
+    return float(err.median())
+
+
+def test_lg_tracking_exploration_keeps_the_fit_local():
+    # open loop (no feedback before the first fit), the samples around the upright pendulum spread over the
+    # state space and the linear fit is not the local dynamics; the frozen-time LQR of the fit so far keeps
+    # them near the nominal trajectory
+    open_loop, tracking = _lg_fit_error("controller"), _lg_fit_error("tracking")
+    assert tracking < 0.25, tracking
+    assert tracking < 0.5 * open_loop, (tracking, open_loop)
+
+
+def test_lg_exploration_choice_is_checked():
+    task = _toy_task()
+    actor = TensorDictModule(nn.Linear(2, 1), in_keys=["observation"], out_keys=["action"])
+    loss = GPSPolicyLoss(actor)
+    with pytest.raises(ValueError, match="lg_exploration"):
+        GuidedPolicySearch(
+            task, loss, torch.optim.Adam(loss.parameters()), torch.zeros(1, 2, dtype=D), lg_exploration="x"
+        )
