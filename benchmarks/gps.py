@@ -82,6 +82,28 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
         ],
         None,
     ),
+    # InvertedPendulum from a zero guess on the fitted derivatives, the rollouts stabilised (lg_exploration=tracking),
+    # the coupling weak while iLQR still has to catch the pole: rho 0.01, tripled every iteration
+    "inverted_pendulum_lg_tracking": (
+        "InvertedPendulum-v5",
+        [
+            "dynamics=lg",
+            "lg_exploration=tracking",
+            "horizon=100",
+            "initial_guess=zeros",
+            "num_conditions=4",
+            "iterations=8",
+            "first_ilqr_iterations=5",
+            "ilqr_iterations=5",
+            "eval_ilqr_iterations=20",
+            "augment_samples=4",
+            "augment_noise=0.02",
+            "minibatch_size=64",
+            "rho_init=0.01",
+            "rho_growth=3",
+        ],
+        None,
+    ),
     # the policy without the observation standardiser (the other runs have normalize_observations=true)
     "pendulum_raw_obs": ("Pendulum-v1", ["normalize_observations=false"], None),
     "pendulum_lg_raw_obs": (
@@ -171,18 +193,54 @@ def _fraction(summary: dict, reference: float) -> float:
     return (summary["final_return_mean"] - random) / (reference - random)
 
 
-def _row(name: str, s: dict, bc: dict, trpo: dict | None) -> str:
-    frames = "—"
-    if trpo is not None:
-        reach = _frames_to_reach(trpo["eval_curve"], s["final_return_mean"])
+def _ms(xs: list[float], fmt: str = ".1f") -> str:
+    return f"{np.mean(xs):{fmt}} ± {np.std(xs):{fmt}}" if len(xs) > 1 else f"{xs[0]:{fmt}}"
+
+
+def _row(name: str, entries: dict[int, dict]) -> str:
+    """One task aggregated over its seeds: mean ± std over seeds (each seed: 10 held-out episodes)."""
+    seeds = sorted(entries)
+    gps = [entries[s]["gps"] for s in seeds]
+    bcs = [entries[s]["bc"] for s in seeds if "bc" in entries[s]]
+    fractions = [g["fraction_of_ilqr"] for g in gps]
+    per_seed = ", ".join(f"{f:.2f}" for f in fractions)
+    reach = []
+    for s in seeds:
+        trpo = entries[s].get("trpo")
+        if trpo is None:
+            continue
+        frames = _frames_to_reach(trpo["eval_curve"], entries[s]["gps"]["final_return_mean"])
         best = max((r for _, r in trpo["eval_curve"]), default=float("nan"))
-        frames = f"{reach}" if reach is not None else f"not within {trpo['env_steps']} (best {best:.1f})"
-    samples = s["env_steps"] if s["dynamics"] == "lg" else f"0 (model; {s['model_steps']} model steps)"
-    return (
-        f"| {name} | {s['dynamics']} | {s['final_return_mean']:.1f} ± {s['final_return_std']:.1f} | "
-        f"{s['ilqr_return_mean']:.1f} | {s['random_return_mean']:.1f} | **{s['fraction_of_ilqr']:.2f}** | "
-        f"{bc['final_return_mean']:.1f} ({bc['fraction_of_ilqr']:.2f}) | {samples} | {frames} |"
+        reach.append(
+            f"seed {s}: {frames}"
+            if frames is not None
+            else f"seed {s}: not within {trpo['env_steps']} (best {best:.1f})"
+        )
+    if gps[0]["dynamics"] == "lg":
+        samples = _ms([float(g["env_steps"]) for g in gps], ".0f")
+    else:
+        samples = f"0 (model; {_ms([float(g['model_steps']) for g in gps], '.0f')} model steps)"
+    bc = (
+        f"{_ms([b['final_return_mean'] for b in bcs])} ({_ms([b['fraction_of_ilqr'] for b in bcs], '.2f')}; "
+        f"seeds {', '.join(str(s) for s in seeds if 'bc' in entries[s])})"
+        if bcs
+        else "—"
     )
+    threshold = "yes" if all(f >= 0.9 for f in fractions) else "no"
+    return (
+        f"| {name} | {gps[0]['dynamics']} | {', '.join(map(str, seeds))} | "
+        f"{_ms([g['final_return_mean'] for g in gps])} | {_ms([g['ilqr_return_mean'] for g in gps])} | "
+        f"{_ms([g['random_return_mean'] for g in gps])} | **{_ms(fractions, '.2f')}** ({per_seed}) | {threshold} | "
+        f"{bc} | {samples} | {'; '.join(reach) if reach else '—'} |"
+    )
+
+
+def _by_task(raw: dict) -> dict[str, dict[int, dict]]:
+    tasks: dict[str, dict[int, dict]] = {}
+    for key, entry in raw["runs"].items():
+        name, seed = key.split("/seed")
+        tasks.setdefault(name, {})[int(seed)] = entry
+    return tasks
 
 
 def main() -> None:
@@ -190,6 +248,7 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--no-trpo", action="store_true", help="skip the TRPO runs")
+    parser.add_argument("--no-bc", action="store_true", help="skip the BC ablation (coupling=false) runs")
     parser.add_argument("--trpo-only", action="store_true", help="only the TRPO baselines (with --append)")
     parser.add_argument("--append", action="store_true", help="add these runs to the existing gps_raw.json")
     parser.add_argument("--render-only", action="store_true", help="re-render gps.md/gps.png from gps_raw.json")
@@ -224,7 +283,8 @@ def main() -> None:
                 base = [f"env={env}", f"seed={seed}", *overrides]
                 entry = raw["runs"].setdefault(key, {})
                 entry["gps"] = _run("gps", base, Path(tmp) / key / "gps")
-                entry["bc"] = _run("gps", [*base, "coupling=false"], Path(tmp) / key / "bc")
+                if not args.no_bc:
+                    entry["bc"] = _run("gps", [*base, "coupling=false"], Path(tmp) / key / "bc")
                 if name == "pendulum":
                     entry["extras"] = _pendulum_extras(seed)
                 save()
@@ -250,15 +310,16 @@ def render(raw: dict) -> None:
         "### Guided Policy Search: the policy alone vs iLQR, BC of the same trajectories, and TRPO",
         "",
         f"{stamp() if raw['commit'] == commit() else 'commit `' + raw['commit'] + '`, machine: ' + raw['machine']}. "
-        f"Command: `{raw['command']}`. Returns on the env's true reward, 10 held-out initial states per seed; "
-        "fraction = (R − R_random) / (R_iLQR − R_random).",
+        f"Command: `{raw['command']}`. Returns on the env's true reward, 10 held-out initial states per seed, "
+        "mean ± std over seeds; fraction = (R − R_random) / (R_iLQR − R_random).",
         "",
-        "| run | dynamics | GPS policy alone | iLQR controller | random | fraction of iLQR | BC of iLQR trajectories "
-        "(fraction) | env samples used by GPS | TRPO env samples to reach the GPS policy's return |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| task | dynamics | seeds | GPS policy alone | iLQR controller | random | fraction of iLQR (per seed) | "
+        "≥ 0.9 on every seed | BC of iLQR trajectories (fraction) | env samples used by GPS | "
+        "TRPO env samples to reach the GPS policy's return |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for key, entry in raw["runs"].items():
-        lines.append(_row(key, entry["gps"], entry["bc"], entry.get("trpo")))
+    for name, entries in _by_task(raw).items():
+        lines.append(_row(name, entries))
     for key, entry in raw["runs"].items():
         ex = entry.get("extras")
         if ex:
@@ -285,16 +346,26 @@ def _plot(raw: dict) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = raw["runs"]
-    fig, axes = plt.subplots(1, len(runs), figsize=(4 * len(runs), 3.2), squeeze=False)
-    for ax, (key, entry) in zip(axes[0], runs.items(), strict=True):
-        for label, s in (("GPS", entry["gps"]), ("BC of iLQR", entry["bc"])):
-            curve = [(i + 1, h["eval_return"]) for i, h in enumerate(s["history"]) if "eval_return" in h]
-            if curve:
-                ax.plot(*zip(*curve, strict=True), marker="o", label=label)
-        ax.axhline(entry["gps"]["ilqr_return_mean"], color="k", ls="--", lw=1, label="iLQR")
-        ax.axhline(entry["gps"]["random_return_mean"], color="gray", ls=":", lw=1, label="random")
-        ax.set_title(key, fontsize=9)
+    tasks = _by_task(raw)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4 * len(tasks), 3.2), squeeze=False)
+    for ax, (name, entries) in zip(axes[0], tasks.items(), strict=True):
+        for label, which in (("GPS", "gps"), ("BC of iLQR", "bc")):
+            curves = [
+                [h["eval_return"] for h in e[which]["history"] if "eval_return" in h]
+                for e in entries.values()
+                if which in e
+            ]
+            curves = [c for c in curves if c]
+            if curves:
+                n = min(len(c) for c in curves)
+                arr = np.array([c[:n] for c in curves])
+                it = np.arange(1, n + 1)
+                ax.plot(it, arr.mean(0), marker="o", label=f"{label} ({len(curves)} seeds)")
+                ax.fill_between(it, arr.min(0), arr.max(0), alpha=0.2)
+        gps = [e["gps"] for e in entries.values()]
+        ax.axhline(np.mean([g["ilqr_return_mean"] for g in gps]), color="k", ls="--", lw=1, label="iLQR")
+        ax.axhline(np.mean([g["random_return_mean"] for g in gps]), color="gray", ls=":", lw=1, label="random")
+        ax.set_title(name, fontsize=9)
         ax.set_xlabel("GPS iteration")
         ax.set_ylabel("held-out return")
     axes[0][0].legend(fontsize=7)
