@@ -67,12 +67,12 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
         None,
     ),
     # the same budget as pendulum_lg; the fit's rollouts stabilised by a frozen-time LQR of the fit so far
-    # (lg_exploration=tracking; benchmarks/gps_lg.py measures why) and the policy data augmented as on MuJoCo
+    # (lg_tracking=true; benchmarks/gps_lg.py measures why) and the policy data augmented as on MuJoCo
     "pendulum_lg_tracking": (
         "Pendulum-v1",
         [
             "dynamics=lg",
-            "lg_exploration=tracking",
+            "lg_tracking=true",
             "iterations=3",
             "first_ilqr_iterations=3",
             "ilqr_iterations=3",
@@ -82,13 +82,13 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
         ],
         None,
     ),
-    # InvertedPendulum from a zero guess on the fitted derivatives, the rollouts stabilised (lg_exploration=tracking),
+    # InvertedPendulum from a zero guess on the fitted derivatives, the rollouts stabilised (lg_tracking=true),
     # the coupling weak while iLQR still has to catch the pole: rho 0.01, tripled every iteration
     "inverted_pendulum_lg_tracking": (
         "InvertedPendulum-v5",
         [
             "dynamics=lg",
-            "lg_exploration=tracking",
+            "lg_tracking=true",
             "horizon=100",
             "initial_guess=zeros",
             "num_conditions=4",

@@ -45,7 +45,7 @@ TASKS = {  # name -> (env, make_task kwargs, conditions, trajectory steps, iLQR 
     "pendulum_lg": ("Pendulum-v1", {"initial_guess": "auto"}, 16, 3, 3, 10),
     "inverted_pendulum_lg": ("InvertedPendulum-v5", {"initial_guess": "zeros", "horizon": 100}, 4, 6, 5, 20),
 }
-EXPLORATIONS = ("controller", "tracking")  # GuidedPolicySearch(lg_exploration=...): the fit's sampling feedback
+EXPLORATIONS = ("controller", "tracking")  # the fit's sampling feedback: GuidedPolicySearch(lg_tracking=False/True)
 
 
 def _gps(task, x0, dynamics: str, lg_samples: int, seed: int, exploration: str) -> GuidedPolicySearch:
@@ -59,7 +59,7 @@ def _gps(task, x0, dynamics: str, lg_samples: int, seed: int, exploration: str) 
         x0,
         dynamics=dynamics,
         lg_samples=lg_samples,
-        lg_exploration=exploration,
+        lg_tracking=exploration == "tracking",
         coupling=False,
         generator=torch.Generator().manual_seed(seed),
     )
@@ -106,7 +106,7 @@ def controller(
         gps.iteration += 1
         costs.append(float(trajectory_cost(task.cost, gps.X, gps.U).mean()))
         accepted.append(float((res.step_sizes > 0).double().mean()) if res.step_sizes.numel() else 0.0)
-    label = f"lg, exploration={exploration}" if dynamics == "lg" else "model"
+    label = f"lg, lg_tracking={str(exploration == 'tracking').lower()}" if dynamics == "lg" else "model"
     return {"dynamics": label, "cost": costs, "accepted_fraction": accepted, "env_samples": gps.env_samples}
 
 
@@ -150,6 +150,13 @@ def main() -> None:
     render(raw)
 
 
+def _label(dynamics: str) -> str:
+    """The derivatives' label; raw files of commit 897520b spell lg_tracking as exploration=controller/tracking."""
+    return dynamics.replace("exploration=controller", "lg_tracking=false").replace(
+        "exploration=tracking", "lg_tracking=true"
+    )
+
+
 def render(raw: dict) -> None:
     lines = [
         "### GPS with fitted linear-Gaussian dynamics: the fit and the controller, measured",
@@ -166,13 +173,16 @@ def render(raw: dict) -> None:
         xs = [x for x in xs if x is not None]
         return f"{np.mean(xs):.3f} ± {np.std(xs):.3f}" if xs else "—"
 
-    tasks = dict.fromkeys(k.split("/")[0] for k in raw["runs"])
+    tasks: dict[str, str] = {}  # name -> "name (seeds …)"
+    for key in raw["runs"]:
+        name, seed = key.split("/seed")
+        tasks[name] = f"{tasks[name][:-1]}, {seed})" if name in tasks else f"{name} (seeds {seed})"
     for name in tasks:
         entries = [e for k, e in raw["runs"].items() if k.split("/")[0] == name]
         for i, f0 in enumerate(entries[0]["fit"]):
             fits = [e["fit"][i] for e in entries]
             lines.append(
-                f"| {name} | {f0['exploration']} | {f0['lg_samples']} | {f0['env_samples']} | "
+                f"| {tasks[name]} | {f0['exploration']} | {f0['lg_samples']} | {f0['env_samples']} | "
                 f"{ms([f['sample_distance_median'] for f in fits])} | {ms([f['rel_error_median'] for f in fits])} | "
                 f"{ms([f.get('rel_error_B_median_saturated') for f in fits])} | "
                 f"{ms([f.get('rel_error_B_median_free') for f in fits])} |"
@@ -190,7 +200,7 @@ def render(raw: dict) -> None:
             cost = np.array([c["cost"] for c in cs])
             acc = np.array([c["accepted_fraction"] for c in cs]).mean()
             lines.append(
-                f"| {name} | {c0['dynamics']} | "
+                f"| {tasks[name]} | {_label(c0['dynamics'])} | "
                 + " → ".join(f"{m:.2f}" for m in cost.mean(0))
                 + f" | {acc:.2f} | {int(np.mean([c['env_samples'] for c in cs]))} |"
             )

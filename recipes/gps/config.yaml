@@ -16,7 +16,7 @@ initial_guess: auto        # auto (Pendulum: energy-pumping rollout; others: zer
 dynamics: model            # model (Pendulum: torch equations; MuJoCo: mjd_transitionFD) | lg (fitted linear-Gaussian)
 lg_samples: 20             # dynamics=lg: rollouts per condition and iteration
 lg_noise: 0.1              # dynamics=lg: exploration noise on the controls
-lg_exploration: controller # dynamics=lg, the rollouts' feedback: controller (last backward pass; open loop at first) | tracking (frozen-time LQR of the fit so far)
+lg_tracking: false         # dynamics=lg: the rollouts' feedback is a frozen-time LQR of the fit so far (false: the last backward pass's gains, open loop at first)
 ilqr_iterations: 5         # per trajectory step (warm-started)
 first_ilqr_iterations: 100 # the first trajectory step (from the initial guess)
 # augmented Lagrangian: rho_k = min(rho_init * rho_growth^k, rho_max); dual step lambda += dual_lr * residual

@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> dict:
         lg_noise=cfg.lg_noise,
         augment_samples=cfg.augment_samples,
         augment_noise=cfg.augment_noise,
-        lg_exploration=cfg.lg_exploration,
+        lg_tracking=cfg.lg_tracking,
         coupling=cfg.coupling,
         generator=torch.Generator().manual_seed(cfg.seed),
     )

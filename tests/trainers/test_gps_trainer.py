@@ -131,7 +131,7 @@ def _lg_fit_error(exploration: str) -> float:
         task.initial_states([0, 1, 2]),
         dynamics="lg",
         lg_samples=8,
-        lg_exploration=exploration,
+        lg_tracking=exploration == "tracking",
         generator=torch.Generator().manual_seed(0),
     )
     fit = gps._fit_lg()
@@ -151,11 +151,11 @@ def test_lg_tracking_exploration_keeps_the_fit_local():
     assert tracking < 0.5 * open_loop, (tracking, open_loop)
 
 
-def test_lg_exploration_choice_is_checked():
+def test_lg_tracking_needs_fitted_dynamics():
     task = _toy_task()
     actor = TensorDictModule(nn.Linear(2, 1), in_keys=["observation"], out_keys=["action"])
     loss = GPSPolicyLoss(actor)
-    with pytest.raises(ValueError, match="lg_exploration"):
+    with pytest.raises(ValueError, match="lg_tracking"):
         GuidedPolicySearch(
-            task, loss, torch.optim.Adam(loss.parameters()), torch.zeros(1, 2, dtype=D), lg_exploration="x"
+            task, loss, torch.optim.Adam(loss.parameters()), torch.zeros(1, 2, dtype=D), lg_tracking=True
         )

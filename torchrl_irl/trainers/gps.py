@@ -114,12 +114,12 @@ class GuidedPolicySearch:
         augment_samples, augment_noise: extra pairs per trajectory pair for the θ-step, from the iLQR
             controller around it: ``x_t + δ`` with ``δ ~ N(0, augment_noise²)`` labelled ``u_t + K_t δ`` (GPS trains
             on samples of the trajectory distribution, not one path; Levine & Abbeel 2014). Default none.
-        lg_exploration: with ``"lg"``, the feedback of the sampled rollouts: ``"controller"`` (the last backward
-            pass's ``K_t``; zero, i.e. open loop, before the first fit) or ``"tracking"`` (a frozen-time LQR gain
-            of the fit so far: after each step ``t`` the samples' ``(x_t, u_t, x_{t+1})`` give ``A_t, B_t``, whose
-            LQR gain on the cost's curvature at ``x̄_{t+1}`` keeps the next step's samples near the nominal
-            trajectory). Open-loop samples around an unstable trajectory (a pendulum held upright) spread over the
-            whole state space within tens of steps, and a linear fit of them is not the local dynamics.
+        lg_tracking: with ``"lg"``, the feedback of the sampled rollouts. ``False`` (default): the last backward
+            pass's ``K_t`` (zero, i.e. open loop, before the first fit). ``True``: a frozen-time LQR gain of the fit
+            so far — after each step ``t`` the samples' ``(x_t, u_t, x_{t+1})`` give ``A_t, B_t``, whose LQR gain
+            on the cost's curvature at ``x̄_{t+1}`` keeps the next step's samples near the nominal trajectory.
+            Open-loop samples around an unstable trajectory (a pendulum held upright) spread over the whole state
+            space within tens of steps, and a linear fit of them is not the local dynamics.
         coupling: ``False`` drops the coupling — iLQR on the task cost alone, no dual step (``λ`` stays 0) — so
             the policy step is behavioural cloning (MSE) of the same iLQR trajectories: the ablation of GPS.
         generator: for minibatch order and the ``"lg"`` exploration noise.
@@ -145,14 +145,14 @@ class GuidedPolicySearch:
         lg_noise: float = 0.1,
         augment_samples: int = 0,
         augment_noise: float = 0.0,
-        lg_exploration: str = "controller",
+        lg_tracking: bool = False,
         coupling: bool = True,
         generator: torch.Generator | None = None,
     ) -> None:
         if dynamics not in ("model", "lg"):
             raise ValueError(f"dynamics: expected 'model' or 'lg', got {dynamics!r}.")
-        if lg_exploration not in ("controller", "tracking"):
-            raise ValueError(f"lg_exploration: expected 'controller' or 'tracking', got {lg_exploration!r}.")
+        if lg_tracking and dynamics != "lg":
+            raise ValueError("lg_tracking=True: the tracking feedback is for the fit's rollouts; set dynamics='lg'.")
         if initial_states.dim() != 2 or initial_states.shape[-1] != task.state_dim:
             raise ValueError(
                 f"initial_states: expected (B, {task.state_dim}) for {task.env_id}, got {tuple(initial_states.shape)}."
@@ -170,7 +170,7 @@ class GuidedPolicySearch:
         self.dynamics_source, self.lg_samples, self.lg_noise = dynamics, lg_samples, lg_noise
         self.coupling = coupling
         self.augment_samples, self.augment_noise = augment_samples, augment_noise
-        self.lg_exploration = lg_exploration
+        self.lg_tracking = lg_tracking
         self._lg_states: torch.Tensor | None = None  # (B, N, T, n): the last fit's sampled states
         self.generator = generator if generator is not None else torch.Generator().manual_seed(0)
         self.policy = policy_function(loss.actor_network)
@@ -215,7 +215,7 @@ class GuidedPolicySearch:
         x = self.x0.repeat_interleave(N, 0)
         Xbar, Ubar, K = (v.repeat_interleave(N, 0) for v in (self.X, self.U, self.K))
         xs, us = [x], []
-        tracking = self.lg_exploration == "tracking"
+        tracking = self.lg_tracking
         if tracking:  # the cost's curvature along the nominal trajectory, and no feedback before the first fit
             curvature = self._tracking_curvature()
             K = torch.zeros_like(K)
