@@ -32,7 +32,7 @@ import sys
 
 import numpy as np
 import torch
-from _common import commit, machine, stamp, write_result
+from _common import RESULTS, commit, machine, stamp, write_result
 from tensordict.nn import TensorDictModule
 from torch import nn
 
@@ -116,11 +116,10 @@ def main() -> None:
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--samples", nargs="+", type=int, default=[5, 10, 20, 40])
     parser.add_argument("--render-only", action="store_true")
+    parser.add_argument("--append", action="store_true", help="add these runs to the existing gps_lg_raw.json")
     args = parser.parse_args()
     path = "gps_lg_raw.json"
     if args.render_only:
-        from _common import RESULTS
-
         render(json.loads((RESULTS / path).read_text()))
         return
     torch.set_num_threads(1)
@@ -131,6 +130,12 @@ def main() -> None:
         "load": subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip(),
         "runs": {},
     }
+    if args.append and (RESULTS / path).exists():
+        previous = json.loads((RESULTS / path).read_text())
+        raw["runs"] = previous["runs"]
+        raw["command"] = previous["command"] + " && " + raw["command"]
+        raw["commit"] = ", ".join(dict.fromkeys([*previous["commit"].split(", "), raw["commit"]]))
+        raw["load"] = previous["load"] + "; " + raw["load"]
     for name in args.tasks:
         env, kwargs, conditions, steps, iters, lg_samples = TASKS[name]
         task = make_task(env, **kwargs)
