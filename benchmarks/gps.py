@@ -32,7 +32,7 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
     "pendulum": (
         "Pendulum-v1",
         [],
-        ["total_frames=300000", "num_envs=4", "gamma=0.95", "eval_interval=10000", "eval_episodes=5"],
+        ["total_frames=100000", "num_envs=4", "gamma=0.95", "eval_interval=10000", "eval_episodes=5"],
     ),
     "inverted_pendulum": (  # the env's full 1000-step episodes
         "InvertedPendulum-v5",
@@ -46,7 +46,7 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
             "augment_noise=0.02",
             "minibatch_size=64",
         ],
-        ["total_frames=100000", "num_envs=4", "eval_interval=5000", "eval_episodes=5"],
+        ["total_frames=60000", "num_envs=4", "eval_interval=5000", "eval_episodes=5"],
     ),
     "reacher": (
         "Reacher-v5",
@@ -320,21 +320,38 @@ def render(raw: dict) -> None:
     ]
     for name, entries in _by_task(raw).items():
         lines.append(_row(name, entries))
-    for key, entry in raw["runs"].items():
-        ex = entry.get("extras")
-        if ex:
-            lines += [
-                "",
-                f"{key}: iLQR from a zero initial guess returns {mean_std(ex['ilqr_zero_guess_returns'])} — it stalls "
-                f"in a local minimum that does not swing up (final |θ| {mean_std(ex['ilqr_zero_guess_final_angle'])} "
-                "rad from upright); the runs above start iLQR from an energy-pumping rollout "
-                "(`initial_guess=auto`). The shipped SAC expert returns "
-                f"{mean_std(ex['sac_expert_returns'])} on the same states (trained on "
-                f"{ex['sac_expert_training_frames']} env steps): the GPS policy reaches "
-                f"{_fraction(entry['gps'], float(np.mean(ex['sac_expert_returns']))):.2f} of it, BC of the iLQR "
-                f"trajectories {_fraction(entry['bc'], float(np.mean(ex['sac_expert_returns']))):.2f} "
-                "(same normalisation, SAC in place of iLQR).",
-            ]
+    for name, entries in _by_task(raw).items():
+        seeds = [s for s in sorted(entries) if entries[s].get("extras")]
+        if not seeds:
+            continue
+        ex = {s: entries[s]["extras"] for s in seeds}
+        zeros = [r for s in seeds for r in ex[s]["ilqr_zero_guess_returns"]]
+        angles = [a for s in seeds for a in ex[s]["ilqr_zero_guess_final_angle"]]
+        expert = [r for s in seeds for r in ex[s]["sac_expert_returns"]]
+
+        def of_expert(which: str, entries=entries, ex=ex, seeds=seeds) -> str:
+            return ", ".join(
+                f"{_fraction(entries[s][which], float(np.mean(ex[s]['sac_expert_returns']))):.2f}"
+                for s in seeds
+                if which in entries[s]
+            )
+
+        bc_seeds = [s for s in seeds if "bc" in entries[s]]
+        lines += [
+            "",
+            f"{name} (seeds {', '.join(map(str, seeds))}, all held-out episodes together): iLQR from a zero initial "
+            f"guess returns {mean_std(zeros)} — it stalls in a local minimum that does not swing up (final |θ| "
+            f"{mean_std(angles)} rad from upright); the runs above start iLQR from an energy-pumping rollout "
+            f"(`initial_guess=auto`). The shipped SAC expert returns {mean_std(expert)} on the same states (trained "
+            f"on {ex[seeds[0]]['sac_expert_training_frames']} env steps): the GPS policy reaches "
+            f"{of_expert('gps')} of it (per seed)"
+            + (
+                f", BC of the iLQR trajectories {of_expert('bc')} (seeds {', '.join(map(str, bc_seeds))})"
+                if bc_seeds
+                else ""
+            )
+            + " (same normalisation, SAC in place of iLQR).",
+        ]
     lines += ["", "![GPS learning curves](gps.png)", ""]
     write_result("gps.md", "\n".join(lines))
     _plot(raw)
