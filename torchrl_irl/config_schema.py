@@ -60,6 +60,13 @@ NULLABLE: dict[str, str] = {
     "video_max_steps": "int",
     "reward_from": "str",
     "reward_form": "str",
+    "sampler": "str",
+    "ilqr_conditions": "int",
+    "ilqr_samples_per_condition": "int",
+    "ilqr_iterations": "int",
+    "ilqr_temperature": "float",
+    "ilqr_max_std": "float",
+    "ilqr_init": "str",
 }
 # lists of names (not sizes)
 _STR_LISTS = {"resume_override"}

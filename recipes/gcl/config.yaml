@@ -65,6 +65,18 @@ num_cost_updates: 10        # K of Algorithm 2, per collected batch
 demo_batch_size: 10         # demonstrations per cost step
 sample_batch_size: 32       # background trajectories drawn from D_samp per cost step
 cost_max_grad_norm: 10.0
+# sampler (Algorithm 1, line 6). null: RL on -c, the policy_optimizer above (PPO/TRPO). ilqr: trajectory
+#   optimisation, iLQR on c(x, u) from ilqr_conditions initial states, linear-Gaussian controllers
+#   N(u_t + K_t dx_t, temperature * Q_uu^-1) sampled in the env, their exact densities in the importance weights
+#   (torchrl_irl.trainers.gcl_ilqr; Pendulum-v1: analytic model, InvertedPendulum-v5: MuJoCo finite differences).
+#   The ilqr_* keys below are read with sampler=ilqr only; null takes the value in brackets.
+sampler: null                    # null | ilqr
+ilqr_conditions: null            # initial conditions, one controller each [4]
+ilqr_samples_per_condition: null # env rollouts per condition and iteration [5]
+ilqr_iterations: null            # iLQR iterations per GCL iteration, warm-started [10]; the first runs 5x
+ilqr_temperature: null           # Sigma_t = temperature * Q_uu^-1 (1: the MaxEnt-LQR covariance) [1.0]
+ilqr_max_std: null               # cap on the controllers' action std [0.5 x the action range]
+ilqr_init: null                  # first controls: bc (the demo BC policy rolled through the model), zeros [bc]
 # importance weights (SampleBank arguments)
 proposal: mixture           # mixture: all past policies (balance heuristic) | own: the policy that sampled each one
 demo_density: bc            # bc: a BC policy fitted to the demos is their density | sampler: the sampler mixture only

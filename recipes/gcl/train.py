@@ -3,6 +3,7 @@
     python recipes/gcl/train.py                                   # Pendulum-v1, PPO, 150k env steps
     python recipes/gcl/train.py lcr_weight=0.1 mono_weight=0.1    # the paper's IOC regularisers
     python recipes/gcl/train.py policy_optimizer=trpo
+    python recipes/gcl/train.py sampler=ilqr total_frames=60000   # Algorithm 1 with iLQR trajectory optimisation
 
 Reads top to bottom: config → demos (validated; their env reward dropped) → one frozen observation normaliser
 from the demos, shared by the agent's env and the demos → demo trajectories ``[N, H]`` → actor, critic, cost
@@ -11,6 +12,11 @@ network → the rough demo density ``d̂`` (BC) → ``D_samp`` (SampleBank) and 
 shared loop (:class:`~torchrl_irl.trainers.adversarial.AdversarialTrainer`: collect → GCL cost update
 (Algorithm 2) → relabel → GAE → policy) → final deterministic evaluation on the env reward and the reward
 correlation on held-out expert and random episodes → summary.json.
+
+With ``sampler=ilqr`` the sampler is trajectory optimisation (:mod:`torchrl_irl.trainers.gcl_ilqr`): after
+``d̂``, ``D_samp`` is a :class:`~torchrl_irl.objectives.gcl_controllers.ControllerBank` and each iteration plans
+with iLQR on ``c_θ``, samples its linear-Gaussian controllers in the env and takes the same cost steps; the final
+policy is the iLQR controller planned on the learned cost (no checkpoints or resume in this mode yet).
 """
 
 from __future__ import annotations
@@ -29,14 +35,16 @@ import torch
 from torchrl_irl.data import load_demo_source, num_episodes, select_episodes
 from torchrl_irl.data.demos import EPISODE_KEY
 from torchrl_irl.data.trajectories import TrajectoryAssembler, episodes_to_trajectories
-from torchrl_irl.envs import NORM_KEY, env_horizon, make_env
+from torchrl_irl.envs import NORM_KEY, env_horizon, episode_seed, make_env
+from torchrl_irl.eval import score_from_metadata
 from torchrl_irl.metrics import collect_random_transitions, reward_fn_from_module, reward_recovery
 from torchrl_irl.objectives.gcl import GCLCostLoss
+from torchrl_irl.objectives.gcl_controllers import STATE_KEY, ControllerBank
 from torchrl_irl.objectives.gcl_samples import SampleBank
 from torchrl_irl.rewards.artefact import build_reward_network, reward_network_spec
 from torchrl_irl.rewards.cost import GCL_REWARD_KEY, CostReward
 from torchrl_irl.rewards.transform import LearnedReward
-from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything
+from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.adversarial_recipe import (
     RewardExport,
     finish_adversarial,
@@ -47,6 +55,17 @@ from torchrl_irl.trainers.adversarial_recipe import (
     set_log_std,
 )
 from torchrl_irl.trainers.gcl import FitFlag, GCLCostUpdate, fit_demo_density
+from torchrl_irl.trainers.gcl_ilqr import (
+    ILQRSampler,
+    LearnedCost,
+    bc_rollout_guess,
+    check_ilqr_env,
+    evaluate_planner,
+    ilqr_task,
+    run_gcl_ilqr,
+    state_from_observation,
+    zeros_guess,
+)
 
 logger = logging.getLogger("recipes.gcl")
 
@@ -61,6 +80,15 @@ def main(argv: list[str] | None = None) -> dict:
         allowed = {"proposal": ("mixture", "own"), "demo_density": ("bc", "sampler"), "init_policy": ("random", "bc")}
         if cfg[name] not in allowed[name]:
             raise ValueError(f"{name}: expected one of {allowed[name]}, got {cfg[name]!r}.")
+    ilqr = cfg.sampler == "ilqr"
+    if cfg.sampler not in (None, "ilqr"):
+        raise ValueError(f"sampler: expected null (the policy_optimizer's PPO/TRPO) or 'ilqr', got {cfg.sampler!r}.")
+    if ilqr:
+        check_ilqr_env(cfg.env)  # before anything is loaded or written
+        if cfg.resume:
+            raise ValueError("resume: sampler=ilqr runs write no checkpoints yet; rerun with resume=false.")
+        if (cfg.ilqr_init or "bc") not in ("bc", "zeros"):
+            raise ValueError(f"ilqr_init: expected 'bc', 'zeros' or null (bc), got {cfg.ilqr_init!r}.")
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
     run = RunContext(cfg, "gcl")
@@ -105,7 +133,7 @@ def main(argv: list[str] | None = None) -> dict:
     # -- demo density d̂ (BC) and, optionally, the initial sampler from demonstrations (Algorithm 1, line 1) -----
     density_fit = FitFlag()
     density = None
-    if cfg.demo_density == "bc" or cfg.init_policy == "bc":
+    if cfg.demo_density == "bc" or cfg.init_policy == "bc" or (ilqr and (cfg.ilqr_init or "bc") == "bc"):
         density = fit_demo_density(
             actor, demos, num_steps=cfg.demo_density_steps, batch_size=cfg.demo_density_batch_size, seed=cfg.seed + 3
         )
@@ -113,6 +141,9 @@ def main(argv: list[str] | None = None) -> dict:
         if cfg.init_policy == "bc":
             actor.load_state_dict(density.state_dict())
     set_log_std(actor, cfg.init_log_std)
+
+    if ilqr:
+        return main_ilqr(cfg, run, argv, demos, obs_norm, heldout, meta, horizon, cost, cost_spec, density)
 
     # -- D_samp, the cost loss and Algorithm 2 ------------------------------------------------------------------
     traj_keys = list(dict.fromkeys([NORM_KEY, "action", *[k for k in cost.in_keys]]))
@@ -192,19 +223,7 @@ def main(argv: list[str] | None = None) -> dict:
     )
 
     # -- final evaluation (deterministic policy, env reward), reward recovery, summary ---------------------------
-    sources = {}
-    if heldout is not None:
-        sources["expert"] = obs_norm.apply(heldout.clone())
-    if cfg.random_episodes:
-        sources["random"] = obs_norm.apply(
-            collect_random_transitions(cfg.env, cfg.random_episodes, seed=cfg.seed + 30_000)
-        )
-    recovery = {}
-    if sources:
-        absorbing = {}
-        if cfg.allow_variable_horizon:  # episode returns over the same H steps as the cost loss's trajectories
-            absorbing = {"absorbing_reward": -float(cost.absorbing_cost), "horizon": horizon}
-        recovery = reward_recovery(reward_fn_from_module(cost, "cost", transform=lambda c: -c), sources, **absorbing)
+    recovery = cost_reward_recovery(cfg, cost, obs_norm, heldout, horizon)
     summary = finish_adversarial(
         cfg,
         run,
@@ -226,6 +245,164 @@ def main(argv: list[str] | None = None) -> dict:
         },
     )
     logger.info("GCL reward correlation (pearson, all): %.3f", recovery.get("all/pearson", math.nan))
+    return summary
+
+
+def cost_reward_recovery(cfg, cost, obs_norm, heldout, horizon: int) -> dict[str, float]:
+    """Pearson/Spearman of −c_θ vs the env reward on held-out expert and random episodes (never trained on)."""
+    sources = {}
+    if heldout is not None:
+        sources["expert"] = obs_norm.apply(heldout.clone())
+    if cfg.random_episodes:
+        sources["random"] = obs_norm.apply(
+            collect_random_transitions(cfg.env, cfg.random_episodes, seed=cfg.seed + 30_000)
+        )
+    if not sources:
+        return {}
+    absorbing = {}
+    if cfg.allow_variable_horizon:  # episode returns over the same H steps as the cost loss's trajectories
+        absorbing = {"absorbing_reward": -float(cost.absorbing_cost), "horizon": horizon}
+    return reward_recovery(reward_fn_from_module(cost, "cost", transform=lambda c: -c), sources, **absorbing)
+
+
+def main_ilqr(cfg, run, argv, demos, obs_norm, heldout, meta, horizon, cost, cost_spec, density) -> dict:
+    """``sampler=ilqr``: Algorithm 1 with iLQR trajectory optimisation on c_θ (torchrl_irl.trainers.gcl_ilqr)."""
+    # -- the dynamics source, the demos' simulator states, D_samp over controller sets --------------------------
+    task = ilqr_task(cfg.env, horizon)
+    demos.set(STATE_KEY, state_from_observation(cfg.env, demos["observation"]))
+    traj_keys = list(dict.fromkeys([NORM_KEY, "action", STATE_KEY, *[k for k in cost.in_keys]]))
+    demo_traj, _ = episodes_to_trajectories(demos, horizon, traj_keys, where=f"{cfg.env} demos")
+    conditions = cfg.ilqr_conditions or 4
+    per_condition = cfg.ilqr_samples_per_condition or 5
+    iterations = math.ceil(cfg.total_frames / (conditions * per_condition * horizon))
+    bank = ControllerBank(
+        demo_traj,
+        demo_density=density if cfg.demo_density == "bc" else None,
+        capacity=max(64, conditions * per_condition * iterations),
+    )
+    cost_loss = GCLCostLoss(
+        cost,
+        append_demos=cfg.append_demos,
+        lcr_weight=cfg.lcr_weight,
+        mono_weight=cfg.mono_weight,
+        mono_offset=cfg.mono_offset,
+    )
+    cost_optim = torch.optim.Adam(cost_loss.parameters(), lr=cfg.cost_lr, weight_decay=cfg.cost_weight_decay)
+    cost_update = GCLCostUpdate(
+        cost_loss,
+        cost_optim,
+        bank,
+        None,
+        num_updates=cfg.num_cost_updates,
+        demo_batch_size=cfg.demo_batch_size,
+        sample_batch_size=cfg.sample_batch_size,
+        max_grad_norm=cfg.cost_max_grad_norm,
+        generator=torch.Generator().manual_seed(cfg.seed + 1),
+    )
+
+    # -- the sampler: iLQR from the conditions, warm-started; first controls from the demos (BC) or zeros --------
+    def guess_for(t):
+        return bc_rollout_guess(t, density, obs_norm) if (cfg.ilqr_init or "bc") == "bc" else zeros_guess(t)
+
+    action_range = float((task.control_high - task.control_low).max())
+    max_std = cfg.ilqr_max_std if cfg.ilqr_max_std is not None else 0.5 * action_range
+    temperature = cfg.ilqr_temperature if cfg.ilqr_temperature is not None else 1.0
+    ilqr_iterations = cfg.ilqr_iterations or 10
+    for name, value in (("ilqr_max_std", max_std), ("ilqr_temperature", temperature)):
+        if not value > 0:
+            raise ValueError(f"{name}: expected > 0, got {value}.")
+    sampler = ILQRSampler(
+        task,
+        [episode_seed(cfg.seed, i) for i in range(conditions)],
+        guess_for(task),
+        obs_norm,
+        samples_per_condition=per_condition,
+        iterations=ilqr_iterations,
+        first_iterations=5 * ilqr_iterations,
+        temperature=temperature,
+        max_variance=max_std**2,
+        generator=torch.Generator().manual_seed(cfg.seed + 2),
+    )
+
+    # -- the loop (Algorithm 1): plan on c_θ → sample q_k in the env → D_samp ∪ D_traj → cost steps -------------
+    state = run_gcl_ilqr(
+        sampler,
+        bank,
+        cost_update,
+        cost,
+        total_frames=cfg.total_frames,
+        allow_variable_horizon=cfg.allow_variable_horizon,
+        log=run.log,
+        progress=cfg.progress,
+    )
+    sampler.close()
+
+    # -- final policy: the iLQR controller planned on the learned cost, run on the env reward -------------------
+    eval_task = ilqr_task(cfg.env, env_horizon(cfg.env))
+    seeds = [episode_seed(cfg.seed + 10_000, i) for i in range(cfg.final_eval_episodes)]
+    returns, _ = evaluate_planner(
+        eval_task,
+        LearnedCost(cost, eval_task.observation, obs_norm),
+        seeds,
+        guess_for(eval_task),
+        iterations=5 * ilqr_iterations,
+    )
+    score = score_from_metadata(float(returns.mean()), meta)
+    recovery = cost_reward_recovery(cfg, cost, obs_norm, heldout, horizon)
+    run.log(
+        {
+            "final/return": float(returns.mean()),
+            "final/normalized_score": score,
+            **{f"reward_recovery/{k}": v for k, v in recovery.items()},
+        },
+        state.env_steps,
+    )
+    summary = {
+        "algo": "gcl",
+        "env": cfg.env,
+        "seed": cfg.seed,
+        "sampler": "ilqr",
+        "policy": "iLQR feedback controller planned on the learned cost through the model dynamics",
+        "num_demos": cfg.num_demos,
+        "demo_transitions": int(demos.shape[0]),
+        "env_steps": state.env_steps,
+        "model_steps": state.model_steps,
+        "iterations": state.iteration,
+        "ilqr_conditions": conditions,
+        "ilqr_samples_per_condition": per_condition,
+        "final_eval_return": float(returns.mean()),
+        "final_eval_return_std": float(returns.std()),
+        "final_eval_returns": returns.tolist(),
+        "final_eval_episodes": cfg.final_eval_episodes,
+        "normalized_score": score,
+        "expert_return_mean": None if meta is None else meta["expert_return_mean"],
+        "random_return_mean": None if meta is None else meta["random_return_mean"],
+        "wall_time_s": state.wall_time_s,
+        "horizon": horizon,
+        "sample_trajectories": len(bank),
+        "sampling_policies": bank.num_policies,
+        "curve": [
+            {
+                k: h[k]
+                for k in ("iteration", "env_steps", "ilqr/learned_cost", "train/episode_return", "cost/ess")
+                if k in h
+            }
+            for h in state.history
+        ],
+        "reward_correlation": recovery,
+        "command": "python recipes/gcl/train.py " + " ".join(argv),
+    }
+    write_summary(run.run_dir, summary)
+    run.close()
+    logger.info(
+        "GCL (iLQR sampler) %s: return %.1f ± %.1f, normalised score %s, %d env steps in %.0f s",
+        cfg.env,
+        returns.mean(),
+        returns.std(),
+        "n/a" if score is None else f"{score:.3f}",
+        state.env_steps,
+        state.wall_time_s,
+    )
     return summary
 
 

@@ -28,6 +28,7 @@ from tensordict.nn import ProbabilisticTensorDictSequential
 from torchrl_irl.data.trajectories import TrajectoryAssembler
 from torchrl_irl.objectives.bc import BehaviorCloningLoss
 from torchrl_irl.objectives.gcl import GCLCostLoss
+from torchrl_irl.objectives.gcl_controllers import ControllerBank
 from torchrl_irl.objectives.gcl_samples import SampleBank
 
 logger = logging.getLogger(__name__)
@@ -120,9 +121,11 @@ class GCLCostUpdate:
     Args:
         loss: the :class:`~torchrl_irl.objectives.gcl.GCLCostLoss`.
         optimizer: over ``loss.parameters()``.
-        bank: ``D_samp`` (:class:`~torchrl_irl.data.trajectories.SampleBank`); its ``demos`` are the demo
-            trajectories.
-        assembler: turns batches into whole trajectories.
+        bank: ``D_samp`` (:class:`~torchrl_irl.objectives.gcl_samples.SampleBank`, or
+            :class:`~torchrl_irl.objectives.gcl_controllers.ControllerBank` for the iLQR sampler); its ``demos``
+            are the demo trajectories.
+        assembler: turns batches into whole trajectories; ``None`` when the caller grows the bank itself and
+            calls :meth:`cost_steps` (the iLQR sampler).
 
     Keyword Args:
         num_updates: ``K``, cost steps per batch.
@@ -139,8 +142,8 @@ class GCLCostUpdate:
         self,
         loss: GCLCostLoss,
         optimizer: torch.optim.Optimizer,
-        bank: SampleBank,
-        assembler: TrajectoryAssembler,
+        bank: SampleBank | ControllerBank,
+        assembler: TrajectoryAssembler | None,
         *,
         num_updates: int,
         demo_batch_size: int,
@@ -158,7 +161,7 @@ class GCLCostUpdate:
             )
         if sample_batch_size < 1:
             raise ValueError(f"sample_batch_size: expected >= 1 trajectories, got {sample_batch_size}.")
-        if assembler.horizon != bank.horizon:
+        if assembler is not None and assembler.horizon != bank.horizon:
             raise ValueError(f"assembler horizon {assembler.horizon} != demo horizon {bank.horizon}.")
         self.loss = loss
         self.optimizer = optimizer
@@ -189,12 +192,21 @@ class GCLCostUpdate:
         return TensorDict({keys.demo: demo, keys.samples: samples})
 
     def __call__(self, batch: TensorDictBase) -> dict[str, float]:
+        if self.assembler is None:
+            raise RuntimeError(
+                "GCLCostUpdate: built without an assembler; grow the bank yourself and call cost_steps()."
+            )
         self.bank.register_policy()
         new = self.assembler.add(batch)
         if new is not None:
             self.bank.extend(*new)
-        metrics: dict[str, float] = dict(self.bank.stats())
+        metrics = self.cost_steps()
         metrics["samples/new_trajectories"] = float(0 if new is None else new[0].shape[0])
+        return metrics
+
+    def cost_steps(self) -> dict[str, float]:
+        """The ``num_updates`` steps of Algorithm 2 on the bank as it is (lines 2-5 of ``__call__`` done)."""
+        metrics: dict[str, float] = dict(self.bank.stats())
         if len(self.bank) == 0:
             logger.info("GCL: no complete episode in D_samp yet; cost update skipped.")
             metrics["cost/skipped_updates"] = 1.0

@@ -1,0 +1,384 @@
+r"""Guided Cost Learning with the trajectory-optimising sampler: iLQR on the learned cost, linear-Gaussian samples.
+
+Finn, Levine & Abbeel (2016), "Guided Cost Learning", arXiv:1603.00448, Algorithm 1 as written (line 6: "update
+q_k(τ) using D_traj (trajectory optimization)"), beside the recipe's default PPO/TRPO sampler. One iteration::
+
+    c_θ (float64 copy) ──▶ iLQR from each of C initial conditions, warm-started at the last controls,
+                           quadratic expansion of c_θ(x, u) by autograd through the cost network
+                       ──▶ q_k,c(u_t|x_t) = N(ū_t + K_t (x_t − x̄_t), temperature · Q_uu,t⁻¹)   (maxent_controller)
+                       ──▶ N rollouts per condition in the real env (the env samples counted)
+                       ──▶ ControllerBank: D_samp ∪ D_traj, exact log q under every past controller set
+                       ──▶ GCLCostUpdate.cost_steps(): Algorithm 2, unchanged
+
+Dynamics (:func:`ilqr_task`): ``Pendulum-v1``'s analytic torch model (derivatives by autograd) and, for MuJoCo
+tasks, MuJoCo finite differences (:class:`~torchrl_irl.control.dynamics.MujocoDynamics`); model steps (line
+searches, finite differences) are counted apart from env samples. The initial controls (Algorithm 1, line 1,
+"from demonstrations"): the BC fit of the demos rolled through the model (``init="bc"``), or zeros.
+
+The policy returned is the iLQR controller itself: at evaluation, iLQR plans on the final learned cost from each
+evaluation reset state (same warm start: the BC rollout) and its feedback law ``ū_t + K_t (x_t − x̄_t)`` is run
+in the env on the true reward (:func:`evaluate_planner`). No neural policy is fitted.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+import numpy as np
+import torch
+from tensordict import TensorDict
+from tensordict.nn import ProbabilisticTensorDictSequential
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from tqdm import tqdm
+
+from torchrl_irl.control.ilqr import ILQR, ILQRResult
+from torchrl_irl.control.lg_controller import LinearGaussianController, maxent_controller
+from torchrl_irl.control.tasks import ControlTask, make_task
+from torchrl_irl.envs import NORM_KEY, ObsNormStats
+from torchrl_irl.objectives.gcl_controllers import STATE_KEY, ControllerBank
+from torchrl_irl.rewards.cost import CostNetwork
+from torchrl_irl.trainers.adversarial import check_fixed_horizon
+from torchrl_irl.trainers.gcl import GCLCostUpdate
+
+logger = logging.getLogger(__name__)
+
+__all__ = [
+    "ILQR_ENVS",
+    "GCLILQRState",
+    "ILQRSampler",
+    "LearnedCost",
+    "evaluate_planner",
+    "ilqr_task",
+    "run_gcl_ilqr",
+    "state_from_observation",
+]
+
+#: env ids with a dynamics source for ``sampler=ilqr`` and the state dimensions that are angles.
+ILQR_ENVS = {"Pendulum-v1": (0,), "InvertedPendulum-v5": ()}
+
+
+def check_ilqr_env(env_id: str) -> None:
+    """Raise unless ``env_id`` has a dynamics source for the iLQR sampler (naming the ones that do)."""
+    if env_id not in ILQR_ENVS:
+        raise ValueError(
+            f"sampler=ilqr: {env_id!r} has no dynamics source for iLQR. Known: Pendulum-v1 (analytic torch model) "
+            "and InvertedPendulum-v5 (MuJoCo finite differences). Use the policy-gradient sampler (sampler=null, "
+            "policy_optimizer=ppo|trpo) for this env."
+        )
+
+
+def ilqr_task(env_id: str, horizon: int) -> ControlTask:
+    """The dynamics, observation map and state access of ``env_id`` (its task cost is *not* used)."""
+    check_ilqr_env(env_id)
+    return make_task(env_id, horizon=horizon, initial_guess="zeros")
+
+
+def state_from_observation(env_id: str, observation: torch.Tensor) -> torch.Tensor:
+    """The simulator state of observations: Pendulum ``(cos θ, sin θ, θ̇) → (θ, θ̇)`` (θ in (−π, π]);
+    InvertedPendulum's observation is its state ``(qpos, qvel)``."""
+    check_ilqr_env(env_id)
+    if env_id == "Pendulum-v1":
+        return torch.stack([torch.atan2(observation[..., 1], observation[..., 0]), observation[..., 2]], -1)
+    return observation.clone()
+
+
+class LearnedCost:
+    """The learned per-step cost ``c_θ(x, u)`` as an iLQR :class:`~torchrl_irl.control.ilqr.TrajectoryCost` on states.
+
+    ``running(x, u) = c_θ((o(x) − loc) / scale, u)``: the env's observation of the state ``o`` (torch, so the
+    expansion differentiates through it), the frozen normaliser the cost network was trained on, and a float64
+    copy of the network with gradients off (a snapshot: later cost steps do not change it). No terminal cost.
+    """
+
+    def __init__(
+        self, cost: CostNetwork, observation: Callable[[torch.Tensor], torch.Tensor], obs_norm: ObsNormStats
+    ) -> None:
+        self.net = copy.deepcopy(cost).double()
+        for p in self.net.parameters():
+            p.requires_grad_(False)
+        self.observation = observation
+        self.loc, self.scale = obs_norm.loc.double(), obs_norm.scale.double()
+
+    def running(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        obs = (self.observation(x) - self.loc) / self.scale
+        return self.net.step_cost(obs, u).squeeze(-1)
+
+    def final(self, x: torch.Tensor) -> torch.Tensor:
+        return x.new_zeros(x.shape[:-1])
+
+
+def bc_rollout_guess(
+    task: ControlTask, actor: ProbabilisticTensorDictSequential, obs_norm: ObsNormStats
+) -> Callable[[torch.Tensor, int], torch.Tensor]:
+    """iLQR's initial controls from demonstrations: the deterministic BC policy rolled through the model."""
+
+    @torch.no_grad()
+    def guess(x0: torch.Tensor, T: int) -> torch.Tensor:
+        x, us = x0, []
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            for t in range(T):
+                obs = ((task.observation(x) - obs_norm.loc.double()) / obs_norm.scale.double()).float()
+                u = actor(TensorDict({NORM_KEY: obs}, batch_size=[x.shape[0]]))["action"].double()
+                u = torch.maximum(torch.minimum(u, task.control_high), task.control_low)
+                us.append(u)
+                x = task.dynamics.step(x, u, t)
+        return torch.stack(us, 1)
+
+    return guess
+
+
+def zeros_guess(task: ControlTask) -> Callable[[torch.Tensor, int], torch.Tensor]:
+    return lambda x0, T: x0.new_zeros(x0.shape[0], T, task.action_dim)
+
+
+@dataclass
+class GCLILQRState:
+    """Counters and curves of a run (``env_steps``: real env samples; ``model_steps``: iLQR's model steps)."""
+
+    iteration: int = 0
+    env_steps: int = 0
+    model_steps: int = 0
+    wall_time_s: float = 0.0
+    history: list[dict[str, float]] = field(default_factory=list)
+
+
+class ILQRSampler:
+    """The sampler ``q_k``: iLQR on the current learned cost from ``C`` fixed initial conditions, then linear-Gaussian
+    rollouts in the env (see the module docstring).
+
+    Args:
+        task: dynamics, observation map, state access, bounds (:func:`ilqr_task`).
+        condition_seeds: env reset seeds of the ``C`` initial conditions.
+        initial_guess: ``(x0 (C, n), T) -> U (C, T, m)``, the first iteration's controls.
+        obs_norm: the frozen observation normaliser (the cost network's input).
+
+    Keyword Args:
+        samples_per_condition: rollouts per condition per iteration.
+        iterations, first_iterations: iLQR iterations per GCL iteration (warm-started) and on the first.
+        temperature, max_variance: of :func:`~torchrl_irl.control.lg_controller.maxent_controller`.
+        generator: seeds the controllers' noise.
+    """
+
+    def __init__(
+        self,
+        task: ControlTask,
+        condition_seeds: Sequence[int],
+        initial_guess: Callable[[torch.Tensor, int], torch.Tensor],
+        obs_norm: ObsNormStats,
+        *,
+        samples_per_condition: int,
+        iterations: int,
+        first_iterations: int,
+        temperature: float,
+        max_variance: float | None,
+        generator: torch.Generator,
+    ) -> None:
+        if samples_per_condition < 1 or not condition_seeds:
+            raise ValueError(
+                f"ilqr_conditions / ilqr_samples_per_condition: expected >= 1 each, got {len(condition_seeds)} and "
+                f"{samples_per_condition}."
+            )
+        self.task, self.obs_norm = task, obs_norm
+        self.seeds = [int(s) for s in condition_seeds]
+        self.x0 = task.initial_states(self.seeds)
+        self.U = initial_guess(self.x0, task.horizon).to(torch.float64)
+        self.samples_per_condition = int(samples_per_condition)
+        self.iterations, self.first_iterations = int(iterations), int(first_iterations)
+        self.temperature, self.max_variance = float(temperature), max_variance
+        self.generator = generator
+        self.wrap = ILQR_ENVS[task.env_id]
+        self.envs = [task.make_env() for _ in range(len(self.seeds) * self.samples_per_condition)]
+        self.calls = 0
+
+    def plan(self, cost: LearnedCost) -> tuple[ILQRResult, LinearGaussianController, int]:
+        """iLQR from the conditions on ``cost``; returns the solution, its controllers and the model steps used."""
+        solver = ILQR(
+            self.task.dynamics,
+            cost,
+            max_iterations=self.first_iterations if self.calls == 0 else self.iterations,
+            control_low=self.task.control_low,
+            control_high=self.task.control_high,
+            **self.task.ilqr_options,
+        )
+        res = solver.solve(self.x0, self.U)
+        ctrl = maxent_controller(
+            solver, res, temperature=self.temperature, max_variance=self.max_variance, wrap=self.wrap
+        )
+        self.U = res.U
+        self.calls += 1
+        model_steps = int(res.iterations.sum() + len(self.seeds)) * len(solver.step_sizes) * self.task.horizon
+        return res, ctrl, model_steps
+
+    @torch.no_grad()
+    def sample(self, controller: LinearGaussianController) -> tuple[TensorDict, torch.Tensor, int, np.ndarray]:
+        """``samples_per_condition`` rollouts of every condition's controller in the env, all in lockstep.
+
+        Returns the trajectories ``[C·N, H]`` (``observation_norm``, ``action`` -- the sampled ``u_t`` whose density
+        is recorded; the env receives it clipped to the action bounds --, ``state``, ``mask``, ``absorbing``), the
+        termination flags ``[C·N]``, the env steps taken and the env returns (diagnostics only, never learned on).
+        """
+        task, N, H = self.task, self.samples_per_condition, self.task.horizon
+        cond = torch.arange(len(self.seeds)).repeat_interleave(N)
+        B = cond.numel()
+        states, obs = [], []
+        for env, c in zip(self.envs, cond.tolist(), strict=True):
+            o, _ = env.reset(seed=self.seeds[c])
+            obs.append(o)
+            states.append(task.get_state(env))
+        x = torch.as_tensor(np.stack(states), dtype=torch.float64)
+        o = torch.as_tensor(np.stack(obs), dtype=torch.float64)
+        alive = torch.ones(B, dtype=torch.bool)
+        length = torch.full((B,), H, dtype=torch.int64)
+        terminated = torch.zeros(B, dtype=torch.bool)
+        returns = np.zeros(B)
+        X = torch.zeros(B, H, task.state_dim, dtype=torch.float64)
+        OB = torch.zeros(B, H, o.shape[-1], dtype=torch.float64)
+        U = torch.zeros(B, H, task.action_dim, dtype=torch.float64)
+        low, high = task.control_low.numpy(), task.control_high.numpy()
+        steps = 0
+        for t in range(H):
+            u = controller.sample(x, t, cond, self.generator)
+            X[:, t], OB[:, t], U[:, t] = x, o, u
+            for b in torch.nonzero(alive).squeeze(-1).tolist():
+                env = self.envs[b]
+                ob, r, term, trunc, _ = env.step(np.clip(u[b].numpy(), low, high))
+                steps += 1
+                returns[b] += float(r)
+                o[b] = torch.as_tensor(ob, dtype=torch.float64)
+                x[b] = torch.as_tensor(task.get_state(env), dtype=torch.float64)
+                if term and t + 1 < H:
+                    alive[b], terminated[b], length[b] = False, True, t + 1
+            if not alive.any():
+                break
+        real = torch.arange(H)[None] < length[:, None]
+        norm = (OB - self.obs_norm.loc.double()) / self.obs_norm.scale.double()
+        traj = TensorDict(
+            {
+                NORM_KEY: torch.where(real[..., None], norm, torch.zeros_like(norm)).float(),
+                "action": torch.where(real[..., None], U, torch.zeros_like(U)).float(),
+                STATE_KEY: torch.where(real[..., None], X, torch.zeros_like(X)).float(),
+                "mask": real | terminated[:, None],
+                "absorbing": ~real & terminated[:, None],
+            },
+            batch_size=[B, H],
+        )
+        return traj, terminated, steps, returns
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+
+def _run_episode(env: gym.Env, seed: int, act: Callable[[torch.Tensor, int], np.ndarray], get_state) -> float:
+    env.reset(seed=int(seed))
+    total, t = 0.0, 0
+    while True:
+        obs, reward, terminated, truncated, _ = env.step(act(torch.as_tensor(get_state(env)), t))
+        total += float(reward)
+        t += 1
+        if terminated or truncated:
+            return total
+
+
+def evaluate_planner(
+    task: ControlTask,
+    cost: LearnedCost,
+    seeds: Sequence[int],
+    initial_guess: Callable[[torch.Tensor, int], torch.Tensor],
+    *,
+    iterations: int,
+) -> tuple[np.ndarray, ILQRResult]:
+    """Env returns (true reward) of the iLQR feedback controller planned on ``cost`` from each reset state.
+
+    ``task.horizon`` should be the env's own episode length (the expert's returns are over it).
+    """
+    x0 = task.initial_states(list(seeds))
+    solver = ILQR(
+        task.dynamics,
+        cost,
+        max_iterations=iterations,
+        control_low=task.control_low,
+        control_high=task.control_high,
+        **task.ilqr_options,
+    )
+    res = solver.solve(x0, initial_guess(x0, task.horizon).to(torch.float64))
+    m = task.action_dim
+    unit = torch.eye(m, dtype=torch.float64).expand(*res.U.shape[:2], m, m).clone()  # only the mean is used
+    ctrl = LinearGaussianController(res.X, res.U, res.K, unit, ILQR_ENVS[task.env_id])
+    env = task.make_env()
+    low, high = task.control_low.numpy(), task.control_high.numpy()
+    returns = []
+    for b, s in enumerate(seeds):
+
+        def act(x: torch.Tensor, t: int, b: int = b) -> np.ndarray:
+            u = ctrl.mean(x.to(torch.float64)[None], min(t, task.horizon - 1), [b])[0]
+            return np.clip(u.numpy(), low, high)
+
+        returns.append(_run_episode(env, s, act, task.get_state))
+    env.close()
+    return np.asarray(returns), res
+
+
+def run_gcl_ilqr(
+    sampler: ILQRSampler,
+    bank: ControllerBank,
+    cost_update: GCLCostUpdate,
+    cost: CostNetwork,
+    *,
+    total_frames: int,
+    allow_variable_horizon: bool,
+    log: Callable[[dict[str, float], int], None],
+    progress: bool = True,
+) -> GCLILQRState:
+    """Algorithm 1 with the iLQR sampler until ``total_frames`` env samples (see the module docstring)."""
+    state = GCLILQRState()
+    start = time.perf_counter()
+    bar = tqdm(total=total_frames, desc="GCL (iLQR sampler)", disable=not progress, unit="step")
+    while state.env_steps < total_frames:
+        planned = LearnedCost(cost, sampler.task.observation, sampler.obs_norm)
+        res, ctrl, model_steps = sampler.plan(planned)
+        traj, terminated, steps, returns = sampler.sample(ctrl)
+        check_fixed_horizon(terminated, where="iLQR sampler rollouts", allow_variable_horizon=allow_variable_horizon)
+        bank.register_controller(ctrl)
+        bank.extend(traj, terminated)
+        metrics = cost_update.cost_steps()
+        state.env_steps += steps
+        state.model_steps += model_steps
+        state.iteration += 1
+        accepted = res.step_sizes[res.step_sizes > 0]
+        std = torch.sqrt(torch.diagonal(ctrl.cov, dim1=-2, dim2=-1))
+        metrics.update(
+            {
+                "ilqr/learned_cost": float(res.cost.mean()),
+                "ilqr/learned_cost_decrease": float((res.initial_cost - res.cost).mean()),
+                "ilqr/iterations": float(res.iterations.float().mean()),
+                "ilqr/converged_fraction": float(res.converged.float().mean()),
+                "ilqr/step_size_mean": float(accepted.mean()) if accepted.numel() else 0.0,
+                "ilqr/mu": float(res.mu.mean()),
+                "sampler/action_std_mean": float(std.mean()),
+                "sampler/action_std_max": float(std.max()),
+                "train/episode_return": float(np.mean(returns)),
+                "env_steps": float(state.env_steps),
+                "model_steps": float(state.model_steps),
+            }
+        )
+        log(metrics, state.env_steps)
+        state.history.append({"iteration": state.iteration, **metrics})
+        logger.info(
+            "GCL-iLQR iteration %d: %d env steps, learned cost %.2f, sample return (env) %.1f, ess %.1f",
+            state.iteration,
+            state.env_steps,
+            metrics["ilqr/learned_cost"],
+            metrics["train/episode_return"],
+            metrics.get("cost/ess", math.nan),
+        )
+        bar.update(steps)
+    bar.close()
+    state.wall_time_s = time.perf_counter() - start
+    return state
