@@ -31,7 +31,48 @@ from torchrl_irl.control.dynamics import angle_normalize
 from torchrl_irl.control.ilqr import ILQR, ILQRResult
 from torchrl_irl.control.lqr import lqr_backward
 
-__all__ = ["LinearGaussianController", "maxent_controller"]
+__all__ = ["ConvexifiedILQR", "LinearGaussianController", "convexify_expansion", "maxent_controller"]
+
+
+def convexify_expansion(expansion: dict[str, torch.Tensor], *, floor: float = 0.0) -> dict[str, torch.Tensor]:
+    """Project each step's joint cost Hessian ``[[ℓ_xx, ℓ_uxᵀ], [ℓ_ux, ℓ_uu]]`` (and ``ℓf_xx``) onto the matrices
+    with eigenvalues ``>= floor`` (``eigh``, eigenvalues clamped; gradients unchanged).
+
+    A learned cost network is not convex: along an unstable system (the pendulum near upright) a negative
+    curvature in ``x`` accumulates through ``V_xx`` over the horizon until no ``μ`` makes ``Q_uu`` positive
+    definite. With positive semi-definite blocks every ``V_xx`` and ``Q_uu`` of the backward pass is positive
+    semi-definite, as for a quadratic cost (the Gauss–Newton role the paper's ``‖A y(x) + b‖²`` form plays).
+    """
+    n = expansion["l_xx"].shape[-1]
+    top = torch.cat([expansion["l_xx"], expansion["l_ux"].transpose(-1, -2)], -1)
+    bottom = torch.cat([expansion["l_ux"], expansion["l_uu"]], -1)
+    H = torch.cat([top, bottom], -2)
+    val, vec = torch.linalg.eigh(0.5 * (H + H.transpose(-1, -2)))
+    H = vec @ torch.diag_embed(val.clamp_min(floor)) @ vec.transpose(-1, -2)
+    H = 0.5 * (H + H.transpose(-1, -2))
+    val_f, vec_f = torch.linalg.eigh(0.5 * (expansion["lf_xx"] + expansion["lf_xx"].transpose(-1, -2)))
+    out = dict(expansion)
+    out["l_xx"], out["l_uu"], out["l_ux"] = H[..., :n, :n], H[..., n:, n:], H[..., n:, :n]
+    out["lf_xx"] = vec_f @ torch.diag_embed(val_f.clamp_min(floor)) @ vec_f.transpose(-1, -2)
+    return out
+
+
+class ConvexifiedILQR(ILQR):
+    """:class:`~torchrl_irl.control.ilqr.ILQR` whose backward pass uses :func:`convexify_expansion` of the cost's
+    autograd expansion (a Hessian modification for non-convex costs). The line search still measures the true
+    cost, so every accepted step lowers it, as in ``ILQR``.
+
+    Keyword Args:
+        hessian_floor: the eigenvalue floor (default 0: positive semi-definite).
+        **kwargs: :class:`~torchrl_irl.control.ilqr.ILQR`'s options.
+    """
+
+    def __init__(self, dynamics, cost, *, hessian_floor: float = 0.0, **kwargs) -> None:
+        super().__init__(dynamics, cost, **kwargs)
+        self.hessian_floor = float(hessian_floor)
+
+    def expand(self, X: torch.Tensor, U: torch.Tensor) -> dict[str, torch.Tensor]:
+        return convexify_expansion(super().expand(X, U), floor=self.hessian_floor)
 
 
 @dataclass

@@ -37,8 +37,8 @@ from tensordict.nn import ProbabilisticTensorDictSequential
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm import tqdm
 
-from torchrl_irl.control.ilqr import ILQR, ILQRResult
-from torchrl_irl.control.lg_controller import LinearGaussianController, maxent_controller
+from torchrl_irl.control.ilqr import ILQRResult
+from torchrl_irl.control.lg_controller import ConvexifiedILQR, LinearGaussianController, maxent_controller
 from torchrl_irl.control.tasks import ControlTask, make_task
 from torchrl_irl.envs import NORM_KEY, ObsNormStats
 from torchrl_irl.objectives.gcl_controllers import STATE_KEY, ControllerBank
@@ -198,7 +198,7 @@ class ILQRSampler:
 
     def plan(self, cost: LearnedCost) -> tuple[ILQRResult, LinearGaussianController, int]:
         """iLQR from the conditions on ``cost``; returns the solution, its controllers and the model steps used."""
-        solver = ILQR(
+        solver = ConvexifiedILQR(
             self.task.dynamics,
             cost,
             max_iterations=self.first_iterations if self.calls == 0 else self.iterations,
@@ -299,7 +299,7 @@ def evaluate_planner(
     ``task.horizon`` should be the env's own episode length (the expert's returns are over it).
     """
     x0 = task.initial_states(list(seeds))
-    solver = ILQR(
+    solver = ConvexifiedILQR(
         task.dynamics,
         cost,
         max_iterations=iterations,
