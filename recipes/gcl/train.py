@@ -60,6 +60,7 @@ from torchrl_irl.trainers.gcl_ilqr import (
     LearnedCost,
     bc_rollout_guess,
     check_ilqr_env,
+    evaluate_actor,
     evaluate_planner,
     ilqr_task,
     run_gcl_ilqr,
@@ -324,6 +325,20 @@ def main_ilqr(cfg, run, argv, demos, obs_norm, heldout, meta, horizon, cost, cos
         generator=torch.Generator().manual_seed(cfg.seed + 2),
     )
 
+    # -- floors the learned cost must beat (true reward, evaluation seeds): BC alone, iLQR on the untrained cost -----
+    eval_task = ilqr_task(cfg.env, env_horizon(cfg.env))
+    seeds = [episode_seed(cfg.seed + 10_000, i) for i in range(cfg.final_eval_episodes)]
+    eval_iterations = 5 * ilqr_iterations
+
+    def plan_and_run():
+        cost_now = LearnedCost(cost, eval_task.observation, obs_norm)
+        return evaluate_planner(eval_task, cost_now, seeds, guess_for(eval_task), iterations=eval_iterations)[0]
+
+    floors = {"untrained_cost_planner_return": float(plan_and_run().mean())}
+    if density is not None:
+        floors["bc_policy_return"] = float(evaluate_actor(eval_task, density, obs_norm, seeds).mean())
+    floors.update({k.replace("_return", "_score"): score_from_metadata(v, meta) for k, v in list(floors.items())})
+
     # -- the loop (Algorithm 1): plan on c_θ → sample q_k in the env → D_samp ∪ D_traj → cost steps -------------
     state = run_gcl_ilqr(
         sampler,
@@ -338,15 +353,7 @@ def main_ilqr(cfg, run, argv, demos, obs_norm, heldout, meta, horizon, cost, cos
     sampler.close()
 
     # -- final policy: the iLQR controller planned on the learned cost, run on the env reward -------------------
-    eval_task = ilqr_task(cfg.env, env_horizon(cfg.env))
-    seeds = [episode_seed(cfg.seed + 10_000, i) for i in range(cfg.final_eval_episodes)]
-    returns, _ = evaluate_planner(
-        eval_task,
-        LearnedCost(cost, eval_task.observation, obs_norm),
-        seeds,
-        guess_for(eval_task),
-        iterations=5 * ilqr_iterations,
-    )
+    returns = plan_and_run()
     score = score_from_metadata(float(returns.mean()), meta)
     recovery = cost_reward_recovery(cfg, cost, obs_norm, heldout, horizon)
     run.log(
@@ -390,6 +397,7 @@ def main_ilqr(cfg, run, argv, demos, obs_norm, heldout, meta, horizon, cost, cos
             for h in state.history
         ],
         "reward_correlation": recovery,
+        **floors,
         "command": "python recipes/gcl/train.py " + " ".join(argv),
     }
     write_summary(run.run_dir, summary)

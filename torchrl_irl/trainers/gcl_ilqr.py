@@ -53,6 +53,7 @@ __all__ = [
     "GCLILQRState",
     "ILQRSampler",
     "LearnedCost",
+    "evaluate_actor",
     "evaluate_planner",
     "ilqr_task",
     "run_gcl_ilqr",
@@ -323,6 +324,32 @@ def evaluate_planner(
         returns.append(_run_episode(env, s, act, task.get_state))
     env.close()
     return np.asarray(returns), res
+
+
+@torch.no_grad()
+def evaluate_actor(
+    task: ControlTask, actor: ProbabilisticTensorDictSequential, obs_norm: ObsNormStats, seeds: Sequence[int]
+) -> np.ndarray:
+    """Env returns (true reward) of a policy reading ``observation_norm``, deterministic, one episode per seed.
+
+    The recipe scores the BC fit of the demos with it: the initial controls' source, the floor iLQR must beat.
+    """
+    env = task.make_env()
+    low, high = task.control_low.numpy(), task.control_high.numpy()
+    returns = []
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        for s in seeds:
+            obs, _ = env.reset(seed=int(s))
+            total, done = 0.0, False
+            while not done:
+                norm = ((torch.as_tensor(obs, dtype=torch.float32) - obs_norm.loc) / obs_norm.scale)[None]
+                u = actor(TensorDict({NORM_KEY: norm}, batch_size=[1]))["action"][0].double().numpy()
+                obs, reward, terminated, truncated, _ = env.step(np.clip(u, low, high))
+                total += float(reward)
+                done = terminated or truncated
+            returns.append(total)
+    env.close()
+    return np.asarray(returns)
 
 
 def run_gcl_ilqr(

@@ -1,0 +1,73 @@
+"""recipes/gcl with sampler=ilqr: iLQR on the learned cost as GCL's sampler (Algorithm 1, line 6)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from tests.recipes.conftest import read_scalars
+from torchrl_irl.data import available_experts
+
+pytestmark = pytest.mark.skipif("Pendulum-v1" not in available_experts(), reason="Pendulum-v1 expert not shipped")
+
+TINY = [
+    "sampler=ilqr",
+    "num_threads=1",
+    "num_demos=3",
+    "heldout_demos=2",
+    "random_episodes=1",
+    "demo_batch_size=3",
+    "sample_batch_size=4",
+    "num_cost_updates=2",
+    "demo_density_steps=50",
+    "cost_hidden_sizes=[16,16]",
+    "ilqr_conditions=2",
+    "ilqr_samples_per_condition=2",
+    "ilqr_iterations=2",
+    "final_eval_episodes=1",
+    "progress=false",
+]
+
+
+def test_ilqr_sampler_on_an_env_without_dynamics_fails_clearly(recipe, tmp_path):
+    train = recipe("gcl")
+    with pytest.raises(ValueError, match=r"sampler=ilqr: 'HalfCheetah-v5' has no dynamics source.*sampler=null"):
+        train.main(["sampler=ilqr", "env=HalfCheetah-v5", f"log_dir={tmp_path}"])
+    assert not any(tmp_path.iterdir()), "nothing may be written before the refusal"
+    with pytest.raises(ValueError, match="sampler: expected null"):
+        train.main(["sampler=ppo", f"log_dir={tmp_path}"])
+    with pytest.raises(ValueError, match="resume: sampler=ilqr"):
+        train.main(["sampler=ilqr", "resume=true", f"log_dir={tmp_path}"])
+    with pytest.raises(ValueError, match="ilqr_init"):
+        train.main(["sampler=ilqr", "ilqr_init=expert", f"log_dir={tmp_path}"])
+
+
+def test_ilqr_sampler_run_counts_env_samples_and_logs(recipe, tmp_path):
+    """2 iterations × 2 conditions × 2 rollouts × 200 steps = 1600 env samples; D_samp keeps all 8 trajectories."""
+    summary = recipe("gcl").main([*TINY, "total_frames=1600", f"log_dir={tmp_path}"])
+    run_dir = tmp_path / "gcl_Pendulum-v1_seed0"
+    on_disk = json.loads((run_dir / "summary.json").read_text())
+    assert on_disk["env_steps"] == summary["env_steps"] == 1600
+    assert on_disk["sample_trajectories"] == 8 and on_disk["sampling_policies"] == 2 and on_disk["iterations"] == 2
+    assert on_disk["model_steps"] > 0 and on_disk["sampler"] == "ilqr"
+    for key in (
+        "normalized_score",
+        "final_eval_return",
+        "reward_correlation",
+        "bc_policy_score",
+        "untrained_cost_planner_score",
+        "curve",
+    ):
+        assert key in on_disk, key
+    scalars = read_scalars(run_dir)
+    wanted = {
+        "cost/ess",
+        "cost/loss_ioc",
+        "ilqr/learned_cost",
+        "ilqr/iterations",
+        "sampler/action_std_mean",
+        "train/episode_return",
+        "final/normalized_score",
+    }
+    assert wanted <= set(scalars), wanted - set(scalars)
