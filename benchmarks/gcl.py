@@ -4,12 +4,16 @@
     python benchmarks/gcl.py --envs Pendulum-v1 --seeds 0 --total-frames 100000 --jobs 2
     python benchmarks/gcl.py --envs HalfCheetah-v5 --seeds 0 1 2 --total-frames 1000000 --extra num_demos=25
 
+    python benchmarks/gcl.py --compare-samplers                 # PPO vs iLQR sampler, Pendulum + InvertedPendulum
+    python benchmarks/gcl.py --compare-samplers --render        # re-render gcl_samplers.md from its raw JSON
+
 For each env and seed, five runs with the same env-step budget and the same policy optimiser settings: GCL
 without regulariser, with ``g_lcr``, with ``g_mono``, with both, and GAIL. Reported per run: the expert-normalised
 score of the final deterministic policy (0 = random, 1 = expert) and the reward-recovery correlation
 (:mod:`torchrl_irl.metrics`) between the learned reward and the env reward on 10 held-out expert episodes (never
 trained on) and 10 random episodes: GCL's ``−c_θ(x, u)``, GAIL's ``−log(1 − D(x, u))`` (the reward its policy
-optimised). Each run is a subprocess of the recipe (``--jobs`` at once); the table goes to
+optimised). ``--compare-samplers`` instead runs GCL with its two samplers at the same env-step budget
+(:func:`compare_samplers`). Each run is a subprocess of the recipe (``--jobs`` at once); the table goes to
 ``benchmarks/results/gcl.md`` with the commit and machine, the summaries to ``gcl_raw.json``.
 """
 
@@ -25,7 +29,7 @@ import time
 from pathlib import Path
 
 import torch
-from _common import ROOT, mean_std, stamp, write_result
+from _common import _START_COMMIT, ROOT, commit, machine, mean_std, stamp, write_result
 
 from torchrl_irl.data import available_experts
 
@@ -39,6 +43,13 @@ VARIANTS = {  # name -> (recipe, overrides)
 # Shared by both recipes (same field names): the policy optimiser and the collection.
 COMMON = ["policy_optimizer={policy}", "gamma=0.95", "lr=3e-4", "num_envs=8", "frames_per_batch=1600", "progress=false"]
 HELDOUT, RANDOM_EPISODES = 10, 10
+# --compare-samplers: Algorithm 1's sampler by RL (PPO on −c) vs by trajectory optimisation (iLQR on c)
+SAMPLERS = {"PPO": ["policy_optimizer=ppo", *COMMON[1:]], "iLQR": ["sampler=ilqr"]}
+SAMPLER_ENVS = {  # env -> (env-step budget, overrides for both samplers)
+    "Pendulum-v1": (40_000, []),
+    # H = 250 of the 1000-step episodes (iLQR through MuJoCo FD stays cheap); terminations priced by absorbing steps
+    "InvertedPendulum-v5": (50_000, ["horizon=250", "allow_variable_horizon=true", "frames_per_batch=2000"]),
+}
 
 
 def _gail_reward_correlation(run_dir: Path, env: str, seed: int) -> dict[str, float]:
@@ -97,6 +108,112 @@ def _collect(job: tuple, returncode: int, log_dir: Path, started: float) -> dict
     return summary
 
 
+def _uptime() -> str:
+    return subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
+
+
+def render_samplers(raw: dict) -> str:
+    """The README table of the sampler comparison, from its raw JSON (``gcl_samplers_raw.json``)."""
+    rows = []
+    for env in dict.fromkeys(r["env"] for r in raw["runs"]):
+        for sampler in SAMPLERS:
+            runs = [r for r in raw["runs"] if r["env"] == env and r["variant"] == sampler]
+            if not runs:
+                continue
+            per_seed = ", ".join(f"{r['seed']}: {r['normalized_score']:.2f}" for r in runs)
+            floors = "—"
+            if sampler == "iLQR":
+                floors = (
+                    f"BC {mean_std([r['bc_policy_score'] for r in runs])}; untrained-cost iLQR "
+                    f"{mean_std([r['untrained_cost_planner_score'] for r in runs])}"
+                )
+            model = f"{int(sum(r['model_steps'] for r in runs) / len(runs)):,}" if sampler == "iLQR" else "—"
+            rows.append(
+                f"| {env} | {sampler} | {mean_std([r['normalized_score'] for r in runs])} ({per_seed}) | {floors} "
+                f"| {mean_std([r['reward_correlation']['all/pearson'] for r in runs])} "
+                f"| {int(sum(r['env_steps'] for r in runs) / len(runs)):,} | {model} "
+                f"| {sum(r['run_wall_s'] for r in runs) / len(runs) / 60:.1f} min | {len(runs)} |"
+            )
+    table = "\n".join(
+        [
+            "| env | sampler | expert-normalised score (per seed) | floors of the iLQR policy (score) | reward corr. "
+            "(Pearson) | env steps | model steps | wall per run | seeds |",
+            "|---|---|---|---|---|---|---|---|---|",
+            *rows,
+        ]
+    )
+    return (
+        "### Guided Cost Learning: policy-gradient sampler vs trajectory-optimising sampler (Algorithm 1, line 6)\n\n"
+        f"{table}\n\n"
+        "Same demos, cost network, cost steps and env-step budget per env. PPO: the recipe's default sampler, score of "
+        "its final deterministic policy. iLQR (`sampler=ilqr`): linear-Gaussian controllers from iLQR on the learned "
+        "cost, sampled in the env; the policy scored is the iLQR feedback controller planned on the final learned "
+        "cost through the model (analytic Pendulum; MuJoCo finite differences for InvertedPendulum) from each "
+        "evaluation state. Its floors: the BC policy of the demos that gives iLQR its first controls, and iLQR on "
+        "the untrained cost network from the same start. Model steps: iLQR's line-search and finite-difference "
+        "steps through the model (not env samples). Reward corr.: −c(x,u) vs the env reward per transition on held-out "
+        "expert + random episodes. Score 0 = random, 1 = expert.\n\n"
+        f"commit `{raw['commit']}`"
+        + (
+            f" (HEAD at the end: `{raw['commit_at_end']}`)"
+            if raw.get("commit_at_end", raw["commit"]) != raw["commit"]
+            else ""
+        )
+        + f", machine: {raw['machine']}; load (`uptime`) at the start: "
+        f"{raw['uptime_start'].split('load average:')[-1].strip()}, at the end: "
+        f"{raw.get('uptime_end', 'n/a (partial)').split('load average:')[-1].strip()}.\n"
+        f"Command: `{raw['command']}`\n"
+    )
+
+
+def compare_samplers(args: argparse.Namespace) -> None:
+    """GCL with the PPO sampler vs the iLQR sampler on ``--envs`` (default: Pendulum-v1, InvertedPendulum-v5).
+
+    One run at a time; the raw JSON (every summary, commit, machine, uptime) is rewritten after each run, so an
+    interrupted benchmark leaves its finished runs.
+    """
+    raw_path = ROOT / "benchmarks" / "results" / "gcl_samplers_raw.json"
+    if args.render:
+        raw = json.loads(raw_path.read_text())
+        write_result("gcl_samplers.md", render_samplers(raw))
+        return
+    envs = [e for e in (args.envs if args.envs_given else list(SAMPLER_ENVS)) if e in available_experts()]
+    cmd = (
+        f"python benchmarks/gcl.py --compare-samplers --envs {' '.join(envs)} --seeds {' '.join(map(str, args.seeds))}"
+    )
+    raw = {"commit": _START_COMMIT, "machine": machine(), "uptime_start": _uptime(), "command": cmd, "runs": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for env in envs:
+            budget, extra = SAMPLER_ENVS.get(env, (args.total_frames, []))
+            for seed in args.seeds:
+                for name, overrides in SAMPLERS.items():
+                    run_args = [
+                        f"env={env}",
+                        f"seed={seed}",
+                        f"total_frames={budget}",
+                        "num_threads=1",
+                        "progress=false",
+                    ]
+                    run_args += [*overrides, *extra, f"heldout_demos={HELDOUT}", f"random_episodes={RANDOM_EPISODES}"]
+                    run_args += list(args.extra)
+                    log_dir = Path(tmp) / f"{env}_{name}_{seed}"
+                    log_dir.mkdir()
+                    started = time.perf_counter()
+                    proc = _launch("gcl", run_args, log_dir)
+                    proc.wait()
+                    proc.log_file.close()
+                    summary = _collect((env, seed, name, "gcl", run_args), proc.returncode, log_dir, started)
+                    summary["overrides"] = run_args
+                    raw["runs"].append(summary)
+                    raw_path.write_text(json.dumps(raw, indent=1, default=float))
+    raw["uptime_end"] = _uptime()
+    raw["commit_at_end"] = commit()
+    raw_path.write_text(json.dumps(raw, indent=1, default=float))
+    text = render_samplers(raw)
+    print(text)  # noqa: T201 - benchmarks report on stdout
+    write_result("gcl_samplers.md", text)
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--envs", nargs="+", default=["Pendulum-v1", "HalfCheetah-v5", "Hopper-v5"])
@@ -109,7 +226,13 @@ def main() -> None:
     p.add_argument("--jobs", type=int, default=1, help="runs at once (each uses one thread)")
     p.add_argument("--extra", nargs="*", default=[], help="overrides passed to every run, e.g. num_demos=25")
     p.add_argument("--out", default="gcl.md")
+    p.add_argument("--compare-samplers", action="store_true", help="PPO vs iLQR sampler (compare_samplers)")
+    p.add_argument("--render", action="store_true", help="with --compare-samplers: re-render the table only")
     args = p.parse_args()
+    args.envs_given = any(a == "--envs" or a.startswith("--envs=") for a in sys.argv[1:])
+    if args.compare_samplers:
+        compare_samplers(args)
+        return
     shipped = available_experts()
     envs = [e for e in args.envs if e in shipped]
     for e in set(args.envs) - set(envs):

@@ -188,7 +188,8 @@ class ILQRSampler:
         self.task, self.obs_norm = task, obs_norm
         self.seeds = [int(s) for s in condition_seeds]
         self.x0 = task.initial_states(self.seeds)
-        self.U = initial_guess(self.x0, task.horizon).to(torch.float64)
+        self.U0 = initial_guess(self.x0, task.horizon).to(torch.float64)
+        self.U = self.U0.clone()
         self.samples_per_condition = int(samples_per_condition)
         self.iterations, self.first_iterations = int(iterations), int(first_iterations)
         self.temperature, self.max_variance = float(temperature), max_variance
@@ -196,9 +197,19 @@ class ILQRSampler:
         self.wrap = ILQR_ENVS[task.env_id]
         self.envs = [task.make_env() for _ in range(len(self.seeds) * self.samples_per_condition)]
         self.calls = 0
+        self.restarts_taken = 0
 
     def plan(self, cost: LearnedCost) -> tuple[ILQRResult, LinearGaussianController, int]:
-        """iLQR from the conditions on ``cost``; returns the solution, its controllers and the model steps used."""
+        """iLQR from the conditions on ``cost``; returns the solution, its controllers and the model steps used.
+
+        After the first iteration two starts are optimised in one batch, the last controls (warm start) and the
+        initial guess, and each condition keeps the one of lower learned cost: a warm start alone can stay in the
+        basin of a cost that the last cost steps have since raised.
+        """
+        C = len(self.seeds)
+        restart = self.calls > 0
+        x0 = torch.cat([self.x0, self.x0]) if restart else self.x0
+        U = torch.cat([self.U, self.U0]) if restart else self.U
         solver = ConvexifiedILQR(
             self.task.dynamics,
             cost,
@@ -207,13 +218,17 @@ class ILQRSampler:
             control_high=self.task.control_high,
             **self.task.ilqr_options,
         )
-        res = solver.solve(self.x0, self.U)
+        res = solver.solve(x0, U)
+        model_steps = int(res.iterations.sum() + x0.shape[0]) * len(solver.step_sizes) * self.task.horizon
+        if restart:
+            pick = torch.where(res.cost[C:] < res.cost[:C], torch.arange(C) + C, torch.arange(C))
+            res = _select(res, pick)
+            self.restarts_taken = int((pick >= C).sum())
         ctrl = maxent_controller(
             solver, res, temperature=self.temperature, max_variance=self.max_variance, wrap=self.wrap
         )
         self.U = res.U
         self.calls += 1
-        model_steps = int(res.iterations.sum() + len(self.seeds)) * len(solver.step_sizes) * self.task.horizon
         return res, ctrl, model_steps
 
     @torch.no_grad()
@@ -274,6 +289,23 @@ class ILQRSampler:
     def close(self) -> None:
         for env in self.envs:
             env.close()
+
+
+def _select(res: ILQRResult, idx: torch.Tensor) -> ILQRResult:
+    """The rows ``idx`` of a batched iLQR solution."""
+    return ILQRResult(
+        X=res.X[idx],
+        U=res.U[idx],
+        K=res.K[idx],
+        k=res.k[idx],
+        cost=res.cost[idx],
+        initial_cost=res.initial_cost[idx],
+        costs=res.costs[:, idx],
+        step_sizes=res.step_sizes[:, idx],
+        iterations=res.iterations[idx],
+        converged=res.converged[idx],
+        mu=res.mu[idx],
+    )
 
 
 def _run_episode(env: gym.Env, seed: int, act: Callable[[torch.Tensor, int], np.ndarray], get_state) -> float:
@@ -388,6 +420,7 @@ def run_gcl_ilqr(
                 "ilqr/converged_fraction": float(res.converged.float().mean()),
                 "ilqr/step_size_mean": float(accepted.mean()) if accepted.numel() else 0.0,
                 "ilqr/mu": float(res.mu.mean()),
+                "ilqr/restarts_taken": float(sampler.restarts_taken),
                 "sampler/action_std_mean": float(std.mean()),
                 "sampler/action_std_max": float(std.max()),
                 "train/episode_return": float(np.mean(returns)),
