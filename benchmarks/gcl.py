@@ -44,11 +44,19 @@ VARIANTS = {  # name -> (recipe, overrides)
 COMMON = ["policy_optimizer={policy}", "gamma=0.95", "lr=3e-4", "num_envs=8", "frames_per_batch=1600", "progress=false"]
 HELDOUT, RANDOM_EPISODES = 10, 10
 # --compare-samplers: Algorithm 1's sampler by RL (PPO on −c) vs by trajectory optimisation (iLQR on c)
-SAMPLERS = {"PPO": ["policy_optimizer=ppo", *COMMON[1:]], "iLQR": ["sampler=ilqr"]}
-SAMPLER_ENVS = {  # env -> (env-step budget, overrides for both samplers)
+SAMPLERS = {  # name -> overrides; PPO starts from a random policy, iLQR from the BC fit of the demos or from zeros
+    "PPO": ["policy_optimizer=ppo", *COMMON[1:]],
+    "iLQR": ["sampler=ilqr", "ilqr_init=bc"],
+    "iLQR, zero init": ["sampler=ilqr", "ilqr_init=zeros"],
+}
+# env -> (env-step budget, overrides for every sampler). InvertedPendulum: the cost compares the first H = 100
+# steps of the 1000-step episodes (terminations priced by absorbing steps); iLQR through MuJoCo finite
+# differences (10 simulator steps per point and iteration) is sized to the shared CPU: 2 conditions x 10
+# rollouts, 3 iLQR iterations per GCL iteration, 3 evaluation episodes of 1000 steps.
+IP_ILQR = ["ilqr_conditions=2", "ilqr_samples_per_condition=10", "ilqr_iterations=3", "final_eval_episodes=3"]
+SAMPLER_ENVS = {
     "Pendulum-v1": (40_000, []),
-    # H = 250 of the 1000-step episodes (iLQR through MuJoCo FD stays cheap); terminations priced by absorbing steps
-    "InvertedPendulum-v5": (50_000, ["horizon=250", "allow_variable_horizon=true", "frames_per_batch=2000"]),
+    "InvertedPendulum-v5": (20_000, ["horizon=100", "allow_variable_horizon=true", *IP_ILQR]),
 }
 
 
@@ -120,14 +128,21 @@ def render_samplers(raw: dict) -> str:
             runs = [r for r in raw["runs"] if r["env"] == env and r["variant"] == sampler]
             if not runs:
                 continue
+            failed = [r for r in runs if "failed" in r]
+            runs = [r for r in runs if "failed" not in r]
+            if not runs:
+                rows.append(f"| {env} | {sampler} | failed: {failed[0]['failed'][:200]} | | | | | | {len(failed)} |")
+                continue
             per_seed = ", ".join(f"{r['seed']}: {r['normalized_score']:.2f}" for r in runs)
             floors = "—"
-            if sampler == "iLQR":
+            ilqr = runs[0].get("sampler") == "ilqr"
+            if ilqr:
                 floors = (
-                    f"BC {mean_std([r['bc_policy_score'] for r in runs])}; untrained-cost iLQR "
-                    f"{mean_std([r['untrained_cost_planner_score'] for r in runs])}"
+                    f"BC {mean_std([r.get('bc_policy_score', float('nan')) for r in runs])}; iLQR on the untrained "
+                    f"cost {mean_std([r['untrained_cost_planner_score'] for r in runs])}; on the task cost "
+                    f"{mean_std([r['true_cost_planner_score'] for r in runs])}"
                 )
-            model = f"{int(sum(r['model_steps'] for r in runs) / len(runs)):,}" if sampler == "iLQR" else "—"
+            model = f"{int(sum(r['model_steps'] for r in runs) / len(runs)):,}" if ilqr else "—"
             rows.append(
                 f"| {env} | {sampler} | {mean_std([r['normalized_score'] for r in runs])} ({per_seed}) | {floors} "
                 f"| {mean_std([r['reward_correlation']['all/pearson'] for r in runs])} "
@@ -183,29 +198,25 @@ def compare_samplers(args: argparse.Namespace) -> None:
     )
     raw = {"commit": _START_COMMIT, "machine": machine(), "uptime_start": _uptime(), "command": cmd, "runs": []}
     with tempfile.TemporaryDirectory() as tmp:
-        for env in envs:
+        for seed, env, name in [(s, e, n) for s in args.seeds for e in envs for n in SAMPLERS]:  # seed 0 first
             budget, extra = SAMPLER_ENVS.get(env, (args.total_frames, []))
-            for seed in args.seeds:
-                for name, overrides in SAMPLERS.items():
-                    run_args = [
-                        f"env={env}",
-                        f"seed={seed}",
-                        f"total_frames={budget}",
-                        "num_threads=1",
-                        "progress=false",
-                    ]
-                    run_args += [*overrides, *extra, f"heldout_demos={HELDOUT}", f"random_episodes={RANDOM_EPISODES}"]
-                    run_args += list(args.extra)
-                    log_dir = Path(tmp) / f"{env}_{name}_{seed}"
-                    log_dir.mkdir()
-                    started = time.perf_counter()
-                    proc = _launch("gcl", run_args, log_dir)
-                    proc.wait()
-                    proc.log_file.close()
-                    summary = _collect((env, seed, name, "gcl", run_args), proc.returncode, log_dir, started)
-                    summary["overrides"] = run_args
-                    raw["runs"].append(summary)
-                    raw_path.write_text(json.dumps(raw, indent=1, default=float))
+            run_args = [f"env={env}", f"seed={seed}", f"total_frames={budget}", "num_threads=1", "progress=false"]
+            run_args += [*SAMPLERS[name], *extra, f"heldout_demos={HELDOUT}", f"random_episodes={RANDOM_EPISODES}"]
+            run_args += list(args.extra)
+            log_dir = Path(tmp) / f"{env}_{name.replace(' ', '_').replace(',', '')}_{seed}"
+            log_dir.mkdir()
+            started = time.perf_counter()
+            proc = _launch("gcl", run_args, log_dir)
+            proc.wait()
+            proc.log_file.close()
+            try:
+                summary = _collect((env, seed, name, "gcl", run_args), proc.returncode, log_dir, started)
+            except RuntimeError as err:  # recorded and shown in the table; the other runs go on
+                logging.error("%s", err)
+                summary = {"env": env, "seed": seed, "variant": name, "failed": str(err)[-1500:]}
+            summary["overrides"] = run_args
+            raw["runs"].append(summary)
+            raw_path.write_text(json.dumps(raw, indent=1, default=float))
     raw["uptime_end"] = _uptime()
     raw["commit_at_end"] = commit()
     raw_path.write_text(json.dumps(raw, indent=1, default=float))

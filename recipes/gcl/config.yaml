@@ -75,7 +75,7 @@ ilqr_conditions: null            # initial conditions, one controller each [4]
 ilqr_samples_per_condition: null # env rollouts per condition and iteration [5]
 ilqr_iterations: null            # iLQR iterations per GCL iteration, warm-started [10]; the first runs 5x
 ilqr_temperature: null           # Sigma_t = temperature * Q_uu^-1 (1: the MaxEnt-LQR covariance) [1.0]
-ilqr_max_std: null               # cap on the controllers' action std [0.5 x the action range]
+ilqr_max_std: null               # cap on the controllers' action std [0.125 x the action range]
 ilqr_init: null                  # first controls: bc (the demo BC policy rolled through the model), zeros [bc]
 # importance weights (SampleBank arguments)
 proposal: mixture           # mixture: all past policies (balance heuristic) | own: the policy that sampled each one

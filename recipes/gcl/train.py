@@ -306,7 +306,7 @@ def main_ilqr(cfg, run, argv, demos, obs_norm, heldout, meta, horizon, cost, cos
         return bc_rollout_guess(t, density, obs_norm) if (cfg.ilqr_init or "bc") == "bc" else zeros_guess(t)
 
     action_range = float((task.control_high - task.control_low).max())
-    max_std = cfg.ilqr_max_std if cfg.ilqr_max_std is not None else 0.5 * action_range
+    max_std = cfg.ilqr_max_std if cfg.ilqr_max_std is not None else 0.125 * action_range
     temperature = cfg.ilqr_temperature if cfg.ilqr_temperature is not None else 1.0
     ilqr_iterations = cfg.ilqr_iterations or 10
     for name, value in (("ilqr_max_std", max_std), ("ilqr_temperature", temperature)):
@@ -325,7 +325,7 @@ def main_ilqr(cfg, run, argv, demos, obs_norm, heldout, meta, horizon, cost, cos
         generator=torch.Generator().manual_seed(cfg.seed + 2),
     )
 
-    # -- floors the learned cost must beat (true reward, evaluation seeds): BC alone, iLQR on the untrained cost -----
+    # -- references (true reward, evaluation seeds): BC alone, iLQR on the untrained cost and on the task cost -------
     eval_task = ilqr_task(cfg.env, env_horizon(cfg.env))
     seeds = [episode_seed(cfg.seed + 10_000, i) for i in range(cfg.final_eval_episodes)]
     eval_iterations = 5 * ilqr_iterations
@@ -335,6 +335,9 @@ def main_ilqr(cfg, run, argv, demos, obs_norm, heldout, meta, horizon, cost, cos
         return evaluate_planner(eval_task, cost_now, seeds, guess_for(eval_task), iterations=eval_iterations)[0]
 
     floors = {"untrained_cost_planner_return": float(plan_and_run().mean())}
+    # where a failure lies: iLQR on the task's own cost from the same start (evaluation only, never learned on)
+    true_plan = evaluate_planner(eval_task, eval_task.cost, seeds, guess_for(eval_task), iterations=eval_iterations)
+    floors["true_cost_planner_return"] = float(true_plan[0].mean())
     if density is not None:
         floors["bc_policy_return"] = float(evaluate_actor(eval_task, density, obs_norm, seeds).mean())
     floors.update({k.replace("_return", "_score"): score_from_metadata(v, meta) for k, v in list(floors.items())})

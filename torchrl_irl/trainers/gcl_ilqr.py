@@ -37,7 +37,7 @@ from tensordict.nn import ProbabilisticTensorDictSequential
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm import tqdm
 
-from torchrl_irl.control.ilqr import ILQRResult
+from torchrl_irl.control.ilqr import ILQRResult, TrajectoryCost
 from torchrl_irl.control.lg_controller import ConvexifiedILQR, LinearGaussianController, maxent_controller
 from torchrl_irl.control.tasks import ControlTask, make_task
 from torchrl_irl.envs import NORM_KEY, ObsNormStats
@@ -321,13 +321,14 @@ def _run_episode(env: gym.Env, seed: int, act: Callable[[torch.Tensor, int], np.
 
 def evaluate_planner(
     task: ControlTask,
-    cost: LearnedCost,
+    cost: TrajectoryCost,
     seeds: Sequence[int],
     initial_guess: Callable[[torch.Tensor, int], torch.Tensor],
     *,
     iterations: int,
 ) -> tuple[np.ndarray, ILQRResult]:
-    """Env returns (true reward) of the iLQR feedback controller planned on ``cost`` from each reset state.
+    """Env returns (true reward) of the iLQR feedback controller planned on ``cost`` (the learned one, or for
+    reference the task's own) from each reset state.
 
     ``task.horizon`` should be the env's own episode length (the expert's returns are over it).
     """
