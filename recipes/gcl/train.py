@@ -352,8 +352,15 @@ def main_ilqr(cfg, run, argv, demos, obs_norm, heldout, meta, horizon, cost, cos
         allow_variable_horizon=cfg.allow_variable_horizon,
         log=run.log,
         progress=cfg.progress,
+        should_stop=lambda: run.stop_requested,
     )
     sampler.close()
+    if state.stopped:
+        run.close()
+        raise SystemExit(
+            f"stopped by a signal at env step {state.env_steps}: sampler=ilqr writes no checkpoint, so this run "
+            "cannot resume; rerun it from the start."
+        )
 
     # -- final policy: the iLQR controller planned on the learned cost, run on the env reward -------------------
     returns = plan_and_run()

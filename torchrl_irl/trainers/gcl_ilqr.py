@@ -146,6 +146,7 @@ class GCLILQRState:
     env_steps: int = 0
     model_steps: int = 0
     wall_time_s: float = 0.0
+    stopped: bool = False
     history: list[dict[str, float]] = field(default_factory=list)
 
 
@@ -395,8 +396,13 @@ def run_gcl_ilqr(
     allow_variable_horizon: bool,
     log: Callable[[dict[str, float], int], None],
     progress: bool = True,
+    should_stop: Callable[[], bool] | None = None,
 ) -> GCLILQRState:
-    """Algorithm 1 with the iLQR sampler until ``total_frames`` env samples (see the module docstring)."""
+    """Algorithm 1 with the iLQR sampler until ``total_frames`` env samples (see the module docstring).
+
+    ``should_stop`` (e.g. the run's SIGTERM/SIGINT flag) is checked after every iteration; the state then says
+    ``stopped``.
+    """
     state = GCLILQRState()
     start = time.perf_counter()
     bar = tqdm(total=total_frames, desc="GCL (iLQR sampler)", disable=not progress, unit="step")
@@ -440,6 +446,9 @@ def run_gcl_ilqr(
             metrics.get("cost/ess", math.nan),
         )
         bar.update(steps)
+        if should_stop is not None and should_stop():
+            state.stopped = True
+            break
     bar.close()
     state.wall_time_s = time.perf_counter() - start
     return state
