@@ -71,3 +71,22 @@ def test_ilqr_sampler_run_counts_env_samples_and_logs(recipe, tmp_path):
         "final/normalized_score",
     }
     assert wanted <= set(scalars), wanted - set(scalars)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_gcl_ilqr_learns_pendulum(recipe, tmp_path, seed):
+    """Pendulum-v1, sampler=ilqr (BC init, defaults), 40k env steps: the iLQR controller planned on the learned
+    cost scores >= 0.8 and the learned cost's per-transition reward correlation (held-out expert + random
+    episodes) is >= 0.7.
+
+    Slow: 1-3 min a run on the shared 2-core machine, over the default suite's budget (a 12k-step run took 174 s
+    there under load 10). Measured with these settings: seed 0: score 0.950, correlation 0.90 (recipe run,
+    10 evaluation episodes); the benchmark's seeds are in README's gcl_samplers table. The BC policy alone scores
+    about as well on Pendulum (0.95): the score is not the learning claim, the correlation is.
+    """
+    summary = recipe("gcl").main(
+        ["sampler=ilqr", f"seed={seed}", "total_frames=40000", "progress=false", f"log_dir={tmp_path}"]
+    )
+    assert summary["normalized_score"] >= 0.8, summary["curve"]
+    assert summary["reward_correlation"]["all/pearson"] >= 0.7, summary["reward_correlation"]
