@@ -12,6 +12,7 @@ from torchrl_irl.control.lg_controller import LinearGaussianController
 from torchrl_irl.objectives.gcl import GCLCostLoss, effective_sample_size, importance_weights, trajectory_cost
 from torchrl_irl.objectives.gcl_controllers import ControllerBank, controller_set_log_prob
 from torchrl_irl.rewards.cost import CostNetwork
+from torchrl_irl.trainers.gcl import GCLCostUpdate
 
 H, N_STATE, M = 8, 2, 1
 
@@ -142,3 +143,30 @@ def test_bank_refuses_bad_use():
         bank.register_policy()
     with pytest.raises(RuntimeError, match="empty"):
         bank.background_log_q(torch.arange(1), num_demos=1)
+
+
+def test_cost_update_runs_algorithm_2_on_a_controller_bank():
+    """GCLCostUpdate without an assembler: the caller grows the bank, cost_steps() takes the K cost steps."""
+    demos = _trajectories(_controller(9), 3, 2)
+    bank = ControllerBank(demos)
+    ctrl = _controller(0)
+    bank.register_controller(ctrl)
+    bank.extend(_trajectories(ctrl, 6, 5))
+    cost = CostNetwork(N_STATE, M, hidden_sizes=(8,))
+    loss = GCLCostLoss(cost)
+    before = [p.detach().clone() for p in cost.parameters()]
+    update = GCLCostUpdate(
+        loss,
+        torch.optim.Adam(loss.parameters(), lr=1e-2),
+        bank,
+        None,
+        num_updates=3,
+        demo_batch_size=2,
+        sample_batch_size=4,
+        generator=torch.Generator().manual_seed(0),
+    )
+    metrics = update.cost_steps()
+    assert {"cost/loss_ioc", "cost/ess", "samples/num_trajectories"} <= set(metrics)
+    assert any(not torch.equal(a, b) for a, b in zip(before, cost.parameters(), strict=True))
+    with pytest.raises(RuntimeError, match="without an assembler"):
+        update(demos)
