@@ -131,7 +131,7 @@ def render_samplers(raw: dict) -> str:
             failed = [r for r in runs if "failed" in r]
             runs = [r for r in runs if "failed" not in r]
             if not runs:
-                rows.append(f"| {env} | {sampler} | failed: {failed[0]['failed'][:200]} | | | | | | {len(failed)} |")
+                rows.append(f"| {env} | {sampler} | failed: {failed[0]['failed'][:200]} | | | | | | | {len(failed)} |")
                 continue
             per_seed = ", ".join(f"{r['seed']}: {r['normalized_score']:.2f}" for r in runs)
             floors = "—"
@@ -143,17 +143,23 @@ def render_samplers(raw: dict) -> str:
                     f"{mean_std([r['true_cost_planner_score'] for r in runs])}"
                 )
             model = f"{int(sum(r['model_steps'] for r in runs) / len(runs)):,}" if ilqr else "—"
+            rollouts = "—"
+            if ilqr:  # the sampler's own rollouts (env reward, never learned on), first and last iteration
+                first = mean_std([r["curve"][0]["train/episode_return"] for r in runs])
+                last = mean_std([r["curve"][-1]["train/episode_return"] for r in runs])
+                rollouts = f"{first} → {last}"
             rows.append(
                 f"| {env} | {sampler} | {mean_std([r['normalized_score'] for r in runs])} ({per_seed}) | {floors} "
-                f"| {mean_std([r['reward_correlation']['all/pearson'] for r in runs])} "
+                f"| {rollouts} | {mean_std([r['reward_correlation']['all/pearson'] for r in runs])} "
                 f"| {int(sum(r['env_steps'] for r in runs) / len(runs)):,} | {model} "
                 f"| {sum(r['run_wall_s'] for r in runs) / len(runs) / 60:.1f} min | {len(runs)} |"
             )
     table = "\n".join(
         [
-            "| env | sampler | expert-normalised score (per seed) | floors of the iLQR policy (score) | reward corr. "
-            "(Pearson) | env steps | model steps | wall per run | seeds |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "| env | sampler | expert-normalised score (per seed) | references on the same states (score) | sampler "
+            "rollouts' env return, first → last iteration | reward corr. (Pearson) | env steps | model steps | wall per "
+            "run | seeds |",
+            "|---|---|---|---|---|---|---|---|---|---|",
             *rows,
         ]
     )
@@ -164,8 +170,11 @@ def render_samplers(raw: dict) -> str:
         "its final deterministic policy. iLQR (`sampler=ilqr`): linear-Gaussian controllers from iLQR on the learned "
         "cost, sampled in the env; the policy scored is the iLQR feedback controller planned on the final learned "
         "cost through the model (analytic Pendulum; MuJoCo finite differences for InvertedPendulum) from each "
-        "evaluation state. Its floors: the BC policy of the demos that gives iLQR its first controls, and iLQR on "
-        "the untrained cost network from the same start. Model steps: iLQR's line-search and finite-difference "
+        "evaluation state. References, scored on the same evaluation states: the BC policy of the demos (the "
+        "source of iLQR's first controls), iLQR from the same start on the untrained cost network and on the task's "
+        "own cost (Pendulum's exact cost; InvertedPendulum's smooth surrogate, control/costs.py). Sampler rollouts: "
+        "the stochastic linear-Gaussian samples of the first and last iteration, on the env reward (a diagnostic; "
+        "the learner never sees it). Model steps: iLQR's line-search and finite-difference "
         "steps through the model (not env samples). Reward corr.: −c(x,u) vs the env reward per transition on held-out "
         "expert + random episodes. Score 0 = random, 1 = expert.\n\n"
         f"commit `{raw['commit']}`"

@@ -80,10 +80,12 @@ def test_gcl_ilqr_learns_pendulum(recipe, tmp_path, seed):
     cost scores >= 0.8 and the learned cost's per-transition reward correlation (held-out expert + random
     episodes) is >= 0.7.
 
-    Slow: 1-3 min a run on the shared 2-core machine, over the default suite's budget (a 12k-step run took 174 s
-    there under load 10). Measured with these settings: seed 0: score 0.950, correlation 0.90 (recipe run,
-    10 evaluation episodes); the benchmark's seeds are in README's gcl_samplers table. The BC policy alone scores
-    about as well on Pendulum (0.95): the score is not the learning claim, the correlation is.
+    Slow: 2-4 min a run on the shared 2-core machine, over the default suite's budget (a 12k-step run took 174 s
+    there under load 10, so no fast variant fits in 60 s). Measured with exactly these settings
+    (``benchmarks/gcl.py --compare-samplers``, raw JSON ``benchmarks/results/gcl_samplers_raw.json``): seed 0:
+    score 0.950, correlation 0.900; seed 1: 1.003, 0.773; seed 2: not measured yet (the benchmark ran seeds 0-1).
+    The BC policy alone scores as well on Pendulum (0.95 / 1.00): the score guards against regressions, the
+    correlation is the cost-learning claim.
     """
     summary = recipe("gcl").main(
         ["sampler=ilqr", f"seed={seed}", "total_frames=40000", "progress=false", f"log_dir={tmp_path}"]
