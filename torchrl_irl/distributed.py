@@ -58,6 +58,7 @@ __all__ = [
     "RAY_INSTALL_HINT",
     "RAY_LOOPBACK_ENV",
     "init_ray",
+    "make_multisync_collector",
     "make_torchrl_collector",
     "ray_available",
     "require_ray",
@@ -175,6 +176,7 @@ def make_torchrl_collector(
     seed: int,
     num_workers: int = 1,
     ray_address: str | None = None,
+    device: torch.device | str | None = None,
 ) -> Any:
     """A TorchRL collector for ``kind`` in ``("torchrl", "multisync", "ray", "async")`` yielding ``[num_envs, T]``.
 
@@ -193,6 +195,9 @@ def make_torchrl_collector(
         seed: worker ``i`` seeds its envs with ``seed + 10_000 * i``.
         num_workers: processes or Ray actors (``multisync``, ``ray``); must divide ``num_envs``.
         ray_address: an existing Ray cluster (``kind="ray"``); ``None`` starts a local one on 127.0.0.1.
+        device: the learner's device (``None``: the CPU). Off the CPU, TorchRL's own ``policy_device`` and
+            ``storing_device`` run the policy there and deliver the batches there, with ``env_device="cpu"``: the
+            envs step on the CPU. ``kind="ray"`` runs on the CPU only for now (its workers hold no GPU).
 
     Raises:
         ValueError: an unknown ``kind``, or sizes that do not split evenly over workers and envs.
@@ -216,7 +221,13 @@ def make_torchrl_collector(
             f"frames_per_batch: expected a multiple of num_envs={num_envs}, got {frames_per_batch} "
             "(every env contributes the same number of steps to a batch)."
         )
+    on_device = device is not None and torch.device(device).type != "cpu"
     if kind == "ray":
+        if on_device:
+            raise ValueError(
+                f"collector=ray with device={device}: the Ray workers run on the CPU only for now. Use "
+                "collector=lean, torchrl or multisync with a GPU learner, or device=cpu with collector=ray."
+            )
         require_ray()  # before any work: the message names the extra
     per_worker = num_envs // num_workers
     env_fns = [
@@ -227,6 +238,8 @@ def make_torchrl_collector(
         "total_frames": total_frames,
         "exploration_type": InteractionType.RANDOM,
     }
+    if on_device:  # the policy and the stored batch on the learner's device, the envs on the CPU
+        common.update(policy_device=device, env_device="cpu", storing_device=device)
     if kind == "torchrl":
         return Collector(env_fns[0](), actor, auto_register_policy_transforms=False, **common)
     if kind == "multisync":
@@ -264,6 +277,45 @@ def make_torchrl_collector(
     collector.owns_runtime = owns_runtime
     collector.update_policy_weights_()  # the first batch runs the driver's current weights too
     return collector
+
+
+def make_multisync_collector(
+    env_fns: list[Any],
+    policy_factories: list[Any],
+    *,
+    frames_per_batch: int,
+    total_frames: int,
+    exploration_type: InteractionType = InteractionType.RANDOM,
+    postproc: Any = None,
+) -> MultiSyncCollector:
+    """TorchRL's ``MultiSyncCollector`` with one worker process per ``env_fns[i]``, each building its own policy
+    with ``policy_factories[i]()`` (TorchRL's ``policy_factory``): a policy whose workers must differ (DAgger's
+    β-mixture draws its coins from a generator seeded per worker) or that needs no weight push (built afresh for
+    every batch of rounds). ``postproc`` runs in this process on the gathered batch (DAgger's expert labels).
+
+    Batches are the workers' outputs concatenated along the first dimension (``cat_results=0``); each worker
+    collects ``frames_per_batch // len(env_fns)`` frames of every batch.
+
+    Raises:
+        ValueError: ``frames_per_batch`` not a multiple of the worker count, or lists of different lengths.
+    """
+    if len(env_fns) != len(policy_factories) or not env_fns:
+        raise ValueError(f"expected one policy factory per worker env, got {len(policy_factories)} for {len(env_fns)}.")
+    if frames_per_batch % len(env_fns):
+        raise ValueError(
+            f"frames_per_batch: expected a multiple of num_workers={len(env_fns)}, got {frames_per_batch} (every "
+            "worker collects the same number of frames)."
+        )
+    return MultiSyncCollector(
+        env_fns,
+        policy=None,
+        policy_factory=policy_factories,
+        frames_per_batch=frames_per_batch,
+        total_frames=total_frames,
+        exploration_type=exploration_type,
+        postproc=postproc,
+        cat_results=0,
+    )
 
 
 class _RayObjectStoreWeightPush(RayWeightUpdater):
