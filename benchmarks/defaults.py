@@ -38,6 +38,7 @@ METRICS = {
     "maxent": ("evd", "expected value difference", False),
     "trpo": ("final_eval_return", "return (true reward)", True),
     "gps": ("fraction_of_ilqr", "policy alone / iLQR, normalised return", True),
+    "dac": ("normalized_score", "expert-normalised score", True),
 }
 #: Config keys that never change a run's result: they may differ between the measured and the current config.
 NON_RESULT_KEYS = frozenset(
