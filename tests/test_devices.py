@@ -19,8 +19,21 @@ from torchrl_irl.tabular import maxent_gradient, objectworld
 CUDA = torch.cuda.is_available()
 NO_CUDA = pytest.mark.skipif(CUDA, reason="checks the answer on a machine without CUDA")
 NEEDS_CUDA = pytest.mark.skipif(not CUDA, reason="needs a CUDA GPU (torch.cuda.is_available() is False)")
-RECIPES = ("gail", "airl", "gcl", "trpo", "bc", "dagger", "conditional", "maxent", "gps", "expert")
-GPU_RECIPES = ("gail", "airl", "gcl", "trpo", "bc", "dagger", "conditional", "expert", "maxent")
+RECIPES = (
+    "gail",
+    "airl",
+    "gcl",
+    "trpo",
+    "bc",
+    "dagger",
+    "conditional",
+    "maxent",
+    "gps",
+    "expert",
+    "dac",
+    "reward_transfer",
+)
+GPU_RECIPES = ("gail", "airl", "gcl", "trpo", "bc", "dagger", "conditional", "expert", "maxent", "gps", "dac")
 
 
 def test_resolve_device_accepts_the_documented_values():
@@ -53,7 +66,7 @@ def test_every_recipe_rejects_a_bad_device_before_any_work(name, tmp_path):
 
 @pytest.mark.parametrize(
     ("name", "extra"),
-    [*((n, []) for n in sorted(set(RECIPES) - set(GPU_RECIPES))), ("maxent", ["algo=apprenticeship"])],
+    [("gcl", ["sampler=ilqr", "env=InvertedPendulum-v5"])],
 )
 def test_cpu_only_learners_refuse_an_explicit_cuda_with_the_fix(name, extra, tmp_path):
     with pytest.raises(ValueError, match="device=auto|CUDA is not available"):
@@ -140,8 +153,12 @@ def _tiny(name: str) -> list[str]:
         "conditional": "tests.conditional.test_conditional_recipe",
         "expert": "tests.recipes.test_expert_recipe",
         "maxent": "tests.tabular.test_tabular_recipe",
+        "gps": "tests.recipes.test_gps_recipe",
+        "dac": "tests.recipes.test_dac_recipe",
     }[name]
-    return list(getattr(importlib.import_module(module), {"gail": "GAIL_TINY", "airl": "AIRL_TINY"}.get(name, "TINY")))
+    extra = {"gps": ["iterations=2"], "dac": ["total_frames=300"]}.get(name, [])
+    names = {"gail": "GAIL_TINY", "airl": "AIRL_TINY"}
+    return [*getattr(importlib.import_module(module), names.get(name, "TINY")), *extra]
 
 
 @NEEDS_CUDA
@@ -149,6 +166,54 @@ def _tiny(name: str) -> list[str]:
 def test_recipe_smoke_on_cuda(name, tmp_path):
     summary = load_recipe(name).main([*_tiny(name), "device=cuda", f"log_dir={tmp_path}"])
     assert summary  # a finished run: summary.json written
+
+
+@NEEDS_CUDA
+def test_maxent_apprenticeship_on_cuda_agrees_with_the_cpu_run(tmp_path):
+    """The projection method's value iterations on the GPU: the EVD of the CPU run (float64)."""
+    mod = load_recipe("maxent")
+    args = [*_tiny("maxent"), "algo=apprenticeship", "num_iterations=4"]
+    cpu = mod.main([*args, "device=cpu", f"log_dir={tmp_path / 'cpu'}"])
+    gpu = mod.main([*args, "device=cuda", f"log_dir={tmp_path / 'gpu'}"])
+    assert gpu["evd"] == pytest.approx(cpu["evd"], abs=1e-3)  # float64 throughout; ties may break differently
+
+
+@NEEDS_CUDA
+def test_reward_transfer_smoke_on_cuda(tmp_path):
+    """A tiny state-only AIRL source on the GPU, its exported reward trained on by reward_transfer on the GPU."""
+    from tests.recipes.test_reward_transfer_recipe import TINY as TRANSFER_TINY
+
+    source = [*TINY, "state_only=true", "g_hidden_sizes=[16]", "h_hidden_sizes=[16]", "total_frames=256"]
+    load_recipe("airl").main([*source, "device=cuda", f"log_dir={tmp_path / 'src'}"])
+    summary = load_recipe("reward_transfer").main(
+        [
+            *TRANSFER_TINY,
+            "total_frames=800",
+            f"reward_from={tmp_path / 'src' / 'airl_Pendulum-v1_seed0'}",
+            "device=cuda",
+            f"log_dir={tmp_path / 'out'}",
+        ]
+    )
+    assert summary
+
+
+def test_dac_replay_samples_are_priced_on_the_discriminators_device(monkeypatch):
+    """DAC's replay is stored on the CPU; LearnedReward over a network elsewhere (``meta`` here) moves each sample
+    there before pricing it, so the SAC step sees one batch on the learner's device."""
+    from tensordict.nn import TensorDictModule
+
+    from torchrl_irl.rewards.networks import LOGITS_KEY
+    from torchrl_irl.rewards.transform import LearnedReward
+    from torchrl_irl.trainers.dac_data import make_agent_replay
+
+    monkeypatch.setattr(LearnedReward, "compute_reward", lambda self, td: td["observation"].sum(-1, keepdim=True))
+    net = TensorDictModule(torch.nn.Linear(3, 1), ["observation"], [LOGITS_KEY]).to("meta")
+    replay = make_agent_replay(10, 4, LearnedReward(net, form="f", in_key=LOGITS_KEY))
+    rows = {"observation": torch.randn(6, 3), "next": {"observation": torch.randn(6, 3), "reward": torch.zeros(6, 1)}}
+    replay.extend(TensorDict(rows, [6]))
+    sample = replay.sample()
+    assert sample["observation"].device.type == "meta" and sample["next", "reward"].device.type == "meta"
+    assert replay._storage._storage["observation"].device.type == "cpu"
 
 
 @NEEDS_CUDA

@@ -33,6 +33,7 @@ import torch
 from torchrl.objectives import SACLoss, SoftUpdate
 
 from torchrl_irl.data import load_demo_source, select_episodes, subsample
+from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.envs import NORM_KEY, make_env
 from torchrl_irl.networks import is_discrete, make_actor
 from torchrl_irl.objectives.gail import GAILDiscriminatorLoss
@@ -59,8 +60,7 @@ def main(argv: list[str] | None = None) -> dict:
     # -- config -------------------------------------------------------------------------------------------------
     argv = list(argv or [])
     cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
-    if cfg.device != "cpu":
-        raise ValueError(f"device: this recipe runs on 'cpu' only for now, got {cfg.device!r}.")
+    device = resolve_device(cfg.device)  # the learner's; the envs step and the replay is stored on the CPU
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
     run = RunContext(cfg, "dac")
@@ -76,14 +76,16 @@ def main(argv: list[str] | None = None) -> dict:
     demos, obs_norm = prepare_demos(
         demos, cfg.env, probe_env, batch_size=cfg.discriminator_batch_size, subsampled=cfg.subsample_every > 1
     )
-    expert = dac_transitions(demos, absorbing=cfg.absorbing_state)
+    expert = to_device(dac_transitions(demos, absorbing=cfg.absorbing_state), device)  # once, built on the CPU
 
     # -- networks: policy on observation_norm; twin Q and discriminator on [observation_norm, absorbing] -------
     obs_dim = probe_env.observation_spec["observation"].shape[-1]
     action_dim = action_spec.shape[-1]
     hidden = tuple(cfg.hidden_sizes)
-    actor = make_actor(action_spec, obs_dim, hidden_sizes=hidden, activation=cfg.activation, in_key=NORM_KEY)
-    qvalue = make_dac_qvalue(obs_dim, action_dim, hidden_sizes=hidden)
+    actor = to_device(
+        make_actor(action_spec, obs_dim, hidden_sizes=hidden, activation=cfg.activation, in_key=NORM_KEY), device
+    )
+    qvalue = to_device(make_dac_qvalue(obs_dim, action_dim, hidden_sizes=hidden), device)
     disc_spec = reward_network_spec(
         "make_discriminator",
         obs_dim + 1,
@@ -92,12 +94,13 @@ def main(argv: list[str] | None = None) -> dict:
         hidden_sizes=list(cfg.discriminator_hidden_sizes),
         observation_key=DAC_OBS_KEY,
     )
-    discriminator = build_reward_network(disc_spec)
+    discriminator = to_device(build_reward_network(disc_spec), device)
 
     # -- the learned reward, applied to every sampled batch; the replay it prices ------------------------------
     # DAC's reward log D - log(1 - D) is the logit itself: LearnedReward's identity form on the logit.
     form, in_key = ("f", LOGITS_KEY) if cfg.reward_form == "logit" else (cfg.reward_form, None)
-    reward = LearnedReward(discriminator, form=form, in_key=in_key, normalize="none")
+    reward = to_device(LearnedReward(discriminator, form=form, in_key=in_key, normalize="none"), device)
+    # the replay is stored on the CPU; LearnedReward moves each sample to the discriminator's device as it prices it
     replay = make_agent_replay(cfg.buffer_size, cfg.batch_size, reward)
 
     # -- losses and updates: discriminator (replay vs demos, gradient penalty), SAC ----------------------------
@@ -110,6 +113,7 @@ def main(argv: list[str] | None = None) -> dict:
         entropy_coeff=cfg.discriminator_entropy_coeff,
         generator=disc_generator,
     )
+    to_device(disc_loss, device)  # its own buffers beside the networks
     disc_optim = torch.optim.Adam(disc_loss.parameters(), lr=cfg.discriminator_lr)
     disc_update = DiscriminatorUpdate(disc_loss, disc_optim, expert=expert, num_updates=1)
     sac_loss = SACLoss(
@@ -123,6 +127,7 @@ def main(argv: list[str] | None = None) -> dict:
         scalar_output_mode="exclude",
     )
     sac_loss.make_value_estimator(gamma=cfg.gamma)
+    to_device(sac_loss, device)  # log-alpha, target entropy, the target networks and the estimator's buffers
     target = SoftUpdate(sac_loss, tau=cfg.tau)
     sac_optim = torch.optim.Adam(sac_loss.parameters(), lr=cfg.lr)
     sac_update = SACUpdate(sac_loss, sac_optim, target, replay)
@@ -133,7 +138,7 @@ def main(argv: list[str] | None = None) -> dict:
         run,
         argv,
         actor=actor,
-        warmup_actor=uniform_random_actor(action_spec),
+        warmup_actor=to_device(uniform_random_actor(action_spec), device),
         obs_norm=obs_norm,
         meta=meta,
         replay=replay,

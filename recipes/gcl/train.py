@@ -35,7 +35,7 @@ import torch
 from torchrl_irl.data import load_demo_source, num_episodes, select_episodes
 from torchrl_irl.data.demos import EPISODE_KEY
 from torchrl_irl.data.trajectories import TrajectoryAssembler, episodes_to_trajectories
-from torchrl_irl.devices import resolve_device, to_device
+from torchrl_irl.devices import cpu_only_device, resolve_device, to_device
 from torchrl_irl.envs import NORM_KEY, env_horizon, episode_seed, make_env
 from torchrl_irl.eval import score_from_metadata
 from torchrl_irl.metrics import collect_random_transitions, reward_fn_from_module, reward_recovery
@@ -88,8 +88,8 @@ def main(argv: list[str] | None = None) -> dict:
         check_ilqr_env(cfg.env)  # before anything is loaded or written
         if cfg.resume:
             raise ValueError("resume: sampler=ilqr runs write no checkpoints yet; rerun with resume=false.")
-        if device.type != "cpu":
-            raise ValueError(f"device: sampler=ilqr runs on the CPU (iLQR, MuJoCo derivatives), got {cfg.device!r}.")
+        # the CPU only for now (the cost is expanded inside iLQR; MuJoCo derivatives): auto gives the CPU, cuda an error
+        device = cpu_only_device(cfg.device, who="sampler=ilqr (iLQR on the learned cost, MuJoCo derivatives)")
         if (cfg.ilqr_init or "bc") not in ("bc", "zeros"):
             raise ValueError(f"ilqr_init: expected 'bc', 'zeros' or null (bc), got {cfg.ilqr_init!r}.")
     torch.set_num_threads(cfg.num_threads)

@@ -27,7 +27,7 @@ from torch import nn
 from tqdm import tqdm
 
 from torchrl_irl.control.tasks import make_task
-from torchrl_irl.devices import cpu_only_device
+from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.objectives.gps import GPSPolicyLoss
 from torchrl_irl.trainers import RunContext, load_config, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.gps import (
@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> dict:
     # -- config -------------------------------------------------------------------------------------------------
     argv = list(argv or [])
     cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
-    cpu_only_device(cfg.device, who="the GPS recipe")  # cpu | auto; an explicit cuda is an error naming the fix
+    device = resolve_device(cfg.device)  # the policy's device; iLQR and the simulator stay on the CPU
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
     run = RunContext(cfg, "gps")
@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> dict:
         layers += [nn.Linear(width, h), nn.Tanh()]
         width = h
     actor = TensorDictModule(nn.Sequential(*layers, nn.Linear(width, task.action_dim)), ["observation"], ["action"])
-    loss = GPSPolicyLoss(actor, rho=cfg.rho_init)
+    loss = to_device(GPSPolicyLoss(actor, rho=cfg.rho_init), device)
     optim = torch.optim.Adam(loss.parameters(), lr=cfg.lr)
     gps = GuidedPolicySearch(
         task,

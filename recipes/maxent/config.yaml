@@ -7,7 +7,7 @@
 env: objectworld          # the world: objectworld | gridworld | binaryworld
 algo: deep                # linear (Ziebart 2008) | causal (Ziebart 2010) | deep (Wulfmeier 2016) | apprenticeship (Abbeel & Ng 2004)
 seed: 0
-device: cpu               # tabular DP runs on CPU
+device: cpu               # cpu | cuda | cuda:N | auto: the tabular DP (and Deep MaxEnt's network) on the device
 num_threads: 1            # the DP is many small ops: one thread is fastest on shared cores
 dtype: float64            # float64 | float32
 # world

@@ -28,7 +28,7 @@ from omegaconf import DictConfig
 from tensordict import TensorDict
 from tqdm import tqdm
 
-from torchrl_irl.devices import cpu_only_device, resolve_device, to_device
+from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.rewards.artefact import REWARD_DIR, build_reward_network, export_reward, reward_network_spec
 from torchrl_irl.rewards.heatmap import colour_image
 from torchrl_irl.rewards.transform import LearnedReward
@@ -68,10 +68,7 @@ def check_config(cfg: DictConfig) -> None:
     allowed = WORLDS[cfg.env]
     if allowed is not None and cfg.features not in allowed:
         raise ValueError(f"features: {cfg.env} supports {allowed}, got {cfg.features!r}. Fix: features={allowed[0]}.")
-    if cfg.algo == "apprenticeship":  # its own value iterations and QP stay on the CPU
-        cpu_only_device(cfg.device, who="algo=apprenticeship")
-    else:
-        resolve_device(cfg.device)  # MaxEnt / Deep MaxEnt: the DP and the reward model on the device
+    resolve_device(cfg.device)  # every algo: the DP (and Deep MaxEnt's reward model) on the device
     if cfg.dtype not in ("float64", "float32"):
         raise ValueError(f"dtype: expected float64 or float32, got {cfg.dtype!r}.")
     for key in ("num_iterations", "num_demos", "eval_interval", "checkpoint_interval"):
@@ -102,9 +99,13 @@ def make_world(cfg: DictConfig) -> FiniteMDP:
     return gridworld(cfg.grid_size, features=cfg.features, **common)
 
 
-def make_learner(cfg: DictConfig, mdp: FiniteMDP, demos) -> MaxEntIRL | ProjectionApprenticeship:
+def make_learner(
+    cfg: DictConfig, mdp: FiniteMDP, demos, *, demo_mdp: FiniteMDP | None = None
+) -> MaxEntIRL | ProjectionApprenticeship:
+    """The learner on ``mdp`` (on the run's device); ``demo_mdp``: the CPU MDP the demos are summarised on."""
     if cfg.algo == "apprenticeship":
-        return ProjectionApprenticeship(mdp, demos.feature_expectations(mdp), epsilon=cfg.epsilon)
+        mu_expert = demos.feature_expectations(mdp if demo_mdp is None else demo_mdp)  # moved to mdp's device
+        return ProjectionApprenticeship(mdp, mu_expert, epsilon=cfg.epsilon)
     if cfg.algo == "deep":
         net = DeepReward.for_mdp(mdp, tuple(cfg.hidden_sizes))
         return MaxEntIRL(
@@ -123,8 +124,9 @@ def make_learner(cfg: DictConfig, mdp: FiniteMDP, demos) -> MaxEntIRL | Projecti
 def learned_policy(mdp: FiniteMDP, learner) -> tuple[torch.Tensor, dict]:
     """The learned reward table and how EVD scores it (greedy policy of the reward, or the A&N mixture)."""
     if isinstance(learner, ProjectionApprenticeship):
-        res = learner.result()
-        return res.reward, {"policy": res.policies, "mixture_weights": res.mixture_weights}
+        res = learner.result()  # evaluated on the CPU copy of the MDP
+        how = {"policy": [p.cpu() for p in res.policies], "mixture_weights": res.mixture_weights.cpu()}
+        return res.reward.cpu(), how
     reward = learner.reward().cpu()  # evaluated on the CPU copy of the MDP
     return reward, {"learned_reward": reward}
 
@@ -241,8 +243,8 @@ def main(argv: list[str] | None = None) -> dict:
 
     run = RunContext(cfg, f"maxent-{cfg.algo}")
     # the learner's MDP: on the device (built, sampled and validated on the CPU, evaluated there too)
-    device = torch.device("cpu") if cfg.algo == "apprenticeship" else resolve_device(cfg.device)
-    learner = make_learner(cfg, mdp if device.type == "cpu" else mdp.to(device=device), demos)
+    device = resolve_device(cfg.device)
+    learner = make_learner(cfg, mdp if device.type == "cpu" else mdp.to(device=device), demos, demo_mdp=mdp)
     progress = {"iteration": 0, "evd_history": []}
     if isinstance(learner, MaxEntIRL):
         components = {"reward_model": learner.reward_model, "optimizer": learner.optimizer, "progress": progress}

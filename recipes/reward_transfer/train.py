@@ -40,7 +40,7 @@ from torchrl.objectives.value import GAE
 from tqdm import tqdm
 
 from torchrl_irl.data import load_metadata
-from torchrl_irl.devices import cpu_only_device
+from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.envs import dynamics_env_id, make_env
 from torchrl_irl.eval import BatchedEvaluator, normalized_score
 from torchrl_irl.networks import make_actor, make_value
@@ -86,14 +86,14 @@ def load_transfer_reward(cfg) -> LearnedReward:
 def main(argv: list[str]) -> dict:
     # -- config -------------------------------------------------------------------------------------------------
     cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
-    cpu_only_device(cfg.device, who="recipes/reward_transfer")  # cpu | auto (the CPU); cuda: an error with the fix
+    device = resolve_device(cfg.device)  # the learner's (policy, critic, GAE, the learned reward); envs: the CPU
     if cfg.frames_per_batch % cfg.num_envs:
         raise ValueError(f"frames_per_batch ({cfg.frames_per_batch}) must be a multiple of num_envs ({cfg.num_envs}).")
     if cfg.entropy_alpha < 0:
         raise ValueError(f"entropy_alpha: expected >= 0 (MaxEnt RL temperature), got {cfg.entropy_alpha}.")
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)
-    learned = load_transfer_reward(cfg)
+    learned = to_device(load_transfer_reward(cfg), device)  # validated on the CPU, then moved once
     env_id = dynamics_env_id(cfg.env, cfg.dynamics)  # cfg.env itself when dynamics is empty
     kind = resolve_collector(cfg.collector, env_id)
     logger.info("training on the reward of %s: %s (form %r)", cfg.reward_from, learned.description, learned.form)
@@ -110,12 +110,13 @@ def main(argv: list[str]) -> dict:
     )
     probe_env.close()
     set_log_std(actor, cfg.init_log_std)
-    critic = make_value(obs_dim, hidden_sizes=tuple(cfg.hidden_sizes))
+    actor = to_device(actor, device)
+    critic = to_device(make_value(obs_dim, hidden_sizes=tuple(cfg.hidden_sizes)), device)
     policy_generator = torch.Generator().manual_seed(cfg.seed + 2)
     update, update_components = build_policy_update(
         cfg.policy_optimizer, actor, critic, cfg, generator=policy_generator
     )
-    gae = GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False)
+    gae = to_device(GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False), device)
     evaluator = BatchedEvaluator(env_id)  # the true reward of the env the policy lives in
 
     def collector_for(total: int, seed: int):
@@ -128,6 +129,7 @@ def main(argv: list[str]) -> dict:
             frames_per_batch=cfg.frames_per_batch,
             total_frames=total,
             seed=seed,
+            device=device,  # the policy runs there and the batches arrive there
         )
 
     # -- run directory, checkpoints (restored in place on resume=true) ------------------------------------------

@@ -18,6 +18,7 @@ from tensordict.utils import NestedKey
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
+from torchrl_irl.devices import module_device
 from torchrl_irl.modules import check_stochastic_actor, policy_log_prob
 from torchrl_irl.rewards.absorbing import AbsorbingState
 from torchrl_irl.rewards.artefact import read_reward, rebuild_absorbing, rebuild_network
@@ -453,13 +454,17 @@ class LearnedReward(Transform):
 
         The result is a shallow copy (new structure, shared tensors): the input is not modified. That matters
         for collectors, which hand ``postproc`` their reused rollout buffer -- writing ``env_reward`` into it
-        would leave a stale key behind for the next batch.
+        would leave a stale key behind for the next batch. A batch elsewhere than a GPU network (a replay sample
+        stored on the CPU) is moved to the network's device first, and the result lives there.
         """
         if not isinstance(tensordict.get("next", None), TensorDictBase):
             raise KeyError(
                 "LearnedReward: the batch has no 'next' sub-TensorDict; expected TED transitions with "
                 "('next', 'observation'), ('next', 'reward'), ..."
             )
+        device = module_device(self.reward_network)
+        if device.type != "cpu" and tensordict.device != device:  # a replay sample kept on the CPU (DAC): moved once
+            tensordict = tensordict.to(device)
         reward = self.compute_reward(tensordict)
         out = tensordict.copy()
         self._write(out.get("next"), reward)

@@ -93,7 +93,7 @@ class ProjectionApprenticeship:
         if epsilon < 0:
             raise ValueError(f"epsilon: expected >= 0, got {epsilon}.")
         self.mdp = mdp
-        self.mu_expert = expert_feature_expectations.to(mdp.dtype)
+        self.mu_expert = expert_feature_expectations.to(device=mdp.device, dtype=mdp.dtype)  # on the MDP's device
         self.epsilon = float(epsilon)
         pi0 = uniform_policy(mdp)
         if mdp.horizon is not None:
@@ -101,7 +101,7 @@ class ProjectionApprenticeship:
         self.policies: list[Tensor] = [pi0]
         self.feature_expectations: list[Tensor] = [self._mu(pi0)]
         self.mu_bar = self.feature_expectations[0].clone()
-        self.mixture_weights = torch.ones(1, dtype=mdp.dtype)
+        self.mixture_weights = torch.ones(1, dtype=mdp.dtype, device=mdp.device)
         self.margins: list[float] = []
         self.weights: list[Tensor] = []
         self.converged = False
@@ -131,7 +131,9 @@ class ProjectionApprenticeship:
         alpha = 0.0 if denom == 0.0 else float(direction @ w) / denom
         alpha = min(max(alpha, 0.0), 1.0)
         self.mu_bar = self.mu_bar + alpha * direction
-        self.mixture_weights = torch.cat([(1.0 - alpha) * self.mixture_weights, torch.tensor([alpha], dtype=w.dtype)])
+        self.mixture_weights = torch.cat(
+            [(1.0 - alpha) * self.mixture_weights, torch.tensor([alpha], dtype=w.dtype, device=w.device)]
+        )
         self.policies.append(policy)
         self.feature_expectations.append(mu)
         self.weights.append(w)
@@ -150,7 +152,11 @@ class ProjectionApprenticeship:
 
     def result(self) -> ApprenticeshipResult:
         d = self.mdp.feature_dim
-        weights = torch.stack(self.weights) if self.weights else torch.zeros(0, d, dtype=self.mdp.dtype)
+        weights = (
+            torch.stack(self.weights)
+            if self.weights
+            else torch.zeros(0, d, dtype=self.mdp.dtype, device=self.mdp.device)
+        )
         last_w = self.weights[-1] if self.weights else self.mu_expert - self.mu_bar
         return ApprenticeshipResult(
             policies=list(self.policies),
@@ -170,17 +176,21 @@ class ProjectionApprenticeship:
             "mu_bar": self.mu_bar,
             "mixture_weights": self.mixture_weights,
             "margins": torch.tensor(self.margins, dtype=torch.float64),
-            "weights": torch.stack(self.weights) if self.weights else torch.zeros(0, self.mdp.feature_dim),
+            "weights": torch.stack(self.weights)
+            if self.weights
+            else torch.zeros(0, self.mdp.feature_dim, device=self.mdp.device),
             "converged": self.converged,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.policies = list(state["policies"].unbind(0))
-        self.feature_expectations = list(state["feature_expectations"].unbind(0))
-        self.mu_bar = state["mu_bar"].clone()
-        self.mixture_weights = state["mixture_weights"].clone()
+        """Restore, onto the MDP's device (a checkpoint restored on the CPU resumes a GPU run, and vice versa)."""
+        device = self.mdp.device
+        self.policies = list(state["policies"].to(device).unbind(0))
+        self.feature_expectations = list(state["feature_expectations"].to(device).unbind(0))
+        self.mu_bar = state["mu_bar"].to(device).clone()
+        self.mixture_weights = state["mixture_weights"].to(device).clone()
         self.margins = [float(m) for m in state["margins"]]
-        self.weights = list(state["weights"].to(self.mdp.dtype).unbind(0))
+        self.weights = list(state["weights"].to(device=device, dtype=self.mdp.dtype).unbind(0))
         self.converged = bool(state["converged"])
 
 

@@ -31,6 +31,7 @@ from torchrl.data import ReplayBuffer
 from tqdm import tqdm
 
 from torchrl_irl.collectors import GymVectorCollector
+from torchrl_irl.devices import check_on_device, module_device
 from torchrl_irl.envs import ObsNormStats, parse_env_id
 from torchrl_irl.eval import BatchedEvaluator, score_from_metadata
 from torchrl_irl.modules import TensorActor
@@ -98,6 +99,10 @@ class DACTrainer:
         discriminator_batch_size: agent rows per discriminator step.
         state, eval_fn, eval_interval, log_fn, checkpoint_fn, progress, total_frames: as for
             :class:`~torchrl_irl.trainers.adversarial.AdversarialTrainer`.
+        device: the learner's device (``None`` or the CPU: nothing moves). The collector's batches come back to the
+            CPU, where the replay lives; each sampled batch goes to the device as the replay's transform (a
+            :class:`~torchrl_irl.rewards.transform.LearnedReward` on the device) prices it; the first one is checked
+            to find every part there (:func:`~torchrl_irl.devices.check_on_device`).
     """
 
     def __init__(
@@ -122,6 +127,7 @@ class DACTrainer:
         checkpoint_fn: Callable[[int], None] | None = None,
         progress: bool = True,
         total_frames: int | None = None,
+        device: torch.device | str | None = None,
     ) -> None:
         if utd_ratio <= 0 or discriminator_every < 1 or init_random_frames < 0:
             raise ValueError(
@@ -146,6 +152,8 @@ class DACTrainer:
         self.checkpoint_fn = checkpoint_fn
         self.progress = progress
         self.total_frames = total_frames
+        self.device = None if device is None or torch.device(device).type == "cpu" else torch.device(device)
+        self._device_checked = False
 
     def steps_due(self, frames: int) -> int:
         """SAC steps owed after ``frames`` collected frames: ``⌊(frames − init_random_frames) · utd_ratio⌋``."""
@@ -168,6 +176,15 @@ class DACTrainer:
         for _ in range(todo):
             if st.sac_steps % self.discriminator_every == 0:
                 agent = self.replay.sample(self.discriminator_batch_size)
+                if self.device is not None and not self._device_checked:
+                    check_on_device(
+                        self.device,
+                        batch=agent,
+                        discriminator_loss=self.discriminator_update.loss,
+                        expert=self.discriminator_update.expert,
+                        sac_loss=self.sac_update.loss,
+                    )
+                    self._device_checked = True
                 disc = self.discriminator_update(agent)
                 st.discriminator_steps += 1
             sac.append(self.sac_update())
@@ -219,6 +236,8 @@ class DACTrainer:
 
     def _store(self, batch: TensorDictBase) -> dict[str, float]:
         st = self.state
+        if self.device is not None:
+            batch = batch.cpu()  # the replay lives on the CPU (make_agent_replay)
         terminated = batch.get(("next", "terminated"))
         if check_fixed_horizon(
             terminated,
@@ -274,6 +293,7 @@ def run_dac(
         total_frames=cfg.total_frames,
         obs_norm=obs_norm,
         seed=cfg.seed,
+        device=module_device(actor),
     )
     state = DACState()
     saved_norm = ObsNormStats.from_state_dict(obs_norm.state_dict())
@@ -322,6 +342,7 @@ def run_dac(
         checkpoint_fn=ckpt.save,
         progress=cfg.progress,
         total_frames=cfg.total_frames,
+        device=module_device(actor),
     )
     trainer.train()
     collector.shutdown()

@@ -42,6 +42,7 @@ from torchrl_irl.control import (
 )
 from torchrl_irl.control.lagrangian import AugmentedLagrangianCost
 from torchrl_irl.control.tasks import ControlTask
+from torchrl_irl.devices import check_on_device, module_device, to_device
 from torchrl_irl.envs import ObsNormStats
 from torchrl_irl.objectives.gps import GPSPolicyLoss
 
@@ -85,12 +86,14 @@ class ObservationStandardizer(nn.Module):
 
 
 def policy_function(actor: TensorDictModule) -> Callable[[torch.Tensor], torch.Tensor]:
-    """The actor as a plain-tensor function ``obs (..., d) -> action (..., m)`` in the caller's dtype."""
+    """The actor as a plain-tensor function ``obs (..., d) -> action (..., m)`` in the caller's dtype and on the
+    caller's device: the network runs wherever its parameters live (the iLQR side stays on the CPU; the moves are
+    differentiable, so the cost's expansion still sees the policy's Jacobian)."""
     net = actor.module
 
     def fn(obs: torch.Tensor) -> torch.Tensor:
-        dtype = next(net.parameters()).dtype
-        return net(obs.to(dtype)).to(obs.dtype)
+        param = next(net.parameters())
+        return net(obs.to(device=param.device, dtype=param.dtype)).to(device=obs.device, dtype=obs.dtype)
 
     return fn
 
@@ -122,7 +125,12 @@ class GuidedPolicySearch:
             space within tens of steps, and a linear fit of them is not the local dynamics.
         coupling: ``False`` drops the coupling — iLQR on the task cost alone, no dual step (``λ`` stays 0) — so
             the policy step is behavioural cloning (MSE) of the same iLQR trajectories: the ablation of GPS.
-        generator: for minibatch order and the ``"lg"`` exploration noise.
+        generator: for minibatch order and the ``"lg"`` exploration noise (a CPU generator on every device).
+
+    Devices: the policy, its loss and optimiser run where ``loss``'s parameters live (the recipes' ``device=``);
+    the trajectory optimiser (iLQR, LQR, the dynamics and their fits, float64) and the simulator stay on the CPU.
+    The θ-step's pairs move to the device once per iteration; iLQR calls the policy through
+    :func:`policy_function`, which moves its inputs there and its actions back.
     """
 
     def __init__(
@@ -314,7 +322,10 @@ class GuidedPolicySearch:
         ).reshape(-1)
 
     def policy_step(self) -> float:
-        data = self._pairs()
+        device = module_device(self.loss)
+        data = to_device(self._pairs(), device)  # built on the CPU beside the trajectories, moved once per θ-step
+        if self.iteration == 0:
+            check_on_device(device, loss=self.loss, batch=data)
         for module in self.loss.actor_network.modules():
             if isinstance(module, ObservationStandardizer) and not bool(module.fitted):
                 module.fit(data["observation"])
@@ -322,7 +333,7 @@ class GuidedPolicySearch:
         n = data.shape[0]
         last = float("nan")
         for _ in range(self.policy_epochs):
-            perm = torch.randperm(n, generator=self.generator)
+            perm = to_device(torch.randperm(n, generator=self.generator), device)  # the CPU stream on every device
             for start in range(0, n, self.minibatch_size):
                 out = self.loss(data[perm[start : start + self.minibatch_size]])
                 self.optimizer.zero_grad()
