@@ -75,9 +75,11 @@ _INT_AT_LEAST_1 = re.compile(
     r"^(num_(?!steps_initial$).*|total_frames|num_steps|frames_per_.*|.*_interval|.*batch_size|.*_epochs|"
     r".*_episodes|.*_iters|subsample_every|horizon|grid_size|buffer_size|max_episode_steps)$"
 )
-_FLOAT_POSITIVE = re.compile(r"^(lr|.*_lr|max_kl|clip_epsilon|damping|tau|noise_std|goal_radius|utd_ratio)$")
+_FLOAT_POSITIVE = re.compile(
+    r"^(lr|(?!dual_lr$).*_lr|max_kl|clip_epsilon|damping|tau|noise_std|goal_radius|utd_ratio)$"
+)
 _FLOAT_NONNEG = re.compile(
-    r"^(.*_coeff|.*_weight|weight_decay|cost_weight_decay|reward_l2|l2_coeff|agreement_tol|"
+    r"^(dual_lr|.*_coeff|.*_weight|weight_decay|cost_weight_decay|reward_l2|l2_coeff|agreement_tol|"
     r"epsilon|wind|action_bound_eps|cg_residual_tol|max_grad_norm|.*_max_grad_norm|reward_clip)$"
 )
 _UNIT_OPEN_CLOSED = re.compile(r"^(gamma|gae_lambda|discount)$")  # (0, 1]
