@@ -14,6 +14,7 @@ apprenticeship learning, and their metrics.
 """
 
 from torchrl_irl.tabular.apprenticeship import ApprenticeshipResult, ProjectionApprenticeship, apprenticeship_learning
+from torchrl_irl.tabular.demos import Demonstrations
 from torchrl_irl.tabular.env import FiniteMDPEnv
 from torchrl_irl.tabular.maxent import (
     DeepReward,
@@ -26,7 +27,7 @@ from torchrl_irl.tabular.maxent import (
     maxent_gradient,
     maxent_irl,
 )
-from torchrl_irl.tabular.mdp import Demonstrations, FiniteMDP
+from torchrl_irl.tabular.mdp import FiniteMDP
 from torchrl_irl.tabular.metrics import (
     expected_value_difference,
     feature_expectation_distance,

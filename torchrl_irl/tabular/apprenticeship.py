@@ -26,7 +26,8 @@ import torch
 from torch import Tensor
 from tqdm.auto import tqdm
 
-from torchrl_irl.tabular.mdp import Demonstrations, FiniteMDP
+from torchrl_irl.tabular.demos import Demonstrations
+from torchrl_irl.tabular.mdp import FiniteMDP
 from torchrl_irl.tabular.solvers import state_action_visitation, uniform_policy, value_iteration
 
 logger = logging.getLogger(__name__)

@@ -30,7 +30,8 @@ import torch
 from torch import Tensor, nn
 from tqdm.auto import tqdm
 
-from torchrl_irl.tabular.mdp import Demonstrations, FiniteMDP
+from torchrl_irl.tabular.demos import Demonstrations
+from torchrl_irl.tabular.mdp import FiniteMDP
 from torchrl_irl.tabular.solvers import SoftValueResult, _check_variant, soft_value_iteration, soft_visitation
 
 logger = logging.getLogger(__name__)

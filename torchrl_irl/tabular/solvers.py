@@ -22,7 +22,8 @@ from typing import Literal
 import torch
 from torch import Tensor
 
-from torchrl_irl.tabular.mdp import Demonstrations, FiniteMDP, _action_major, exp, logsumexp
+from torchrl_irl.tabular.demos import Demonstrations
+from torchrl_irl.tabular.mdp import FiniteMDP, _action_major, exp, logsumexp
 
 logger = logging.getLogger(__name__)
 
