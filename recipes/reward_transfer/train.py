@@ -32,12 +32,10 @@ if __name__ == "__main__":  # --help and bad overrides are answered before the h
     preflight(__file__)
 
 import logging
-import time
 from pathlib import Path
 
 import torch
 from torchrl.objectives.value import GAE
-from tqdm import tqdm
 
 from torchrl_irl.data import load_metadata
 from torchrl_irl.devices import resolve_device, to_device
@@ -47,6 +45,7 @@ from torchrl_irl.networks import make_actor, make_value
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.adversarial_recipe import build_collector, build_policy_update, resolve_collector, set_log_std
+from torchrl_irl.trainers.onpolicy import run_onpolicy_loop
 
 logger = logging.getLogger("recipes.reward_transfer")
 
@@ -153,46 +152,32 @@ def main(argv: list[str]) -> dict:
         collector = collector_for(max(cfg.total_frames - start_frames, 0), cfg.seed + start_frames)
 
     # -- loop: collect -> relabel with the learned reward -> GAE -> policy step ---------------------------------
-    pbar = tqdm(total=cfg.total_frames, initial=progress["frames"], desc=f"transfer {env_id}", disable=not cfg.progress)
-    next_eval = (progress["frames"] // cfg.eval_interval + 1) * cfg.eval_interval
-    t_batch = time.perf_counter()
-    for batch in collector:
-        n = batch.numel()
-        progress["frames"] += n
-        progress["batches"] += 1
+    def relabel(batch):
         batch = learned(batch)  # ("next","reward") := the artefact's reward; the env's moves to ("next","env_reward")
         if cfg.entropy_alpha > 0:  # MaxEnt RL: the soft reward r − α log π(a|s) of the collecting (= current) policy
             log_prob = batch["action_log_prob"].reshape(batch["next", "reward"].shape)
             batch["next", "reward"] = batch["next", "reward"] - cfg.entropy_alpha * log_prob
-        with torch.no_grad():
-            gae(batch)
-        info = update(batch)
-        collector.update_policy_weights_()
-        metrics = {
-            **info,
-            "train/reward_mean": batch["next", "reward"].mean().item(),
-            "perf/env_steps_per_s": n / (time.perf_counter() - t_batch),
-        }
-        done = batch["next", "done"].squeeze(-1)
-        if done.any():  # the env's (true) return of the episodes that ended: logged, never trained on
-            metrics["train/episode_return"] = batch["next", "episode_reward"].squeeze(-1)[done].mean().item()
-            pbar.set_postfix(ret=f"{metrics['train/episode_return']:.0f}")
-        if progress["frames"] >= next_eval:
-            next_eval = (progress["frames"] // cfg.eval_interval + 1) * cfg.eval_interval
-            with torch.random.fork_rng(devices=[]):  # evaluation never perturbs training randomness
-                res = evaluator(actor, num_episodes=cfg.eval_episodes, seed=cfg.seed + 10_000)
-            metrics["eval/return"] = res.mean_return
-            progress["eval_curve"].append([progress["frames"], res.mean_return])
-            logger.info("frames=%d eval_return=%.1f", progress["frames"], res.mean_return)
-        pbar.update(n)
-        run.log(metrics, step=progress["frames"])
-        progress["wall_time_s"] = start_wall + run.elapsed()
-        ckpt.save(progress["frames"])
-        t_batch = time.perf_counter()
-    collector.shutdown()
-    pbar.close()
-    progress["wall_time_s"] = start_wall + run.elapsed()
-    ckpt.save(progress["frames"], force=True)
+        return batch
+
+    run_onpolicy_loop(
+        collector=collector,
+        relabel=relabel,
+        gae=gae,
+        update=update,
+        actor=actor,
+        evaluator=evaluator,
+        run=run,
+        ckpt=ckpt,
+        progress=progress,
+        start_wall=start_wall,
+        total_frames=cfg.total_frames,
+        eval_interval=cfg.eval_interval,
+        eval_episodes=cfg.eval_episodes,
+        seed=cfg.seed,
+        device=device,
+        desc=f"transfer {env_id}",
+        show_progress=cfg.progress,
+    )
 
     # -- final evaluation (true reward) and summary -------------------------------------------------------------
     res = evaluator(actor, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 20_000)

@@ -27,12 +27,10 @@ if __name__ == "__main__":  # --help and bad overrides are answered before the h
     preflight(__file__)
 
 import logging
-import time
 from pathlib import Path
 
 import torch
 from torchrl.objectives.value import GAE
-from tqdm import tqdm
 
 from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.envs import dynamics_env_id, make_env
@@ -46,6 +44,7 @@ from torchrl_irl.trainers.adversarial_recipe import (
     resolve_collector,
     set_log_std,
 )
+from torchrl_irl.trainers.onpolicy import run_onpolicy_loop
 
 logger = logging.getLogger("recipes.trpo")
 
@@ -124,56 +123,27 @@ def main(argv: list[str]) -> dict:
     if not lean:  # a resumed run restarts its episodes, with new reset seeds (never replays the first ones)
         collector = collector_for(cfg.collector, max(cfg.total_frames - start_frames, 0), cfg.seed + start_frames)
 
-    # -- loop: collect -> GAE -> TRPO step -> value fit ---------------------------------------------------------
-    pbar = tqdm(total=cfg.total_frames, initial=progress["frames"], desc=f"trpo {cfg.env}", disable=not cfg.progress)
-    next_eval = (progress["frames"] // cfg.eval_interval + 1) * cfg.eval_interval
-    t_batch = time.perf_counter()
-    for batch in collector:
-        t_collected = time.perf_counter()
-        batch = to_device(batch, device)  # once per batch (the lean and torchrl collectors already deliver there)
-        n = batch.numel()
-        progress["frames"] += n
-        progress["batches"] += 1
-        if learned is not None:
-            batch = learned(batch)  # ("next","reward") learned; the env's moves to ("next","env_reward")
-        with torch.no_grad():
-            gae(batch)
-        info = update(batch)
-        collector.update_policy_weights_()  # TorchRL's weight push to the workers (cheap in-process)
-        t_updated = time.perf_counter()
-        metrics = {
-            **info,
-            "train/reward_mean": batch["next", "reward"].mean().item(),
-            "perf/env_steps_per_s": n / (t_updated - t_batch),
-            "perf/update_fraction": (t_updated - t_collected) / (t_updated - t_batch),
-        }
-        done = batch["next", "done"].squeeze(-1)
-        if done.any():
-            metrics["train/episode_return"] = batch["next", "episode_reward"].squeeze(-1)[done].mean().item()
-            pbar.set_postfix(ret=f"{metrics['train/episode_return']:.0f}", kl=f"{info['policy/kl']:.4f}")
-        if progress["frames"] >= next_eval:
-            next_eval = (progress["frames"] // cfg.eval_interval + 1) * cfg.eval_interval
-            with torch.random.fork_rng(devices=[]):  # evaluation never perturbs training randomness
-                res = evaluator(actor, num_episodes=cfg.eval_episodes, seed=cfg.seed + 10_000)
-            metrics["eval/return"] = res.mean_return
-            progress["eval_curve"].append([progress["frames"], res.mean_return])
-            logger.info(
-                "frames=%d eval_return=%.1f train_return=%s kl=%.4f elapsed=%.0fs",
-                progress["frames"],
-                res.mean_return,
-                f"{metrics.get('train/episode_return', float('nan')):.1f}",
-                info["policy/kl"],
-                start_wall + run.elapsed(),
-            )
-        pbar.update(n)
-        run.log(metrics, step=progress["frames"])
-        progress["wall_time_s"] = start_wall + run.elapsed()
-        ckpt.save(progress["frames"])
-        t_batch = time.perf_counter()
-    collector.shutdown()
-    pbar.close()
-    progress["wall_time_s"] = start_wall + run.elapsed()
-    ckpt.save(progress["frames"], force=True)
+    # -- loop: collect -> (learned reward) -> GAE -> TRPO step -> value fit -----------------------------------------
+    # a learned reward: ("next","reward") learned; the env's moves to ("next","env_reward")
+    run_onpolicy_loop(
+        collector=collector,
+        relabel=learned,
+        gae=gae,
+        update=update,
+        actor=actor,
+        evaluator=evaluator,
+        run=run,
+        ckpt=ckpt,
+        progress=progress,
+        start_wall=start_wall,
+        total_frames=cfg.total_frames,
+        eval_interval=cfg.eval_interval,
+        eval_episodes=cfg.eval_episodes,
+        seed=cfg.seed,
+        device=device,
+        desc=f"trpo {cfg.env}",
+        show_progress=cfg.progress,
+    )
 
     # -- final evaluation and summary ---------------------------------------------------------------------------
     res = evaluator(actor, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 20_000)
