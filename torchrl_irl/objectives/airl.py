@@ -39,6 +39,9 @@ class AIRLDiscriminatorLoss(_AdversarialDiscriminatorLoss):
     construction. Gradient penalty and entropy bonus are as in :class:`GAILDiscriminatorLoss`; the penalty
     differentiates ``f`` (the learned part of the logit).
 
+    Rows flagged by ``no_policy_key`` (DAC's absorbing state, :mod:`torchrl_irl.trainers.dac_data`) are states the
+    policy never acts in: their one action has probability 1, so ``log π := 0`` there and the logit is ``f``.
+
     Args:
         reward_network: writes ``f`` under ``reward_f``, e.g.
             :class:`~torchrl_irl.rewards.networks.AIRLRewardNet` (its parameters are the ones trained).
@@ -47,6 +50,8 @@ class AIRLDiscriminatorLoss(_AdversarialDiscriminatorLoss):
 
     Keyword Args:
         action_bound_eps: relative distance to the tanh bounds actions are clamped to. Default 1e-6.
+        no_policy_key: a bool ``[*, 1]`` key (read on both sides) marking rows without a policy decision
+            (absorbing states): ``log π = 0`` there. Default ``None`` (every row is the policy's).
         expert_batch_size, agent_batch_size, sample_with_replacement, gradient_penalty_coeff, entropy_coeff,
         generator, reduction: as in :class:`GAILDiscriminatorLoss`.
 
@@ -109,6 +114,7 @@ class AIRLDiscriminatorLoss(_AdversarialDiscriminatorLoss):
         actor_network: TensorDictModuleBase,
         *,
         action_bound_eps: float = 1e-6,
+        no_policy_key: NestedKey | None = None,
         expert_batch_size: int | None = None,
         agent_batch_size: int | None = None,
         sample_with_replacement: bool = False,
@@ -132,6 +138,7 @@ class AIRLDiscriminatorLoss(_AdversarialDiscriminatorLoss):
             reduction=reduction,
         )
         self.action_bound_eps = float(action_bound_eps)
+        self.no_policy_key = no_policy_key
         # Kept out of the module tree: the policy's weights are neither trained nor checkpointed by this loss.
         self.__dict__["actor_network"] = actor_network
         self._warned_clamp = False
@@ -154,6 +161,8 @@ class AIRLDiscriminatorLoss(_AdversarialDiscriminatorLoss):
 
     def _input_keys(self) -> list[NestedKey]:
         keys = [*self.reward_network.in_keys, *self.actor_network.in_keys, self.tensor_keys.action]
+        if self.no_policy_key is not None:
+            keys.append(self.no_policy_key)
         return list(dict.fromkeys(k if isinstance(k, str) else tuple(k) for k in keys))
 
     def _logits(self, inputs: TensorDictBase, n_expert: int) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -173,6 +182,8 @@ class AIRLDiscriminatorLoss(_AdversarialDiscriminatorLoss):
             )
             self._warned_clamp = True
         log_pi = log_pi.to(f.dtype)
+        if self.no_policy_key is not None:  # absorbing rows: no decision of the policy, log π = log 1 = 0
+            log_pi = log_pi.masked_fill(inputs.get(self.no_policy_key).reshape(n).bool(), 0.0)
         f_det = f.detach()
         extra = {
             "expert_log_prob": log_pi[:n_expert].mean(),

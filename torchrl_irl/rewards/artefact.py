@@ -1,6 +1,6 @@
 """A learned reward as an artefact: weights, input keys, observation statistics, form and a description on disk.
 
-Every IRL recipe (GAIL, AIRL, GCL, MaxEnt) writes ``<run dir>/reward/`` at each checkpoint and at the end;
+Every IRL recipe (GAIL, AIRL, DAC, GCL, MaxEnt) writes ``<run dir>/reward/`` at each checkpoint and at the end;
 :meth:`~torchrl_irl.rewards.transform.LearnedReward.from_run` turns it back into a TorchRL transform in one
 call. The directory holds
 
@@ -14,6 +14,14 @@ The network is rebuilt from a small registry of builders (:data:`BUILDERS`), nev
 read the frozen normalised observation (``observation_norm``) is wrapped in :class:`NormalisedInputs`, which
 computes it from the raw ``observation`` with the stored statistics: the loaded reward reads the keys an env
 writes, so a user cannot feed it the wrong one.
+
+DAC runs (``recipes/dac``) train their discriminator on ``observation_dac = [observation_norm, absorbing
+indicator]`` (:mod:`torchrl_irl.trainers.dac_data`); their artefact names that key (``absorbing_indicator_key``)
+and the loaded reward builds it from the raw observations with :func:`absorbing_features`, the arithmetic the
+replay used: indicator 0 on every real state, and on ``next`` the absorbing state ``[0, ..., 0, 1]`` where
+``("next", "terminated")`` is set -- a terminating transition is priced as DAC priced it (its next state is the
+absorbing state). The reward DAC's critic collects *in* the absorbing state afterwards (the self-loop
+``(s_a, 0, s_a)``) has no transition in an env that stops at termination and is not added.
 """
 
 from __future__ import annotations
@@ -50,10 +58,12 @@ __all__ = [
     "REWARD_DIR",
     "NormalisedInputs",
     "StateRewardTable",
+    "absorbing_features",
     "build_reward_network",
     "export_reward",
     "read_reward",
     "reward_network_spec",
+    "write_absorbing_features",
 ]
 
 
@@ -84,28 +94,77 @@ class StateRewardTable(TensorDictModuleBase):
         return tensordict
 
 
+def absorbing_features(obs: torch.Tensor, absorbing: torch.Tensor) -> torch.Tensor:
+    """DAC's observation with the absorbing indicator: ``[obs, 0]`` on real states, ``[0, ..., 0, 1]`` on ``s_a``.
+
+    ``absorbing``: bool ``[*, 1]``. The one definition the replay rows (:mod:`torchrl_irl.trainers.dac_data`) and
+    an exported DAC reward share, so a reloaded reward sees bitwise the inputs the discriminator was trained on.
+
+    Examples:
+        >>> absorbing_features(torch.tensor([[2.0, 3.0]]), torch.tensor([[True]])).tolist()
+        [[0.0, 0.0, 1.0]]
+    """
+    flag = absorbing.to(obs.dtype)
+    return torch.cat([obs * (1 - flag), flag], -1)
+
+
+def write_absorbing_features(
+    tensordict: TensorDictBase, key: str, *, on_termination: bool = True, obs_key: str = NORM_KEY
+) -> TensorDictBase:
+    """Write ``key`` = :func:`absorbing_features` of ``obs_key`` in place: indicator 0 at the root, and under
+    ``next`` the absorbing state where ``("next", "terminated")`` is set (``on_termination``, a DAC run with
+    ``absorbing_state=true``; 0 where the flag is absent or ``on_termination`` is off)."""
+    keys = tensordict.keys(include_nested=True)
+    for prefix in ((), ("next",)):
+        if (*prefix, obs_key) not in keys:
+            continue
+        obs = tensordict.get((*prefix, obs_key))
+        flag = torch.zeros(*obs.shape[:-1], 1, dtype=torch.bool, device=obs.device)
+        if prefix and on_termination and ("next", "terminated") in keys:
+            flag = tensordict.get(("next", "terminated")).reshape(flag.shape).bool()
+        tensordict.set((*prefix, key), absorbing_features(obs, flag))
+    return tensordict
+
+
 class NormalisedInputs(TensorDictModuleBase):
     """Run ``module`` on raw observations: write ``observation_norm`` (root and ``next``) from ``observation``.
 
     ``(observation − loc) / scale`` -- the arithmetic of :meth:`torchrl_irl.envs.ObsNormStats.apply`, so the
     values equal those the network saw in training. ``in_keys`` are the module's with every ``observation_norm``
     replaced by the raw ``observation``.
+
+    ``absorbing_key`` (a DAC reward): the module reads ``absorbing_key`` = :func:`absorbing_features` of
+    ``observation_norm`` instead (written by :func:`write_absorbing_features`, ``on_termination`` as there);
+    where it reads the next one with ``on_termination``, ``("next", "terminated")`` is read too.
     """
 
-    def __init__(self, module: TensorDictModuleBase, loc: torch.Tensor, scale: torch.Tensor) -> None:
+    def __init__(
+        self,
+        module: TensorDictModuleBase,
+        loc: torch.Tensor,
+        scale: torch.Tensor,
+        *,
+        absorbing_key: str | None = None,
+        on_termination: bool = True,
+    ) -> None:
         super().__init__()
         self.module = module
         self.register_buffer("loc", loc.clone())
         self.register_buffer("scale", scale.clone())
+        self.absorbing_key = absorbing_key
+        self.on_termination = bool(on_termination)
+        normed = {NORM_KEY} if absorbing_key is None else {NORM_KEY, absorbing_key}
 
         def raw(key):
-            if key == NORM_KEY:
-                return "observation"
-            if isinstance(key, tuple) and key[-1] == NORM_KEY:
-                return (*key[:-1], "observation")
-            return key
+            if key in normed:
+                return ["observation"]
+            if isinstance(key, tuple) and key[-1] in normed:
+                reads_flag = on_termination and key[-1] == absorbing_key and key[:-1] == ("next",)
+                extra = [("next", "terminated")] if reads_flag else []
+                return [(*key[:-1], "observation"), *extra]
+            return [key]
 
-        self.in_keys = list(dict.fromkeys(raw(_key(k)) for k in module.in_keys))
+        self.in_keys = list(dict.fromkeys(k for key in module.in_keys for k in raw(_key(key))))
         self.out_keys = list(module.out_keys)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -113,6 +172,8 @@ class NormalisedInputs(TensorDictModuleBase):
             key = (*prefix, "observation")
             if key in tensordict.keys(include_nested=True):
                 tensordict.set((*prefix, NORM_KEY), (tensordict.get(key) - self.loc) / self.scale)
+        if self.absorbing_key is not None:
+            write_absorbing_features(tensordict, self.absorbing_key, on_termination=self.on_termination)
         return self.module(tensordict)
 
 
@@ -198,6 +259,9 @@ def export_reward(
     probe: TensorDictBase | None = None,
     env_id: str | None = None,
     frames: int | None = None,
+    absorbing_key: str | None = None,
+    absorbing_on_termination: bool = True,
+    refused_forms: dict[str, str] | None = None,
 ) -> Path:
     """Write a trained :class:`~torchrl_irl.rewards.transform.LearnedReward` as an artefact, atomically.
 
@@ -215,6 +279,11 @@ def export_reward(
             under the trained transform is stored beside them, and :func:`read_reward` users can check a reload
             reproduces it (``tests/rewards/test_artefact.py`` does).
         env_id, frames: recorded in ``reward.json``.
+        absorbing_key: the network reads DAC's ``[observation_norm, absorbing indicator]`` under this key
+            (module docstring); the loaded reward builds it from raw observations. ``absorbing_on_termination``:
+            a terminated transition's next state was the absorbing state (DAC's ``absorbing_state=true``).
+        refused_forms: ``{form: why}``, forms :meth:`~torchrl_irl.rewards.transform.LearnedReward.from_run`
+            refuses for this artefact, with the reason it gives.
     """
     directory = Path(directory)
     network = reward.reward_network
@@ -225,8 +294,15 @@ def export_reward(
             f"export_reward: the network reads {NORM_KEY!r} but no obs_norm was given; pass the ObsNormStats it "
             "was trained with, or the exported reward could not be fed raw observations."
         )
+    if absorbing_key is not None and obs_norm is None:
+        raise ValueError(
+            f"export_reward: absorbing_key={absorbing_key!r} is built from observation_norm; pass the obs_norm the "
+            "network was trained with."
+        )
     loaded_in_keys = (
-        NormalisedInputs(network, obs_norm.loc, obs_norm.scale).in_keys
+        NormalisedInputs(
+            network, obs_norm.loc, obs_norm.scale, absorbing_key=absorbing_key, on_termination=absorbing_on_termination
+        ).in_keys
         if obs_norm is not None
         else [_key(k) for k in network.in_keys]
     )
@@ -244,6 +320,9 @@ def export_reward(
         "clip": reward.clip,
         "input_keys": _jsonable(loaded_in_keys),
         "observation_normalised": obs_norm is not None,
+        "absorbing_indicator_key": absorbing_key,
+        "absorbing_on_termination": bool(absorbing_on_termination),
+        "refused_forms": dict(refused_forms or {}),
         "absorbing": None
         if absorbing is None
         else {"horizon": absorbing.horizon, "discount": absorbing.discount, "agent_decay": absorbing.agent_decay},
@@ -259,6 +338,8 @@ def export_reward(
         inputs = probe.clone()
         if obs_norm is not None:
             obs_norm.apply(inputs)
+        if absorbing_key is not None:
+            write_absorbing_features(inputs, absorbing_key, on_termination=absorbing_on_termination)
         was_frozen = bool(reward.frozen)
         reward.freeze()  # the probe must not move the running statistics of a run still training
         try:
@@ -289,7 +370,7 @@ def resolve_reward_dir(path: str | os.PathLike) -> Path:
             return candidate
     raise FileNotFoundError(
         f"no exported reward at {path} (expected {path / REWARD_DIR / SPEC_FILE} and {STATE_FILE}). The GAIL, AIRL, "
-        "GCL and MaxEnt recipes write it at each checkpoint and at the end of a run; pass that run directory."
+        "DAC, GCL and MaxEnt recipes write it at each checkpoint and at the end of a run; pass that run directory."
     )
 
 
@@ -322,7 +403,13 @@ def rebuild_network(spec: dict[str, Any], state: dict[str, Any], *, g_only: bool
             )
         network = network.g
     if spec.get("observation_normalised"):
-        network = NormalisedInputs(network, state["obs_norm"]["loc"], state["obs_norm"]["scale"])
+        network = NormalisedInputs(
+            network,
+            state["obs_norm"]["loc"],
+            state["obs_norm"]["scale"],
+            absorbing_key=spec.get("absorbing_indicator_key"),
+            on_termination=spec.get("absorbing_on_termination", True),
+        )
     return network
 
 

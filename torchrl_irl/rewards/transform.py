@@ -31,7 +31,7 @@ __all__ = ["REWARD_FORMS", "LearnedReward", "learned_reward"]
 RewardForm = Literal["gail", "log_d", "airl", "f", "g"]
 REWARD_FORMS: tuple[str, ...] = ("gail", "log_d", "airl", "f", "g")
 _DEFAULT_IN_KEY = {"gail": LOGITS_KEY, "log_d": LOGITS_KEY, "airl": "reward_f", "f": "reward_f", "g": "reward_g"}
-_OTHER_FORMS = {"AIRLRewardNet": ("airl", "f", "g"), "make_discriminator": ("gail", "log_d")}
+_OTHER_FORMS = {"AIRLRewardNet": ("airl", "f", "g"), "make_discriminator": ("gail", "log_d", "f")}
 
 
 def learned_reward(value: torch.Tensor, form: RewardForm, log_prob: torch.Tensor | None = None) -> torch.Tensor:
@@ -257,7 +257,7 @@ class LearnedReward(Transform):
     ) -> LearnedReward:
         """The learned reward a recipe exported (``<run dir>/reward/``), as a transform, in one call.
 
-        Every IRL recipe (GAIL, AIRL, GCL, MaxEnt) writes the artefact at each checkpoint and at the end
+        Every IRL recipe (GAIL, AIRL, DAC, GCL, MaxEnt) writes the artefact at each checkpoint and at the end
         (:mod:`torchrl_irl.rewards.artefact`). The loaded transform reads *raw* env keys (``observation``,
         ``action``, ...: listed in ``reward.json``'s ``input_keys``); the observation normalisation the network
         was trained with is applied inside it. With the trained form it gives exactly the trained values
@@ -277,14 +277,15 @@ class LearnedReward(Transform):
 
         Keyword Args:
             form: the reward form; default the trained one. Another form (AIRL ``"airl"`` → ``"g"`` / ``"f"``,
-                GAIL ``"gail"`` ↔ ``"log_d"``) starts fresh running normalisation statistics (the trained ones
+                GAIL ``"gail"`` ↔ ``"log_d"`` ↔ ``"f"``, the logit itself, DAC's default) starts fresh running normalisation statistics (the trained ones
                 describe another quantity).
             actor: for ``form="airl"``: recompute ``log π(a|s)`` with this policy.
             normalize: override the normalisation mode (default: the trained one).
 
         Raises:
             FileNotFoundError: no exported reward at ``path``.
-            ValueError: a form the exported network cannot give.
+            ValueError: a form the exported network cannot give, or one the artefact refuses (``refused_forms`` of
+                ``reward.json``, e.g. a DAC-AIRL run's ``"airl"``: its SAC was trained on ``f``).
 
         Examples:
             >>> reward = LearnedReward.from_run("runs/airl_Pendulum-v1_seed0", form="g")  # doctest: +SKIP
@@ -296,6 +297,9 @@ class LearnedReward(Transform):
         if form not in REWARD_FORMS:
             raise ValueError(f"form: expected one of {REWARD_FORMS}, got {form!r}.")
         builder = spec["network"]["builder"]
+        refused = spec.get("refused_forms") or {}
+        if form in refused:
+            raise ValueError(f"form={form!r}: refused for the reward at {path}: {refused[form]}")
         in_key = spec["in_key"]
         in_key = tuple(in_key) if isinstance(in_key, list) else in_key
         absorbing = rebuild_absorbing(spec)
@@ -306,8 +310,9 @@ class LearnedReward(Transform):
             in_key, absorbing = _DEFAULT_IN_KEY[form], None
             if form == "g":
                 in_key = network.out_keys[0]
-        elif {form, trained} <= {"gail", "log_d"}:
-            network = rebuild_network(spec, state)
+        elif builder == "make_discriminator" and {form, trained} <= {"gail", "log_d", "f"}:
+            network = rebuild_network(spec, state)  # every one a function of the logit (f: the logit itself, DAC's)
+            in_key = LOGITS_KEY
         else:
             raise ValueError(
                 f"form={form!r}: the exported {builder} was trained with form {trained!r}; it can give "

@@ -13,6 +13,11 @@ after the warm-up each batch of ``n`` frames buys ``n · utd_ratio`` SAC steps (
 so a resumed run takes exactly the same steps), with one discriminator step every ``discriminator_every`` SAC
 steps, before it. The discriminator never sees the env reward (the demos' is removed when they are prepared);
 the SAC step never sees a stored reward.
+
+A finished run (and every checkpoint) exports its learned reward to ``<run dir>/reward``
+(:mod:`torchrl_irl.rewards.artefact`, :class:`DACRewardExport`), the artefact the GAIL / AIRL recipes write:
+:meth:`~torchrl_irl.rewards.transform.LearnedReward.from_run` and ``recipes/reward_transfer`` load it, reading raw
+observations (the normaliser and the absorbing indicator are rebuilt inside).
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential
 from torchrl.data import ReplayBuffer
 from tqdm import tqdm
@@ -35,15 +40,44 @@ from torchrl_irl.devices import check_on_device, module_device
 from torchrl_irl.envs import ObsNormStats, parse_env_id
 from torchrl_irl.eval import BatchedEvaluator, score_from_metadata
 from torchrl_irl.modules import TensorActor
+from torchrl_irl.rewards.artefact import REWARD_DIR, export_reward
+from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers.adversarial import check_fixed_horizon
 from torchrl_irl.trainers.common import RunContext, write_summary
-from torchrl_irl.trainers.dac_data import ABSORBING_KEY, dac_transitions
+from torchrl_irl.trainers.dac_data import ABSORBING_KEY, DAC_OBS_KEY, dac_transitions
 from torchrl_irl.trainers.updates import DiscriminatorUpdate
 from torchrl_irl.trainers.updates_sac import SACUpdate
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["DACState", "DACTrainer", "run_dac"]
+__all__ = ["DACRewardExport", "DACState", "DACTrainer", "dac_reward_probe", "run_dac"]
+
+
+@dataclass
+class DACRewardExport:
+    """What :func:`run_dac` needs to export the learned reward (``<run dir>/reward``).
+
+    Attributes:
+        reward: the replay's pricing transform (the live discriminator, the form SAC is trained on).
+        network_spec: the :func:`~torchrl_irl.rewards.artefact.reward_network_spec` the network was built from.
+        description: one line saying what the reward is.
+        probe: raw demo transitions (:func:`dac_reward_probe`) stored with the values the trained reward gives them.
+        refused_forms: ``{form: why}`` that ``LearnedReward.from_run`` refuses for this artefact.
+    """
+
+    reward: LearnedReward
+    network_spec: dict[str, Any]
+    description: str
+    probe: TensorDictBase
+    refused_forms: dict[str, str] = field(default_factory=dict)
+
+
+def dac_reward_probe(demos: TensorDictBase, num: int = 64) -> TensorDict:
+    """``num`` demo transitions spread over the set, with the raw keys an exported DAC reward reads (observation,
+    action, ``next`` observation and flags), on the CPU."""
+    idx = torch.linspace(0, demos.shape[0] - 1, min(num, demos.shape[0])).long()
+    keys = ["observation", "action", *(("next", k) for k in ("observation", "terminated", "truncated", "done"))]
+    return demos[idx].select(*keys, strict=False).clone().cpu()
 
 
 @dataclass
@@ -270,6 +304,7 @@ def run_dac(
     sac_update: SACUpdate,
     demo_transitions: int,
     components: dict[str, Any],
+    reward_export: DACRewardExport | None = None,
 ) -> dict[str, Any]:
     """The collector, checkpointer (replay included: a bitwise resume), loop, final evaluation and summary.json.
 
@@ -277,7 +312,8 @@ def run_dac(
     ``utd_ratio``, ``discriminator_every``, ``discriminator_batch_size``, ``absorbing_state``,
     ``allow_variable_horizon``, ``eval_interval``, ``eval_episodes``, ``final_eval_episodes``,
     ``checkpoint_interval``, ``num_demos``, ``progress``. ``components`` are the algorithm's checkpointed parts
-    (networks, losses, optimisers, generators).
+    (networks, losses, optimisers, generators). ``reward_export``: the learned reward is exported to
+    ``<run dir>/reward`` at every checkpoint and at the end.
 
     Raises:
         ValueError: a non-gymnasium env id (the lean collector steps gymnasium envs only), or a resume whose
@@ -322,6 +358,27 @@ def run_dac(
             out["eval/normalized_score"] = score_from_metadata(res.mean_return, meta)
         return out
 
+    def export(frames: int) -> None:
+        if reward_export is None:
+            return
+        export_reward(
+            run.run_dir / REWARD_DIR,
+            reward_export.reward,
+            network_spec=reward_export.network_spec,
+            description=f"{reward_export.description}; {frames} env steps",
+            obs_norm=obs_norm,
+            probe=reward_export.probe,
+            env_id=cfg.env,
+            frames=frames,
+            absorbing_key=DAC_OBS_KEY,
+            absorbing_on_termination=bool(cfg.absorbing_state),
+            refused_forms=reward_export.refused_forms,
+        )
+
+    def checkpoint(frames: int) -> None:
+        if ckpt.save(frames) is not None:
+            export(frames)
+
     trainer = DACTrainer(
         collector,
         replay=replay,
@@ -339,7 +396,7 @@ def run_dac(
         eval_fn=eval_fn,
         eval_interval=cfg.eval_interval,
         log_fn=run.log,
-        checkpoint_fn=ckpt.save,
+        checkpoint_fn=checkpoint,
         progress=cfg.progress,
         total_frames=cfg.total_frames,
         device=module_device(actor),
@@ -347,6 +404,7 @@ def run_dac(
     trainer.train()
     collector.shutdown()
     ckpt.save(state.frames, force=True)
+    export(state.frames)
     final = evaluator(actor, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 20_000)
     evaluator.close()
     score = score_from_metadata(final.mean_return, meta)

@@ -39,6 +39,7 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer, TensorSpec
 from torchrl.modules import MLP, ProbabilisticActor, ValueOperator
 
 from torchrl_irl.envs import NORM_KEY
+from torchrl_irl.rewards.artefact import absorbing_features
 from torchrl_irl.rewards.transform import LearnedReward
 
 __all__ = [
@@ -61,9 +62,8 @@ _FLAGS = ("terminated", "truncated", "done")
 
 
 def _with_indicator(obs: torch.Tensor, absorbing: torch.Tensor) -> torch.Tensor:
-    """``[obs, 0]`` on real rows, ``[0, ..., 0, 1]`` on absorbing ones."""
-    flag = absorbing.to(obs.dtype)
-    return torch.cat([obs * (1 - flag), flag], -1)
+    """``[obs, 0]`` on real rows, ``[0, ..., 0, 1]`` on absorbing ones (the exported DAC reward's arithmetic too)."""
+    return absorbing_features(obs, absorbing)
 
 
 @torch.no_grad()
