@@ -1,14 +1,22 @@
-"""recipes/dac: smoke run, bitwise resume (replay buffer included), NaN expert reward, learning on Pendulum-v1."""
+"""recipes/dac: smoke run, bitwise resume (replay buffer included), NaN expert reward, learning on Pendulum-v1 --
+with GAIL's and AIRL's discriminators -- and the learned reward exported, reloaded exactly and retrained on."""
 
 from __future__ import annotations
 
 import math
 
 import pytest
+import torch
 from torchrl.checkpoint import Checkpoint
 
-from tests.recipes._adversarial import assert_same, latest_checkpoint, poisoned_expert_root, read_component
-from tests.recipes.conftest import read_scalars, tb_event_files
+from tests.recipes._adversarial import (
+    assert_reward_export,
+    assert_same,
+    latest_checkpoint,
+    poisoned_expert_root,
+    read_component,
+)
+from tests.recipes.conftest import load_recipe, read_scalars, tb_event_files
 
 RUN = "dac_Pendulum-v1_seed0"
 TINY = [
@@ -18,6 +26,8 @@ TINY = [
     "init_random_frames=100",
     "hidden_sizes=[16,16]",
     "discriminator_hidden_sizes=[16]",
+    "g_hidden_sizes=[16]",
+    "h_hidden_sizes=[16]",
     "batch_size=32",
     "discriminator_batch_size=32",
     "buffer_size=400",
@@ -48,13 +58,48 @@ def _replay(run_dir):
     return buffer
 
 
-def test_dac_resume_equals_uninterrupted(recipe, tmp_path):
+def _assert_from_run_prices_like_training(run_dir, *, airl: bool) -> None:
+    """``LearnedReward.from_run`` on RAW demo transitions (some marked terminated) == the run's final discriminator
+    pricing the replay rows ``dac_transitions`` makes of them (normalised, absorbing indicator), bitwise."""
+    from torchrl_irl.data import load_demo_source
+    from torchrl_irl.envs import ObsNormStats
+    from torchrl_irl.rewards.artefact import build_reward_network, read_reward
+    from torchrl_irl.rewards.networks import LOGITS_KEY
+    from torchrl_irl.rewards.transform import LearnedReward, learned_reward
+    from torchrl_irl.trainers.dac_data import dac_transitions
+
+    spec, _ = read_reward(run_dir)
+    net = build_reward_network(spec["network"])  # the run's own network, from its checkpoint (not the artefact)
+    net.load_state_dict(read_component(run_dir, "discriminator"))
+    trained = LearnedReward(net, form="f", in_key="reward_f" if airl else LOGITS_KEY)
+    obs_norm = ObsNormStats.from_state_dict(read_component(run_dir, "obs_norm"))
+    demos, _ = load_demo_source("Pendulum-v1")
+    raw = demos[:48].exclude(("next", "reward")).clone()
+    raw["next", "terminated"][::7] = True  # priced as transitions into the absorbing state
+    rows = dac_transitions(obs_norm.apply(raw.clone()), absorbing=True)[:48]
+    expected = trained.compute_reward(rows)
+    loaded = LearnedReward.from_run(run_dir)
+    assert "observation" in loaded.in_keys and not any("observation_dac" in str(k) for k in loaded.in_keys)
+    assert torch.equal(loaded.compute_reward(raw), expected)
+    if airl:  # the transferable part: g(s) of the same network; form airl (f − log π) is refused for a DAC run
+        g = LearnedReward.from_run(run_dir, form="g")
+        torch.testing.assert_close(g.compute_reward(raw), net.g(rows.clone())["reward_g"], rtol=0, atol=0)
+        with pytest.raises(ValueError, match="SAC on AIRL's f"):
+            LearnedReward.from_run(run_dir, form="airl")
+    else:
+        gail = LearnedReward.from_run(run_dir, form="gail")  # another function of the same logit
+        torch.testing.assert_close(gail.compute_reward(raw), learned_reward(expected, "gail"), rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("discriminator", ["gail", "airl"])
+def test_dac_resume_equals_uninterrupted(recipe, tmp_path, discriminator):
     """100 frames + save + resume + 200 frames == 300 frames straight: networks, optimisers, replay, RNG, bitwise.
 
-    Also the smoke run (TensorBoard events, summary) and the expert's env reward poisoned with NaN (never read).
+    Also the smoke run (TensorBoard events, summary), the expert's env reward poisoned with NaN (never read), and
+    the exported reward (reloaded on raw keys, it reproduces the run's discriminator exactly).
     """
     mod = recipe("dac")
-    args = [*TINY, f"demo_root={poisoned_expert_root(tmp_path)}"]
+    args = [*TINY, f"discriminator={discriminator}", "state_only=true", f"demo_root={poisoned_expert_root(tmp_path)}"]
     straight = mod.main([*args, "total_frames=300", f"log_dir={tmp_path / 'straight'}"])
     mod.main([*args, "total_frames=100", f"log_dir={tmp_path / 'stopped'}"])
     resumed = mod.main([*args, "total_frames=300", "resume=true", f"log_dir={tmp_path / 'stopped'}"])
@@ -81,6 +126,8 @@ def test_dac_resume_equals_uninterrupted(recipe, tmp_path):
         if name == "state":  # wall-clock time differs; the counters and evaluations must not
             sa.pop("wall_time_s"), sb.pop("wall_time_s")
         assert_same(sa, sb, name)
+    assert_reward_export(a, 300, "discriminator")
+    _assert_from_run_prices_like_training(a, airl=discriminator == "airl")
 
 
 def test_dac_recipe_rejects_discrete_actions(recipe, tmp_path):
@@ -116,3 +163,52 @@ def test_dac_learns_pendulum_quickly(recipe, tmp_path, seed):
         ]
     )
     assert summary["normalized_score"] >= 0.3, summary["normalized_score"]
+
+
+@pytest.fixture(scope="module")
+def dac_airl_source(tmp_path_factory):
+    """A tiny state-only DAC-AIRL run on Pendulum-v1 (its exported reward is what the transfer test needs)."""
+    tmp = tmp_path_factory.mktemp("dac_airl_source")
+    load_recipe("dac").main([*TINY, "discriminator=airl", "state_only=true", "total_frames=200", f"log_dir={tmp}"])
+    return tmp / RUN
+
+
+def test_reward_transfer_trains_on_a_dac_reward(recipe, tmp_path, dac_airl_source):
+    """recipes/reward_transfer starts from a DAC run directory: the fresh policy's batches carry g(s) of the DAC
+    reward (MaxEnt RL on it), never the env's; form airl is refused with the reason."""
+    from torchrl_irl.rewards import LearnedReward
+
+    train = recipe("reward_transfer")
+    common = [
+        "num_envs=2",
+        "frames_per_batch=200",
+        "hidden_sizes=[16,16]",
+        "critic_epochs=1",
+        "total_frames=200",
+        "eval_interval=200",
+        "eval_episodes=1",
+        "final_eval_episodes=1",
+        "checkpoint_interval=200",
+        "progress=false",
+        f"reward_from={dac_airl_source}",
+    ]
+    with pytest.raises(ValueError, match="count the policy's entropy twice"):
+        train.main([*common, "reward_form=airl", f"log_dir={tmp_path / 'refused'}"])
+    seen = []
+    g = LearnedReward.from_run(dac_airl_source, form="g")
+    original = LearnedReward.forward
+
+    def spy(self, td):
+        out = original(self, td)
+        seen.append((td.clone(), out["next", "reward"].clone()))
+        return out
+
+    LearnedReward.forward = spy
+    try:
+        summary = train.main([*common, "reward_form=g", "entropy_alpha=0.1", f"log_dir={tmp_path}"])
+    finally:
+        LearnedReward.forward = original
+    assert summary["env_steps"] == 200 and summary["reward_form"] == "g" and "DAC-AIRL" in summary["reward_description"]
+    assert math.isfinite(summary["final_eval_return"])
+    batch, reward = seen[0]
+    assert torch.equal(reward, g.compute_reward(batch).reshape(reward.shape))  # the DAC run's g(s), recomputed

@@ -20,7 +20,7 @@ indicator]`` (:mod:`torchrl_irl.trainers.dac_data`); their artefact names that k
 and the loaded reward builds it from the raw observations with :func:`absorbing_features`, the arithmetic the
 replay used: indicator 0 on every real state, and on ``next`` the absorbing state ``[0, ..., 0, 1]`` where
 ``("next", "terminated")`` is set -- a terminating transition is priced as DAC priced it (its next state is the
-absorbing state). The reward DAC's critic collects *in* the absorbing state afterwards (the self-loop
+absorbing state, and the network sees ``terminated`` cleared, as in the replay). The reward DAC's critic collects *in* the absorbing state afterwards (the self-loop
 ``(s_a, 0, s_a)``) has no transition in an env that stops at termination and is not added.
 """
 
@@ -111,9 +111,14 @@ def absorbing_features(obs: torch.Tensor, absorbing: torch.Tensor) -> torch.Tens
 def write_absorbing_features(
     tensordict: TensorDictBase, key: str, *, on_termination: bool = True, obs_key: str = NORM_KEY
 ) -> TensorDictBase:
-    """Write ``key`` = :func:`absorbing_features` of ``obs_key`` in place: indicator 0 at the root, and under
-    ``next`` the absorbing state where ``("next", "terminated")`` is set (``on_termination``, a DAC run with
-    ``absorbing_state=true``; 0 where the flag is absent or ``on_termination`` is off)."""
+    """DAC's view of raw-keyed transitions, in place: ``key`` = :func:`absorbing_features` of ``obs_key``.
+
+    Indicator 0 at the root; under ``next`` the absorbing state where ``("next", "terminated")`` is set
+    (``on_termination``: a DAC run with ``absorbing_state=true``; 0 where the flag is absent or it is off), and then
+    ``("next", "terminated")`` is replaced by a cleared flag (a new tensor), as in the replay rows of
+    :func:`~torchrl_irl.trainers.dac_data.dac_transitions`: the episode goes on in the absorbing state, so AIRL's
+    ``γ·h(s_a)`` counts on the terminating transition.
+    """
     keys = tensordict.keys(include_nested=True)
     for prefix in ((), ("next",)):
         if (*prefix, obs_key) not in keys:
@@ -123,6 +128,8 @@ def write_absorbing_features(
         if prefix and on_termination and ("next", "terminated") in keys:
             flag = tensordict.get(("next", "terminated")).reshape(flag.shape).bool()
         tensordict.set((*prefix, key), absorbing_features(obs, flag))
+    if on_termination and ("next", "terminated") in keys:
+        tensordict.set(("next", "terminated"), torch.zeros_like(tensordict.get(("next", "terminated"))))
     return tensordict
 
 
@@ -135,7 +142,8 @@ class NormalisedInputs(TensorDictModuleBase):
 
     ``absorbing_key`` (a DAC reward): the module reads ``absorbing_key`` = :func:`absorbing_features` of
     ``observation_norm`` instead (written by :func:`write_absorbing_features`, ``on_termination`` as there);
-    where it reads the next one with ``on_termination``, ``("next", "terminated")`` is read too.
+    where it reads the next one with ``on_termination``, ``("next", "terminated")`` is read too (and the module
+    sees it cleared, as the replay rows were).
     """
 
     def __init__(
