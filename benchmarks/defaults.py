@@ -59,16 +59,26 @@ NON_RESULT_KEYS = frozenset(
 #: feature is off by default); any other new value, or a changed or removed key, needs a new measurement.
 OFF = (None, False, 0, 0.0, "", [])
 RAW = RESULTS / "defaults_raw.json"
+#: recipe -> {(key, value): keys unread while key == value}; the pair itself is dropped too (the run as measured
+#: before the key existed). Only for keys added after a row was measured.
+UNREAD_UNDER: dict[str, dict[tuple[str, object], tuple[str, ...]]] = {
+    "dac": {("discriminator", "gail"): ("state_only", "g_hidden_sizes", "h_hidden_sizes", "action_bound_eps")},
+}
 
 
 def result_config(recipe: str) -> dict:
     """The recipe's default config without the keys that cannot change its result.
 
     ``collector: auto`` is written as what it resolves to for a gymnasium id (``lean``), so that a row measured
-    with ``collector: lean`` stays the same run.
+    with ``collector: lean`` stays the same run. Keys one choice leaves unread are dropped while it holds
+    (:data:`UNREAD_UNDER`: ``recipes/dac``'s AIRL options under its default ``discriminator: gail``, the DAC it
+    always was).
     """
     cfg = OmegaConf.to_container(OmegaConf.load(ROOT / "recipes" / recipe / "config.yaml"), resolve=True)
     out = {k: v for k, v in cfg.items() if k not in NON_RESULT_KEYS}
+    for (key, value), unread in UNREAD_UNDER.get(recipe, {}).items():
+        if out.get(key) == value:
+            out = {k: v for k, v in out.items() if k not in (key, *unread)}
     if out.get("collector") == "auto" and not str(out.get("env", "")).startswith("dm_control/"):
         out["collector"] = "lean"
     return out

@@ -165,6 +165,39 @@ def test_dac_learns_pendulum_quickly(recipe, tmp_path, seed):
     assert summary["normalized_score"] >= 0.3, summary["normalized_score"]
 
 
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
+def test_dac_airl_learns_pendulum_quickly(recipe, tmp_path, seed):
+    """discriminator=airl state_only=true, the settings of test_dac_learns_pendulum_quickly: >= 0.3 expert-normalised.
+
+    Final scores (5 episodes) with these exact settings, seeds 0 / 1 / 2: 0.992 / 0.995 / 0.653, each 39-49 s of
+    CPU (2-3.3 min wall on the shared 2-core machine at load 5-7). Seed 0 runs in the default suite, seeds 1 and 2
+    with ``-m slow``.
+    """
+    summary = recipe("dac").main(
+        [
+            "env=Pendulum-v1",
+            "discriminator=airl",
+            "state_only=true",
+            f"seed={seed}",
+            "num_demos=4",
+            "total_frames=3000",
+            "init_random_frames=500",
+            "hidden_sizes=[64,64]",
+            "batch_size=128",
+            "discriminator_batch_size=128",
+            "lr=1e-3",
+            "buffer_size=3000",
+            "eval_interval=100000",
+            "final_eval_episodes=5",
+            "checkpoint_interval=100000",
+            "progress=false",
+            f"log_dir={tmp_path}",
+        ]
+    )
+    assert summary["discriminator"] == "airl"
+    assert summary["normalized_score"] >= 0.3, summary["normalized_score"]
+
+
 @pytest.fixture(scope="module")
 def dac_airl_source(tmp_path_factory):
     """A tiny state-only DAC-AIRL run on Pendulum-v1 (its exported reward is what the transfer test needs)."""

@@ -12,9 +12,11 @@ from torchrl.objectives import SACLoss, SoftUpdate
 
 from torchrl_irl.collectors import GymVectorCollector
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
+from torchrl_irl.modules import policy_log_prob
 from torchrl_irl.networks import make_actor
+from torchrl_irl.objectives.airl import AIRLDiscriminatorLoss
 from torchrl_irl.objectives.gail import GAILDiscriminatorLoss
-from torchrl_irl.rewards.networks import LOGITS_KEY, make_discriminator
+from torchrl_irl.rewards.networks import LOGITS_KEY, AIRLRewardNet, make_discriminator
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers.dac import DACTrainer
 from torchrl_irl.trainers.dac_data import (
@@ -112,8 +114,12 @@ def test_truncated_and_absorbing_bootstrap_terminated_does_not():
         torch.testing.assert_close(q_loss, 2 * (1 - torch.tensor(expected)) ** 2)
 
 
-def _tiny_run(env_id: str, *, absorbing: bool, frames: int, seed: int = 0):
-    """A tiny DACTrainer over the lean collector; returns the trainer, the discriminator and the SAC batches seen."""
+def _tiny_run(env_id: str, *, absorbing: bool, frames: int, seed: int = 0, airl: bool = False):
+    """A tiny DACTrainer over the lean collector; returns the trainer, the discriminator and the SAC batches seen.
+
+    ``airl``: AIRL's discriminator (as ``recipes/dac discriminator=airl``): the reward network prices the replay with
+    ``f``, the loss recomputes ``log π`` with the live actor.
+    """
     torch.manual_seed(seed)
     probe = make_env(env_id)
     spec = probe.action_spec_unbatched
@@ -121,13 +127,29 @@ def _tiny_run(env_id: str, *, absorbing: bool, frames: int, seed: int = 0):
     obs_norm = ObsNormStats(loc=torch.zeros(obs_dim), scale=torch.ones(obs_dim))
     actor = make_actor(spec, obs_dim, hidden_sizes=(16,), in_key=NORM_KEY)
     qvalue = make_dac_qvalue(obs_dim, spec.shape[-1], hidden_sizes=(16,))
-    disc = make_discriminator(obs_dim + 1, spec.shape[-1], hidden_sizes=(16,), observation_key=DAC_OBS_KEY)
-    reward = LearnedReward(disc, form="f", in_key=LOGITS_KEY)
-    replay = make_agent_replay(10_000, 32, reward)
     expert_td = _ted([False] * 63 + [True], [False] * 64, obs_dim)
     expert_td["action"] = torch.zeros(64, spec.shape[-1])
     expert = dac_transitions(expert_td, absorbing=absorbing)
-    disc_loss = GAILDiscriminatorLoss(disc, expert_batch_size=32, agent_batch_size=None, gradient_penalty_coeff=10.0)
+    if airl:
+        disc = AIRLRewardNet(
+            obs_dim + 1,
+            spec.shape[-1],
+            discount=0.99,
+            g_hidden_sizes=(16,),
+            h_hidden_sizes=(16,),
+            observation_key=DAC_OBS_KEY,
+        )
+        reward = LearnedReward(disc, form="f")
+        disc_loss = AIRLDiscriminatorLoss(
+            disc, actor, no_policy_key=ABSORBING_KEY, expert_batch_size=32, gradient_penalty_coeff=10.0
+        )
+    else:
+        disc = make_discriminator(obs_dim + 1, spec.shape[-1], hidden_sizes=(16,), observation_key=DAC_OBS_KEY)
+        reward = LearnedReward(disc, form="f", in_key=LOGITS_KEY)
+        disc_loss = GAILDiscriminatorLoss(
+            disc, expert_batch_size=32, agent_batch_size=None, gradient_penalty_coeff=10.0
+        )
+    replay = make_agent_replay(10_000, 32, reward)
     disc_update = DiscriminatorUpdate(
         disc_loss, torch.optim.Adam(disc_loss.parameters(), lr=1e-2), expert=expert, num_updates=1
     )
@@ -161,15 +183,27 @@ def _tiny_run(env_id: str, *, absorbing: bool, frames: int, seed: int = 0):
     )
     seen: list[dict] = []
     snapshot = copy.deepcopy(disc)  # the discriminator as it was when the first rows were collected
+    out_key = "reward_f" if airl else LOGITS_KEY
 
     def record(module, args):
         batch = args[0]
         with torch.no_grad():  # the discriminator *now*, i.e. after this round's discriminator step
-            now = disc(batch.select(*disc.in_keys).copy())[LOGITS_KEY]
-            then = snapshot(batch.select(*disc.in_keys).copy())[LOGITS_KEY]
-        seen.append({"batch": batch.clone(), "now": now, "then": then, "disc_steps": trainer.state.discriminator_steps})
+            now = disc(batch.select(*disc.in_keys).copy())[out_key]
+            then = snapshot(batch.select(*disc.in_keys).copy())[out_key]
+            log_pi, _ = policy_log_prob(actor, batch)
+        seen.append(
+            {
+                "batch": batch.clone(),
+                "now": now,
+                "then": then,
+                "log_pi": log_pi,
+                "disc_steps": trainer.state.discriminator_steps,
+            }
+        )
 
     loss.register_forward_pre_hook(record)
+    trainer.actor_network = actor  # for the tests of AIRL's log π
+    trainer.disc_loss = disc_loss
     return trainer, seen
 
 
@@ -207,3 +241,81 @@ def test_terminations_without_absorbing_state_raise():
     trainer, _ = _tiny_run("InvertedPendulum-v5", absorbing=False, frames=200, seed=1)
     with pytest.raises(ValueError, match="variable horizon"):
         trainer.train()
+
+
+def test_airl_log_prob_is_the_live_policy_on_each_sampled_batch():
+    """discriminator=airl: each discriminator step's log π(a|s) is the actor's *at that step*, on that replay sample
+    and on the expert rows; 0 on absorbing rows; nothing is stored at collection (the replay holds no log π)."""
+    trainer, _ = _tiny_run("InvertedPendulum-v5", absorbing=True, frames=200, seed=1, airl=True)
+    actor, loss = trainer.actor_network, trainer.disc_loss
+    first_actor = copy.deepcopy(actor)
+    steps: list[dict] = []
+
+    def before(module, args):
+        td = args[0]
+        with torch.no_grad():
+            for side in ("expert", "agent"):
+                rows = td[side]
+                live, _ = policy_log_prob(actor, rows)
+                old, _ = policy_log_prob(first_actor, rows)
+                no_policy = rows[ABSORBING_KEY].reshape(live.shape)
+                steps.append({"side": side, "live": live.masked_fill(no_policy, 0), "old": old, "abs": no_policy})
+
+    captured: list[torch.Tensor] = []
+    original = loss._logits
+
+    def logits(inputs, n_expert):  # the logit the loss trains on, f − log π, and f itself
+        out, extra = original(inputs, n_expert)
+        f = loss._read(loss._run(inputs), "reward_f", "reward").reshape(-1)
+        captured.append((f - out).detach())  # = the log π the loss used, per row (expert rows first)
+        return out, extra
+
+    loss.register_forward_pre_hook(before)
+    loss._logits = logits
+    trainer.train()
+    stored = trainer.replay.storage[: len(trainer.replay)]
+    assert not any("log_prob" in str(k) for k in stored.keys(True, True))
+    assert trainer.state.discriminator_steps == len(captured) >= 10
+    moved = False
+    for i, used in enumerate(captured):
+        expert, agent = steps[2 * i], steps[2 * i + 1]
+        n_e = used.shape[0] - agent["live"].shape[0]  # the loss samples expert_batch_size expert rows
+        torch.testing.assert_close(used[n_e:], agent["live"], rtol=0, atol=1e-6)  # the whole replay sample
+        # the sampled expert rows: each used log π is the live actor's on one of them (0 on absorbing rows)
+        diff = (used[:n_e, None] - expert["live"][None, :]).abs().min(-1).values
+        assert diff.max() <= 1e-6
+        assert not used[n_e:][agent["abs"]].any()  # absorbing rows: log π = 0
+        moved |= not torch.allclose(agent["live"][~agent["abs"]], agent["old"][~agent["abs"]])
+    assert moved, "the actor never moved: the test could not tell live log π from a stored one"
+    assert any(s["abs"].any() for s in steps[1::2]), "no absorbing row reached the discriminator"
+
+
+def test_airl_sac_reward_is_f_of_the_current_discriminator():
+    """The SAC reward under discriminator=airl is f (not f − log π: SAC adds its own −α log π), from the reward
+    network as it is when the batch is drawn; absorbing rows are priced with AIRL's shaping through h(s_a)."""
+    trainer, seen = _tiny_run("InvertedPendulum-v5", absorbing=True, frames=200, seed=1, airl=True)
+    trainer.train()
+    assert len(seen) == trainer.state.sac_steps == 90
+    for rec in seen:
+        reward = rec["batch"]["next", "reward"]
+        torch.testing.assert_close(reward, rec["now"], rtol=0, atol=0)
+        real = ~rec["batch"][ABSORBING_KEY].squeeze(-1)
+        assert not torch.allclose(reward[real], rec["now"][real] - rec["log_pi"].reshape(-1, 1)[real])
+    assert not torch.allclose(seen[-1]["batch"]["next", "reward"], seen[-1]["then"])
+    assert any(r["batch"][ABSORBING_KEY].any() for r in seen)
+
+
+def test_airl_shaping_into_and_in_the_absorbing_state():
+    """f = g + γ·h(s') − h(s) with s_a a state like any other: into s_a, g(s,a) + γ·h(s_a) − h(s) (the
+    termination does not zero h(s_a)); the self-loop, g(s_a, 0) − (1 − γ)·h(s_a)."""
+    torch.manual_seed(0)
+    net = AIRLRewardNet(2 + 1, 1, discount=0.9, g_hidden_sizes=(8,), h_hidden_sizes=(8,), observation_key=DAC_OBS_KEY)
+    rows = dac_transitions(_ted([False, True, False], [False, False, True]), absorbing=True)
+    with torch.no_grad():
+        out = net(rows.clone())
+    f, g, pot, next_pot = out["reward_f"], out["reward_g"], out["potential"], out["next", "potential"]
+    torch.testing.assert_close(f, g + 0.9 * next_pot - pot)
+    h_abs = next_pot[1]  # the next state of the terminating transition is s_a ...
+    torch.testing.assert_close(pot[3], h_abs)  # ... the same state as the self-loop's, one potential
+    torch.testing.assert_close(f[1], g[1] + 0.9 * h_abs - pot[1])
+    torch.testing.assert_close(f[3], g[3] - 0.1 * h_abs)

@@ -431,6 +431,8 @@ def run_dac(
         "env_steps_per_s": state.frames / max(state.wall_time_s, 1e-9),
         "saw_termination": state.saw_termination,
         "absorbing_state": bool(cfg.absorbing_state),
+        "discriminator": cfg.get("discriminator", "gail"),
+        "state_only": bool(cfg.get("state_only", False)),
         "command": "python recipes/dac/train.py " + " ".join(argv),
     }
     write_summary(run.run_dir, summary)
