@@ -34,10 +34,16 @@ from torchrl_irl.eval import evaluate, normalized_score
 
 # The AIRL recipe's Pendulum policy settings (the reward_transfer defaults), for the true-reward TRPO reference too.
 POLICY = ["gamma=0.95", "gae_lambda=0.95", "num_envs=8", "frames_per_batch=2048", "max_kl=0.02", "init_log_std=0.0"]
+# DAC (off-policy, SAC) with AIRL's discriminator: the settings of its seeded learning check
+# (tests/recipes/test_dac_recipe.py::test_dac_airl_learns_pendulum_quickly, 3000 env steps), not the recipe default.
+DAC_AIRL = ["discriminator=airl", "state_only=true", "num_demos=4", "total_frames=3000", "init_random_frames=500"]
+DAC_AIRL += ["hidden_sizes=[64,64]", "batch_size=128", "discriminator_batch_size=128", "lr=1e-3", "buffer_size=3000"]
+DAC_AIRL += ["eval_interval=100000", "final_eval_episodes=5", "checkpoint_interval=100000"]
 SOURCES = {  # name -> (recipe, overrides, reward form a fresh policy trains on)
     "AIRL g(s)": ("airl", ["state_only=true"], "g"),
     "AIRL g(s, a)": ("airl", ["state_only=false"], "g"),
     "GAIL": ("gail", [], "gail"),
+    "DAC-AIRL g(s)": ("dac", DAC_AIRL, "g"),
 }
 
 
@@ -87,7 +93,8 @@ def main() -> None:
     for seed in args.seeds:
         sources = {}
         for name, (recipe, overrides, _) in sources_measured.items():
-            log_dir = root / f"src_{recipe}_{'_'.join(overrides) or 'default'}_seed{seed}"
+            tag = "dac_airl_state_only" if overrides is DAC_AIRL else ("_".join(overrides) or "default")
+            log_dir = root / f"src_{recipe}_{tag}_seed{seed}"
             summary = run(recipe, [f"env={args.env}", f"seed={seed}", *overrides, "progress=false"], log_dir, recipe)
             sources[name] = log_dir / f"{recipe}_{args.env}_seed{seed}"
             record(kind="source", source=name, seed=seed, summary=summary)
@@ -155,7 +162,13 @@ def main() -> None:
             "",
             f"Normalised score of the final deterministic policy on the TRUE reward, mean ± std over seeds {args.seeds} "
             "(mean return in brackets); each learned reward comes from a recipe-default IRL run of the same seed "
-            "and trains a fresh TRPO policy alone (`recipes/reward_transfer`). Same env: 0 = random, 1 = the shipped "
+            + (
+                "(DAC-AIRL: `recipes/dac` with AIRL's state-only discriminator, 3000 env steps, the settings of its "
+                "learning check) "
+                if "DAC-AIRL g(s)" in sources_measured
+                else ""
+            )
+            + "and trains a fresh TRPO policy alone (`recipes/reward_transfer`). Same env: 0 = random, 1 = the shipped "
             f"expert ({expert:.0f})."
             + (
                 f" Changed env (`dynamics={args.dynamics}`): 0 = random, 1 = TRPO on the true reward of the changed env "
