@@ -12,7 +12,7 @@ frames_per_batch: 2048     # per policy step, summed over num_envs
 collector: auto          # auto | lean | torchrl
 num_envs: 8
 # the learned reward (required): LearnedReward.from_run(reward_from, form=reward_form); never the env's reward
-reward_from: null        # a run directory of recipes/{gail,airl,gcl}/train.py (or its reward/ directory)
+reward_from: null        # a run directory of recipes/{gail,airl,dac,gcl}/train.py (or its reward/ directory)
 reward_form: null        # null: the trained form; AIRL: airl (f - log pi of the new policy) | g (transferable) | f; GAIL: gail | log_d
 reward_normalize: artefact  # artefact (the trained mode) | none | standard | scale
 # MaxEnt RL on the learned reward: train on r - entropy_alpha * log pi(a|s) (the soft reward of AIRL's transfer

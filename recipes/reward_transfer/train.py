@@ -6,7 +6,7 @@
         dynamics=m=2.0 entropy_alpha=0.1
 
 The re-use and transfer experiments of AIRL (Fu, Luo & Levine 2018, arXiv:1710.11248, §7.2): the reward a finished
-GAIL / AIRL / GCL run exported (``<run dir>/reward/``, :meth:`~torchrl_irl.rewards.transform.LearnedReward.from_run`)
+GAIL / AIRL / DAC / GCL run exported (``<run dir>/reward/``, :meth:`~torchrl_irl.rewards.transform.LearnedReward.from_run`)
 relabels every batch before GAE, and a policy trained from scratch (TRPO or PPO, the same
 :func:`~torchrl_irl.trainers.adversarial_recipe.build_policy_update` as the IRL recipes) climbs it. The reward is
 the artefact's, recomputed on each batch from the raw observations; the env's reward is moved to
@@ -57,7 +57,7 @@ def load_transfer_reward(cfg) -> LearnedReward:
     if not cfg.reward_from:
         raise ValueError(
             "reward_from: this recipe trains on a learned reward alone and needs the run directory of a finished "
-            "GAIL / AIRL / GCL run (reward_from=runs/airl_Pendulum-v1_seed0), got null. To train on the env's own "
+            "GAIL / AIRL / DAC / GCL run (reward_from=runs/airl_Pendulum-v1_seed0), got null. To train on the env's own "
             "reward use recipes/trpo/train.py."
         )
     normalize = None if cfg.reward_normalize == "artefact" else cfg.reward_normalize
