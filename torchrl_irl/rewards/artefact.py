@@ -40,6 +40,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
+from torchrl_irl.devices import module_device
 from torchrl_irl.envs import NORM_KEY
 from torchrl_irl.integrity import replace_directory
 from torchrl_irl.rewards.absorbing import AbsorbingState
@@ -351,7 +352,7 @@ def export_reward(
         was_frozen = bool(reward.frozen)
         reward.freeze()  # the probe must not move the running statistics of a run still training
         try:
-            values = reward.compute_reward(inputs)
+            values = reward.compute_reward(inputs.to(module_device(network))).cpu()  # a network on a GPU: moved once
         finally:
             reward.frozen.fill_(was_frozen)
         state["probe"] = {
