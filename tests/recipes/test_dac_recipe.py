@@ -135,6 +135,12 @@ def test_dac_recipe_rejects_discrete_actions(recipe, tmp_path):
         recipe("dac").main(["env=CartPole-v1", "num_demos=2", f"log_dir={tmp_path}", "progress=false"])
 
 
+def test_dac_airl_refuses_gail_reward_forms(recipe, tmp_path):
+    """With AIRL's discriminator SAC's reward is f: a GAIL reward_form is refused, not silently ignored."""
+    with pytest.raises(ValueError, match="reward_form='gail'.*SAC's reward is AIRL's f"):
+        recipe("dac").main([*TINY, "discriminator=airl", "reward_form=gail", f"log_dir={tmp_path}"])
+
+
 @pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
 def test_dac_learns_pendulum_quickly(recipe, tmp_path, seed):
     """Fast learning check: 4 demos, 3000 env steps (500 random, then 2500 SAC steps) reach >= 0.3 expert-normalised.
