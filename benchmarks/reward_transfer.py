@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import time
 from pathlib import Path
 
@@ -39,6 +40,7 @@ POLICY = ["gamma=0.95", "gae_lambda=0.95", "num_envs=8", "frames_per_batch=2048"
 DAC_AIRL = ["discriminator=airl", "state_only=true", "num_demos=4", "total_frames=3000", "init_random_frames=500"]
 DAC_AIRL += ["hidden_sizes=[64,64]", "batch_size=128", "discriminator_batch_size=128", "lr=1e-3", "buffer_size=3000"]
 DAC_AIRL += ["eval_interval=100000", "final_eval_episodes=5", "checkpoint_interval=100000"]
+PLAIN_RL_CONTRAST = ("AIRL g(s)", "DAC-AIRL g(s)")  # also retrained with plain RL (entropy_alpha=0)
 SOURCES = {  # name -> (recipe, overrides, reward form a fresh policy trains on)
     "AIRL g(s)": ("airl", ["state_only=true"], "g"),
     "AIRL g(s, a)": ("airl", ["state_only=false"], "g"),
@@ -83,7 +85,7 @@ def main() -> None:
         return out
 
     def record(**row) -> None:
-        rows.append(row)
+        rows.append({**row, "load_avg_1m": os.getloadavg()[0]})
         raw_path.write_text(
             json.dumps(
                 {"commit": commit(), "machine": machine(), "args": vars(args), "rows": rows}, indent=2, default=float
@@ -108,7 +110,7 @@ def main() -> None:
                 true = run("trpo", [*env_args, *POLICY, *budget], root / f"true_{tag}_seed{seed}", "trpo")
                 record(kind="true", setting=setting, seed=seed, random_return=random_return, summary=true)
             for name, (_, _, form) in sources_measured.items():
-                for alpha in (0.0, args.alpha) if name == "AIRL g(s)" else (args.alpha,):
+                for alpha in (0.0, args.alpha) if name in PLAIN_RL_CONTRAST else (args.alpha,):
                     log_dir = root / f"fresh_{tag}_{name.replace(' ', '').replace(',', '')}_a{alpha}_seed{seed}"
                     overrides = [*env_args, f"reward_from={sources[name]}", f"reward_form={form}"]
                     summary = run(
@@ -146,7 +148,7 @@ def main() -> None:
     true_cells[0] = f"1 (the shipped expert, {meta['expert_return_mean']:.0f})"
     lines.append("| true env reward (TRPO) | 0 | " + " | ".join(true_cells) + " |")
     for name in sources_measured:
-        for alpha in (0.0, args.alpha) if name == "AIRL g(s)" else (args.alpha,):
+        for alpha in (0.0, args.alpha) if name in PLAIN_RL_CONTRAST else (args.alpha,):
             picked = [r for r in rows if r["kind"] == "fresh" and r["source"] == name and r["alpha"] == alpha]
             cells = [cell([r for r in picked if r["setting"] == s]) for s in settings]
             lines.append(f"| {name} (form `{SOURCES[name][2]}`) | {alpha:g} | " + " | ".join(cells) + " |")
