@@ -82,6 +82,27 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
         ],
         None,
     ),
+    # pendulum_lg_tracking with a weak start to the coupling (rho 0.01, tripled every iteration: 0.01, 0.03, 0.09).
+    # Measured cause of that row's shortfall: the penalty adds rho I to iLQR's Q_uu, and at rho = 1 (500x Pendulum's
+    # control curvature l_uu = 0.002) it shrinks the feedback gains K_t that label the augmented pairs (median
+    # |K_t| in the history's feedback_gain_norm), while the fitted-model iLQR barely moves the trajectory
+    # (accepted steps ~0.001) to win the real cost back; the policy learns too weak a feedback to hold the pole up
+    "pendulum_lg_rho_schedule": (
+        "Pendulum-v1",
+        [
+            "dynamics=lg",
+            "lg_tracking=true",
+            "iterations=3",
+            "first_ilqr_iterations=3",
+            "ilqr_iterations=3",
+            "lg_samples=10",
+            "augment_samples=4",
+            "augment_noise=0.05",
+            "rho_init=0.01",
+            "rho_growth=3",
+        ],
+        None,
+    ),
     # InvertedPendulum from a zero guess on the fitted derivatives, the rollouts stabilised (lg_tracking=true),
     # the coupling weak while iLQR still has to catch the pole: rho 0.01, tripled every iteration
     "inverted_pendulum_lg_tracking": (

@@ -372,6 +372,9 @@ class GuidedPolicySearch:
             "ilqr_iterations": res.iterations.float().mean().item(),
             "ilqr_step_size_mean": accepted.mean().item() if accepted.numel() else 0.0,
             "ilqr_accepted_fraction": (res.step_sizes > 0).float().mean().item() if res.step_sizes.numel() else 0.0,
+            # median ‖K_t‖ of the τ-step's controller, the gains that label augmented pairs: the penalty's ρ I in
+            # Q_uu shrinks them where ρ dwarfs the task's control curvature (Pendulum: ℓ_uu = 0.002)
+            "feedback_gain_norm": self.K.flatten(-2).norm(dim=-1).median().item(),
             "loss_gps": loss_value,
             "env_samples": float(self.env_samples),
         }
