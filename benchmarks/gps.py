@@ -125,6 +125,29 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
         ],
         None,
     ),
+    # inverted_pendulum_lg_tracking with the penalty capped at rho_max=0.1 (that row's rho reaches 0.01 * 3^7 = 22,
+    # 10^4 x the surrogate's control curvature l_uu = 0.002, and shrinks the gains as on Pendulum)
+    "inverted_pendulum_lg_rho_schedule": (
+        "InvertedPendulum-v5",
+        [
+            "dynamics=lg",
+            "lg_tracking=true",
+            "horizon=100",
+            "initial_guess=zeros",
+            "num_conditions=4",
+            "iterations=8",
+            "first_ilqr_iterations=5",
+            "ilqr_iterations=5",
+            "eval_ilqr_iterations=20",
+            "augment_samples=4",
+            "augment_noise=0.02",
+            "minibatch_size=64",
+            "rho_init=0.01",
+            "rho_growth=3",
+            "rho_max=0.1",
+        ],
+        None,
+    ),
     # the policy without the observation standardiser (the other runs have normalize_observations=true)
     "pendulum_raw_obs": ("Pendulum-v1", ["normalize_observations=false"], None),
     "pendulum_lg_raw_obs": (

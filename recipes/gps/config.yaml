@@ -20,6 +20,9 @@ lg_tracking: false         # dynamics=lg: the rollouts' feedback is a frozen-tim
 ilqr_iterations: 5         # per trajectory step (warm-started)
 first_ilqr_iterations: 100 # the first trajectory step (from the initial guess)
 # augmented Lagrangian: rho_k = min(rho_init * rho_growth^k, rho_max); dual step lambda += dual_lr * residual
+# the penalty adds rho * I to iLQR's Q_uu: a rho far above the cost's control curvature (Pendulum: 0.002) shrinks the
+# tau-step's feedback gains (logged: feedback_gain_norm) before the policy is trained; with dynamics=lg, which barely
+# moves the trajectory back, start weak: rho_init=0.01 rho_growth=3 (README, benchmarks/gps.py pendulum_lg_rho_schedule)
 rho_init: 1.0
 rho_growth: 1.5
 rho_max: 100.0

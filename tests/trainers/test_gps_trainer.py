@@ -15,7 +15,7 @@ from torchrl_irl.control import QuadraticCost, TorchDynamics
 from torchrl_irl.control.tasks import ControlTask, make_task
 from torchrl_irl.eval import normalized_score
 from torchrl_irl.objectives.gps import GPSPolicyLoss
-from torchrl_irl.trainers.gps import GuidedPolicySearch, evaluate_ilqr, evaluate_policy
+from torchrl_irl.trainers.gps import GuidedPolicySearch, ObservationStandardizer, evaluate_ilqr, evaluate_policy
 
 D = torch.float64
 
@@ -159,3 +159,71 @@ def test_lg_tracking_needs_fitted_dynamics():
         GuidedPolicySearch(
             task, loss, torch.optim.Adam(loss.parameters()), torch.zeros(1, 2, dtype=D), lg_tracking=True
         )
+
+
+def _first_step_gain(coupling: bool, rho: float) -> float:
+    task = _toy_task()
+    torch.manual_seed(0)
+    actor = TensorDictModule(nn.Linear(2, 1, bias=False), in_keys=["observation"], out_keys=["action"])
+    loss = GPSPolicyLoss(actor)
+    x0 = torch.tensor([[1.0, 0.0], [-1.0, 1.0], [0.5, -1.0], [0.0, 2.0]], dtype=D)
+    gps = GuidedPolicySearch(
+        task,
+        loss,
+        torch.optim.Adam(loss.parameters(), lr=0.05),
+        x0,
+        rho_init=rho,
+        rho_max=rho,
+        coupling=coupling,
+        policy_epochs=1,
+        first_ilqr_iterations=5,
+    )
+    return gps.step()["feedback_gain_norm"]
+
+
+def test_penalty_shrinks_the_feedback_gains_when_rho_dwarfs_the_control_cost():
+    # the penalty ρ/2‖π_θ(x) − u‖² adds ρ I to Q_uu: with ρ = 100 · ℓ_uu (toy: R = 0.1) the τ-step's gains K_t —
+    # the labels of augmented pairs — collapse, with ρ = ℓ_uu / 100 they stay those of the task cost (the measured
+    # cause of pendulum_lg_tracking's shortfall, fixed by pendulum_lg_rho_schedule's weak start, benchmarks/gps.py)
+    task_gain = _first_step_gain(coupling=False, rho=1.0)
+    assert task_gain > 0.5, task_gain
+    assert _first_step_gain(coupling=True, rho=10.0) < 0.5 * task_gain
+    assert _first_step_gain(coupling=True, rho=1e-3) == pytest.approx(task_gain, rel=0.05)
+
+
+@pytest.mark.parametrize("seed", [0])
+def test_gps_with_fitted_lg_dynamics_reaches_ilqr_on_pendulum_from_held_out_states(seed):
+    # the fitted-dynamics path end to end (benchmarks/gps.py's pendulum_lg_rho_schedule, smaller): tracked LG
+    # rollouts, iLQR on the fit's derivatives, the coupling started weak; measured 0.99-1.00 at full size
+    torch.manual_seed(seed)
+    task = make_task("Pendulum-v1")
+    net = nn.Sequential(
+        ObservationStandardizer(3), nn.Linear(3, 64), nn.Tanh(), nn.Linear(64, 64), nn.Tanh(), nn.Linear(64, 1)
+    )
+    actor = TensorDictModule(net, in_keys=["observation"], out_keys=["action"])
+    loss = GPSPolicyLoss(actor)
+    gps = GuidedPolicySearch(
+        task,
+        loss,
+        torch.optim.Adam(loss.parameters(), lr=3e-3),
+        task.initial_states(list(range(8))),
+        rho_init=0.01,
+        rho_growth=3.0,
+        policy_epochs=30,
+        ilqr_iterations=2,
+        first_ilqr_iterations=2,
+        dynamics="lg",
+        lg_samples=6,
+        lg_tracking=True,
+        augment_samples=4,
+        augment_noise=0.05,
+        generator=torch.Generator().manual_seed(seed),
+    )
+    history = [gps.step() for _ in range(2)]
+    assert history[-1]["env_samples"] > 0
+    held_out = list(range(10_000, 10_008))
+    policy_returns = evaluate_policy(task, actor, held_out)
+    ilqr_returns, _ = evaluate_ilqr(task, held_out, max_iterations=30)
+    meta = json.loads((Path(__file__).parents[2] / "assets/experts/Pendulum-v1/metadata.json").read_text())
+    score = normalized_score(policy_returns.mean(), ilqr_returns.mean(), meta["random_return_mean"])
+    assert score >= 0.8, (policy_returns.mean(), ilqr_returns.mean(), score)
