@@ -191,10 +191,11 @@ def test_penalty_shrinks_the_feedback_gains_when_rho_dwarfs_the_control_cost():
     assert _first_step_gain(coupling=True, rho=1e-3) == pytest.approx(task_gain, rel=0.05)
 
 
-@pytest.mark.parametrize("seed", [0])
-def test_gps_with_fitted_lg_dynamics_reaches_ilqr_on_pendulum_from_held_out_states(seed):
+def test_gps_with_fitted_lg_dynamics_reaches_ilqr_on_pendulum_from_held_out_states():
     # the fitted-dynamics path end to end (benchmarks/gps.py's pendulum_lg_rho_schedule, smaller): tracked LG
-    # rollouts, iLQR on the fit's derivatives, the coupling started weak; measured 0.99-1.00 at full size
+    # rollouts, iLQR on the fit's derivatives, the coupling started weak. Measured 0.999 here (0.99-1.00 at full
+    # size); at this small size rho_init=1 still scores 0.91, so the schedule's own check is the gain test above
+    seed = 0
     torch.manual_seed(seed)
     task = make_task("Pendulum-v1")
     net = nn.Sequential(
@@ -209,7 +210,7 @@ def test_gps_with_fitted_lg_dynamics_reaches_ilqr_on_pendulum_from_held_out_stat
         task.initial_states(list(range(8))),
         rho_init=0.01,
         rho_growth=3.0,
-        policy_epochs=30,
+        policy_epochs=15,
         ilqr_iterations=2,
         first_ilqr_iterations=2,
         dynamics="lg",
@@ -220,10 +221,10 @@ def test_gps_with_fitted_lg_dynamics_reaches_ilqr_on_pendulum_from_held_out_stat
         generator=torch.Generator().manual_seed(seed),
     )
     history = [gps.step() for _ in range(2)]
-    assert history[-1]["env_samples"] > 0
+    assert history[-1]["env_samples"] >= 2 * 8 * 6 * task.horizon  # every fit rollout step counted (+ line searches)
     held_out = list(range(10_000, 10_008))
     policy_returns = evaluate_policy(task, actor, held_out)
     ilqr_returns, _ = evaluate_ilqr(task, held_out, max_iterations=30)
     meta = json.loads((Path(__file__).parents[2] / "assets/experts/Pendulum-v1/metadata.json").read_text())
     score = normalized_score(policy_returns.mean(), ilqr_returns.mean(), meta["random_return_mean"])
-    assert score >= 0.8, (policy_returns.mean(), ilqr_returns.mean(), score)
+    assert score >= 0.9, (policy_returns.mean(), ilqr_returns.mean(), score)
