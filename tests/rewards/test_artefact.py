@@ -54,6 +54,25 @@ def test_gail_reward_reloads_exactly_on_raw_keys(demos, batch, tmp_path):
     assert td["next", "reward"].shape == (5, 1) and "env_reward" in td["next"].keys()
 
 
+def test_gail_reward_with_absorbing_state_gives_its_logit_f(demos, batch, tmp_path):
+    """form="f" of a GAIL discriminator is its logit: with an absorbing state it is corrected like the trained form
+    (it used to raise 'got form='f', whose value is not a logit'); AIRL's f with an absorbing state still raises."""
+    absorbing = AbsorbingState(200, discount=0.99)
+    absorbing.observe_expert(demos)
+    absorbing.observe_agent(demos[:100].clone().set(("next", "terminated"), torch.ones(100, 1, dtype=torch.bool)))
+    spec, disc, norm, reward = _trained_gail(demos, absorbing=absorbing)
+    assert absorbing.real_logit_offset != 0  # the correction is visible in the values below
+    export_reward(tmp_path / "reward", reward, network_spec=spec, description="GAIL", obs_norm=norm, probe=batch)
+    f = LearnedReward.from_run(tmp_path, form="f", normalize="none")
+    assert f.absorbing is not None and f.absorbing.real_logit_offset == pytest.approx(absorbing.real_logit_offset)
+    logit = disc(norm.apply(batch.clone()))["logits_expert_is_high"]
+    assert not batch["next", "terminated"].any()  # no absorbing tail: the corrected logit itself
+    assert f.clip == 5.0  # the trained clip is kept
+    torch.testing.assert_close(f.compute_reward(batch), (logit + absorbing.real_logit_offset).clamp(-5.0, 5.0))
+    with pytest.raises(ValueError, match=r"reading 'reward_f', which is not a logit"):
+        LearnedReward(disc, form="f", in_key="reward_f", absorbing=absorbing)
+
+
 def test_export_is_plain_tensors_and_json(demos, batch, tmp_path):
     spec, _, norm, reward = _trained_gail(demos)
     out = export_reward(tmp_path / "r", reward, network_spec=spec, description="d", obs_norm=norm, probe=batch)

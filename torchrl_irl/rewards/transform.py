@@ -108,7 +108,7 @@ class LearnedReward(Transform):
     statistics of the raw learned reward (Chan et al.'s parallel update), saved in ``state_dict`` and
     frozen with :meth:`freeze` (e.g. for evaluation). ``clip`` bounds the normalised reward.
 
-    Variable horizons (``absorbing``, forms ``gail``, ``log_d``, ``airl``): with an
+    Variable horizons (``absorbing``, forms ``gail``, ``log_d``, ``airl``, and ``f`` on a GAIL logit): with an
     :class:`~torchrl_irl.rewards.absorbing.AbsorbingState` every real step's logit gets its
     ``real_logit_offset`` and a terminating transition also receives the reward of the absorbing steps that
     follow it up to the horizon, ``r_abs·Σ_{k=1}^{H−L} γ^k``, with ``r_abs`` the form applied to
@@ -211,10 +211,14 @@ class LearnedReward(Transform):
                     f"absorbing: expected a torchrl_irl.rewards.absorbing.AbsorbingState or None, got "
                     f"{type(absorbing).__name__}."
                 )
-            if form not in ("gail", "log_d", "airl"):
+            # form 'f' on a GAIL/DAC discriminator is its logit itself (in_key logits_expert_is_high): corrected too
+            logit_f = form == "f" and (in_key if in_key is not None else _DEFAULT_IN_KEY[form]) == LOGITS_KEY
+            if form not in ("gail", "log_d", "airl") and not logit_f:
                 raise ValueError(
-                    f"absorbing: the absorbing state corrects a discriminator logit (forms 'gail', 'log_d', 'airl'), "
-                    f"got form={form!r}, whose value is not a logit. Use form='airl' for AIRL, or absorbing=None."
+                    f"absorbing: the absorbing state corrects a discriminator logit (forms 'gail', 'log_d', 'airl', "
+                    f"or 'f' reading a discriminator's {LOGITS_KEY!r}); got form={form!r} reading "
+                    f"{in_key if in_key is not None else _DEFAULT_IN_KEY[form]!r}, which is not a logit (AIRL's f "
+                    "or g). Use form='airl' for AIRL's logit f - log pi, or absorbing=None."
                 )
         self._reward_sub = _sub(reward_key, "reward_key")
         self._env_reward_sub = _sub(env_reward_key, "env_reward_key")
@@ -336,6 +340,11 @@ class LearnedReward(Transform):
             out.load_state_dict(stats, strict=out.normalize == spec["normalize"])
             out.freeze()
         else:
+            if out.absorbing is not None:  # the counts describe the demos and the agent, whatever the form
+                counts = {
+                    k[len("absorbing.") :]: v for k, v in state["transform"].items() if k.startswith("absorbing.")
+                }
+                out.absorbing.load_state_dict(counts)
             logger.info(
                 "LearnedReward.from_run: form %r instead of the trained %r; normalisation statistics start afresh.",
                 form,
