@@ -3,6 +3,9 @@
     python benchmarks/reward_transfer.py                                  # Pendulum-v1, seed 0, pole 1.5x heavier
     python benchmarks/reward_transfer.py --seeds 0 1 2 --log-root runs/reward_transfer --reuse
     python benchmarks/reward_transfer.py --seeds 0 1 2 --sources "AIRL g(s)" --same-env-only --out reward_transfer_seeds
+    python benchmarks/reward_transfer.py --env HalfCheetah-v5 --dynamics gear:bthigh=0 --retrain-frames 1000000 \
+        --sources "AIRL g(s)" GAIL "AIRL g(s, a)" --log-root runs/reward_transfer_hc --reuse \
+        --out reward_transfer_halfcheetah                                 # back thigh disabled (AIRL's disabled ant)
 
 For each seed: three IRL runs with the recipe defaults (AIRL ``state_only=true``: ``g(s)``; AIRL
 ``state_only=false``: ``g(s, a)``; GAIL: ``−log(1 − D(s, a))``), then, on the env as it was (re-use) and on the env
@@ -10,6 +13,15 @@ with changed dynamics (``--dynamics``, transfer), a fresh policy trained from sc
 (``recipes/reward_transfer/train.py reward_from=<run>``, AIRL's policy settings, MaxEnt RL with
 ``entropy_alpha=--alpha``; the AIRL ``g(s)`` reward also with plain RL, ``entropy_alpha=0``, the contrast), beside
 TRPO on the changed env's true reward (``recipes/trpo/train.py dynamics=...``).
+
+Per-env settings (``ENV_SETTINGS``): Pendulum-v1 uses the recipe defaults (AIRL's Pendulum settings). On
+HalfCheetah-v5 the source runs take the adversarial benchmark's overrides (``benchmarks/adversarial.py``
+``ENV_OVERRIDES``) with TRPO, 25 demos and 1M env steps, and the fresh and true-reward policies the same policy
+settings; MaxEnt ``α`` defaults to 0.05 there (0.3 / 6 action dimensions: the same ``α·E[−log π]`` per step at the
+start as Pendulum's 0.3 with one) and the plain-RL contrast row is skipped (one run fewer per setting).
+
+Run order: the true-reward references first, then each source with its fresh policies on the changed env, then the
+re-use column: an interrupted run leaves the transfer cells of the first sources.
 
 Reported: the final deterministic policy's true return, normalised as ``(R − R_random) / (R_ref − R_random)``:
 on the unchanged env ``R_ref`` is the shipped expert's return; on the changed env (where no expert exists) it is the
@@ -28,6 +40,7 @@ import time
 from pathlib import Path
 
 from _common import RESULTS, commit, load_recipe, machine, mean_std, stamp, write_result
+from adversarial import ENV_OVERRIDES
 
 from torchrl_irl.data import load_metadata
 from torchrl_irl.envs import make_env
@@ -41,6 +54,20 @@ DAC_AIRL = ["discriminator=airl", "state_only=true", "num_demos=4", "total_frame
 DAC_AIRL += ["hidden_sizes=[64,64]", "batch_size=128", "discriminator_batch_size=128", "lr=1e-3", "buffer_size=3000"]
 DAC_AIRL += ["eval_interval=100000", "final_eval_episodes=5", "checkpoint_interval=100000"]
 PLAIN_RL_CONTRAST = ("AIRL g(s)", "DAC-AIRL g(s)")  # also retrained with plain RL (entropy_alpha=0)
+# Per env: overrides of the source IRL runs, of every fresh policy (reward_transfer) and of the true-reward TRPO
+# reference; MaxEnt alpha default; whether the plain-RL contrast rows run. Pendulum-v1: the recipe defaults.
+_HC_POLICY = ["gamma=0.99", "gae_lambda=0.95", "max_kl=0.01", "num_envs=8", "frames_per_batch=2048"]
+_HC_SOURCE = [*ENV_OVERRIDES["HalfCheetah-v5"], "policy_optimizer=trpo", "num_demos=25", "total_frames=1000000"]
+ENV_SETTINGS = {
+    "Pendulum-v1": {"source": [], "fresh": [], "true": POLICY, "alpha": 0.3, "plain_rl_contrast": True},
+    "HalfCheetah-v5": {
+        "source": [*_HC_SOURCE, "eval_interval=100000", "checkpoint_interval=100000"],
+        "fresh": _HC_POLICY,
+        "true": [*_HC_POLICY, "init_log_std=0.0"],
+        "alpha": 0.05,
+        "plain_rl_contrast": False,
+    },
+}
 SOURCES = {  # name -> (recipe, overrides, reward form a fresh policy trains on)
     "AIRL g(s)": ("airl", ["state_only=true"], "g"),
     "AIRL g(s, a)": ("airl", ["state_only=false"], "g"),
@@ -54,7 +81,7 @@ def main() -> None:
     parser.add_argument("--env", default="Pendulum-v1")
     parser.add_argument("--dynamics", default="m=1.5", help="the changed env (torchrl_irl.envs.parse_dynamics)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
-    parser.add_argument("--alpha", type=float, default=0.3, help="MaxEnt temperature of the fresh policies")
+    parser.add_argument("--alpha", type=float, default=None, help="MaxEnt temperature (default: per env, 0.3)")
     parser.add_argument("--retrain-frames", type=int, default=368640, help="each fresh policy's env steps")
     parser.add_argument("--log-root", default="runs/bench_reward_transfer")
     parser.add_argument("--reuse", action="store_true", help="skip runs whose summary.json exists under --log-root")
@@ -62,6 +89,16 @@ def main() -> None:
     parser.add_argument("--same-env-only", action="store_true", help="re-use only (no changed-dynamics column)")
     parser.add_argument("--out", default="reward_transfer")
     args = parser.parse_args()
+    if args.env not in ENV_SETTINGS:
+        parser.error(f"--env {args.env}: no per-env settings; expected one of {list(ENV_SETTINGS)} (ENV_SETTINGS).")
+    env_settings = ENV_SETTINGS[args.env]
+    if args.alpha is None:
+        args.alpha = env_settings["alpha"]
+
+    def alphas(name: str) -> tuple[float, ...]:
+        plain = name in PLAIN_RL_CONTRAST and env_settings["plain_rl_contrast"]
+        return (0.0, args.alpha) if plain else (args.alpha,)
+
     sources_measured = {name: SOURCES[name] for name in args.sources}
     logging.basicConfig(level=logging.WARNING)
     root = Path(args.log_root)
@@ -92,39 +129,59 @@ def main() -> None:
             )
         )
 
+    def env_args(dynamics: str, seed: int) -> tuple[str, list[str]]:
+        tag = dynamics.replace("=", "").replace(",", "_").replace(":", "_") or "same"
+        return tag, [f"env={args.env}", f"seed={seed}", f"dynamics={dynamics}"]
+
+    def fresh(name: str, setting: str, dynamics: str, seed: int, sources: dict, random_return: float) -> None:
+        tag, overrides = env_args(dynamics, seed)
+        for alpha in alphas(name):
+            log_dir = root / f"fresh_{tag}_{name.replace(' ', '').replace(',', '')}_a{alpha}_seed{seed}"
+            reward = [f"reward_from={sources[name]}", f"reward_form={sources_measured[name][2]}"]
+            summary = run(
+                "reward_transfer",
+                [*overrides, *reward, *env_settings["fresh"], f"entropy_alpha={alpha}", *budget],
+                log_dir,
+                "reward_transfer",
+            )
+            record(
+                kind="fresh",
+                setting=setting,
+                source=name,
+                alpha=alpha,
+                seed=seed,
+                random_return=random_return,
+                summary=summary,
+            )
+
     for seed in args.seeds:
+        random_returns = {
+            dynamics: evaluate(None, make_env(args.env, dynamics=dynamics), num_episodes=20, seed=seed).mean_return
+            for dynamics in settings.values()
+        }
+
+        for setting, dynamics in settings.items():  # the reference of a changed env (the unchanged one: the expert)
+            if dynamics:
+                tag, overrides = env_args(dynamics, seed)
+                true = run(
+                    "trpo", [*overrides, *env_settings["true"], *budget], root / f"true_{tag}_seed{seed}", "trpo"
+                )
+                record(kind="true", setting=setting, seed=seed, random_return=random_returns[dynamics], summary=true)
+
         sources = {}
+
         for name, (recipe, overrides, _) in sources_measured.items():
             tag = "dac_airl_state_only" if overrides is DAC_AIRL else ("_".join(overrides) or "default")
             log_dir = root / f"src_{recipe}_{tag}_seed{seed}"
-            summary = run(recipe, [f"env={args.env}", f"seed={seed}", *overrides, "progress=false"], log_dir, recipe)
+            src_args = [f"env={args.env}", f"seed={seed}", *overrides, *env_settings["source"], "progress=false"]
+            summary = run(recipe, src_args, log_dir, recipe)
             sources[name] = log_dir / f"{recipe}_{args.env}_seed{seed}"
             record(kind="source", source=name, seed=seed, summary=summary)
-        for setting, dynamics in settings.items():
-            tag = dynamics.replace("=", "").replace(",", "_").replace(":", "_") or "same"
-            env_args = [f"env={args.env}", f"seed={seed}", f"dynamics={dynamics}"]
-            random_return = evaluate(
-                None, make_env(args.env, dynamics=dynamics), num_episodes=20, seed=seed
-            ).mean_return
-            if dynamics:  # the reference of the changed env (the unchanged one has the shipped expert)
-                true = run("trpo", [*env_args, *POLICY, *budget], root / f"true_{tag}_seed{seed}", "trpo")
-                record(kind="true", setting=setting, seed=seed, random_return=random_return, summary=true)
-            for name, (_, _, form) in sources_measured.items():
-                for alpha in (0.0, args.alpha) if name in PLAIN_RL_CONTRAST else (args.alpha,):
-                    log_dir = root / f"fresh_{tag}_{name.replace(' ', '').replace(',', '')}_a{alpha}_seed{seed}"
-                    overrides = [*env_args, f"reward_from={sources[name]}", f"reward_form={form}"]
-                    summary = run(
-                        "reward_transfer", [*overrides, f"entropy_alpha={alpha}", *budget], log_dir, "reward_transfer"
-                    )
-                    record(
-                        kind="fresh",
-                        setting=setting,
-                        source=name,
-                        alpha=alpha,
-                        seed=seed,
-                        random_return=random_return,
-                        summary=summary,
-                    )
+            for setting, dynamics in settings.items():
+                if dynamics:
+                    fresh(name, setting, dynamics, seed, sources, random_returns[dynamics])
+        for name in sources_measured:  # the re-use column last
+            fresh(name, "same env", "", seed, sources, random_returns[""])
 
     def ref(setting: str, seed: int) -> tuple[float, float]:
         """(reference return, random return) of a setting: the shipped expert unchanged, true-reward TRPO changed."""
@@ -148,7 +205,7 @@ def main() -> None:
     true_cells[0] = f"1 (the shipped expert, {meta['expert_return_mean']:.0f})"
     lines.append("| true env reward (TRPO) | 0 | " + " | ".join(true_cells) + " |")
     for name in sources_measured:
-        for alpha in (0.0, args.alpha) if name in PLAIN_RL_CONTRAST else (args.alpha,):
+        for alpha in alphas(name):
             picked = [r for r in rows if r["kind"] == "fresh" and r["source"] == name and r["alpha"] == alpha]
             cells = [cell([r for r in picked if r["setting"] == s]) for s in settings]
             lines.append(f"| {name} (form `{SOURCES[name][2]}`) | {alpha:g} | " + " | ".join(cells) + " |")
