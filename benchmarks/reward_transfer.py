@@ -215,12 +215,23 @@ def main() -> None:
         for seed in args.seeds
         if len(settings) > 1
     )
+    source_scores = ", ".join(
+        f"{r['source']} seed {r['seed']} {normalized_score(r['summary']['final_eval_return'], expert, meta['random_return_mean']):.2f}"
+        for r in rows
+        if r["kind"] == "source"
+    )
     table = "\n".join(
         [
             f"### Re-use and transfer of learned rewards: {args.env}, fresh policies {args.retrain_frames} env steps",
             "",
             f"Normalised score of the final deterministic policy on the TRUE reward, mean ± std over seeds {args.seeds} "
-            "(mean return in brackets); each learned reward comes from a recipe-default IRL run of the same seed "
+            "(mean return in brackets); each learned reward comes from a "
+            + (
+                "recipe-default IRL run of the same seed "
+                if not env_settings["source"]
+                else f"IRL run of the same seed with `{' '.join(env_settings['source'])}` (own final score, "
+                f"expert-normalised: {source_scores}) "
+            )
             + (
                 "(DAC-AIRL: `recipes/dac` with AIRL's state-only discriminator, 3000 env steps, the settings of its "
                 "learning check) "
