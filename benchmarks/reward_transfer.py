@@ -42,7 +42,7 @@ from pathlib import Path
 from _common import RESULTS, commit, load_recipe, machine, mean_std, stamp, write_result
 from adversarial import ENV_OVERRIDES
 
-from torchrl_irl.data import load_metadata
+from torchrl_irl.data import load_expert, load_metadata
 from torchrl_irl.envs import make_env
 from torchrl_irl.eval import evaluate, normalized_score
 
@@ -159,6 +159,11 @@ def main() -> None:
             dynamics: evaluate(None, make_env(args.env, dynamics=dynamics), num_episodes=20, seed=seed).mean_return
             for dynamics in settings.values()
         }
+        for setting, dynamics in settings.items():  # the shipped expert's own policy on the changed body
+            if dynamics:
+                changed = make_env(args.env, dynamics=dynamics)
+                result = evaluate(load_expert(args.env, env=changed), changed, num_episodes=10, seed=seed)
+                record(kind="expert", setting=setting, seed=seed, final_eval_return=result.mean_return)
 
         for setting, dynamics in settings.items():  # the reference of a changed env (the unchanged one: the expert)
             if dynamics:
@@ -215,6 +220,11 @@ def main() -> None:
         for seed in args.seeds
         if len(settings) > 1
     )
+    expert_changed = ", ".join(
+        f"seed {r['seed']}: {r['final_eval_return']:.0f} ({score({**r, 'summary': r}):.2f})"
+        for r in rows
+        if r["kind"] == "expert"
+    )
     source_scores = ", ".join(
         f"{r['source']} seed {r['seed']} {normalized_score(r['summary']['final_eval_return'], expert, meta['random_return_mean']):.2f}"
         for r in rows
@@ -242,7 +252,8 @@ def main() -> None:
             f"expert ({expert:.0f})."
             + (
                 f" Changed env (`dynamics={args.dynamics}`): 0 = random, 1 = TRPO on the true reward of the changed env "
-                f"({refs})."
+                f"({refs}). The shipped expert's own policy on the changed env: {expert_changed} (return, normalised "
+                "the same way)."
                 if refs
                 else ""
             ),

@@ -33,6 +33,7 @@ def _dry_run(monkeypatch, tmp_path, *argv: str) -> list[list[str]]:
     monkeypatch.setattr(module, "load_recipe", Recipe)
     monkeypatch.setattr(module, "evaluate", lambda *a, **k: SimpleNamespace(mean_return=0.0))
     monkeypatch.setattr(module, "write_result", lambda *a, **k: None)
+    monkeypatch.setattr(module, "load_expert", lambda *a, **k: None)
     monkeypatch.setattr(module, "RESULTS", tmp_path)
     monkeypatch.setattr(sys, "argv", ["reward_transfer.py", *argv, "--log-root", str(tmp_path / "runs")])
     module.main()
