@@ -88,6 +88,9 @@ def main() -> None:
     parser.add_argument("--sources", nargs="+", default=list(SOURCES), choices=list(SOURCES), help="rewards measured")
     parser.add_argument("--same-env-only", action="store_true", help="re-use only (no changed-dynamics column)")
     parser.add_argument("--out", default="reward_transfer")
+    parser.add_argument(
+        "--true-same-env", action="store_true", help="also TRPO on the unchanged env's true reward (a same-env row)"
+    )
     args = parser.parse_args()
     if args.env not in ENV_SETTINGS:
         parser.error(f"--env {args.env}: no per-env settings; expected one of {list(ENV_SETTINGS)} (ENV_SETTINGS).")
@@ -166,7 +169,7 @@ def main() -> None:
                 record(kind="expert", setting=setting, seed=seed, final_eval_return=result.mean_return)
 
         for setting, dynamics in settings.items():  # the reference of a changed env (the unchanged one: the expert)
-            if dynamics:
+            if dynamics or args.true_same_env:
                 tag, overrides = env_args(dynamics, seed)
                 true = run(
                     "trpo", [*overrides, *env_settings["true"], *budget], root / f"true_{tag}_seed{seed}", "trpo"
@@ -207,7 +210,9 @@ def main() -> None:
     header = "| reward the fresh policy trains on | MaxEnt α | " + " | ".join(settings) + " |"
     lines = [header, "|---|---|" + "---|" * len(settings)]
     true_cells = [cell([r for r in rows if r["kind"] == "true" and r["setting"] == s]) for s in settings]
-    true_cells[0] = f"1 (the shipped expert, {meta['expert_return_mean']:.0f})"
+    true_cells[0] = f"1 (the shipped expert, {meta['expert_return_mean']:.0f})" + (
+        f"; TRPO {true_cells[0]}" if true_cells[0] != "—" else ""
+    )
     lines.append("| true env reward (TRPO) | 0 | " + " | ".join(true_cells) + " |")
     for name in sources_measured:
         for alpha in alphas(name):
@@ -264,6 +269,7 @@ def main() -> None:
             f"{' '.join(map(str, args.seeds))} --alpha {args.alpha:g} --retrain-frames "
             f"{args.retrain_frames} --sources {' '.join(repr(n) for n in args.sources)}"
             + (" --same-env-only" if args.same_env_only else "")
+            + (" --true-same-env" if args.true_same_env else "")
             + f" --out {args.out}`; {stamp()}.",
         ]
     )

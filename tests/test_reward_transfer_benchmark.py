@@ -79,6 +79,12 @@ def test_halfcheetah_commands_and_order(monkeypatch, tmp_path):
     assert all("entropy_alpha=0.05" in c for c in calls if c[0] == "reward_transfer")  # no plain-RL contrast row
 
 
+def test_true_same_env_adds_one_reference(monkeypatch, tmp_path):
+    args = ["--env", "HalfCheetah-v5", "--dynamics", "gear:bthigh=0", "--sources", "GAIL", "--true-same-env"]
+    calls = _dry_run(monkeypatch, tmp_path, *args)
+    assert [c[0] for c in calls[:2]] == ["trpo", "trpo"] and "dynamics=" in calls[0] and "dynamics=" not in calls[1]
+
+
 def test_an_env_without_settings_is_refused(monkeypatch, tmp_path):
     with pytest.raises(SystemExit):
         _dry_run(monkeypatch, tmp_path, "--env", "Hopper-v5")
