@@ -99,7 +99,7 @@ random_episodes: 10         # random-policy episodes for the reward-correlation 
 log_dir: runs
 run_name: null
 checkpoint_dir: null
-checkpoint_interval: 16000
+checkpoint_interval: 16000  # env steps between checkpoints (both samplers; sampler=ilqr: after the iteration crossing it)
 resume: false
 overwrite: false         # resume=false into a run directory holding a run: move it aside (never deleted)
 resume_override: []      # keys allowed to differ from the checkpoint's config on resume (recorded)

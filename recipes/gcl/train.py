@@ -16,7 +16,9 @@ correlation on held-out expert and random episodes → summary.json.
 With ``sampler=ilqr`` the sampler is trajectory optimisation (:mod:`torchrl_irl.trainers.gcl_ilqr`): after
 ``d̂``, ``D_samp`` is a :class:`~torchrl_irl.objectives.gcl_controllers.ControllerBank` and each iteration plans
 with iLQR on ``c_θ``, samples its linear-Gaussian controllers in the env and takes the same cost steps; the final
-policy is the iLQR controller planned on the learned cost (no checkpoints or resume in this mode yet).
+policy is the iLQR controller planned on the learned cost. Checkpoints hold the cost network and its optimiser,
+the bank (every trajectory, controller set and density table), the sampler's warm start and noise generator, the
+counters and the RNG states: ``resume=true`` continues bit for bit.
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ from torchrl_irl.trainers.adversarial_recipe import (
 )
 from torchrl_irl.trainers.gcl import FitFlag, GCLCostUpdate, fit_demo_density
 from torchrl_irl.trainers.gcl_ilqr import (
+    GCLILQRState,
     ILQRSampler,
     LearnedCost,
     bc_rollout_guess,
@@ -86,8 +89,6 @@ def main(argv: list[str] | None = None) -> dict:
         raise ValueError(f"sampler: expected null (the policy_optimizer's PPO/TRPO) or 'ilqr', got {cfg.sampler!r}.")
     if ilqr:
         check_ilqr_env(cfg.env)  # before anything is loaded or written
-        if cfg.resume:
-            raise ValueError("resume: sampler=ilqr runs write no checkpoints yet; rerun with resume=false.")
         # the CPU only for now (the cost is expanded inside iLQR; MuJoCo derivatives): auto gives the CPU, cuda an error
         device = cpu_only_device(cfg.device, who="sampler=ilqr (iLQR on the learned cost, MuJoCo derivatives)")
         if (cfg.ilqr_init or "bc") not in ("bc", "zeros"):
@@ -295,6 +296,7 @@ def main_ilqr(cfg, run, argv, demos, obs_norm, heldout, meta, horizon, cost, cos
         mono_offset=cfg.mono_offset,
     )
     cost_optim = torch.optim.Adam(cost_loss.parameters(), lr=cfg.cost_lr, weight_decay=cfg.cost_weight_decay)
+    cost_generator = torch.Generator().manual_seed(cfg.seed + 1)
     cost_update = GCLCostUpdate(
         cost_loss,
         cost_optim,
@@ -304,7 +306,7 @@ def main_ilqr(cfg, run, argv, demos, obs_norm, heldout, meta, horizon, cost, cos
         demo_batch_size=cfg.demo_batch_size,
         sample_batch_size=cfg.sample_batch_size,
         max_grad_norm=cfg.cost_max_grad_norm,
-        generator=torch.Generator().manual_seed(cfg.seed + 1),
+        generator=cost_generator,
     )
 
     # -- the sampler: iLQR from the conditions, warm-started; first controls from the demos (BC) or zeros --------
@@ -348,25 +350,38 @@ def main_ilqr(cfg, run, argv, demos, obs_norm, heldout, meta, horizon, cost, cos
         floors["bc_policy_return"] = float(evaluate_actor(eval_task, density, obs_norm, seeds).mean())
     floors.update({k.replace("_return", "_score"): score_from_metadata(v, meta) for k, v in list(floors.items())})
 
+    # -- checkpointer (restores everything above in place on resume=true; the references are of the untrained cost)
+    state = GCLILQRState()
+    components = {
+        "cost": cost,
+        "cost_optim": cost_optim,
+        "cost_generator": GeneratorState(cost_generator),
+        "controller_bank": bank,
+        "ilqr_sampler": sampler,
+        "loop": state,
+    }
+    if density is not None:
+        components["demo_density"] = density
+    ckpt = run.checkpointer(cfg.checkpoint_interval, **components)
+    start_steps = state.env_steps
+
     # -- the loop (Algorithm 1): plan on c_θ → sample q_k in the env → D_samp ∪ D_traj → cost steps -------------
-    state = run_gcl_ilqr(
-        sampler,
-        bank,
-        cost_update,
-        cost,
-        total_frames=cfg.total_frames,
-        allow_variable_horizon=cfg.allow_variable_horizon,
-        log=run.log,
-        progress=cfg.progress,
-        should_stop=lambda: run.stop_requested,
-    )
-    sampler.close()
-    if state.stopped:
-        run.close()
-        raise SystemExit(
-            f"stopped by a signal at env step {state.env_steps}: sampler=ilqr writes no checkpoint, so this run "
-            "cannot resume; rerun it from the start."
+    try:  # a SIGTERM/SIGINT: the checkpoint after the current iteration, then GracefulStop
+        run_gcl_ilqr(
+            sampler,
+            bank,
+            cost_update,
+            cost,
+            total_frames=cfg.total_frames,
+            allow_variable_horizon=cfg.allow_variable_horizon,
+            log=run.log,
+            progress=cfg.progress,
+            state=state,
+            checkpoint=ckpt.save,
         )
+    finally:
+        sampler.close()
+    ckpt.save(state.env_steps, force=True)
 
     # -- final policy: the iLQR controller planned on the learned cost, run on the env reward -------------------
     returns = plan_and_run()
@@ -389,6 +404,7 @@ def main_ilqr(cfg, run, argv, demos, obs_norm, heldout, meta, horizon, cost, cos
         "num_demos": cfg.num_demos,
         "demo_transitions": int(demos.shape[0]),
         "env_steps": state.env_steps,
+        "env_steps_this_session": state.env_steps - start_steps,
         "model_steps": state.model_steps,
         "iterations": state.iteration,
         "ilqr_conditions": conditions,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+import torch
 
 from tests.recipes.conftest import read_scalars
 from torchrl_irl.data import available_experts
@@ -37,8 +38,6 @@ def test_ilqr_sampler_on_an_env_without_dynamics_fails_clearly(recipe, tmp_path)
     assert not any(tmp_path.iterdir()), "nothing may be written before the refusal"
     with pytest.raises(ValueError, match="sampler: expected null"):
         train.main(["sampler=ppo", f"log_dir={tmp_path}"])
-    with pytest.raises(ValueError, match="resume: sampler=ilqr"):
-        train.main(["sampler=ilqr", "resume=true", f"log_dir={tmp_path}"])
     with pytest.raises(ValueError, match="ilqr_init"):
         train.main(["sampler=ilqr", "ilqr_init=expert", f"log_dir={tmp_path}"])
 
@@ -71,6 +70,51 @@ def test_ilqr_sampler_run_counts_env_samples_and_logs(recipe, tmp_path):
         "final/normalized_score",
     }
     assert wanted <= set(scalars), wanted - set(scalars)
+
+
+def _last_checkpoint(run_dir, *components):
+    from torchrl.checkpoint import Checkpoint
+
+    last = sorted((run_dir / "checkpoints").iterdir())[-1]
+    return [Checkpoint.read_component(last, c) for c in components]
+
+
+def _assert_equal(a, b, where=""):
+    """Nested dicts/lists of tensors and numbers, bit for bit."""
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), where
+        for k in a:
+            _assert_equal(a[k], b[k], f"{where}/{k}")
+    elif isinstance(a, list | tuple):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _assert_equal(x, y, f"{where}[{i}]")
+    elif isinstance(a, torch.Tensor):
+        assert torch.equal(a, b), where
+    else:
+        assert a == b, where
+
+
+def test_ilqr_sampler_resume_equals_uninterrupted(recipe, tmp_path):
+    """3 iterations straight vs 1 iteration, stop, resume to 3: the cost network, its optimiser, the bank (every
+    trajectory, controller set and log q table), the sampler's warm start and generator, the counters and the
+    curve are equal bit for bit, and so is the final planner's return."""
+    train = recipe("gcl")
+    tiny = [*TINY, "ilqr_samples_per_condition=1"]
+    straight = train.main([*tiny, "total_frames=1200", f"log_dir={tmp_path / 'a'}"])
+    first = train.main([*tiny, "total_frames=400", f"log_dir={tmp_path / 'b'}"])
+    assert first["iterations"] == 1 and first["env_steps"] == 400
+    resumed = train.main([*tiny, "total_frames=1200", "resume=true", f"log_dir={tmp_path / 'b'}"])
+    assert resumed["env_steps"] == straight["env_steps"] == 1200 and resumed["env_steps_this_session"] == 800
+    assert resumed["iterations"] == straight["iterations"] == 3 and resumed["sampling_policies"] == 3
+    names = ("cost", "cost_optim", "controller_bank", "ilqr_sampler", "cost_generator", "demo_density")
+    saved = [_last_checkpoint(tmp_path / d / "gcl_Pendulum-v1_seed0", *names, "loop") for d in ("a", "b")]
+    for name, a, b in zip((*names, "loop"), *saved, strict=True):
+        if name == "loop":
+            a, b = ({k: v for k, v in x.items() if k != "wall_time_s"} for x in (a, b))
+        _assert_equal(a, b, name)
+    assert resumed["curve"] == straight["curve"]
+    assert resumed["final_eval_returns"] == straight["final_eval_returns"]
 
 
 @pytest.mark.slow

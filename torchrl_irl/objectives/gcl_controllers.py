@@ -225,6 +225,43 @@ class ControllerBank:
         log_q_demos = torch.logaddexp(log_fd + self.demo_log_density, log_fs + demo_mix)
         return log_q_samples, log_q_demos
 
+    # -- checkpoints -------------------------------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        """Everything but the demos (rebuilt by the caller): the stored trajectories, every controller set, the
+        log-density tables and the counters; plain tensors and lists (the checkpoints refuse pickles)."""
+        return {
+            "capacity": self._capacity,
+            "trajectories": self.trajectories().to_dict() if len(self) else {},
+            "controllers": [
+                {"X": c.X, "U": c.U, "K": c.K, "cov": c.cov, "wrap": list(c.wrap)} for c in self.controllers
+            ],
+            "table": self.table,
+            "policy_of": self.policy_of,
+            "terminated": self.terminated,
+            "demo_table": self.demo_table,
+            "sample_log_density": self.sample_log_density,
+            "demo_log_density": self.demo_log_density,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict` in place (the demos must be the ones the bank was built with)."""
+        if tuple(state["demo_table"].shape[:1]) != (self.demos.shape[0],):
+            raise ValueError(
+                f"ControllerBank.load_state_dict: the checkpoint scored {state['demo_table'].shape[0]} demo "
+                f"trajectories, this bank holds {self.demos.shape[0]}; resume with the same num_demos."
+            )
+        self._capacity = int(state["capacity"])
+        self._rb = self._make_buffer(self._capacity)
+        n = int(state["table"].shape[0])
+        if n:
+            self._rb.extend(TensorDict(dict(state["trajectories"]), batch_size=[n, self.horizon]))
+        self.controllers = [
+            LinearGaussianController(c["X"], c["U"], c["K"], c["cov"], tuple(c["wrap"])) for c in state["controllers"]
+        ]
+        self.table, self.policy_of, self.terminated = state["table"], state["policy_of"], state["terminated"]
+        self.demo_table = state["demo_table"]
+        self.sample_log_density, self.demo_log_density = state["sample_log_density"], state["demo_log_density"]
+
     def register_policy(self) -> int:
         raise RuntimeError("ControllerBank: the sampler is a set of controllers; call register_controller(controller).")
 

@@ -149,6 +149,22 @@ class GCLILQRState:
     stopped: bool = False
     history: list[dict[str, float]] = field(default_factory=list)
 
+    def state_dict(self) -> dict:
+        return {
+            "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "model_steps": self.model_steps,
+            "wall_time_s": self.wall_time_s,
+            "history": [dict(h) for h in self.history],
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.iteration, self.env_steps, self.model_steps = (
+            int(state[k]) for k in ("iteration", "env_steps", "model_steps")
+        )
+        self.wall_time_s = float(state["wall_time_s"])
+        self.history = [dict(h) for h in state["history"]]
+
 
 class ILQRSampler:
     """The sampler ``q_k``: iLQR on the current learned cost from ``C`` fixed initial conditions, then linear-Gaussian
@@ -199,6 +215,27 @@ class ILQRSampler:
         self.envs = [task.make_env() for _ in range(len(self.seeds) * self.samples_per_condition)]
         self.calls = 0
         self.restarts_taken = 0
+
+    def state_dict(self) -> dict:
+        """What the next :meth:`plan` and :meth:`sample` depend on: the warm start, the initial guess, the call
+        count and the noise generator (the envs are reset with fixed seeds on every rollout)."""
+        return {
+            "U": self.U,
+            "U0": self.U0,
+            "calls": self.calls,
+            "restarts_taken": self.restarts_taken,
+            "generator": self.generator.get_state(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        if tuple(state["U"].shape) != tuple(self.U.shape):
+            raise ValueError(
+                f"ILQRSampler.load_state_dict: the checkpoint's controls have shape {tuple(state['U'].shape)}, this "
+                f"sampler's {tuple(self.U.shape)} (conditions, horizon, action dim); resume with the same settings."
+            )
+        self.U, self.U0 = state["U"], state["U0"]
+        self.calls, self.restarts_taken = int(state["calls"]), int(state["restarts_taken"])
+        self.generator.set_state(state["generator"])
 
     def plan(self, cost: LearnedCost) -> tuple[ILQRResult, LinearGaussianController, int]:
         """iLQR from the conditions on ``cost``; returns the solution, its controllers and the model steps used.
@@ -397,15 +434,21 @@ def run_gcl_ilqr(
     log: Callable[[dict[str, float], int], None],
     progress: bool = True,
     should_stop: Callable[[], bool] | None = None,
+    state: GCLILQRState | None = None,
+    checkpoint: Callable[[int], object] | None = None,
 ) -> GCLILQRState:
     """Algorithm 1 with the iLQR sampler until ``total_frames`` env samples (see the module docstring).
 
-    ``should_stop`` (e.g. the run's SIGTERM/SIGINT flag) is checked after every iteration; the state then says
-    ``stopped``.
+    ``state`` continues a run (restored from a checkpoint with the sampler, bank, cost and optimiser); a fresh one
+    by default. ``checkpoint(env_steps)`` is called after every iteration (e.g. the run's checkpointer's ``save``,
+    which may raise :class:`~torchrl_irl.trainers.rundir.GracefulStop` on a pending signal). ``should_stop`` (e.g.
+    the run's SIGTERM/SIGINT flag) is checked after every iteration; the state then says ``stopped``.
     """
-    state = GCLILQRState()
-    start = time.perf_counter()
-    bar = tqdm(total=total_frames, desc="GCL (iLQR sampler)", disable=not progress, unit="step")
+    state = GCLILQRState() if state is None else state
+    start, carried = time.perf_counter(), state.wall_time_s
+    bar = tqdm(
+        total=total_frames, initial=state.env_steps, desc="GCL (iLQR sampler)", disable=not progress, unit="step"
+    )
     while state.env_steps < total_frames:
         planned = LearnedCost(cost, sampler.task.observation, sampler.obs_norm)
         res, ctrl, model_steps = sampler.plan(planned)
@@ -446,9 +489,12 @@ def run_gcl_ilqr(
             metrics.get("cost/ess", math.nan),
         )
         bar.update(steps)
+        state.wall_time_s = carried + time.perf_counter() - start
+        if checkpoint is not None:
+            checkpoint(state.env_steps)
         if should_stop is not None and should_stop():
             state.stopped = True
             break
     bar.close()
-    state.wall_time_s = time.perf_counter() - start
+    state.wall_time_s = carried + time.perf_counter() - start
     return state
