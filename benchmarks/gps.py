@@ -205,17 +205,16 @@ def _row(name: str, entries: dict[int, dict]) -> str:
     fractions = [g["fraction_of_ilqr"] for g in gps]
     per_seed = ", ".join(f"{f:.2f}" for f in fractions)
     reach = []
-    for s in seeds:
-        trpo = entries[s].get("trpo")
-        if trpo is None:
-            continue
-        frames = _frames_to_reach(trpo["eval_curve"], entries[s]["gps"]["final_return_mean"])
-        best = max((r for _, r in trpo["eval_curve"]), default=float("nan"))
-        reach.append(
-            f"seed {s}: {frames}"
-            if frames is not None
-            else f"seed {s}: not within {trpo['env_steps']} (best {best:.1f})"
-        )
+    for s in seeds:  # every TRPO run of the seed: the task's budget ("trpo") and any --trpo-frames ("trpo_<N>")
+        runs = sorted((e for k, e in entries[s].items() if k.split("_")[0] == "trpo"), key=lambda e: e["env_steps"])
+        for trpo in runs:
+            frames = _frames_to_reach(trpo["eval_curve"], entries[s]["gps"]["final_return_mean"])
+            best = max((r for _, r in trpo["eval_curve"]), default=float("nan"))
+            reach.append(
+                f"seed {s}: {frames} (of {trpo['env_steps']})"
+                if frames is not None
+                else f"seed {s}: not within {trpo['env_steps']} (best {best:.1f})"
+            )
     if gps[0]["dynamics"] == "lg":
         samples = _ms([float(g["env_steps"]) for g in gps], ".0f")
     else:
@@ -250,6 +249,12 @@ def main() -> None:
     parser.add_argument("--no-trpo", action="store_true", help="skip the TRPO runs")
     parser.add_argument("--no-bc", action="store_true", help="skip the BC ablation (coupling=false) runs")
     parser.add_argument("--trpo-only", action="store_true", help="only the TRPO baselines (with --append)")
+    parser.add_argument(
+        "--trpo-frames",
+        type=int,
+        default=None,
+        help="TRPO budget in env steps instead of the task's; kept beside the task-budget run (as trpo_<N>)",
+    )
     parser.add_argument("--append", action="store_true", help="add these runs to the existing gps_raw.json")
     parser.add_argument("--render-only", action="store_true", help="re-render gps.md/gps.png from gps_raw.json")
     args = parser.parse_args()
@@ -298,7 +303,12 @@ def main() -> None:
             for seed in args.seeds if trpo_overrides is not None else []:
                 key = f"{name}/seed{seed}"
                 overrides = [f"env={env}", f"seed={seed}", *trpo_overrides]
-                raw["runs"][key]["trpo"] = _run("trpo", overrides, Path(tmp) / key / "trpo")
+                which = "trpo"
+                if args.trpo_frames is not None:
+                    budget = f"total_frames={args.trpo_frames}"
+                    overrides = [budget if o.startswith("total_frames=") else o for o in overrides]
+                    which = f"trpo_{args.trpo_frames}"
+                raw["runs"][key][which] = _run("trpo", overrides, Path(tmp) / key / which)
                 save()
                 print(f"{key}: TRPO done", flush=True)
     render(raw)
