@@ -3,14 +3,21 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import threading
+import time
 
 import pytest
-import torch
 
+from tests.recipes._adversarial import assert_same, read_component
 from tests.recipes.conftest import read_scalars
 from torchrl_irl.data import available_experts
+from torchrl_irl.trainers import GracefulStop
 
 pytestmark = pytest.mark.skipif("Pendulum-v1" not in available_experts(), reason="Pendulum-v1 expert not shipped")
+
+RUN = "gcl_Pendulum-v1_seed0"
 
 TINY = [
     "sampler=ilqr",
@@ -72,47 +79,38 @@ def test_ilqr_sampler_run_counts_env_samples_and_logs(recipe, tmp_path):
     assert wanted <= set(scalars), wanted - set(scalars)
 
 
-def _last_checkpoint(run_dir, *components):
-    from torchrl.checkpoint import Checkpoint
-
-    last = sorted((run_dir / "checkpoints").iterdir())[-1]
-    return [Checkpoint.read_component(last, c) for c in components]
-
-
-def _assert_equal(a, b, where=""):
-    """Nested dicts/lists of tensors and numbers, bit for bit."""
-    if isinstance(a, dict):
-        assert a.keys() == b.keys(), where
-        for k in a:
-            _assert_equal(a[k], b[k], f"{where}/{k}")
-    elif isinstance(a, list | tuple):
-        assert len(a) == len(b), where
-        for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            _assert_equal(x, y, f"{where}[{i}]")
-    elif isinstance(a, torch.Tensor):
-        assert torch.equal(a, b), where
-    else:
-        assert a == b, where
-
-
-def test_ilqr_sampler_resume_equals_uninterrupted(recipe, tmp_path):
-    """3 iterations straight vs 1 iteration, stop, resume to 3: the cost network, its optimiser, the bank (every
-    trajectory, controller set and log q table), the sampler's warm start and generator, the counters and the
-    curve are equal bit for bit, and so is the final planner's return."""
+def test_ilqr_sampler_sigterm_then_resume_equals_uninterrupted(recipe, tmp_path):
+    """3 iterations straight vs SIGTERM once the first checkpoint exists (GracefulStop after the iteration in
+    progress, k = 1 or 2), then resume=true to 3: the cost network, its optimiser, the bank (every trajectory,
+    controller set and log q table), the sampler's warm start and generator, the RNG, the counters and the curve are
+    equal bit for bit, and so is the final planner's return."""
     train = recipe("gcl")
-    tiny = [*TINY, "ilqr_samples_per_condition=1"]
-    straight = train.main([*tiny, "total_frames=1200", f"log_dir={tmp_path / 'a'}"])
-    first = train.main([*tiny, "total_frames=400", f"log_dir={tmp_path / 'b'}"])
-    assert first["iterations"] == 1 and first["env_steps"] == 400
-    resumed = train.main([*tiny, "total_frames=1200", "resume=true", f"log_dir={tmp_path / 'b'}"])
-    assert resumed["env_steps"] == straight["env_steps"] == 1200 and resumed["env_steps_this_session"] == 800
+    tiny = [*TINY, "ilqr_samples_per_condition=1", "checkpoint_interval=400", "total_frames=1200"]  # 400 steps/it
+    straight = train.main([*tiny, f"log_dir={tmp_path / 'a'}"])
+    stopped = tmp_path / "b" / RUN
+
+    def signal_after_first_checkpoint() -> None:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not list((stopped / "checkpoints").glob("checkpoint-*")):
+            time.sleep(0.01)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    thread = threading.Thread(target=signal_after_first_checkpoint, daemon=True)
+    thread.start()
+    with pytest.raises(GracefulStop, match="stopped on SIGTERM at step .*resume=true"):
+        train.main([*tiny, f"log_dir={tmp_path / 'b'}"])
+    thread.join()
+    resumed = train.main([*tiny, "resume=true", f"log_dir={tmp_path / 'b'}"])
+    assert resumed["env_steps"] == straight["env_steps"] == 1200 and 0 < resumed["env_steps_this_session"] < 1200
     assert resumed["iterations"] == straight["iterations"] == 3 and resumed["sampling_policies"] == 3
-    names = ("cost", "cost_optim", "controller_bank", "ilqr_sampler", "cost_generator", "demo_density")
-    saved = [_last_checkpoint(tmp_path / d / "gcl_Pendulum-v1_seed0", *names, "loop") for d in ("a", "b")]
-    for name, a, b in zip((*names, "loop"), *saved, strict=True):
-        if name == "loop":
-            a, b = ({k: v for k, v in x.items() if k != "wall_time_s"} for x in (a, b))
-        _assert_equal(a, b, name)
+    names = ("cost", "cost_optim", "controller_bank", "ilqr_sampler", "cost_generator", "demo_density", "rng")
+    for name in names:
+        assert_same(read_component(tmp_path / "a" / RUN, name), read_component(stopped, name), name)
+    a, b = (
+        {k: v for k, v in read_component(d, "loop").items() if k != "wall_time_s"}
+        for d in (tmp_path / "a" / RUN, stopped)
+    )
+    assert_same(a, b, "loop")
     assert resumed["curve"] == straight["curve"]
     assert resumed["final_eval_returns"] == straight["final_eval_returns"]
 
