@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -142,10 +143,11 @@ def _run(recipe: str, overrides: list[str], log_dir: Path) -> dict:
     quiet = ["progress=false"] if recipe == "gps" else []  # the TRPO recipe has no progress bar to switch off
     script = str(ROOT / "recipes" / recipe / "train.py")
     cmd = [sys.executable, script, *overrides, f"log_dir={log_dir}", *quiet, "run_name=run"]
-    start = time.perf_counter()
+    start, load_start = time.perf_counter(), os.getloadavg()
     subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     summary = json.loads((log_dir / "run" / "summary.json").read_text())
     summary["benchmark_wall_s"] = time.perf_counter() - start
+    summary["load_average"] = {"start": list(load_start), "end": list(os.getloadavg())}  # `uptime`'s 1/5/15 min
     summary["benchmark_command"] = " ".join(["python", f"recipes/{recipe}/train.py", *overrides])
     return summary
 
