@@ -190,6 +190,46 @@ def _pendulum_extras(seed: int) -> dict:
     }
 
 
+def _trpo_on_heldout(env_id: str, seed: int, run_dir: Path) -> list[float]:
+    """The TRPO run's final policy (its newest checkpoint), deterministic, on the GPS runs' held-out initial states
+    (``env.reset(seed=10000 + 100 · seed + i)``, true reward): the same states as the GPS column, where the TRPO
+    recipe's own evaluation draws other ones."""
+    from omegaconf import OmegaConf
+    from tensordict import TensorDict
+    from torchrl.checkpoint import Checkpoint
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from torchrl_irl.control.tasks import make_task
+    from torchrl_irl.envs import make_env
+    from torchrl_irl.networks import make_actor
+    from torchrl_irl.trainers.gps import _run_episode
+    from torchrl_irl.trainers.rundir import intact_checkpoints
+
+    cfg = OmegaConf.load(run_dir / "config.yaml")
+    probe = make_env(env_id)
+    obs_dim = probe.observation_spec["observation"].shape[-1]
+    actor = make_actor(
+        probe.action_spec_unbatched,
+        obs_dim,
+        hidden_sizes=tuple(cfg.hidden_sizes),
+        activation=cfg.activation,
+        state_dependent_scale=False,
+    )
+    probe.close()
+    actor.load_state_dict(Checkpoint.read_component(intact_checkpoints(run_dir / "checkpoints")[0], "actor"))
+    task = make_task(env_id)
+    env = task.make_env()
+
+    def act(obs, state, t):
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = actor(TensorDict({"observation": torch.as_tensor(obs, dtype=torch.float32)[None]}, [1]))
+        return td["action"][0].numpy()
+
+    returns = [_run_episode(env, 10_000 + seed * 100 + i, act, task.get_state) for i in range(10)]
+    env.close()
+    return returns
+
+
 def _fraction(summary: dict, reference: float) -> float:
     random = summary["random_return_mean"]
     return (summary["final_return_mean"] - random) / (reference - random)
@@ -217,6 +257,10 @@ def _row(name: str, entries: dict[int, dict]) -> str:
                 if frames is not None
                 else f"seed {s}: not within {trpo['env_steps']} (best {best:.1f})"
             )
+            if "heldout_returns" in trpo:  # its final policy on the GPS column's own held-out states
+                final = float(np.mean(trpo["heldout_returns"]))
+                reached = "≥" if final >= entries[s]["gps"]["final_return_mean"] else "<"
+                reach[-1] += f", final policy on the GPS states {final:.1f} ({reached} GPS)"
     if gps[0]["dynamics"] == "lg":
         samples = _ms([float(g["env_steps"]) for g in gps], ".0f")
     else:
@@ -311,6 +355,9 @@ def main() -> None:
                     overrides = [budget if o.startswith("total_frames=") else o for o in overrides]
                     which = f"trpo_{args.trpo_frames}"
                 raw["runs"][key][which] = _run("trpo", overrides, Path(tmp) / key / which)
+                raw["runs"][key][which]["heldout_returns"] = _trpo_on_heldout(
+                    env, seed, Path(tmp) / key / which / "run"
+                )
                 save()
                 print(f"{key}: TRPO done", flush=True)
     render(raw)
@@ -323,7 +370,10 @@ def render(raw: dict) -> None:
         "",
         f"{stamp() if raw['commit'] == commit() else 'commit `' + raw['commit'] + '`, machine: ' + raw['machine']}. "
         f"Command: `{raw['command']}`. Returns on the env's true reward, 10 held-out initial states per seed, "
-        "mean ± std over seeds; fraction = (R − R_random) / (R_iLQR − R_random).",
+        "mean ± std over seeds; fraction = (R − R_random) / (R_iLQR − R_random). TRPO column: the env steps at "
+        "which TRPO's own evaluation (its recipe's 5 evaluation states, not the GPS ones) first reaches the GPS "
+        "policy's return, per budget run; where listed, its final policy's mean return on the GPS column's 10 "
+        "held-out states.",
         "",
         "| task | dynamics | seeds | GPS policy alone | iLQR controller | random | fraction of iLQR (per seed) | "
         "≥ 0.9 on every seed | BC of iLQR trajectories (fraction) | env samples used by GPS | "
