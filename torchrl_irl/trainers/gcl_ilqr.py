@@ -18,6 +18,12 @@ searches, finite differences) are counted apart from env samples. The initial co
 The policy returned is the iLQR controller itself: at evaluation, iLQR plans on the final learned cost from each
 evaluation reset state (same warm start: the BC rollout) and its feedback law ``ū_t + K_t (x_t − x̄_t)`` is run
 in the env on the true reward (:func:`evaluate_planner`). No neural policy is fitted.
+
+Checkpoints: :class:`ILQRSampler` (warm start, initial guess, call count, noise generator),
+:class:`~torchrl_irl.objectives.gcl_controllers.ControllerBank` (every trajectory and controller set, the log q
+tables) and :class:`GCLILQRState` (counters, curve) have ``state_dict`` / ``load_state_dict``; with the cost
+network, its optimiser and the cost update's generator they are all a run needs to continue bit for bit
+(``recipes/gcl``, ``resume=true``).
 """
 
 from __future__ import annotations
