@@ -248,19 +248,25 @@ def _row(name: str, entries: dict[int, dict]) -> str:
     per_seed = ", ".join(f"{f:.2f}" for f in fractions)
     reach = []
     for s in seeds:  # every TRPO run of the seed: the task's budget ("trpo") and any --trpo-frames ("trpo_<N>")
+        target = entries[s]["gps"]["final_return_mean"]
         runs = sorted((e for k, e in entries[s].items() if k.split("_")[0] == "trpo"), key=lambda e: e["env_steps"])
-        for trpo in runs:
-            frames = _frames_to_reach(trpo["eval_curve"], entries[s]["gps"]["final_return_mean"])
+        for trpo in (t for t in runs if "heldout_returns" not in t):  # own evaluation states only (kept as measured)
+            frames = _frames_to_reach(trpo["eval_curve"], target)
             best = max((r for _, r in trpo["eval_curve"]), default=float("nan"))
             reach.append(
                 f"seed {s}: {frames} (of {trpo['env_steps']})"
                 if frames is not None
                 else f"seed {s}: not within {trpo['env_steps']} (best {best:.1f})"
             )
-            if "heldout_returns" in trpo:  # its final policy on the GPS column's own held-out states
-                final = float(np.mean(trpo["heldout_returns"]))
-                reached = "≥" if final >= entries[s]["gps"]["final_return_mean"] else "<"
-                reach[-1] += f", final policy on the GPS states {final:.1f} ({reached} GPS)"
+        ladder = [(t["env_steps"], float(np.mean(t["heldout_returns"]))) for t in runs if "heldout_returns" in t]
+        if ladder:  # budget runs, each final policy on the GPS column's held-out states
+            first = next((i for i, (_, r) in enumerate(ladder) if r >= target), None)
+            if first is None:
+                steps, best = max(ladder, key=lambda x: x[1])
+                reach.append(f"seed {s}: not within {ladder[-1][0]} on the GPS states (best {best:.1f} at {steps})")
+            else:
+                below = f"; {ladder[first - 1][0]}: {ladder[first - 1][1]:.1f}" if first else ""
+                reach.append(f"seed {s}: {ladder[first][0]} on the GPS states ({ladder[first][1]:.1f}{below})")
     if gps[0]["dynamics"] == "lg":
         samples = _ms([float(g["env_steps"]) for g in gps], ".0f")
     else:
@@ -298,8 +304,10 @@ def main() -> None:
     parser.add_argument(
         "--trpo-frames",
         type=int,
+        nargs="+",
         default=None,
-        help="TRPO budget in env steps instead of the task's; kept beside the task-budget run (as trpo_<N>)",
+        help="TRPO budgets in env steps (one run each) instead of the task's; kept beside the task-budget run "
+        "(as trpo_<N>)",
     )
     parser.add_argument("--append", action="store_true", help="add these runs to the existing gps_raw.json")
     parser.add_argument("--render-only", action="store_true", help="re-render gps.md/gps.png from gps_raw.json")
@@ -348,17 +356,18 @@ def main() -> None:
             env, _, trpo_overrides = TASKS[name]
             for seed in args.seeds if trpo_overrides is not None else []:
                 key = f"{name}/seed{seed}"
-                overrides = [f"env={env}", f"seed={seed}", *trpo_overrides]
-                which = "trpo"
-                if args.trpo_frames is not None:
-                    budget = f"total_frames={args.trpo_frames}"
-                    overrides = [budget if o.startswith("total_frames=") else o for o in overrides]
-                    which = f"trpo_{args.trpo_frames}"
-                raw["runs"][key][which] = _run("trpo", overrides, Path(tmp) / key / which)
-                raw["runs"][key][which]["heldout_returns"] = _trpo_on_heldout(
-                    env, seed, Path(tmp) / key / which / "run"
-                )
-                save()
+                for frames in args.trpo_frames or [None]:  # None: the task's budget, stored as "trpo"
+                    overrides = [f"env={env}", f"seed={seed}", *trpo_overrides]
+                    which = "trpo"
+                    if frames is not None:
+                        overrides = [
+                            f"total_frames={frames}" if o.startswith("total_frames=") else o for o in overrides
+                        ]
+                        which = f"trpo_{frames}"
+                    run_dir = Path(tmp) / key / which
+                    raw["runs"][key][which] = _run("trpo", overrides, run_dir)
+                    raw["runs"][key][which]["heldout_returns"] = _trpo_on_heldout(env, seed, run_dir / "run")
+                    save()
                 print(f"{key}: TRPO done", flush=True)
     render(raw)
     print(f"wrote {path}")
@@ -370,10 +379,11 @@ def render(raw: dict) -> None:
         "",
         f"{stamp() if raw['commit'] == commit() else 'commit `' + raw['commit'] + '`, machine: ' + raw['machine']}. "
         f"Command: `{raw['command']}`. Returns on the env's true reward, 10 held-out initial states per seed, "
-        "mean ± std over seeds; fraction = (R − R_random) / (R_iLQR − R_random). TRPO column: the env steps at "
-        "which TRPO's own evaluation (its recipe's 5 evaluation states, not the GPS ones) first reaches the GPS "
-        "policy's return, per budget run; where listed, its final policy's mean return on the GPS column's 10 "
-        "held-out states.",
+        "mean ± std over seeds; fraction = (R − R_random) / (R_iLQR − R_random). TRPO column, per seed: 'on the GPS states' -- "
+        "the smallest of the TRPO budgets run (`--trpo-frames`, seeded, one run each) whose final deterministic "
+        "policy reaches the GPS policy's return on the same 10 held-out states (its return; the next smaller "
+        "budget's); otherwise the env steps at which a run's own evaluation (its recipe's 5 evaluation states, "
+        "not the GPS ones; the first runs) first reached it.",
         "",
         "| task | dynamics | seeds | GPS policy alone | iLQR controller | random | fraction of iLQR (per seed) | "
         "≥ 0.9 on every seed | BC of iLQR trajectories (fraction) | env samples used by GPS | "
