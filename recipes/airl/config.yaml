@@ -31,6 +31,11 @@ gae_lambda: 0.95
 normalize_advantage: true
 loss_critic_type: l2     # l2 | l1 | smooth_l1
 policy_optimizer: trpo   # trpo (torchrl_irl TRPOLoss, as the GAIL paper) | ppo (torchrl ClipPPOLoss)
+# entropy_coeff: AIRL's policy reward f - log π is already entropy-regularised, so this is an extra regulariser
+#   of the step. For PPO a positive value turns on ClipPPOLoss's entropy_bonus (and its TensorDict path instead
+#   of the tensor fast path; H is then a one-sample estimate of the tanh-squashed policy's entropy); for TRPO it is
+#   the surrogate's bonus c_H · H(π) with H the base Gaussian's analytic entropy (TRPOLoss entropy_coeff).
+entropy_coeff: 0.0        # policy entropy bonus, >= 0 (0: off)
 # PPO (ClipPPOLoss arguments + the minibatch loop)
 lr: 3.0e-4
 clip_epsilon: 0.2

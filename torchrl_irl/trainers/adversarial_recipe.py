@@ -376,8 +376,10 @@ def build_policy_update(
     TRPO -- ``max_kl``, ``damping``, ``cg_iters``, ``backtrack_iters``, ``backtrack_coeff``,
     ``normalize_advantage``, ``loss_critic_type``, ``critic_lr``, ``critic_epochs``, ``critic_minibatch_size``.
 
-    Both take ``entropy_coeff`` (optional, default 0): the policy entropy bonus (GAIL's λH(π)); for PPO a positive
-    value turns on ClipPPOLoss's ``entropy_bonus`` (and so its TensorDict path instead of the tensor fast path).
+    Both take ``entropy_coeff`` (optional, default 0; the GAIL and AIRL recipes' key): the policy entropy bonus
+    (GAIL's λH(π)). For PPO a positive value turns on ClipPPOLoss's ``entropy_bonus`` (and so its TensorDict path
+    instead of the tensor fast path), whose H is a one-sample estimate of the tanh-squashed policy's entropy (the
+    TanhNormal has no closed form); for TRPO it is TRPOLoss's ``c_H · H``, the base Gaussian's analytic entropy.
 
     Raises:
         ValueError: for another ``kind``, or a negative ``entropy_coeff``.
