@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import time
 from pathlib import Path
 
@@ -34,10 +35,17 @@ from torchrl_irl.eval import evaluate, normalized_score
 
 # The AIRL recipe's Pendulum policy settings (the reward_transfer defaults), for the true-reward TRPO reference too.
 POLICY = ["gamma=0.95", "gae_lambda=0.95", "num_envs=8", "frames_per_batch=2048", "max_kl=0.02", "init_log_std=0.0"]
+# DAC (off-policy, SAC) with AIRL's discriminator: the settings of its seeded learning check
+# (tests/recipes/test_dac_recipe.py::test_dac_airl_learns_pendulum_quickly, 3000 env steps), not the recipe default.
+DAC_AIRL = ["discriminator=airl", "state_only=true", "num_demos=4", "total_frames=3000", "init_random_frames=500"]
+DAC_AIRL += ["hidden_sizes=[64,64]", "batch_size=128", "discriminator_batch_size=128", "lr=1e-3", "buffer_size=3000"]
+DAC_AIRL += ["eval_interval=100000", "final_eval_episodes=5", "checkpoint_interval=100000"]
+PLAIN_RL_CONTRAST = ("AIRL g(s)", "DAC-AIRL g(s)")  # also retrained with plain RL (entropy_alpha=0)
 SOURCES = {  # name -> (recipe, overrides, reward form a fresh policy trains on)
     "AIRL g(s)": ("airl", ["state_only=true"], "g"),
     "AIRL g(s, a)": ("airl", ["state_only=false"], "g"),
     "GAIL": ("gail", [], "gail"),
+    "DAC-AIRL g(s)": ("dac", DAC_AIRL, "g"),
 }
 
 
@@ -77,7 +85,7 @@ def main() -> None:
         return out
 
     def record(**row) -> None:
-        rows.append(row)
+        rows.append({**row, "load_avg_1m": os.getloadavg()[0]})
         raw_path.write_text(
             json.dumps(
                 {"commit": commit(), "machine": machine(), "args": vars(args), "rows": rows}, indent=2, default=float
@@ -87,7 +95,8 @@ def main() -> None:
     for seed in args.seeds:
         sources = {}
         for name, (recipe, overrides, _) in sources_measured.items():
-            log_dir = root / f"src_{recipe}_{'_'.join(overrides) or 'default'}_seed{seed}"
+            tag = "dac_airl_state_only" if overrides is DAC_AIRL else ("_".join(overrides) or "default")
+            log_dir = root / f"src_{recipe}_{tag}_seed{seed}"
             summary = run(recipe, [f"env={args.env}", f"seed={seed}", *overrides, "progress=false"], log_dir, recipe)
             sources[name] = log_dir / f"{recipe}_{args.env}_seed{seed}"
             record(kind="source", source=name, seed=seed, summary=summary)
@@ -101,7 +110,7 @@ def main() -> None:
                 true = run("trpo", [*env_args, *POLICY, *budget], root / f"true_{tag}_seed{seed}", "trpo")
                 record(kind="true", setting=setting, seed=seed, random_return=random_return, summary=true)
             for name, (_, _, form) in sources_measured.items():
-                for alpha in (0.0, args.alpha) if name == "AIRL g(s)" else (args.alpha,):
+                for alpha in (0.0, args.alpha) if name in PLAIN_RL_CONTRAST else (args.alpha,):
                     log_dir = root / f"fresh_{tag}_{name.replace(' ', '').replace(',', '')}_a{alpha}_seed{seed}"
                     overrides = [*env_args, f"reward_from={sources[name]}", f"reward_form={form}"]
                     summary = run(
@@ -139,7 +148,7 @@ def main() -> None:
     true_cells[0] = f"1 (the shipped expert, {meta['expert_return_mean']:.0f})"
     lines.append("| true env reward (TRPO) | 0 | " + " | ".join(true_cells) + " |")
     for name in sources_measured:
-        for alpha in (0.0, args.alpha) if name == "AIRL g(s)" else (args.alpha,):
+        for alpha in (0.0, args.alpha) if name in PLAIN_RL_CONTRAST else (args.alpha,):
             picked = [r for r in rows if r["kind"] == "fresh" and r["source"] == name and r["alpha"] == alpha]
             cells = [cell([r for r in picked if r["setting"] == s]) for s in settings]
             lines.append(f"| {name} (form `{SOURCES[name][2]}`) | {alpha:g} | " + " | ".join(cells) + " |")
@@ -155,7 +164,13 @@ def main() -> None:
             "",
             f"Normalised score of the final deterministic policy on the TRUE reward, mean ± std over seeds {args.seeds} "
             "(mean return in brackets); each learned reward comes from a recipe-default IRL run of the same seed "
-            "and trains a fresh TRPO policy alone (`recipes/reward_transfer`). Same env: 0 = random, 1 = the shipped "
+            + (
+                "(DAC-AIRL: `recipes/dac` with AIRL's state-only discriminator, 3000 env steps, the settings of its "
+                "learning check) "
+                if "DAC-AIRL g(s)" in sources_measured
+                else ""
+            )
+            + "and trains a fresh TRPO policy alone (`recipes/reward_transfer`). Same env: 0 = random, 1 = the shipped "
             f"expert ({expert:.0f})."
             + (
                 f" Changed env (`dynamics={args.dynamics}`): 0 = random, 1 = TRPO on the true reward of the changed env "
