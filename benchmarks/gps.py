@@ -29,6 +29,34 @@ import numpy as np
 import torch
 from _common import ROOT, commit, machine, mean_std, stamp, write_result
 
+# the fitted-LG rows' shared settings (each row below names what it adds)
+_PENDULUM_LG_TRACKING = [
+    "dynamics=lg",
+    "lg_tracking=true",
+    "iterations=3",
+    "first_ilqr_iterations=3",
+    "ilqr_iterations=3",
+    "lg_samples=10",
+    "augment_samples=4",
+    "augment_noise=0.05",
+]
+_IP_LG_TRACKING = [
+    "dynamics=lg",
+    "lg_tracking=true",
+    "horizon=100",
+    "initial_guess=zeros",
+    "num_conditions=4",
+    "iterations=8",
+    "first_ilqr_iterations=5",
+    "ilqr_iterations=5",
+    "eval_ilqr_iterations=20",
+    "augment_samples=4",
+    "augment_noise=0.02",
+    "minibatch_size=64",
+    "rho_init=0.01",
+    "rho_growth=3",
+]
+
 TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
     "pendulum": (
         "Pendulum-v1",
@@ -69,86 +97,19 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
     ),
     # the same budget as pendulum_lg; the fit's rollouts stabilised by a frozen-time LQR of the fit so far
     # (lg_tracking=true; benchmarks/gps_lg.py measures why) and the policy data augmented as on MuJoCo
-    "pendulum_lg_tracking": (
-        "Pendulum-v1",
-        [
-            "dynamics=lg",
-            "lg_tracking=true",
-            "iterations=3",
-            "first_ilqr_iterations=3",
-            "ilqr_iterations=3",
-            "lg_samples=10",
-            "augment_samples=4",
-            "augment_noise=0.05",
-        ],
-        None,
-    ),
+    "pendulum_lg_tracking": ("Pendulum-v1", _PENDULUM_LG_TRACKING, None),
     # pendulum_lg_tracking with a weak start to the coupling (rho 0.01, tripled every iteration: 0.01, 0.03, 0.09).
     # Measured cause of that row's shortfall: the penalty adds rho I to iLQR's Q_uu, and at rho = 1 (500x Pendulum's
     # control curvature l_uu = 0.002) it shrinks the feedback gains K_t that label the augmented pairs (median
     # |K_t| in the history's feedback_gain_norm), while the fitted-model iLQR barely moves the trajectory
     # (accepted steps ~0.001) to win the real cost back; the policy learns too weak a feedback to hold the pole up
-    "pendulum_lg_rho_schedule": (
-        "Pendulum-v1",
-        [
-            "dynamics=lg",
-            "lg_tracking=true",
-            "iterations=3",
-            "first_ilqr_iterations=3",
-            "ilqr_iterations=3",
-            "lg_samples=10",
-            "augment_samples=4",
-            "augment_noise=0.05",
-            "rho_init=0.01",
-            "rho_growth=3",
-        ],
-        None,
-    ),
+    "pendulum_lg_rho_schedule": ("Pendulum-v1", [*_PENDULUM_LG_TRACKING, "rho_init=0.01", "rho_growth=3"], None),
     # InvertedPendulum from a zero guess on the fitted derivatives, the rollouts stabilised (lg_tracking=true),
     # the coupling weak while iLQR still has to catch the pole: rho 0.01, tripled every iteration
-    "inverted_pendulum_lg_tracking": (
-        "InvertedPendulum-v5",
-        [
-            "dynamics=lg",
-            "lg_tracking=true",
-            "horizon=100",
-            "initial_guess=zeros",
-            "num_conditions=4",
-            "iterations=8",
-            "first_ilqr_iterations=5",
-            "ilqr_iterations=5",
-            "eval_ilqr_iterations=20",
-            "augment_samples=4",
-            "augment_noise=0.02",
-            "minibatch_size=64",
-            "rho_init=0.01",
-            "rho_growth=3",
-        ],
-        None,
-    ),
+    "inverted_pendulum_lg_tracking": ("InvertedPendulum-v5", _IP_LG_TRACKING, None),
     # inverted_pendulum_lg_tracking with the penalty capped at rho_max=0.1 (that row's rho reaches 0.01 * 3^7 = 22,
     # 10^4 x the surrogate's control curvature l_uu = 0.002, and shrinks the gains as on Pendulum)
-    "inverted_pendulum_lg_rho_schedule": (
-        "InvertedPendulum-v5",
-        [
-            "dynamics=lg",
-            "lg_tracking=true",
-            "horizon=100",
-            "initial_guess=zeros",
-            "num_conditions=4",
-            "iterations=8",
-            "first_ilqr_iterations=5",
-            "ilqr_iterations=5",
-            "eval_ilqr_iterations=20",
-            "augment_samples=4",
-            "augment_noise=0.02",
-            "minibatch_size=64",
-            "rho_init=0.01",
-            "rho_growth=3",
-            "rho_max=0.1",
-        ],
-        None,
-    ),
+    "inverted_pendulum_lg_rho_schedule": ("InvertedPendulum-v5", [*_IP_LG_TRACKING, "rho_max=0.1"], None),
     # the policy without the observation standardiser (the other runs have normalize_observations=true)
     "pendulum_raw_obs": ("Pendulum-v1", ["normalize_observations=false"], None),
     "pendulum_lg_raw_obs": (
@@ -208,7 +169,7 @@ def _pendulum_extras(seed: int) -> dict:
     from torchrl_irl.control.tasks import make_task
     from torchrl_irl.data import load_expert, load_metadata
     from torchrl_irl.envs import make_env
-    from torchrl_irl.trainers.gps import _run_episode, evaluate_ilqr
+    from torchrl_irl.trainers.gps import evaluate_ilqr
 
     seeds = [10_000 + seed * 100 + i for i in range(10)]
     zeros_returns, res = evaluate_ilqr(make_task("Pendulum-v1", initial_guess="zeros"), seeds)
@@ -224,7 +185,7 @@ def _pendulum_extras(seed: int) -> dict:
             td = expert(TensorDict({"observation": torch.as_tensor(obs, dtype=torch.float32)[None]}, [1]))
         return td["action"][0].numpy()
 
-    expert_returns = np.array([_run_episode(env, s, act, task.get_state) for s in seeds])
+    expert_returns = np.array([task.run_episode(env, s, act) for s in seeds])
     meta = load_metadata("Pendulum-v1")
     return {
         "ilqr_zero_guess_returns": zeros_returns.tolist(),
@@ -246,7 +207,6 @@ def _trpo_on_heldout(env_id: str, seed: int, run_dir: Path) -> list[float]:
     from torchrl_irl.control.tasks import make_task
     from torchrl_irl.envs import make_env
     from torchrl_irl.networks import make_actor
-    from torchrl_irl.trainers.gps import _run_episode
     from torchrl_irl.trainers.rundir import intact_checkpoints
 
     cfg = OmegaConf.load(run_dir / "config.yaml")
@@ -269,7 +229,7 @@ def _trpo_on_heldout(env_id: str, seed: int, run_dir: Path) -> list[float]:
             td = actor(TensorDict({"observation": torch.as_tensor(obs, dtype=torch.float32)[None]}, [1]))
         return td["action"][0].numpy()
 
-    returns = [_run_episode(env, 10_000 + seed * 100 + i, act, task.get_state) for i in range(10)]
+    returns = [task.run_episode(env, 10_000 + seed * 100 + i, act) for i in range(10)]
     env.close()
     return returns
 

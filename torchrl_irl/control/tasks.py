@@ -73,6 +73,18 @@ class ControlTask:
         env.close()
         return torch.as_tensor(np.stack(states), dtype=torch.float64)
 
+    def run_episode(self, env: gym.Env, seed: int, act: Callable[[np.ndarray, np.ndarray, int], np.ndarray]) -> float:
+        """One episode of ``env`` reset with ``seed``, acting ``act(obs, state, t)``; the sum of the env's own
+        (true) reward until it terminates or is truncated."""
+        obs, _ = env.reset(seed=int(seed))
+        total, t = 0.0, 0
+        while True:
+            obs, reward, terminated, truncated, _ = env.step(act(obs, self.get_state(env), t))
+            total += float(reward)
+            t += 1
+            if terminated or truncated:
+                return total
+
 
 def _zeros_guess(m: int) -> Callable[[torch.Tensor, int], torch.Tensor]:
     return lambda x0, T: x0.new_zeros(x0.shape[0], T, m)

@@ -35,7 +35,6 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-import gymnasium as gym
 import numpy as np
 import torch
 from tensordict import TensorDict
@@ -352,17 +351,6 @@ def _select(res: ILQRResult, idx: torch.Tensor) -> ILQRResult:
     )
 
 
-def _run_episode(env: gym.Env, seed: int, act: Callable[[torch.Tensor, int], np.ndarray], get_state) -> float:
-    env.reset(seed=int(seed))
-    total, t = 0.0, 0
-    while True:
-        obs, reward, terminated, truncated, _ = env.step(act(torch.as_tensor(get_state(env)), t))
-        total += float(reward)
-        t += 1
-        if terminated or truncated:
-            return total
-
-
 def evaluate_planner(
     task: ControlTask,
     cost: TrajectoryCost,
@@ -394,11 +382,12 @@ def evaluate_planner(
     returns = []
     for b, s in enumerate(seeds):
 
-        def act(x: torch.Tensor, t: int, b: int = b) -> np.ndarray:
-            u = ctrl.mean(x.to(torch.float64)[None], min(t, task.horizon - 1), [b])[0]
+        def act(obs: np.ndarray, state: np.ndarray, t: int, b: int = b) -> np.ndarray:
+            x = torch.as_tensor(state, dtype=torch.float64)
+            u = ctrl.mean(x[None], min(t, task.horizon - 1), [b])[0]
             return np.clip(u.numpy(), low, high)
 
-        returns.append(_run_episode(env, s, act, task.get_state))
+        returns.append(task.run_episode(env, s, act))
     env.close()
     return np.asarray(returns), res
 

@@ -384,19 +384,6 @@ class GuidedPolicySearch:
 
 
 # ---------------------------------------------------------------------- evaluation on the env (true reward)
-def _run_episode(env, seed: int, act: Callable[[np.ndarray, np.ndarray, int], np.ndarray], get_state) -> float:
-    obs, _ = env.reset(seed=int(seed))
-    total = 0.0
-    t = 0
-    while True:
-        action = act(obs, get_state(env), t)
-        obs, reward, terminated, truncated, _ = env.step(action)
-        total += float(reward)
-        t += 1
-        if terminated or truncated:
-            return total
-
-
 def evaluate_policy(task: ControlTask, actor: TensorDictModule, seeds: list[int]) -> np.ndarray:
     """Env returns of the policy alone (no controller, no model), one episode per reset seed."""
     policy = policy_function(actor)
@@ -408,7 +395,7 @@ def evaluate_policy(task: ControlTask, actor: TensorDictModule, seeds: list[int]
             a = policy(torch.as_tensor(obs, dtype=torch.float64)[None])[0].numpy()
         return np.clip(a, low, high)
 
-    returns = np.array([_run_episode(env, s, act, task.get_state) for s in seeds])
+    returns = np.array([task.run_episode(env, s, act) for s in seeds])
     env.close()
     return returns
 
@@ -435,7 +422,7 @@ def evaluate_ilqr(task: ControlTask, seeds: list[int], *, max_iterations: int = 
             u = res.U[b, t] + res.K[b, t] @ (x - res.X[b, t])
             return np.clip(u.numpy(), low, high)
 
-        returns.append(_run_episode(env, s, act, task.get_state))
+        returns.append(task.run_episode(env, s, act))
     env.close()
     return np.array(returns), res
 
@@ -445,6 +432,6 @@ def evaluate_random(task: ControlTask, seeds: list[int], *, seed: int = 0) -> np
     rng = np.random.default_rng(seed)
     env = task.make_env()
     low, high = task.control_low.numpy(), task.control_high.numpy()
-    returns = np.array([_run_episode(env, s, lambda o, st, t: rng.uniform(low, high), task.get_state) for s in seeds])
+    returns = np.array([task.run_episode(env, s, lambda o, st, t: rng.uniform(low, high)) for s in seeds])
     env.close()
     return returns
