@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -27,6 +28,34 @@ from pathlib import Path
 import numpy as np
 import torch
 from _common import ROOT, commit, machine, mean_std, stamp, write_result
+
+# the fitted-LG rows' shared settings (each row below names what it adds)
+_PENDULUM_LG_TRACKING = [
+    "dynamics=lg",
+    "lg_tracking=true",
+    "iterations=3",
+    "first_ilqr_iterations=3",
+    "ilqr_iterations=3",
+    "lg_samples=10",
+    "augment_samples=4",
+    "augment_noise=0.05",
+]
+_IP_LG_TRACKING = [
+    "dynamics=lg",
+    "lg_tracking=true",
+    "horizon=100",
+    "initial_guess=zeros",
+    "num_conditions=4",
+    "iterations=8",
+    "first_ilqr_iterations=5",
+    "ilqr_iterations=5",
+    "eval_ilqr_iterations=20",
+    "augment_samples=4",
+    "augment_noise=0.02",
+    "minibatch_size=64",
+    "rho_init=0.01",
+    "rho_growth=3",
+]
 
 TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
     "pendulum": (
@@ -68,86 +97,19 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
     ),
     # the same budget as pendulum_lg; the fit's rollouts stabilised by a frozen-time LQR of the fit so far
     # (lg_tracking=true; benchmarks/gps_lg.py measures why) and the policy data augmented as on MuJoCo
-    "pendulum_lg_tracking": (
-        "Pendulum-v1",
-        [
-            "dynamics=lg",
-            "lg_tracking=true",
-            "iterations=3",
-            "first_ilqr_iterations=3",
-            "ilqr_iterations=3",
-            "lg_samples=10",
-            "augment_samples=4",
-            "augment_noise=0.05",
-        ],
-        None,
-    ),
+    "pendulum_lg_tracking": ("Pendulum-v1", _PENDULUM_LG_TRACKING, None),
     # pendulum_lg_tracking with a weak start to the coupling (rho 0.01, tripled every iteration: 0.01, 0.03, 0.09).
     # Measured cause of that row's shortfall: the penalty adds rho I to iLQR's Q_uu, and at rho = 1 (500x Pendulum's
     # control curvature l_uu = 0.002) it shrinks the feedback gains K_t that label the augmented pairs (median
     # |K_t| in the history's feedback_gain_norm), while the fitted-model iLQR barely moves the trajectory
     # (accepted steps ~0.001) to win the real cost back; the policy learns too weak a feedback to hold the pole up
-    "pendulum_lg_rho_schedule": (
-        "Pendulum-v1",
-        [
-            "dynamics=lg",
-            "lg_tracking=true",
-            "iterations=3",
-            "first_ilqr_iterations=3",
-            "ilqr_iterations=3",
-            "lg_samples=10",
-            "augment_samples=4",
-            "augment_noise=0.05",
-            "rho_init=0.01",
-            "rho_growth=3",
-        ],
-        None,
-    ),
+    "pendulum_lg_rho_schedule": ("Pendulum-v1", [*_PENDULUM_LG_TRACKING, "rho_init=0.01", "rho_growth=3"], None),
     # InvertedPendulum from a zero guess on the fitted derivatives, the rollouts stabilised (lg_tracking=true),
     # the coupling weak while iLQR still has to catch the pole: rho 0.01, tripled every iteration
-    "inverted_pendulum_lg_tracking": (
-        "InvertedPendulum-v5",
-        [
-            "dynamics=lg",
-            "lg_tracking=true",
-            "horizon=100",
-            "initial_guess=zeros",
-            "num_conditions=4",
-            "iterations=8",
-            "first_ilqr_iterations=5",
-            "ilqr_iterations=5",
-            "eval_ilqr_iterations=20",
-            "augment_samples=4",
-            "augment_noise=0.02",
-            "minibatch_size=64",
-            "rho_init=0.01",
-            "rho_growth=3",
-        ],
-        None,
-    ),
+    "inverted_pendulum_lg_tracking": ("InvertedPendulum-v5", _IP_LG_TRACKING, None),
     # inverted_pendulum_lg_tracking with the penalty capped at rho_max=0.1 (that row's rho reaches 0.01 * 3^7 = 22,
     # 10^4 x the surrogate's control curvature l_uu = 0.002, and shrinks the gains as on Pendulum)
-    "inverted_pendulum_lg_rho_schedule": (
-        "InvertedPendulum-v5",
-        [
-            "dynamics=lg",
-            "lg_tracking=true",
-            "horizon=100",
-            "initial_guess=zeros",
-            "num_conditions=4",
-            "iterations=8",
-            "first_ilqr_iterations=5",
-            "ilqr_iterations=5",
-            "eval_ilqr_iterations=20",
-            "augment_samples=4",
-            "augment_noise=0.02",
-            "minibatch_size=64",
-            "rho_init=0.01",
-            "rho_growth=3",
-            "rho_max=0.1",
-        ],
-        None,
-    ),
+    "inverted_pendulum_lg_rho_schedule": ("InvertedPendulum-v5", [*_IP_LG_TRACKING, "rho_max=0.1"], None),
     # the policy without the observation standardiser (the other runs have normalize_observations=true)
     "pendulum_raw_obs": ("Pendulum-v1", ["normalize_observations=false"], None),
     "pendulum_lg_raw_obs": (
@@ -186,10 +148,11 @@ def _run(recipe: str, overrides: list[str], log_dir: Path) -> dict:
     quiet = ["progress=false"] if recipe == "gps" else []  # the TRPO recipe has no progress bar to switch off
     script = str(ROOT / "recipes" / recipe / "train.py")
     cmd = [sys.executable, script, *overrides, f"log_dir={log_dir}", *quiet, "run_name=run"]
-    start = time.perf_counter()
+    start, load_start = time.perf_counter(), os.getloadavg()
     subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     summary = json.loads((log_dir / "run" / "summary.json").read_text())
     summary["benchmark_wall_s"] = time.perf_counter() - start
+    summary["load_average"] = {"start": list(load_start), "end": list(os.getloadavg())}  # `uptime`'s 1/5/15 min
     summary["benchmark_command"] = " ".join(["python", f"recipes/{recipe}/train.py", *overrides])
     return summary
 
@@ -206,7 +169,7 @@ def _pendulum_extras(seed: int) -> dict:
     from torchrl_irl.control.tasks import make_task
     from torchrl_irl.data import load_expert, load_metadata
     from torchrl_irl.envs import make_env
-    from torchrl_irl.trainers.gps import _run_episode, evaluate_ilqr
+    from torchrl_irl.trainers.gps import evaluate_ilqr
 
     seeds = [10_000 + seed * 100 + i for i in range(10)]
     zeros_returns, res = evaluate_ilqr(make_task("Pendulum-v1", initial_guess="zeros"), seeds)
@@ -222,7 +185,7 @@ def _pendulum_extras(seed: int) -> dict:
             td = expert(TensorDict({"observation": torch.as_tensor(obs, dtype=torch.float32)[None]}, [1]))
         return td["action"][0].numpy()
 
-    expert_returns = np.array([_run_episode(env, s, act, task.get_state) for s in seeds])
+    expert_returns = np.array([task.run_episode(env, s, act) for s in seeds])
     meta = load_metadata("Pendulum-v1")
     return {
         "ilqr_zero_guess_returns": zeros_returns.tolist(),
@@ -230,6 +193,45 @@ def _pendulum_extras(seed: int) -> dict:
         "sac_expert_returns": expert_returns.tolist(),
         "sac_expert_training_frames": meta.get("frames"),
     }
+
+
+def _trpo_on_heldout(env_id: str, seed: int, run_dir: Path) -> list[float]:
+    """The TRPO run's final policy (its newest checkpoint), deterministic, on the GPS runs' held-out initial states
+    (``env.reset(seed=10000 + 100 · seed + i)``, true reward): the same states as the GPS column, where the TRPO
+    recipe's own evaluation draws other ones."""
+    from omegaconf import OmegaConf
+    from tensordict import TensorDict
+    from torchrl.checkpoint import Checkpoint
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from torchrl_irl.control.tasks import make_task
+    from torchrl_irl.envs import make_env
+    from torchrl_irl.networks import make_actor
+    from torchrl_irl.trainers.rundir import intact_checkpoints
+
+    cfg = OmegaConf.load(run_dir / "config.yaml")
+    probe = make_env(env_id)
+    obs_dim = probe.observation_spec["observation"].shape[-1]
+    actor = make_actor(
+        probe.action_spec_unbatched,
+        obs_dim,
+        hidden_sizes=tuple(cfg.hidden_sizes),
+        activation=cfg.activation,
+        state_dependent_scale=False,
+    )
+    probe.close()
+    actor.load_state_dict(Checkpoint.read_component(intact_checkpoints(run_dir / "checkpoints")[0], "actor"))
+    task = make_task(env_id)
+    env = task.make_env()
+
+    def act(obs, state, t):
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = actor(TensorDict({"observation": torch.as_tensor(obs, dtype=torch.float32)[None]}, [1]))
+        return td["action"][0].numpy()
+
+    returns = [task.run_episode(env, 10_000 + seed * 100 + i, act) for i in range(10)]
+    env.close()
+    return returns
 
 
 def _fraction(summary: dict, reference: float) -> float:
@@ -249,17 +251,26 @@ def _row(name: str, entries: dict[int, dict]) -> str:
     fractions = [g["fraction_of_ilqr"] for g in gps]
     per_seed = ", ".join(f"{f:.2f}" for f in fractions)
     reach = []
-    for s in seeds:
-        trpo = entries[s].get("trpo")
-        if trpo is None:
-            continue
-        frames = _frames_to_reach(trpo["eval_curve"], entries[s]["gps"]["final_return_mean"])
-        best = max((r for _, r in trpo["eval_curve"]), default=float("nan"))
-        reach.append(
-            f"seed {s}: {frames}"
-            if frames is not None
-            else f"seed {s}: not within {trpo['env_steps']} (best {best:.1f})"
-        )
+    for s in seeds:  # every TRPO run of the seed: the task's budget ("trpo") and any --trpo-frames ("trpo_<N>")
+        target = entries[s]["gps"]["final_return_mean"]
+        runs = sorted((e for k, e in entries[s].items() if k.split("_")[0] == "trpo"), key=lambda e: e["env_steps"])
+        for trpo in (t for t in runs if "heldout_returns" not in t):  # own evaluation states only (kept as measured)
+            frames = _frames_to_reach(trpo["eval_curve"], target)
+            best = max((r for _, r in trpo["eval_curve"]), default=float("nan"))
+            reach.append(
+                f"seed {s}: {frames} (of {trpo['env_steps']})"
+                if frames is not None
+                else f"seed {s}: not within {trpo['env_steps']} (best {best:.1f})"
+            )
+        ladder = [(t["env_steps"], float(np.mean(t["heldout_returns"]))) for t in runs if "heldout_returns" in t]
+        if ladder:  # budget runs, each final policy on the GPS column's held-out states
+            first = next((i for i, (_, r) in enumerate(ladder) if r >= target), None)
+            if first is None:
+                steps, best = max(ladder, key=lambda x: x[1])
+                reach.append(f"seed {s}: not within {ladder[-1][0]} on the GPS states (best {best:.1f} at {steps})")
+            else:
+                below = f"; {ladder[first - 1][0]}: {ladder[first - 1][1]:.1f}" if first else ""
+                reach.append(f"seed {s}: {ladder[first][0]} on the GPS states ({ladder[first][1]:.1f}{below})")
     if gps[0]["dynamics"] == "lg":
         samples = _ms([float(g["env_steps"]) for g in gps], ".0f")
     else:
@@ -294,6 +305,14 @@ def main() -> None:
     parser.add_argument("--no-trpo", action="store_true", help="skip the TRPO runs")
     parser.add_argument("--no-bc", action="store_true", help="skip the BC ablation (coupling=false) runs")
     parser.add_argument("--trpo-only", action="store_true", help="only the TRPO baselines (with --append)")
+    parser.add_argument(
+        "--trpo-frames",
+        type=int,
+        nargs="+",
+        default=None,
+        help="TRPO budgets in env steps (one run each) instead of the task's; kept beside the task-budget run "
+        "(as trpo_<N>)",
+    )
     parser.add_argument("--append", action="store_true", help="add these runs to the existing gps_raw.json")
     parser.add_argument("--render-only", action="store_true", help="re-render gps.md/gps.png from gps_raw.json")
     args = parser.parse_args()
@@ -341,9 +360,18 @@ def main() -> None:
             env, _, trpo_overrides = TASKS[name]
             for seed in args.seeds if trpo_overrides is not None else []:
                 key = f"{name}/seed{seed}"
-                overrides = [f"env={env}", f"seed={seed}", *trpo_overrides]
-                raw["runs"][key]["trpo"] = _run("trpo", overrides, Path(tmp) / key / "trpo")
-                save()
+                for frames in args.trpo_frames or [None]:  # None: the task's budget, stored as "trpo"
+                    overrides = [f"env={env}", f"seed={seed}", *trpo_overrides]
+                    which = "trpo"
+                    if frames is not None:
+                        overrides = [
+                            f"total_frames={frames}" if o.startswith("total_frames=") else o for o in overrides
+                        ]
+                        which = f"trpo_{frames}"
+                    run_dir = Path(tmp) / key / which
+                    raw["runs"][key][which] = _run("trpo", overrides, run_dir)
+                    raw["runs"][key][which]["heldout_returns"] = _trpo_on_heldout(env, seed, run_dir / "run")
+                    save()
                 print(f"{key}: TRPO done", flush=True)
     render(raw)
     print(f"wrote {path}")
@@ -355,7 +383,11 @@ def render(raw: dict) -> None:
         "",
         f"{stamp() if raw['commit'] == commit() else 'commit `' + raw['commit'] + '`, machine: ' + raw['machine']}. "
         f"Command: `{raw['command']}`. Returns on the env's true reward, 10 held-out initial states per seed, "
-        "mean ± std over seeds; fraction = (R − R_random) / (R_iLQR − R_random).",
+        "mean ± std over seeds; fraction = (R − R_random) / (R_iLQR − R_random). TRPO column, per seed: 'on the GPS states' -- "
+        "the smallest of the TRPO budgets run (`--trpo-frames`, seeded, one run each) whose final deterministic "
+        "policy reaches the GPS policy's return on the same 10 held-out states (its return; the next smaller "
+        "budget's); otherwise the env steps at which a run's own evaluation (its recipe's 5 evaluation states, "
+        "not the GPS ones; the first runs) first reached it.",
         "",
         "| task | dynamics | seeds | GPS policy alone | iLQR controller | random | fraction of iLQR (per seed) | "
         "≥ 0.9 on every seed | BC of iLQR trajectories (fraction) | env samples used by GPS | "

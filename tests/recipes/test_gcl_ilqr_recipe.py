@@ -3,13 +3,21 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import threading
+import time
 
 import pytest
 
+from tests.recipes._adversarial import assert_same, read_component
 from tests.recipes.conftest import read_scalars
 from torchrl_irl.data import available_experts
+from torchrl_irl.trainers import GracefulStop
 
 pytestmark = pytest.mark.skipif("Pendulum-v1" not in available_experts(), reason="Pendulum-v1 expert not shipped")
+
+RUN = "gcl_Pendulum-v1_seed0"
 
 TINY = [
     "sampler=ilqr",
@@ -37,8 +45,6 @@ def test_ilqr_sampler_on_an_env_without_dynamics_fails_clearly(recipe, tmp_path)
     assert not any(tmp_path.iterdir()), "nothing may be written before the refusal"
     with pytest.raises(ValueError, match="sampler: expected null"):
         train.main(["sampler=ppo", f"log_dir={tmp_path}"])
-    with pytest.raises(ValueError, match="resume: sampler=ilqr"):
-        train.main(["sampler=ilqr", "resume=true", f"log_dir={tmp_path}"])
     with pytest.raises(ValueError, match="ilqr_init"):
         train.main(["sampler=ilqr", "ilqr_init=expert", f"log_dir={tmp_path}"])
 
@@ -71,6 +77,42 @@ def test_ilqr_sampler_run_counts_env_samples_and_logs(recipe, tmp_path):
         "final/normalized_score",
     }
     assert wanted <= set(scalars), wanted - set(scalars)
+
+
+def test_ilqr_sampler_sigterm_then_resume_equals_uninterrupted(recipe, tmp_path):
+    """3 iterations straight vs SIGTERM once the first checkpoint exists (GracefulStop after the iteration in
+    progress, k = 1 or 2), then resume=true to 3: the cost network, its optimiser, the bank (every trajectory,
+    controller set and log q table), the sampler's warm start and generator, the RNG, the counters and the curve are
+    equal bit for bit, and so is the final planner's return."""
+    train = recipe("gcl")
+    tiny = [*TINY, "ilqr_samples_per_condition=1", "checkpoint_interval=400", "total_frames=1200"]  # 400 steps/it
+    straight = train.main([*tiny, f"log_dir={tmp_path / 'a'}"])
+    stopped = tmp_path / "b" / RUN
+
+    def signal_after_first_checkpoint() -> None:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not list((stopped / "checkpoints").glob("checkpoint-*")):
+            time.sleep(0.01)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    thread = threading.Thread(target=signal_after_first_checkpoint, daemon=True)
+    thread.start()
+    with pytest.raises(GracefulStop, match="stopped on SIGTERM at step .*resume=true"):
+        train.main([*tiny, f"log_dir={tmp_path / 'b'}"])
+    thread.join()
+    resumed = train.main([*tiny, "resume=true", f"log_dir={tmp_path / 'b'}"])
+    assert resumed["env_steps"] == straight["env_steps"] == 1200 and 0 < resumed["env_steps_this_session"] < 1200
+    assert resumed["iterations"] == straight["iterations"] == 3 and resumed["sampling_policies"] == 3
+    names = ("cost", "cost_optim", "controller_bank", "ilqr_sampler", "cost_generator", "demo_density", "rng")
+    for name in names:
+        assert_same(read_component(tmp_path / "a" / RUN, name), read_component(stopped, name), name)
+    a, b = (
+        {k: v for k, v in read_component(d, "loop").items() if k != "wall_time_s"}
+        for d in (tmp_path / "a" / RUN, stopped)
+    )
+    assert_same(a, b, "loop")
+    assert resumed["curve"] == straight["curve"]
+    assert resumed["final_eval_returns"] == straight["final_eval_returns"]
 
 
 @pytest.mark.slow

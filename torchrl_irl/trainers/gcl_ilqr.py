@@ -18,6 +18,12 @@ searches, finite differences) are counted apart from env samples. The initial co
 The policy returned is the iLQR controller itself: at evaluation, iLQR plans on the final learned cost from each
 evaluation reset state (same warm start: the BC rollout) and its feedback law ``ū_t + K_t (x_t − x̄_t)`` is run
 in the env on the true reward (:func:`evaluate_planner`). No neural policy is fitted.
+
+Checkpoints: :class:`ILQRSampler` (warm start, initial guess, call count, noise generator),
+:class:`~torchrl_irl.objectives.gcl_controllers.ControllerBank` (every trajectory and controller set, the log q
+tables) and :class:`GCLILQRState` (counters, curve) have ``state_dict`` / ``load_state_dict``; with the cost
+network, its optimiser and the cost update's generator they are all a run needs to continue bit for bit
+(``recipes/gcl``, ``resume=true``).
 """
 
 from __future__ import annotations
@@ -29,7 +35,6 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-import gymnasium as gym
 import numpy as np
 import torch
 from tensordict import TensorDict
@@ -149,6 +154,22 @@ class GCLILQRState:
     stopped: bool = False
     history: list[dict[str, float]] = field(default_factory=list)
 
+    def state_dict(self) -> dict:
+        return {
+            "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "model_steps": self.model_steps,
+            "wall_time_s": self.wall_time_s,
+            "history": [dict(h) for h in self.history],
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.iteration, self.env_steps, self.model_steps = (
+            int(state[k]) for k in ("iteration", "env_steps", "model_steps")
+        )
+        self.wall_time_s = float(state["wall_time_s"])
+        self.history = [dict(h) for h in state["history"]]
+
 
 class ILQRSampler:
     """The sampler ``q_k``: iLQR on the current learned cost from ``C`` fixed initial conditions, then linear-Gaussian
@@ -199,6 +220,27 @@ class ILQRSampler:
         self.envs = [task.make_env() for _ in range(len(self.seeds) * self.samples_per_condition)]
         self.calls = 0
         self.restarts_taken = 0
+
+    def state_dict(self) -> dict:
+        """What the next :meth:`plan` and :meth:`sample` depend on: the warm start, the initial guess, the call
+        count and the noise generator (the envs are reset with fixed seeds on every rollout)."""
+        return {
+            "U": self.U,
+            "U0": self.U0,
+            "calls": self.calls,
+            "restarts_taken": self.restarts_taken,
+            "generator": self.generator.get_state(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        if tuple(state["U"].shape) != tuple(self.U.shape):
+            raise ValueError(
+                f"ILQRSampler.load_state_dict: the checkpoint's controls have shape {tuple(state['U'].shape)}, this "
+                f"sampler's {tuple(self.U.shape)} (conditions, horizon, action dim); resume with the same settings."
+            )
+        self.U, self.U0 = state["U"], state["U0"]
+        self.calls, self.restarts_taken = int(state["calls"]), int(state["restarts_taken"])
+        self.generator.set_state(state["generator"])
 
     def plan(self, cost: LearnedCost) -> tuple[ILQRResult, LinearGaussianController, int]:
         """iLQR from the conditions on ``cost``; returns the solution, its controllers and the model steps used.
@@ -309,17 +351,6 @@ def _select(res: ILQRResult, idx: torch.Tensor) -> ILQRResult:
     )
 
 
-def _run_episode(env: gym.Env, seed: int, act: Callable[[torch.Tensor, int], np.ndarray], get_state) -> float:
-    env.reset(seed=int(seed))
-    total, t = 0.0, 0
-    while True:
-        obs, reward, terminated, truncated, _ = env.step(act(torch.as_tensor(get_state(env)), t))
-        total += float(reward)
-        t += 1
-        if terminated or truncated:
-            return total
-
-
 def evaluate_planner(
     task: ControlTask,
     cost: TrajectoryCost,
@@ -351,11 +382,12 @@ def evaluate_planner(
     returns = []
     for b, s in enumerate(seeds):
 
-        def act(x: torch.Tensor, t: int, b: int = b) -> np.ndarray:
-            u = ctrl.mean(x.to(torch.float64)[None], min(t, task.horizon - 1), [b])[0]
+        def act(obs: np.ndarray, state: np.ndarray, t: int, b: int = b) -> np.ndarray:
+            x = torch.as_tensor(state, dtype=torch.float64)
+            u = ctrl.mean(x[None], min(t, task.horizon - 1), [b])[0]
             return np.clip(u.numpy(), low, high)
 
-        returns.append(_run_episode(env, s, act, task.get_state))
+        returns.append(task.run_episode(env, s, act))
     env.close()
     return np.asarray(returns), res
 
@@ -397,15 +429,21 @@ def run_gcl_ilqr(
     log: Callable[[dict[str, float], int], None],
     progress: bool = True,
     should_stop: Callable[[], bool] | None = None,
+    state: GCLILQRState | None = None,
+    checkpoint: Callable[[int], object] | None = None,
 ) -> GCLILQRState:
     """Algorithm 1 with the iLQR sampler until ``total_frames`` env samples (see the module docstring).
 
-    ``should_stop`` (e.g. the run's SIGTERM/SIGINT flag) is checked after every iteration; the state then says
-    ``stopped``.
+    ``state`` continues a run (restored from a checkpoint with the sampler, bank, cost and optimiser); a fresh one
+    by default. ``checkpoint(env_steps)`` is called after every iteration (e.g. the run's checkpointer's ``save``,
+    which may raise :class:`~torchrl_irl.trainers.rundir.GracefulStop` on a pending signal). ``should_stop`` (e.g.
+    the run's SIGTERM/SIGINT flag) is checked after every iteration; the state then says ``stopped``.
     """
-    state = GCLILQRState()
-    start = time.perf_counter()
-    bar = tqdm(total=total_frames, desc="GCL (iLQR sampler)", disable=not progress, unit="step")
+    state = GCLILQRState() if state is None else state
+    start, carried = time.perf_counter(), state.wall_time_s
+    bar = tqdm(
+        total=total_frames, initial=state.env_steps, desc="GCL (iLQR sampler)", disable=not progress, unit="step"
+    )
     while state.env_steps < total_frames:
         planned = LearnedCost(cost, sampler.task.observation, sampler.obs_norm)
         res, ctrl, model_steps = sampler.plan(planned)
@@ -446,9 +484,12 @@ def run_gcl_ilqr(
             metrics.get("cost/ess", math.nan),
         )
         bar.update(steps)
+        state.wall_time_s = carried + time.perf_counter() - start
+        if checkpoint is not None:
+            checkpoint(state.env_steps)
         if should_stop is not None and should_stop():
             state.stopped = True
             break
     bar.close()
-    state.wall_time_s = time.perf_counter() - start
+    state.wall_time_s = carried + time.perf_counter() - start
     return state
