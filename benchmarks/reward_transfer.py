@@ -240,11 +240,11 @@ def main() -> None:
             f"### Re-use and transfer of learned rewards: {args.env}, fresh policies {args.retrain_frames} env steps",
             "",
             f"Normalised score of the final deterministic policy on the TRUE reward, mean ± std over seeds {args.seeds} "
-            "(mean return in brackets); each learned reward comes from a "
+            "(mean return in brackets); each learned reward comes from "
             + (
-                "recipe-default IRL run of the same seed "
+                "a recipe-default IRL run of the same seed "
                 if not env_settings["source"]
-                else f"IRL run of the same seed with `{' '.join(env_settings['source'])}` (own final score, "
+                else f"an IRL run of the same seed with `{' '.join(env_settings['source'])}` (own final score, "
                 f"expert-normalised: {source_scores}) "
             )
             + (
