@@ -130,14 +130,15 @@ def test_sigterm_mid_run_checkpoints_and_resumes_bitwise(tmp_path, recipe_module
     args = [*GAIL_TINY, "policy_optimizer=ppo", "total_frames=1024"]
     mod.main([*args, f"log_dir={tmp_path / 'straight'}"])
     stopped = tmp_path / "stopped"
+    # the handlers the run found (pytest started as a background job inherits SIGINT ignored, not the default)
+    before = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
     thread = _signal_after_first_checkpoint(stopped / RUN / "checkpoints", sig)
     name = signal.Signals(sig).name
     with pytest.raises(GracefulStop, match=f"stopped on {name} at step .*Resume with: .*resume=true") as stop:
         mod.main([*args, f"log_dir={stopped}"])
     thread.join()
     assert stop.value.code == 0
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # handlers restored
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert {s: signal.getsignal(s) for s in before} == before  # handlers restored
     resumed = mod.main([*args, "resume=true", f"log_dir={stopped}"])
     assert resumed["env_steps"] == 1024 and resumed["env_steps_this_session"] < 1024
     for name in ("actor", "critic", "discriminator", "discriminator_optim", "rng", "collector", "reward_transform"):
