@@ -163,28 +163,8 @@ def main(argv: list[str] | None = None) -> dict:
         capacity=max(64, per_batch * math.ceil(cfg.total_frames / cfg.frames_per_batch)),
     )
     assembler = TrajectoryAssembler(horizon, traj_keys)
-    cost_loss = GCLCostLoss(
-        cost,
-        append_demos=cfg.append_demos,
-        lcr_weight=cfg.lcr_weight,
-        mono_weight=cfg.mono_weight,
-        mono_offset=cfg.mono_offset,
-    )
-    to_device(cost_loss, device)
-    cost_optim = torch.optim.Adam(cost_loss.parameters(), lr=cfg.cost_lr, weight_decay=cfg.cost_weight_decay)
-    cost_generator = torch.Generator().manual_seed(cfg.seed + 1)
+    cost_loss, cost_optim, cost_generator, cost_update = build_cost_update(cfg, cost, bank, assembler, device)
     policy_generator = torch.Generator().manual_seed(cfg.seed + 2)
-    cost_update = GCLCostUpdate(
-        cost_loss,
-        cost_optim,
-        bank,
-        assembler,
-        num_updates=cfg.num_cost_updates,
-        demo_batch_size=cfg.demo_batch_size,
-        sample_batch_size=cfg.sample_batch_size,
-        max_grad_norm=cfg.cost_max_grad_norm,
-        generator=cost_generator,
-    )
 
     # -- the sampler's reward r = −c − α log π (+ the absorbing tail on terminations), advantages, policy step ---
     reward_view_kwargs = {
@@ -256,6 +236,37 @@ def main(argv: list[str] | None = None) -> dict:
     return summary
 
 
+def build_cost_update(cfg, cost, bank, assembler, device) -> tuple:
+    """GCL's cost step from the recipe config, shared by both samplers: ``(loss, Adam, generator, update)``.
+
+    ``assembler`` cuts the PPO sampler's batches into trajectories (``None``: the iLQR sampler adds whole ones);
+    ``device`` is where the loss goes (``None``: left where ``cost`` is).
+    """
+    cost_loss = GCLCostLoss(
+        cost,
+        append_demos=cfg.append_demos,
+        lcr_weight=cfg.lcr_weight,
+        mono_weight=cfg.mono_weight,
+        mono_offset=cfg.mono_offset,
+    )
+    if device is not None:
+        to_device(cost_loss, device)
+    cost_optim = torch.optim.Adam(cost_loss.parameters(), lr=cfg.cost_lr, weight_decay=cfg.cost_weight_decay)
+    cost_generator = torch.Generator().manual_seed(cfg.seed + 1)
+    cost_update = GCLCostUpdate(
+        cost_loss,
+        cost_optim,
+        bank,
+        assembler,
+        num_updates=cfg.num_cost_updates,
+        demo_batch_size=cfg.demo_batch_size,
+        sample_batch_size=cfg.sample_batch_size,
+        max_grad_norm=cfg.cost_max_grad_norm,
+        generator=cost_generator,
+    )
+    return cost_loss, cost_optim, cost_generator, cost_update
+
+
 def cost_reward_recovery(cfg, cost, obs_norm, heldout, horizon: int) -> dict[str, float]:
     """Pearson/Spearman of −c_θ vs the env reward on held-out expert and random episodes (never trained on)."""
     sources = {}
@@ -288,26 +299,7 @@ def main_ilqr(cfg, run, argv, demos, obs_norm, heldout, meta, horizon, cost, cos
         demo_density=density if cfg.demo_density == "bc" else None,
         capacity=max(64, conditions * per_condition * iterations),
     )
-    cost_loss = GCLCostLoss(
-        cost,
-        append_demos=cfg.append_demos,
-        lcr_weight=cfg.lcr_weight,
-        mono_weight=cfg.mono_weight,
-        mono_offset=cfg.mono_offset,
-    )
-    cost_optim = torch.optim.Adam(cost_loss.parameters(), lr=cfg.cost_lr, weight_decay=cfg.cost_weight_decay)
-    cost_generator = torch.Generator().manual_seed(cfg.seed + 1)
-    cost_update = GCLCostUpdate(
-        cost_loss,
-        cost_optim,
-        bank,
-        None,
-        num_updates=cfg.num_cost_updates,
-        demo_batch_size=cfg.demo_batch_size,
-        sample_batch_size=cfg.sample_batch_size,
-        max_grad_norm=cfg.cost_max_grad_norm,
-        generator=cost_generator,
-    )
+    cost_loss, cost_optim, cost_generator, cost_update = build_cost_update(cfg, cost, bank, None, None)
 
     # -- the sampler: iLQR from the conditions, warm-started; first controls from the demos (BC) or zeros --------
     def guess_for(t):
