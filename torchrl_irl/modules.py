@@ -371,18 +371,28 @@ class TensorActor:
             self._affine_loc, self._affine_scale = (high + low) / 2, (high - low) / 2
         self._plain = self._plain_head()
 
+    def gaussian_head_unsupported(self) -> str | None:
+        """Why the actor is not a TanhNormal over ``(loc, scale)`` from ``Sequential(MLP,
+        AddStateIndependentNormalScale(scale_mapping="exp"))`` (``None`` if it is): the structure that the plain-tensor
+        sampling here, the written-out PPO gradients and the closed-form Fisher products assume."""
+        net = self.net
+        if not self.tanh_normal or self._dist_args != [("loc", 0), ("scale", 1)]:
+            return "the actor is not a TanhNormal over (loc, scale)"
+        if not (isinstance(net, nn.Sequential) and len(net) == 2):
+            return "the actor network is not Sequential(MLP, AddStateIndependentNormalScale)"
+        head = net[1]
+        if type(head).__name__ != "AddStateIndependentNormalScale" or head.scale_mapping != "exp":
+            return "the actor's scale is not AddStateIndependentNormalScale(scale_mapping='exp')"
+        return None
+
     def _plain_head(self) -> tuple[TanhMLP, nn.Module] | None:
         """``(mlp, scale head)`` when the network is ``Sequential(tanh MLP, AddStateIndependentNormalScale)``, as
         ``make_actor(..., activation="tanh", state_dependent_scale=False)`` builds: :meth:`sample` then calls the
         layers directly (the same ops as the modules, without their ``__call__`` overhead)."""
+        if self.gaussian_head_unsupported() is not None:
+            return None
         net = self.net
-        if not (self.tanh_normal and isinstance(net, nn.Sequential) and len(net) == 2):
-            return None
-        if [name for name, _ in self._dist_args] != ["loc", "scale"] or [i for _, i in self._dist_args] != [0, 1]:
-            return None
         head = net[1]
-        if type(head).__name__ != "AddStateIndependentNormalScale" or head.scale_mapping != "exp":
-            return None
         if head._forward_hooks or head._forward_pre_hooks or net._forward_hooks or net._forward_pre_hooks:
             return None
         return (TanhMLP(net[0]), head) if TanhMLP.unsupported(net[0]) is None else None

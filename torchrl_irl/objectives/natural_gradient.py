@@ -190,13 +190,10 @@ class GaussNewtonFisher:
     def unsupported(actor: TensorActor, params: Sequence[torch.Tensor]) -> str | None:
         """Why the closed form does not apply (``None`` if it does)."""
         net = actor.net
-        if not actor.tanh_normal or actor._dist_args != [("loc", 0), ("scale", 1)]:
-            return "the actor is not a TanhNormal over (loc, scale)"
-        if not (isinstance(net, torch.nn.Sequential) and len(net) == 2):
-            return "the actor network is not Sequential(MLP, AddStateIndependentNormalScale)"
+        reason = actor.gaussian_head_unsupported()
+        if reason is not None:
+            return reason
         head = net[1]
-        if type(head).__name__ != "AddStateIndependentNormalScale" or head.scale_mapping != "exp":
-            return "the actor's scale is not AddStateIndependentNormalScale(scale_mapping='exp')"
         reason = TanhMLP.unsupported(net[0])
         if reason is not None:
             return reason

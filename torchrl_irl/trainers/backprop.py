@@ -29,7 +29,6 @@ from __future__ import annotations
 import math
 
 import torch
-from tensordict.nn.distributions import AddStateIndependentNormalScale
 
 from torchrl_irl.modules import TanhMLP, TensorActor
 
@@ -142,13 +141,10 @@ class WrittenOutPPO:
     def unsupported(actor: TensorActor, critic_net: torch.nn.Module, params: list[torch.Tensor]) -> str | None:
         """Why the networks are not covered (``None`` if they are)."""
         net = actor.net
-        if not actor.tanh_normal or actor._dist_args != [("loc", 0), ("scale", 1)]:
-            return "the actor is not a TanhNormal over (loc, scale)"
-        if not (isinstance(net, torch.nn.Sequential) and len(net) == 2):
-            return "the actor network is not Sequential(MLP, AddStateIndependentNormalScale)"
+        reason = actor.gaussian_head_unsupported()
+        if reason is not None:
+            return reason
         head = net[1]
-        if type(head) is not AddStateIndependentNormalScale or head.scale_mapping != "exp":
-            return "the actor's scale is not AddStateIndependentNormalScale(scale_mapping='exp')"
         if not isinstance(head.state_independent_scale, torch.nn.Parameter) or head._forward_hooks:
             return "the actor's log-std is not a plain parameter"
         for what, mlp in (("actor", net[0]), ("critic", critic_net)):
