@@ -15,6 +15,7 @@ running. The evaluation is the recipe's: deterministic policy, env reward, ``eva
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
 import logging
 import os
@@ -42,6 +43,11 @@ def _args(a: argparse.Namespace) -> list[str]:
         f"buffer_size={min(a.total_frames, 1_000_000)}",
         f"eval_interval={a.eval_interval}",
         *MUJOCO,
+        *(
+            [f"stop_at_score={a.stop_at_score}", f"stop_patience={a.stop_patience}"]
+            if a.stop_at_score is not None
+            else []
+        ),
         *a.extra,
     ]
 
@@ -63,7 +69,8 @@ def _row(a: argparse.Namespace, run_dir: Path, load: list[float]) -> dict | None
         return None
     meta = load_metadata(a.env)
     args = _args(a)
-    finished = summary is not None and summary["env_steps"] >= a.total_frames
+    reached = summary is not None and bool(summary.get("stopped_at_target"))
+    finished = summary is not None and (summary["env_steps"] >= a.total_frames or reached)
     return {
         "env": a.env,
         "num_demos": a.num_demos,
@@ -72,6 +79,9 @@ def _row(a: argparse.Namespace, run_dir: Path, load: list[float]) -> dict | None
         "env_steps": int(summary["env_steps"] if finished else state["frames"]),
         "sac_steps": int(summary["sac_steps"] if finished else state["sac_steps"]),
         "finished": finished,
+        "stopped_at_target": reached,
+        "stop_at_score": a.stop_at_score,
+        "stop_patience": a.stop_patience,
         "eval_curve": summary["eval_curve"] if finished else state["eval_curve"],
         "final_normalized_score": summary["normalized_score"] if finished else None,
         "final_eval_return": summary["final_eval_return"] if finished else None,
@@ -92,12 +102,20 @@ def _steps_to(curve: list, threshold: float) -> int | None:
     return next((int(frames) for frames, _, score in curve if score >= threshold), None)
 
 
+def _status(r: dict) -> str:
+    if r.get("stopped_at_target"):
+        return f"stopped: {r['stop_patience']} evals ≥ {r['stop_at_score']:g}"
+    return "finished" if r["finished"] else "unfinished"
+
+
 def render(rows: list[dict]) -> str:
     lines = [
         "### DAC (off-policy adversarial imitation, SAC + absorbing states): env steps vs expert-normalised score",
         "",
         "Deterministic evaluation on the env reward during training (0 random, 1 the shipped expert). A run marked "
-        "*unfinished* stopped before its budget; its `continue` command resumes it bitwise (`resume=true`).",
+        "*unfinished* stopped before its budget; its `continue` command resumes it bitwise (`resume=true`). A run "
+        "*stopped* at its target (`stop_at_score`) ended early once that many evaluations in a row reached it; "
+        "its curve ends there.",
         "",
         "| env | demos | seed | expert return | env steps | SAC steps | best score | last score | env steps to 0.9 "
         "| wall s | status |",
@@ -111,7 +129,7 @@ def render(rows: list[dict]) -> str:
         lines.append(
             f"| {r['env']} | {r['num_demos']} | {r['seed']} | {r['expert_return_mean']:.0f} | {r['env_steps']} | "
             f"{r['sac_steps']} | {best:.2f} | {last:.2f} | {to if to is not None else '—'} | {r['wall_time_s']:.0f} | "
-            f"{'finished' if r['finished'] else 'unfinished'} |"
+            f"{_status(r)} |"
         )
     lines += ["", "Learning curves (env steps: score):", ""]
     for r in rows:
@@ -132,6 +150,10 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--total-frames", type=int, default=300_000)
     parser.add_argument("--eval-interval", type=int, default=10_000)
+    parser.add_argument(
+        "--stop-at-score", type=float, default=None, help="end a run once --stop-patience evals reach this score"
+    )
+    parser.add_argument("--stop-patience", type=int, default=2)
     parser.add_argument("--extra", nargs="*", default=[], help="more recipe overrides (key=value)")
     parser.add_argument("--render-only", action="store_true", help="render the raw JSON from the run as it is")
     a = parser.parse_args()
@@ -153,11 +175,14 @@ def main() -> None:
     row = _row(a, run_dir, [load_start, os.getloadavg()[0]])
     if row is None:
         raise SystemExit(f"no checkpoint in {run_dir}: nothing to render")
-    rows = json.loads(RAW.read_text()) if RAW.exists() else []
-    rows = [r for r in rows if (r["env"], r["num_demos"], r["seed"]) != (a.env, a.num_demos, a.seed)] + [row]
     RESULTS.mkdir(parents=True, exist_ok=True)
-    RAW.write_text(json.dumps(rows, indent=1) + "\n")
-    path = write_result("dac.md", render(rows))
+    with open(RESULTS / ".dac_raw.lock", "w") as lock:  # runs in parallel each add their row: one writer at a time
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        rows = json.loads(RAW.read_text()) if RAW.exists() else []
+        rows = [r for r in rows if (r["env"], r["num_demos"], r["seed"]) != (a.env, a.num_demos, a.seed)] + [row]
+        rows.sort(key=lambda r: (r["env"], r["num_demos"], r["seed"]))
+        RAW.write_text(json.dumps(rows, indent=1) + "\n")
+        path = write_result("dac.md", render(rows))
     logging.info("wrote %s and %s", RAW, path)
 
 

@@ -62,7 +62,10 @@ RAW = RESULTS / "defaults_raw.json"
 #: recipe -> {(key, value): keys unread while key == value}; the pair itself is dropped too (the run as measured
 #: before the key existed). Only for keys added after a row was measured.
 UNREAD_UNDER: dict[str, dict[tuple[str, object], tuple[str, ...]]] = {
-    "dac": {("discriminator", "gail"): ("state_only", "g_hidden_sizes", "h_hidden_sizes", "action_bound_eps")},
+    "dac": {
+        ("discriminator", "gail"): ("state_only", "g_hidden_sizes", "h_hidden_sizes", "action_bound_eps"),
+        ("stop_at_score", None): ("stop_patience",),
+    },
 }
 
 

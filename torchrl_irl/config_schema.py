@@ -68,12 +68,13 @@ NULLABLE: dict[str, str] = {
     "ilqr_temperature": "float",
     "ilqr_max_std": "float",
     "ilqr_init": "str",
+    "stop_at_score": "float",
 }
 # lists of names (not sizes)
 _STR_LISTS = {"resume_override"}
 _INT_AT_LEAST_1 = re.compile(
     r"^(num_(?!steps_initial$).*|total_frames|num_steps|frames_per_.*|.*_interval|.*batch_size|.*_epochs|"
-    r".*_episodes|.*_iters|subsample_every|horizon|grid_size|buffer_size|max_episode_steps)$"
+    r".*_episodes|.*_iters|subsample_every|horizon|grid_size|buffer_size|max_episode_steps|stop_patience)$"
 )
 _FLOAT_POSITIVE = re.compile(
     r"^(lr|(?!dual_lr$).*_lr|max_kl|clip_epsilon|damping|tau|noise_std|goal_radius|utd_ratio)$"

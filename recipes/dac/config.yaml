@@ -49,6 +49,8 @@ allow_variable_horizon: false  # without absorbing_state: accept terminations (s
 eval_interval: 2000
 eval_episodes: 5
 final_eval_episodes: 10
+stop_at_score: null      # end the run early once stop_patience evaluations in a row reach this normalised score
+stop_patience: 2
 # recipe conventions
 log_dir: runs
 run_name: null

@@ -319,3 +319,36 @@ def test_airl_shaping_into_and_in_the_absorbing_state():
     torch.testing.assert_close(pot[3], h_abs)  # ... the same state as the self-loop's, one potential
     torch.testing.assert_close(f[1], g[1] + 0.9 * h_abs - pot[1])
     torch.testing.assert_close(f[3], g[3] - 0.1 * h_abs)
+
+
+def test_stop_at_score_ends_the_run_after_patience_evaluations_in_a_row():
+    """Scores 0.5, 0.95, 0.8, 0.92, 0.93: one eval >= 0.9 is not enough, the 4th and 5th in a row end the run."""
+    trainer, _ = _tiny_run("Pendulum-v1", absorbing=True, frames=400)
+    scores = iter([0.5, 0.95, 0.8, 0.92, 0.93, 0.99, 0.99])
+    trainer.eval_fn = lambda: {"eval/return": 0.0, "eval/normalized_score": next(scores)}
+    trainer.eval_interval = 20  # = frames_per_batch: one evaluation per batch
+    trainer.stop_at_score, trainer.stop_patience = 0.9, 2
+    state = trainer.train()
+    assert [row[2] for row in state.eval_curve] == [0.5, 0.95, 0.8, 0.92, 0.93]
+    assert state.frames == 100 and trainer.reached_target()
+    trainer.stop_at_score = None  # without a target the same trainer runs its whole budget
+    trainer.eval_fn = lambda: {"eval/return": 0.0, "eval/normalized_score": 1.0}
+    assert trainer.train().frames == 400
+
+
+def test_stop_at_score_needs_an_evaluation():
+    trainer, _ = _tiny_run("Pendulum-v1", absorbing=True, frames=40)
+    kwargs = {k: getattr(trainer, k) for k in ("replay", "discriminator_update", "sac_update")}
+    with pytest.raises(ValueError, match="stop_at_score=0.9 needs an evaluation"):
+        DACTrainer(
+            trainer.collector,
+            **kwargs,
+            actor=trainer.actor_network,
+            warmup_actor=trainer.actor_network,
+            init_random_frames=0,
+            utd_ratio=1.0,
+            discriminator_every=1,
+            discriminator_batch_size=8,
+            absorbing=True,
+            stop_at_score=0.9,
+        )

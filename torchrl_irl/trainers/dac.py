@@ -131,6 +131,10 @@ class DACTrainer:
         utd_ratio: SAC steps per collected frame after the warm-up.
         discriminator_every: one discriminator step every this many SAC steps.
         discriminator_batch_size: agent rows per discriminator step.
+        stop_at_score: end the run before ``total_frames`` once the last ``stop_patience`` evaluations all reached
+            this expert-normalised score (``None``: run the whole budget). Read from the evaluation curve, so a
+            resumed run that had already reached it stops at once.
+        stop_patience: consecutive evaluations at or above ``stop_at_score`` that end the run.
         state, eval_fn, eval_interval, log_fn, checkpoint_fn, progress, total_frames: as for
             :class:`~torchrl_irl.trainers.adversarial.AdversarialTrainer`.
         device: the learner's device (``None`` or the CPU: nothing moves). The collector's batches come back to the
@@ -162,7 +166,14 @@ class DACTrainer:
         progress: bool = True,
         total_frames: int | None = None,
         device: torch.device | str | None = None,
+        stop_at_score: float | None = None,
+        stop_patience: int = 2,
     ) -> None:
+        if stop_at_score is not None and (eval_fn is None or not eval_interval or stop_patience < 1):
+            raise ValueError(
+                f"stop_at_score={stop_at_score} needs an evaluation (eval_fn and eval_interval) and stop_patience >= "
+                f"1, got eval_interval={eval_interval}, stop_patience={stop_patience}."
+            )
         if utd_ratio <= 0 or discriminator_every < 1 or init_random_frames < 0:
             raise ValueError(
                 f"utd_ratio > 0, discriminator_every >= 1 and init_random_frames >= 0 expected, got {utd_ratio}, "
@@ -188,6 +199,15 @@ class DACTrainer:
         self.total_frames = total_frames
         self.device = None if device is None or torch.device(device).type == "cpu" else torch.device(device)
         self._device_checked = False
+        self.stop_at_score = None if stop_at_score is None else float(stop_at_score)
+        self.stop_patience = int(stop_patience)
+
+    def reached_target(self) -> bool:
+        """Whether the last ``stop_patience`` evaluations all scored at least ``stop_at_score``."""
+        if self.stop_at_score is None:
+            return False
+        last = self.state.eval_curve[-self.stop_patience :]
+        return len(last) == self.stop_patience and all(row[2] >= self.stop_at_score for row in last)
 
     def steps_due(self, frames: int) -> int:
         """SAC steps owed after ``frames`` collected frames: ``⌊(frames − init_random_frames) · utd_ratio⌋``."""
@@ -235,7 +255,7 @@ class DACTrainer:
         next_eval = (st.frames // self.eval_interval + 1) * self.eval_interval if self.eval_interval else None
         evaluated_at = None
         t_start = time.perf_counter() - st.wall_time_s
-        while collector.total_frames < 0 or collector.frames < collector.total_frames:
+        while (collector.total_frames < 0 or collector.frames < collector.total_frames) and not self.reached_target():
             t_iter = time.perf_counter()
             collector.actor = self._warmup if st.frames < self.init_random_frames else self._policy
             batch = collector.next_batch()
@@ -259,7 +279,15 @@ class DACTrainer:
             pbar.update(n)
             if "eval/normalized_score" in metrics:
                 pbar.set_postfix(score=f"{metrics['eval/normalized_score']:.2f}")
-        if self.eval_fn is not None and evaluated_at != st.frames and st.frames > 0:
+        if self.reached_target():
+            logger.info(
+                "dac: the last %d evaluations reached %.2f: stopping at %d env steps (budget %s)",
+                self.stop_patience,
+                self.stop_at_score,
+                st.frames,
+                self.total_frames,
+            )
+        elif self.eval_fn is not None and evaluated_at != st.frames and st.frames > 0:
             metrics = {}
             self._evaluate(metrics)
             if self.log_fn is not None:
@@ -319,6 +347,11 @@ def run_dac(
         ValueError: a non-gymnasium env id (the lean collector steps gymnasium envs only), or a resume whose
             observation statistics differ from the demos selected now.
     """
+    if cfg.stop_at_score is not None and meta is None:
+        raise ValueError(
+            f"stop_at_score={cfg.stop_at_score}: the score is expert-normalised, and these demos carry no expert and "
+            "random returns (metadata.json); set stop_at_score=null or use demos with metadata."
+        )
     if parse_env_id(cfg.env)[0] != "gym":
         raise ValueError(f"dac: env={cfg.env!r} is not a gymnasium id; this recipe collects with the lean collector.")
     collector = GymVectorCollector(
@@ -400,6 +433,8 @@ def run_dac(
         progress=cfg.progress,
         total_frames=cfg.total_frames,
         device=module_device(actor),
+        stop_at_score=cfg.stop_at_score,
+        stop_patience=cfg.stop_patience,
     )
     trainer.train()
     collector.shutdown()
@@ -427,6 +462,8 @@ def run_dac(
         "expert_return_mean": meta["expert_return_mean"] if meta is not None else None,
         "random_return_mean": meta["random_return_mean"] if meta is not None else None,
         "eval_curve": state.eval_curve,
+        "stop_at_score": cfg.stop_at_score,
+        "stopped_at_target": trainer.reached_target(),
         "wall_time_s": state.wall_time_s,
         "env_steps_per_s": state.frames / max(state.wall_time_s, 1e-9),
         "saw_termination": state.saw_termination,
