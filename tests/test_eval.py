@@ -58,8 +58,9 @@ def test_batched_is_seeded_and_reusable():
     a = ev(actor, num_episodes=4, seed=3)
     b = ev(actor, num_episodes=2, seed=3)
     c = ev(actor, num_episodes=4, seed=4)
-    assert a.returns[:2] == b.returns
-    assert a.returns != c.returns
+    # the same episodes; only float32 rounding may differ, since a batch of 4 and of 2 can take other matmul kernels
+    assert a.returns[:2] == pytest.approx(b.returns, rel=1e-6)
+    assert a.returns != pytest.approx(c.returns, rel=1e-3)
     ev.close()
 
 
@@ -90,3 +91,17 @@ def test_dm_control_falls_back_to_rollouts():
     assert res.lengths == [20, 20]
     assert all(math.isfinite(r) for r in res.returns)  # r == r would pass on inf
     ev.close()
+
+
+def test_random_baseline_is_seeded_and_leaves_the_global_rng_alone():
+    """evaluate(None, seed=s): the same seed gives the same random return, whatever the global RNG was."""
+    env = make_env("Pendulum-v1")
+    torch.manual_seed(1)
+    a = evaluate(None, env, num_episodes=2, seed=5)
+    after = torch.rand(3)
+    torch.manual_seed(2)
+    b = evaluate(None, env, num_episodes=2, seed=5)
+    assert a.returns == b.returns
+    torch.manual_seed(1)
+    assert torch.equal(torch.rand(3), after)  # the caller's stream did not move
+    assert evaluate(None, env, num_episodes=2, seed=6).returns != a.returns

@@ -79,14 +79,26 @@ def evaluate(
 ) -> EvalResult:
     """Run ``num_episodes`` full episodes and return their (undiscounted, env-reward) returns.
 
-    ``policy=None`` acts uniformly at random (the random baseline of the normalised score). Episodes end on
-    termination *or* truncation (the env's time limit), never cut early by ``max_steps`` unless the env has
-    no time limit of its own.
+    ``policy=None`` acts uniformly at random (the random baseline of the normalised score); with ``seed`` those
+    actions come from torch's generator seeded with ``seed`` inside a forked RNG, so the baseline is reproducible
+    and the caller's random stream is left as it was. Episodes end on termination *or* truncation (the env's time
+    limit), never cut early by ``max_steps`` unless the env has no time limit of its own.
     """
     if num_episodes < 1:
         raise ValueError(f"num_episodes: expected >= 1, got {num_episodes}.")
     if seed is not None:
         env.set_seed(seed)
+    if policy is None and seed is not None:
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            return evaluate(
+                None,
+                env,
+                num_episodes=num_episodes,
+                max_steps=max_steps,
+                exploration=exploration,
+                reward_key=reward_key,
+            )
     returns, lengths = [], []
     with set_exploration_type(exploration):
         for _ in range(num_episodes):

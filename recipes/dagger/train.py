@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> dict:
         )
         max_steps = probe_env.horizon
     else:
-        meta = load_metadata(cfg.env, cfg.demo_root)
+        meta = load_metadata(cfg.env, cfg.demo_root, scoring=True)
         probe_env = make_env(cfg.env)
         expert = load_expert(cfg.env, root=cfg.demo_root, env=probe_env)
         # D_0: the shipped demos or the user's own (demo_path=); the labelling expert's returns score the learner

@@ -185,7 +185,7 @@ def main(argv: list[str]) -> dict:
     score, expert = None, None
     if not cfg.dynamics:  # the shipped expert is a reference for the unchanged env only
         try:
-            meta = load_metadata(cfg.env)
+            meta = load_metadata(cfg.env, scoring=True)
         except FileNotFoundError:
             meta = None
         if meta is not None:

@@ -133,5 +133,12 @@ def test_demo_source_layout(rollouts, tmp_path):
     write_manifest(plain)  # a user who trusts the file they wrote by hand
     with pytest.raises(ValueError, match=r"random_return_mean"):
         load_demo_source("Pendulum-v1", demo_path=plain)
+    # an expert no better than random cannot score a run: refused when saved, and when loaded (file edited by hand)
+    with pytest.raises(ValueError, match=r"expert_return_mean=-1300.0 must exceed random_return_mean=-1200.0"):
+        save_demos(rollouts, tmp_path / "bad", metadata={"expert_return_mean": -1300.0, "random_return_mean": -1200.0})
+    (plain / "metadata.json").write_text('{"expert_return_mean": -1200.0, "random_return_mean": -1200.0}')
+    write_manifest(plain)
+    with pytest.raises(ValueError, match=r"metadata.json: expert_return_mean=-1200.0 must exceed random_return_mean"):
+        load_demo_source("Pendulum-v1", demo_path=plain)
     with pytest.raises(FileNotFoundError, match=r"no demonstration set at"):
         load_demo_source("Pendulum-v1", demo_path=tmp_path / "nothing")

@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 import torch
 from torchrl.envs import ExplorationType, set_exploration_type
 
@@ -74,10 +75,16 @@ def test_ppo_expert_recipe_smoke(recipe, tmp_path):
 
 
 def test_expert_exports_where_the_recipes_look(recipe, tmp_path, monkeypatch):
-    """An expert trained from another working directory lands in the root the recipes read; GAIL and BC run on it."""
+    """An expert trained from another working directory lands in the root the recipes read; GAIL and BC run on it.
+
+    300 frames make no expert: one no better than random is refused up front, naming its metadata file under that
+    root (not at the first evaluation, mid-run). The returns are set by hand (manifest rewritten) so that the test
+    does not hang on which side of random a 300-frame policy lands.
+    """
     from tests.recipes._adversarial import TINY as ADV_TINY
     from tests.recipes.test_bc_recipe import TINY as BC_TINY
     from torchrl_irl.data import assets_dir
+    from torchrl_irl.integrity import write_manifest
 
     root = tmp_path / "my_assets"
     monkeypatch.setenv("TORCHRL_IRL_ASSETS", str(root))
@@ -86,9 +93,20 @@ def test_expert_exports_where_the_recipes_look(recipe, tmp_path, monkeypatch):
     summary = recipe("expert").main(["env=Pendulum-v1", f"log_dir={tmp_path}", *TINY, "total_frames=300"])
     assert summary["export_root"] == str(root.resolve()) and (root / "Pendulum-v1" / "metadata.json").exists()
     assert not (tmp_path / "assets").exists()
-    gail = recipe("gail").main(
-        [*ADV_TINY, "num_demos=2", "discriminator_hidden_sizes=[16]", "total_frames=256", f"log_dir={tmp_path}"]
-    )
+    gail_args = [*ADV_TINY, "num_demos=2", "discriminator_hidden_sizes=[16]", "total_frames=256", f"log_dir={tmp_path}"]
+    meta_file = root / "Pendulum-v1" / "metadata.json"
+    meta = json.loads(meta_file.read_text())
+
+    def set_random_return(value: float) -> None:
+        meta["random_return_mean"] = value
+        meta_file.write_text(json.dumps(meta))
+        write_manifest(root / "Pendulum-v1", ignore=("demos",))
+
+    set_random_return(meta["expert_return_mean"])  # no better than random (what 300 frames usually give)
+    with pytest.raises(ValueError, match=f"{meta_file}: expert_return_mean=.* must exceed random_return_mean"):
+        recipe("gail").main(gail_args)
+    set_random_return(meta["expert_return_mean"] - 100.0)
+    gail = recipe("gail").main(gail_args)
     assert gail["demo_transitions"] == 400 and gail["expert_return_mean"] == summary["expert_return_mean"]
     bc = [a for a in BC_TINY if not a.startswith("num_demos=")]
     out = recipe("bc").main([*bc, "num_demos=2", "val_fraction=0.5", "num_steps=50", f"log_dir={tmp_path}"])

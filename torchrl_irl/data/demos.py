@@ -173,6 +173,12 @@ def save_demos(
                 f"metadata for {path}: keys {missing} missing; expected expert_return_mean and random_return_mean "
                 "(the returns that score 1 and 0), or metadata=None to report raw returns."
             )
+        if not float(metadata["expert_return_mean"]) > float(metadata["random_return_mean"]):
+            raise ValueError(
+                f"metadata for {path}: expert_return_mean={metadata['expert_return_mean']} must exceed "
+                f"random_return_mean={metadata['random_return_mean']} (the returns that score 1 and 0); pass the "
+                "expert's and a random policy's mean returns, or metadata=None to report raw returns."
+            )
     demos = to_demos(demos, drop_incomplete=drop_incomplete, source=str(path))
     if validate:
         demos = validate_demos(demos, source=str(path))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 import platform
 import tempfile
@@ -73,6 +74,24 @@ def _read_metadata(path: Path) -> dict[str, Any]:
     return meta
 
 
+def _check_scoring_returns(meta: dict[str, Any], path: Path) -> None:
+    """Refuse metadata whose expert is no better than random: it scores every run by dividing by ``E - R <= 0``.
+
+    Found at load, not at a run's first evaluation (where :func:`~torchrl_irl.eval.normalized_score` would stop a
+    recipe mid-run); typically an expert exported after too few frames.
+    """
+    expert, rnd = meta.get("expert_return_mean"), meta.get("random_return_mean")
+    if expert is None or rnd is None:
+        return
+    if not (math.isfinite(expert) and math.isfinite(rnd) and expert > rnd):
+        raise ValueError(
+            f"{path}: expert_return_mean={expert} must exceed random_return_mean={rnd} (the returns that score 1 and "
+            "0): this expert is no better than acting at random, so no run can be scored against it. Train it "
+            f"longer (python recipes/expert/train.py env={meta.get('env_id', '<env>')} total_frames=...) or, for "
+            "your own demos, fix or remove metadata.json."
+        )
+
+
 def _unknown_env_id(env_id: str) -> str:
     """``"<why gymnasium does not know env_id>. "`` or ``""`` (a missing expert of a real env is another fix)."""
     try:
@@ -82,7 +101,7 @@ def _unknown_env_id(env_id: str) -> str:
     return ""
 
 
-def load_metadata(env_id: str, root: str | os.PathLike | None = None) -> dict[str, Any]:
+def load_metadata(env_id: str, root: str | os.PathLike | None = None, *, scoring: bool = False) -> dict[str, Any]:
     """The metadata of the expert for ``env_id`` under ``root`` (default :func:`assets_dir`), as a dict.
 
     Keys: ``expert_return_mean`` / ``expert_return_std`` (deterministic episodes) and ``random_return_mean``
@@ -90,8 +109,12 @@ def load_metadata(env_id: str, root: str | os.PathLike | None = None) -> dict[st
     ``demo_return_mean``, ``spec`` (observation / action specs), ``arch``, ``algo``, ``seed``, ``frames``,
     ``command`` (reproduces the expert), ``versions``, ``wall_time_s``.
 
+    ``scoring=True`` (what the recipes ask, since they score runs against it) also refuses an expert no better than
+    random (``expert_return_mean <= random_return_mean``), up front rather than at a run's first evaluation.
+
     Raises:
         FileNotFoundError: no expert for ``env_id`` under ``root`` (the message lists those there and the fix).
+        ValueError: with ``scoring``, an expert whose return does not exceed the random return.
 
     Examples:
         >>> meta = load_metadata("Pendulum-v1")
@@ -108,7 +131,10 @@ def load_metadata(env_id: str, root: str | os.PathLike | None = None) -> dict[st
             "that root); for your own demonstrations without an expert use demo_path=<dir> (README 'Your own "
             "demonstrations')."
         )
-    return _read_metadata(path)
+    meta = _read_metadata(path)
+    if scoring:
+        _check_scoring_returns(meta, path)
+    return meta
 
 
 def _build_actor(meta: dict[str, Any], env) -> ProbabilisticActor:
@@ -176,10 +202,11 @@ def load_demo_source(
 
     Raises:
         FileNotFoundError: no demos at ``demo_path`` (or no shipped expert for ``env_id``).
-        ValueError: ``metadata.json`` lacks a return, or ``demo_spec.json`` names another env.
+        ValueError: ``metadata.json`` lacks a return or its expert return does not exceed the random return, or
+            ``demo_spec.json`` names another env.
     """
     if demo_path is None:
-        return load_expert_demos(env_id, root=root), load_metadata(env_id, root)
+        return load_expert_demos(env_id, root=root), load_metadata(env_id, root, scoring=True)
     path = Path(demo_path)
     demos = load_demos(path)
     spec = load_demo_spec(path)
@@ -204,6 +231,7 @@ def load_demo_source(
             f"{meta_file}: keys {missing} missing; expected expert_return_mean and random_return_mean (the returns "
             "that score 1 and 0), or remove the file to report raw returns."
         )
+    _check_scoring_returns(meta, meta_file)
     return demos, meta
 
 
@@ -286,4 +314,12 @@ def export_expert(
     logger.info(
         "exported expert %s: return %.1f ± %.1f (random %.1f)", env_id, res.mean_return, res.std_return, rnd.mean_return
     )
+    if not res.mean_return > rnd.mean_return:
+        logger.warning(
+            "exported expert %s scores %.1f, no better than random (%.1f): the recipes refuse it until it is "
+            "trained longer.",
+            env_id,
+            res.mean_return,
+            rnd.mean_return,
+        )
     return meta
