@@ -2,6 +2,7 @@
 
     python benchmarks/dac.py --env HalfCheetah-v5 --num-demos 4 --seed 0 --total-frames 300000
     python benchmarks/dac.py --env HalfCheetah-v5 --num-demos 4 --seed 0 --total-frames 300000 --render-only
+    python benchmarks/dac.py --rerender     # dac.md from the raw JSON alone (rows from several machines/worktrees)
 
 Runs (or continues: ``resume=true`` when the run directory holds a checkpoint) one seeded run of
 ``recipes/dac/train.py`` under ``runs/benchmarks/``, then writes the raw JSON (``benchmarks/results/dac_raw.json``:
@@ -143,6 +144,135 @@ def render(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: the on-policy runs DAC is compared with: (label, raw JSON, filter on a row)
+ON_POLICY = [
+    ("GAIL-TRPO", "adversarial_{env}_raw.json", {"algo": "gail", "policy_optimizer": "trpo"}),
+    ("GAIL-PPO", "adversarial_{env}_raw.json", {"algo": "gail", "policy_optimizer": "ppo"}),
+    ("GAIL-PPO gp=10", "adversarial_{env}_gp_raw.json", {"algo": "gail", "policy_optimizer": "ppo"}),
+    ("AIRL-TRPO", "adversarial_{env}_raw.json", {"algo": "airl", "policy_optimizer": "trpo"}),
+    ("AIRL-PPO", "adversarial_{env}_raw.json", {"algo": "airl", "policy_optimizer": "ppo"}),
+]
+
+
+def _to_cell(steps: list[int | None], seen: list[int]) -> str:
+    return ", ".join(
+        f"{s // 1000}k" if s is not None else f"not by {n // 1000}k" for s, n in zip(steps, seen, strict=True)
+    )
+
+
+def render_comparison(rows: list[dict], threshold: float = 0.9) -> str:
+    """DAC's env steps to ``threshold`` beside the on-policy GAIL/AIRL runs of ``benchmarks/adversarial.py``.
+
+    Each on-policy run was evaluated every 100k env steps, so its steps-to-threshold is a multiple of 100k (an
+    upper bound on the true crossing); its wall-clock to the threshold is estimated from its own steady throughput
+    (``steps / env_steps_per_s``). DAC's wall-clock is the whole run's (random warm-up, evaluations included).
+    """
+    lines = [
+        f"#### Env steps to {threshold} expert-normalised: DAC vs on-policy GAIL/AIRL (same demos, per seed)",
+        "",
+        "| env | demos | method | seeds | env steps to 0.9, per seed | wall-clock | source |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    cells = sorted({(r["env"], r["num_demos"]) for r in rows})
+    for env, demos in cells:
+        dac = sorted((r for r in rows if (r["env"], r["num_demos"]) == (env, demos)), key=lambda r: r["seed"])
+        steps = [_steps_to(r["eval_curve"], threshold) for r in dac]
+        wall = ", ".join(f"{r['wall_time_s'] / 60:.0f} min ({r['env_steps'] // 1000}k steps)" for r in dac)
+        machines = sorted({r["machine"].split(",")[0] for r in dac})
+        lines.append(
+            f"| {env} | {demos} | DAC | {', '.join(str(r['seed']) for r in dac)} | "
+            f"{_to_cell(steps, [r['env_steps'] for r in dac])} | {wall} | this table ({'; '.join(machines)}) |"
+        )
+        short = env.split("-")[0].lower()
+        for label, name, match in ON_POLICY:
+            path = RESULTS / name.format(env=short)
+            if not path.exists():
+                continue
+            runs = [
+                r
+                for r in json.loads(path.read_text())
+                if r["num_demos"] == demos and all(r.get(k) == v for k, v in match.items())
+            ]
+            runs.sort(key=lambda r: r["seed"])
+            if not runs:
+                continue
+            on = [_steps_to(r["eval_curve"], threshold) for r in runs]
+            est = ", ".join(
+                f"≈{s / r['env_steps_per_s'] / 60:.1f} min" if s is not None else "—"
+                for s, r in zip(on, runs, strict=True)
+            )
+            commits = sorted({r.get("bench_commit", "") for r in runs} - {""})
+            lines.append(
+                f"| {env} | {demos} | {label} | {', '.join(str(r['seed']) for r in runs)} | "
+                f"{_to_cell(on, [r['env_steps'] for r in runs])} | {est} | `{name.format(env=short)}`"
+                f"{' (commit ' + ', '.join(commits) + ')' if commits else ''} |"
+            )
+    lines += [
+        "",
+        "The on-policy rows were evaluated every 100k env steps (their steps to 0.9 are upper bounds at that "
+        "resolution) and ran in earlier sessions on the Intel Xeon 2-core machine; DAC's ran here, evaluated every "
+        "5k. Env steps compare across machines; wall-clock does so only roughly.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def _on_policy_runs(env: str, demos: int) -> list[tuple[str, list[dict]]]:
+    out = []
+    for label, name, match in ON_POLICY:
+        path = RESULTS / name.format(env=env.split("-")[0].lower())
+        if path.exists():
+            runs = [
+                r
+                for r in json.loads(path.read_text())
+                if r["num_demos"] == demos and all(r.get(k) == v for k, v in match.items())
+            ]
+            if runs:
+                out.append((label, sorted(runs, key=lambda r: r["seed"])))
+    return out
+
+
+def plot(rows: list[dict], path: Path) -> Path | None:
+    """Score vs env steps (log scale): each DAC seed, and the seed-mean curve of each on-policy method."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        logging.warning("matplotlib not installed: no learning-curve plot (pip install matplotlib).")
+        return None
+    cells = sorted({(r["env"], r["num_demos"]) for r in rows})
+    fig, axes = plt.subplots(1, len(cells), figsize=(5 * len(cells), 4), squeeze=False)
+    for ax, (env, demos) in zip(axes[0], cells, strict=True):
+        for r in sorted(rows, key=lambda r: r["seed"]):
+            if (r["env"], r["num_demos"]) == (env, demos) and r["eval_curve"]:
+                xs, _, ys = zip(*r["eval_curve"], strict=True)
+                ax.plot(xs, ys, color="C0", lw=1.2, alpha=0.8, label="DAC (each seed)" if r["seed"] == 0 else None)
+        for i, (label, runs) in enumerate(_on_policy_runs(env, demos)):
+            curves = [r["eval_curve"] for r in runs]
+            n = min(len(c) for c in curves)
+            xs = [curves[0][k][0] for k in range(n)]
+            ys = [sum(c[k][2] for c in curves) / len(curves) for k in range(n)]
+            ax.plot(xs, ys, color=f"C{i + 1}", lw=1, ls="--", label=f"{label} ({len(runs)}-seed mean)")
+        ax.axhline(1.0, color="grey", lw=0.8, ls="--")
+        ax.axhline(0.9, color="grey", lw=0.5, ls=":")
+        ax.set_xscale("log")
+        ax.set_title(f"{env}, {demos} demos")
+        ax.set_xlabel("env steps (log)")
+        ax.set_ylabel("expert-normalised score")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def render_all(rows: list[dict]) -> Path:
+    png = plot(rows, RESULTS / "dac.png")
+    picture = f"\n![DAC vs on-policy learning curves]({png.name})\n" if png else ""
+    return write_result("dac.md", render(rows) + "\n" + render_comparison(rows) + picture)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="HalfCheetah-v5")
@@ -156,9 +286,16 @@ def main() -> None:
     parser.add_argument("--stop-patience", type=int, default=2)
     parser.add_argument("--extra", nargs="*", default=[], help="more recipe overrides (key=value)")
     parser.add_argument("--render-only", action="store_true", help="render the raw JSON from the run as it is")
+    parser.add_argument(
+        "--rerender", action="store_true", help="re-render dac.md from benchmarks/results/dac_raw.json alone"
+    )
     a = parser.parse_args()
     a.argv = [x for x in sys.argv[1:] if x != "--render-only"]
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    if a.rerender:
+        rows = json.loads(RAW.read_text())
+        logging.info("wrote %s", render_all(rows))
+        return
     log_dir = ROOT / "runs" / "benchmarks"
     name = _run_name(a.env, a.num_demos, a.seed)
     run_dir = log_dir / name
@@ -182,7 +319,7 @@ def main() -> None:
         rows = [r for r in rows if (r["env"], r["num_demos"], r["seed"]) != (a.env, a.num_demos, a.seed)] + [row]
         rows.sort(key=lambda r: (r["env"], r["num_demos"], r["seed"]))
         RAW.write_text(json.dumps(rows, indent=1) + "\n")
-        path = write_result("dac.md", render(rows))
+        path = render_all(rows)
     logging.info("wrote %s and %s", RAW, path)
 
 
