@@ -91,3 +91,22 @@ def raw_gym_steps_per_s(env_id: str, steps: int = 3000) -> tuple[float, float]:
         if term or trunc:
             env.reset()
     return steps / (time.perf_counter() - t), steps / (time.process_time() - c)
+
+
+def seed_mean_curve(summaries: list[dict]) -> list[list[float]]:
+    """Mean expert-normalised evaluation score over seeds at each evaluation step they share."""
+    by_step: dict[int, list[float]] = {}
+    for s in summaries:
+        for frames, _, score in s["eval_curve"]:
+            by_step.setdefault(int(frames), []).append(score)
+    return [[f, sum(v) / len(v)] for f, v in sorted(by_step.items()) if len(v) == len(summaries)]
+
+
+def score_axes(ax, title: str, *, xlabel: str = "env steps", ylabel: str = "expert-normalised score") -> None:
+    """The learning-curve axes of the benchmarks: the expert (1.0) and the 0.9 target as grey lines, labels, legend."""
+    ax.axhline(1.0, color="grey", lw=0.8, ls="--")
+    ax.axhline(0.9, color="grey", lw=0.5, ls=":")
+    ax.set_title(title)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=7)

@@ -29,7 +29,7 @@ import time
 from collections import Counter, defaultdict
 from pathlib import Path
 
-from _common import _START_COMMIT, RESULTS, load_recipe, mean_std, stamp, write_result
+from _common import _START_COMMIT, RESULTS, load_recipe, mean_std, score_axes, seed_mean_curve, stamp, write_result
 
 from torchrl_irl.data import available_experts
 
@@ -72,15 +72,6 @@ def first_reaching(curve: list[list[float]], threshold: float) -> int | None:
     return None
 
 
-def seed_mean_curve(summaries: list[dict]) -> list[list[float]]:
-    """Mean expert-normalised evaluation score over seeds at each evaluation step they share."""
-    by_step: dict[int, list[float]] = defaultdict(list)
-    for s in summaries:
-        for frames, _, score in s["eval_curve"]:
-            by_step[int(frames)].append(score)
-    return [[f, sum(v) / len(v)] for f, v in sorted(by_step.items()) if len(v) == len(summaries)]
-
-
 def plot(groups: dict[tuple, list[dict]], path: Path) -> Path | None:
     try:
         import matplotlib
@@ -100,12 +91,7 @@ def plot(groups: dict[tuple, list[dict]], path: Path) -> Path | None:
             if curve:
                 xs, ys = zip(*curve, strict=True)
                 ax.plot(xs, ys, label=f"{algo.upper()}-{optimizer.upper()}, {demos} demos ({len(summaries)} seeds)")
-        ax.axhline(1.0, color="grey", lw=0.8, ls="--")
-        ax.axhline(0.9, color="grey", lw=0.5, ls=":")
-        ax.set_title(env)
-        ax.set_xlabel("env steps")
-        ax.set_ylabel("expert-normalised score (deterministic eval)")
-        ax.legend(fontsize=7)
+        score_axes(ax, env, ylabel="expert-normalised score (deterministic eval)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

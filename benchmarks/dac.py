@@ -24,7 +24,7 @@ import sys
 import time
 from pathlib import Path
 
-from _common import RESULTS, ROOT, commit, load_recipe, machine, stamp, write_result
+from _common import RESULTS, ROOT, commit, load_recipe, machine, score_axes, seed_mean_curve, stamp, write_result
 
 RAW = RESULTS / "dac_raw.json"
 #: the recipe's settings for the MuJoCo runs (the config's defaults are sized for Pendulum's fast check)
@@ -138,9 +138,11 @@ def render(rows: list[dict]) -> str:
         lines.append(f"- {r['env']} demos {r['num_demos']} seed {r['seed']}: {points or 'no evaluation yet'}")
     lines += ["", "Commands:", ""]
     for r in rows:
-        lines.append(f"- run: `{r['command']}`; continue: `{r['continue_command']}` (commit `{r['commit']}`)")
+        lines.append(
+            f"- run: `{r['command']}`; continue: `{r['continue_command']}` (commit `{r['commit']}`, {r['machine'].split(',')[0]})"
+        )
     loads = ", ".join(f"{r['load_average_1min'][0]:.1f} → {r['load_average_1min'][1]:.1f}" for r in rows)
-    lines += ["", f"Load average (1 min, start → end of the last session): {loads}.", "", stamp()]
+    lines += ["", f"Load average (1 min, start → end of the last session): {loads}.", "", "Rendered at " + stamp()]
     return "\n".join(lines) + "\n"
 
 
@@ -249,18 +251,10 @@ def plot(rows: list[dict], path: Path) -> Path | None:
                 xs, _, ys = zip(*r["eval_curve"], strict=True)
                 ax.plot(xs, ys, color="C0", lw=1.2, alpha=0.8, label="DAC (each seed)" if r["seed"] == 0 else None)
         for i, (label, runs) in enumerate(_on_policy_runs(env, demos)):
-            curves = [r["eval_curve"] for r in runs]
-            n = min(len(c) for c in curves)
-            xs = [curves[0][k][0] for k in range(n)]
-            ys = [sum(c[k][2] for c in curves) / len(curves) for k in range(n)]
+            xs, ys = zip(*seed_mean_curve(runs), strict=True)
             ax.plot(xs, ys, color=f"C{i + 1}", lw=1, ls="--", label=f"{label} ({len(runs)}-seed mean)")
-        ax.axhline(1.0, color="grey", lw=0.8, ls="--")
-        ax.axhline(0.9, color="grey", lw=0.5, ls=":")
         ax.set_xscale("log")
-        ax.set_title(f"{env}, {demos} demos")
-        ax.set_xlabel("env steps (log)")
-        ax.set_ylabel("expert-normalised score")
-        ax.legend(fontsize=7)
+        score_axes(ax, f"{env}, {demos} demos", xlabel="env steps (log)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
