@@ -151,6 +151,9 @@ def main(argv: list[str] | None = None) -> dict:
         "gradient_penalty_coeff": cfg.gradient_penalty_coeff,
         "entropy_coeff": cfg.discriminator_entropy_coeff,
         "generator": disc_generator,
+        # the penalty's smoothness prior covers real states: the absorbing rows and indicator stay out of it
+        "penalty_skip_key": ABSORBING_KEY,
+        "penalty_indicator_key": DAC_OBS_KEY,
     }
     if airl:  # log π of the live actor, recomputed per batch on both sides; 0 in the absorbing state
         disc_loss = AIRLDiscriminatorLoss(

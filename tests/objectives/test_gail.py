@@ -277,3 +277,45 @@ def test_out_keys_match_the_output():
         loss = _loss(**kwargs)
         assert set(loss(gail_input()).keys()) == set(loss.out_keys)
     assert ("agent", "observation") in _loss().in_keys
+
+
+def test_gradient_penalty_leaves_the_absorbing_state_out():
+    """DAC: absorbing rows are not paired, and the indicator (last feature) is not in the penalised norm.
+
+    A linear discriminator ``w·[obs, indicator] + v·action``: the penalty is ``(‖w_obs, v‖ − 1)²``, whatever the
+    indicator's weight, and an absorbing agent row never appears in a mixed input.
+    """
+    seen = []
+
+    class Probe(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.net = nn.Linear(OBS + 1 + ACT, 1)
+
+        def forward(self, obs, act):
+            seen.append(obs.detach())
+            return self.net(torch.cat([obs, act], -1))
+
+    disc = TensorDictModule(Probe(), in_keys=["observation_dac", "action"], out_keys=["logits_expert_is_high"])
+    kwargs = {"gradient_penalty_coeff": 1.0, "generator": torch.Generator().manual_seed(0)}
+    loss = GAILDiscriminatorLoss(disc, penalty_skip_key="absorbing", penalty_indicator_key="observation_dac", **kwargs)
+    plain = GAILDiscriminatorLoss(disc, **kwargs)
+    with torch.no_grad():
+        disc.module.net.weight[0, OBS] = 50.0  # the indicator's weight: s_a may be priced far below any real state
+    n = 8
+    flag = torch.zeros(n, 1, dtype=torch.bool)
+    expert = TensorDict(
+        {"observation_dac": torch.cat([torch.ones(n, OBS), torch.zeros(n, 1)], -1), "action": torch.ones(n, ACT)},
+        [n],
+    )
+    agent = expert.apply(torch.neg)
+    expert["absorbing"], agent["absorbing"] = flag, flag.clone()
+    agent["absorbing"][:3] = True
+    agent["observation_dac"][:3] = torch.cat([torch.zeros(3, OBS), torch.ones(3, 1)], -1)
+    td = TensorDict(expert=expert, agent=agent)
+    w = disc.module.net.weight.detach()[0]
+    real = torch.cat([w[:OBS], w[OBS + 1 :]])
+    out = loss(td)
+    torch.testing.assert_close(out["loss_gradient_penalty"], (real.norm() - 1) ** 2)
+    assert (seen[-1][:, OBS] == 0).all() and seen[-1].shape[0] == n - 3  # 5 real agent rows paired, no s_a
+    torch.testing.assert_close(plain(td)["loss_gradient_penalty"], (w.norm() - 1) ** 2)  # 50 in the norm

@@ -53,7 +53,7 @@ class AIRLDiscriminatorLoss(_AdversarialDiscriminatorLoss):
         no_policy_key: a bool ``[*, 1]`` key (read on both sides) marking rows without a policy decision
             (absorbing states): ``log π = 0`` there. Default ``None`` (every row is the policy's).
         expert_batch_size, agent_batch_size, sample_with_replacement, gradient_penalty_coeff, entropy_coeff,
-        generator, reduction: as in :class:`GAILDiscriminatorLoss`.
+        generator, reduction, penalty_skip_key, penalty_indicator_key: as in :class:`GAILDiscriminatorLoss`.
 
     Keys read (rename with :meth:`set_keys`): groups ``expert`` and ``agent``; inside each, the reward
     network's and the actor's ``in_keys``, ``action`` and, if present, ``("collector", "mask")``; ``reward``
@@ -122,6 +122,8 @@ class AIRLDiscriminatorLoss(_AdversarialDiscriminatorLoss):
         entropy_coeff: float = 0.0,
         generator: torch.Generator | None = None,
         reduction: Literal["none", "mean", "sum"] = "mean",
+        penalty_skip_key: NestedKey | None = None,
+        penalty_indicator_key: NestedKey | None = None,
     ) -> None:
         check_stochastic_actor(actor_network, who="AIRLDiscriminatorLoss")
         if not 0 <= action_bound_eps < 0.5:
@@ -136,6 +138,8 @@ class AIRLDiscriminatorLoss(_AdversarialDiscriminatorLoss):
             entropy_coeff=entropy_coeff,
             generator=generator,
             reduction=reduction,
+            penalty_skip_key=penalty_skip_key,
+            penalty_indicator_key=penalty_indicator_key,
         )
         self.action_bound_eps = float(action_bound_eps)
         self.no_policy_key = no_policy_key

@@ -94,6 +94,13 @@ def _prefixed(prefix: NestedKey, key: NestedKey) -> tuple[str, ...]:
     return (*p, *k)
 
 
+def _same_key(a: NestedKey, b: NestedKey) -> bool:
+    def flat(k: NestedKey) -> tuple:
+        return (k,) if isinstance(k, str) else tuple(k)
+
+    return flat(a) == flat(b)
+
+
 class _AdversarialDiscriminatorLoss(LossModule):
     """Shared body of the GAIL and AIRL discriminator losses (not public: subclass one of those).
 
@@ -115,6 +122,8 @@ class _AdversarialDiscriminatorLoss(LossModule):
         entropy_coeff: float,
         generator: torch.Generator | None,
         reduction: Literal["none", "mean", "sum"],
+        penalty_skip_key: NestedKey | None = None,
+        penalty_indicator_key: NestedKey | None = None,
     ) -> None:
         super().__init__()
         if not isinstance(network, TensorDictModuleBase):
@@ -139,6 +148,8 @@ class _AdversarialDiscriminatorLoss(LossModule):
         self.entropy_coeff = float(entropy_coeff)
         self.generator = generator
         self.reduction = reduction
+        self.penalty_skip_key = penalty_skip_key
+        self.penalty_indicator_key = penalty_indicator_key
         self.convert_to_functional(network, self._network_name)
 
     # ----------------------------------------------------------------- subclass hooks
@@ -209,6 +220,8 @@ class _AdversarialDiscriminatorLoss(LossModule):
                 f"the group with loss.set_keys({which}=...)."
             )
         keys = self._input_keys()
+        if self.penalty_skip_key is not None and self.penalty_skip_key not in keys:
+            keys = [*keys, self.penalty_skip_key]
         missing = [k for k in keys if k not in data.keys(True)]
         if missing:
             raise KeyError(
@@ -239,7 +252,22 @@ class _AdversarialDiscriminatorLoss(LossModule):
                 )
 
     def _gradient_penalty(self, expert: TensorDictBase, agent: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
-        """WGAN-GP (Gulrajani et al., 2017, arXiv:1704.00028): ``(‖∇_x̂ D(x̂)‖ − 1)²`` at mixed inputs."""
+        """WGAN-GP (Gulrajani et al., 2017, arXiv:1704.00028): ``(‖∇_x̂ D(x̂)‖ − 1)²`` at mixed inputs.
+
+        With ``penalty_skip_key`` (DAC's absorbing flag) the flagged rows stay out of the pairs, and with
+        ``penalty_indicator_key`` the last feature of that key (the absorbing indicator) out of the gradient norm:
+        the penalty is a smoothness prior over real states and actions. The absorbing state is a discrete extra
+        state, not a point on a line between two of them, so its price is left to the data (how often each side
+        terminates) rather than tied, one unit of slope per unit of distance, to the expert's real states.
+        """
+        if self.penalty_skip_key is not None:
+            keep_e = ~expert.get(self.penalty_skip_key).reshape(-1)
+            keep_a = ~agent.get(self.penalty_skip_key).reshape(-1)
+            if not (keep_e.all() and keep_a.all()):  # nothing to drop: the same draws as without the key
+                expert, agent = expert[keep_e], agent[keep_a]
+                if not (len(expert) and len(agent)):
+                    zero = next(self.parameters()).new_zeros(1)
+                    return zero, zero
         n_e, n_a = expert.batch_size[0], agent.batch_size[0]
         n = min(n_e, n_a)
         g, dev = self.generator, (self.generator.device if self.generator is not None else torch.device("cpu"))
@@ -249,7 +277,7 @@ class _AdversarialDiscriminatorLoss(LossModule):
         alpha = torch.rand(n, generator=g, device=dev)
         e, a = expert[ie.to(expert.device or "cpu")], agent[ia.to(agent.device or "cpu")]
         mixed = e.clone(False)
-        leaves = []
+        leaves, indicator = [], []
         for key in e.keys(True, True):
             xe = e.get(key)
             if not xe.is_floating_point():  # flags, integer actions: taken from the expert side
@@ -258,9 +286,14 @@ class _AdversarialDiscriminatorLoss(LossModule):
             x = (w * xe + (1 - w) * a.get(key)).detach().requires_grad_(True)
             mixed.set(key, x)
             leaves.append(x)
+            indicator.append(self.penalty_indicator_key is not None and _same_key(key, self.penalty_indicator_key))
         out = self._penalised_output(mixed)
         grads = torch.autograd.grad(out.sum(), leaves, create_graph=True, allow_unused=True)
-        flat = [gr.reshape(n, -1) for gr in grads if gr is not None]
+        flat = [
+            (gr[..., :-1] if ind else gr).reshape(n, -1)
+            for gr, ind in zip(grads, indicator, strict=True)
+            if gr is not None
+        ]
         if not flat:
             raise ValueError(
                 f"{type(self).__name__}: the gradient penalty found no floating-point input the network depends on."
@@ -352,6 +385,10 @@ class GAILDiscriminatorLoss(_AdversarialDiscriminatorLoss):
             ``loss_entropy`` per transition, shape ``[N_expert + N_agent]`` (expert rows first, flattened, after
             sampling), whose mean is the ``"mean"`` value; ``loss_gradient_penalty`` per pair,
             ``[min(N_expert, N_agent)]``.
+        penalty_skip_key: a boolean row flag (DAC's ``"absorbing"``): flagged rows are left out of the gradient
+            penalty's pairs. ``None`` (default): every row is paired.
+        penalty_indicator_key: an input key whose last feature is the absorbing indicator (DAC's
+            ``"observation_dac"``): that feature is left out of the penalised gradient norm.
 
     Keys read (rename with :meth:`set_keys`): the groups ``expert`` and ``agent`` (sub-TensorDicts of any batch
     shapes, flattened), inside each the discriminator's ``in_keys`` and, if present, the padding mask
@@ -412,6 +449,8 @@ class GAILDiscriminatorLoss(_AdversarialDiscriminatorLoss):
         entropy_coeff: float = 0.0,
         generator: torch.Generator | None = None,
         reduction: Literal["none", "mean", "sum"] = "mean",
+        penalty_skip_key: NestedKey | None = None,
+        penalty_indicator_key: NestedKey | None = None,
     ) -> None:
         super().__init__(
             discriminator_network,
@@ -424,6 +463,8 @@ class GAILDiscriminatorLoss(_AdversarialDiscriminatorLoss):
             entropy_coeff=entropy_coeff,
             generator=generator,
             reduction=reduction,
+            penalty_skip_key=penalty_skip_key,
+            penalty_indicator_key=penalty_indicator_key,
         )
 
     def _input_keys(self) -> list[NestedKey]:
