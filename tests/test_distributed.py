@@ -160,13 +160,13 @@ def test_ray_collector_on_loopback_only_meets_the_contract_and_runs_gail(tmp_pat
     cmd = [sys.executable, "-m", "tests._ray_smoke", str(tmp_path)]
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     seen: dict[tuple[str, str, str, str], int] = {}
-    deadline = time.monotonic() + 240
+    deadline = time.monotonic() + 480  # Ray starts slowly on 2 busy cores (240 s timed out at load 4-5)
     try:
         while proc.poll() is None and time.monotonic() < deadline:
             for row in _sockets_of(_descendants(proc.pid)):
                 seen.setdefault(row[:4], row[4])
             time.sleep(0.2)
-        assert proc.poll() is not None, "the Ray smoke did not finish in 240 s"
+        assert proc.poll() is not None, "the Ray smoke did not finish in 480 s"
     finally:
         if proc.poll() is None:
             proc.kill()
