@@ -171,6 +171,42 @@ def test_dac_learns_pendulum_quickly(recipe, tmp_path, seed):
     assert summary["normalized_score"] >= 0.3, summary["normalized_score"]
 
 
+def test_dac_learns_to_balance_where_episodes_terminate(recipe, tmp_path):
+    """InvertedPendulum-v5 terminates when the pole falls: the absorbing state must be priced as the agent's, not
+    the expert's (the expert of the 4 demos never falls), or SAC learns to fall at once.
+
+    Seed 0, these settings run to 8000 env steps and evaluated every 1000. With the absorbing state out of the
+    gradient penalty (``GAILDiscriminatorLoss(penalty_skip_key=..., penalty_indicator_key=...)``): returns
+    30, 2, 61, 1000, 174, 162, 55, final 1000, and 544 terminations in all (526 by 4000 steps, about 100 of them
+    in the 500 random warm-up steps). With it in (the penalty's slope tied ``s_a`` to the expert's states): 2 at
+    every evaluation, 2464 terminations (the pole dropped every ~3 steps).
+
+    The check stops at 4000 env steps (about 2 min of CPU on the busy 2-core machine): measured score 0.21 (return 212) with 526 terminations.
+    The unfixed recipe scores -0.003 and falls about 1100 times by 4000 steps (805 by 3000, 2464 by 8000), so the termination count is the
+    robust part of this check.
+    """
+    summary = recipe("dac").main(
+        [
+            "env=InvertedPendulum-v5",
+            "num_demos=4",
+            "total_frames=4000",
+            "init_random_frames=500",
+            "hidden_sizes=[64,64]",
+            "batch_size=128",
+            "discriminator_batch_size=128",
+            "lr=1e-3",
+            "buffer_size=4000",
+            "eval_interval=100000",
+            "final_eval_episodes=5",
+            "checkpoint_interval=100000",
+            "progress=false",
+            f"log_dir={tmp_path}",
+        ]
+    )
+    assert summary["saw_termination"] and 0 < summary["absorbing_entries"] <= 700, summary["absorbing_entries"]
+    assert summary["normalized_score"] >= 0.1, summary["normalized_score"]
+
+
 @pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
 def test_dac_airl_learns_pendulum_quickly(recipe, tmp_path, seed):
     """discriminator=airl state_only=true, the settings of test_dac_learns_pendulum_quickly: >= 0.3 expert-normalised.
