@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 import shutil
 import tempfile
@@ -56,6 +57,7 @@ __all__ = [
     "DEMO_KEYS",
     "EPISODE_KEY",
     "STEP_KEY",
+    "check_scoring_returns",
     "collect_demos",
     "episode_returns",
     "load_demos",
@@ -137,6 +139,22 @@ def episode_returns(demos: TensorDictBase) -> torch.Tensor:
     return out
 
 
+def check_scoring_returns(meta: dict, where: str, *, fix: str) -> None:
+    """Refuse returns whose expert is no better than random: they score every run by dividing by ``E - R <= 0``.
+
+    Found where the metadata is written or loaded, not at a run's first evaluation (where
+    :func:`~torchrl_irl.eval.normalized_score` would stop a recipe mid-run). Absent returns are not checked here.
+    """
+    expert, rnd = meta.get("expert_return_mean"), meta.get("random_return_mean")
+    if expert is None or rnd is None:
+        return
+    if not (math.isfinite(float(expert)) and math.isfinite(float(rnd)) and float(expert) > float(rnd)):
+        raise ValueError(
+            f"{where}: expert_return_mean={expert} must exceed random_return_mean={rnd} (the returns that score 1 "
+            f"and 0): this expert is no better than acting at random, so no run can be scored against it; {fix}"
+        )
+
+
 def save_demos(
     demos: TensorDictBase | Sequence[TensorDictBase],
     path: str | os.PathLike,
@@ -173,12 +191,11 @@ def save_demos(
                 f"metadata for {path}: keys {missing} missing; expected expert_return_mean and random_return_mean "
                 "(the returns that score 1 and 0), or metadata=None to report raw returns."
             )
-        if not float(metadata["expert_return_mean"]) > float(metadata["random_return_mean"]):
-            raise ValueError(
-                f"metadata for {path}: expert_return_mean={metadata['expert_return_mean']} must exceed "
-                f"random_return_mean={metadata['random_return_mean']} (the returns that score 1 and 0); pass the "
-                "expert's and a random policy's mean returns, or metadata=None to report raw returns."
-            )
+        check_scoring_returns(
+            metadata,
+            f"metadata for {path}",
+            fix="pass the expert's and a random policy's mean returns, or metadata=None to report raw returns.",
+        )
     demos = to_demos(demos, drop_incomplete=drop_incomplete, source=str(path))
     if validate:
         demos = validate_demos(demos, source=str(path))

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 import platform
 import tempfile
@@ -22,7 +21,14 @@ from torchrl.modules import ProbabilisticActor
 
 from torchrl_irl.cli import check_env_id
 from torchrl_irl.config_schema import ConfigError
-from torchrl_irl.data.demos import collect_demos, episode_returns, load_demo_spec, load_demos, save_demos
+from torchrl_irl.data.demos import (
+    check_scoring_returns,
+    collect_demos,
+    episode_returns,
+    load_demo_spec,
+    load_demos,
+    save_demos,
+)
 from torchrl_irl.data.keys import METADATA_FILE
 from torchrl_irl.data.validate import DemoValidationError, spec_summary
 from torchrl_irl.envs import make_env
@@ -74,24 +80,6 @@ def _read_metadata(path: Path) -> dict[str, Any]:
     return meta
 
 
-def _check_scoring_returns(meta: dict[str, Any], path: Path) -> None:
-    """Refuse metadata whose expert is no better than random: it scores every run by dividing by ``E - R <= 0``.
-
-    Found at load, not at a run's first evaluation (where :func:`~torchrl_irl.eval.normalized_score` would stop a
-    recipe mid-run); typically an expert exported after too few frames.
-    """
-    expert, rnd = meta.get("expert_return_mean"), meta.get("random_return_mean")
-    if expert is None or rnd is None:
-        return
-    if not (math.isfinite(expert) and math.isfinite(rnd) and expert > rnd):
-        raise ValueError(
-            f"{path}: expert_return_mean={expert} must exceed random_return_mean={rnd} (the returns that score 1 and "
-            "0): this expert is no better than acting at random, so no run can be scored against it. Train it "
-            f"longer (python recipes/expert/train.py env={meta.get('env_id', '<env>')} total_frames=...) or, for "
-            "your own demos, fix or remove metadata.json."
-        )
-
-
 def _unknown_env_id(env_id: str) -> str:
     """``"<why gymnasium does not know env_id>. "`` or ``""`` (a missing expert of a real env is another fix)."""
     try:
@@ -133,7 +121,9 @@ def load_metadata(env_id: str, root: str | os.PathLike | None = None, *, scoring
         )
     meta = _read_metadata(path)
     if scoring:
-        _check_scoring_returns(meta, path)
+        check_scoring_returns(
+            meta, str(path), fix=f"train it longer (python recipes/expert/train.py env={env_id} ...)."
+        )
     return meta
 
 
@@ -231,7 +221,7 @@ def load_demo_source(
             f"{meta_file}: keys {missing} missing; expected expert_return_mean and random_return_mean (the returns "
             "that score 1 and 0), or remove the file to report raw returns."
         )
-    _check_scoring_returns(meta, meta_file)
+    check_scoring_returns(meta, str(meta_file), fix="fix or remove metadata.json.")
     return demos, meta
 
 

@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
-from tensordict.utils import NestedKey
+from tensordict.utils import NestedKey, unravel_key
 from torchrl.objectives import LossModule
 from torchrl.objectives.utils import _reduce  # TorchRL's own reduction helper (none/mean/sum)
 
@@ -92,13 +92,6 @@ def _prefixed(prefix: NestedKey, key: NestedKey) -> tuple[str, ...]:
     p = (prefix,) if isinstance(prefix, str) else tuple(prefix)
     k = (key,) if isinstance(key, str) else tuple(key)
     return (*p, *k)
-
-
-def _same_key(a: NestedKey, b: NestedKey) -> bool:
-    def flat(k: NestedKey) -> tuple:
-        return (k,) if isinstance(k, str) else tuple(k)
-
-    return flat(a) == flat(b)
 
 
 class _AdversarialDiscriminatorLoss(LossModule):
@@ -286,7 +279,9 @@ class _AdversarialDiscriminatorLoss(LossModule):
             x = (w * xe + (1 - w) * a.get(key)).detach().requires_grad_(True)
             mixed.set(key, x)
             leaves.append(x)
-            indicator.append(self.penalty_indicator_key is not None and _same_key(key, self.penalty_indicator_key))
+            indicator.append(
+                self.penalty_indicator_key is not None and unravel_key(key) == unravel_key(self.penalty_indicator_key)
+            )
         out = self._penalised_output(mixed)
         grads = torch.autograd.grad(out.sum(), leaves, create_graph=True, allow_unused=True)
         flat = [
