@@ -43,7 +43,8 @@ from torchrl_irl.objectives.gail import GAILDiscriminatorLoss
 from torchrl_irl.rewards.networks import make_discriminator
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers.adversarial import AdversarialTrainer
-from torchrl_irl.trainers.bc import BCState, train_bc
+from torchrl_irl.trainers.base import TrainerHooks
+from torchrl_irl.trainers.bc import BCTrainer
 from torchrl_irl.trainers.updates import DiscriminatorUpdate, PPOUpdate
 
 logger = logging.getLogger("benchmarks.big_demos")
@@ -159,20 +160,18 @@ def main() -> None:
         actor = make_actor(spec, obs_dim, hidden_sizes=(64, 64), activation="tanh", in_key=NORM_KEY)
         best = make_actor(spec, obs_dim, hidden_sizes=(64, 64), activation="tanh", in_key=NORM_KEY)
         loss = BehaviorCloningLoss(actor)
-        train_bc(
+        BCTrainer(
             loss,
             demos,
             None,
             torch.optim.Adam(loss.parameters(), lr=1e-3),
             num_steps=args.bc_steps,
             batch_size=256,
-            state=BCState(),
             best_actor=best,
             val_interval=100,
-            callback=sample,
             generator=torch.Generator().manual_seed(0),
-            progress=False,
-        )
+            hooks=TrainerHooks(log=lambda metrics, step: sample(step, metrics), progress=False),
+        ).train()
         mark(f"BC, {args.bc_steps} steps of 256", t)
 
         t = time.perf_counter()

@@ -66,22 +66,53 @@ def check_env_id(env_id: str) -> None:
     )
 
 
-def preflight(recipe_file: str, argv: Sequence[str] | None = None) -> None:
-    """Answer ``--help`` (exit 0) or a bad override (one line, exit 2) before the recipe imports anything heavy."""
+def _is_registered(env_id: object) -> bool:
+    """Whether a recipe's default env is a gymnasium / dm-control id (so an ``env=`` override is checked as one)."""
+    if not isinstance(env_id, str):
+        return False
+    if env_id.startswith(DM_CONTROL_PREFIX) or env_id in OWN_ENV_IDS:
+        return True
+    import gymnasium
+
+    return env_id in gymnasium.envs.registry
+
+
+def preflight(config: type | str, argv: Sequence[str] | None = None, *, prog: str | None = None) -> None:
+    """Answer ``--help`` (exit 0) or a bad override (one line, exit 2) before the recipe imports anything heavy.
+
+    Args:
+        config: the recipe's typed config class (:mod:`torchrl_irl.config`), or the path of a recipe file whose
+            ``config.yaml`` still holds an untyped config.
+        argv: the command line (default ``sys.argv[1:]``).
+        prog: how the command is shown in ``--help``.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
-    recipe = Path(recipe_file).resolve()
+    debug = "--debug" in argv
+    if isinstance(config, type):
+        from torchrl_irl.config import schema_of
+
+        schema = schema_of(config)
+        if "--help" in argv or "-h" in argv:
+            doc = (sys.modules[config.__module__].__doc__ or "").strip()
+            sys.stdout.write(schema.help(prog or "python train.py", doc))
+            raise SystemExit(0)
+        try:
+            overrides = schema.parse([a for a in argv if a != "--debug"])
+            default_env = schema.paths["env.id"].default if "env.id" in schema.paths else None
+            if "env.id" in overrides and _is_registered(default_env):
+                check_env_id(overrides["env.id"])
+        except ConfigError as err:
+            fail(err, debug=debug)
+        return
+    recipe = Path(config).resolve()
     schema = ConfigSchema.from_yaml(recipe.with_name("config.yaml"))
     if "--help" in argv or "-h" in argv:
         sys.stdout.write(schema.help(f"recipes/{recipe.parent.name}/train.py"))
         raise SystemExit(0)
-    debug = "--debug" in argv
     try:
         overrides = schema.parse_overrides([a for a in argv if a != "--debug"])
         default_env = schema.keys["env"].default if "env" in schema.keys else None
-        if "env" in overrides and isinstance(default_env, str):
-            import gymnasium
-
-            if default_env in gymnasium.envs.registry or default_env.startswith(DM_CONTROL_PREFIX):
-                check_env_id(overrides["env"])
+        if "env" in overrides and _is_registered(default_env):
+            check_env_id(overrides["env"])
     except ConfigError as err:
         fail(err, debug=debug)

@@ -33,9 +33,7 @@ from omegaconf import OmegaConf
 __all__ = ["NULLABLE", "ConfigError", "ConfigSchema", "KeySpec"]
 
 
-class ConfigError(ValueError):
-    """A recipe config or command-line override that cannot be used (names the key, value, expectation, fix)."""
-
+from torchrl_irl.config.core import ConfigError  # noqa: E402 - one error class for both config readers
 
 # keys whose default is null: the type of a non-null value
 NULLABLE: dict[str, str] = {

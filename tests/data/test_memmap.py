@@ -30,7 +30,8 @@ from torchrl_irl.objectives.gail import GAILDiscriminatorLoss
 from torchrl_irl.rewards.networks import make_discriminator
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers.adversarial import AdversarialTrainer
-from torchrl_irl.trainers.bc import BCState, train_bc
+from torchrl_irl.trainers.base import TrainerHooks
+from torchrl_irl.trainers.bc import BCTrainer
 from torchrl_irl.trainers.updates import DiscriminatorUpdate, PPOUpdate
 
 EP_LEN = 200  # Pendulum's time limit: every synthetic episode is truncated, as the expert's are
@@ -138,20 +139,19 @@ def test_bc_and_gail_train_from_memmap_demos(big_set, tmp_path):
     actor = make_actor(spec, 3, hidden_sizes=(16,), activation="tanh", in_key=NORM_KEY)
     best = make_actor(spec, 3, hidden_sizes=(16,), activation="tanh", in_key=NORM_KEY)
     loss = BehaviorCloningLoss(actor)
-    state = train_bc(
+    result = BCTrainer(
         loss,
         demos,
         None,
         torch.optim.Adam(loss.parameters(), lr=1e-3),
         num_steps=40,
         batch_size=256,
-        state=BCState(),
         best_actor=best,
         val_interval=20,
         generator=torch.Generator().manual_seed(0),
-        progress=False,
-    )
-    assert state.step == 40
+        hooks=TrainerHooks(progress=False),
+    ).train()
+    assert result.steps == 40
 
     # GAIL: the discriminator samples the expert side from the files
     actor = make_actor(spec, 3, hidden_sizes=(16,), activation="tanh", in_key=NORM_KEY, state_dependent_scale=False)

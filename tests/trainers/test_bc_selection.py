@@ -1,4 +1,4 @@
-"""Best-on-validation selection in ``train_bc``: which metric, and that the kept actor is the argmin."""
+"""Best-on-validation selection in ``BCTrainer``: which metric, and that the kept actor is the argmin."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ from tensordict import TensorDict
 from torchrl_irl.envs import make_env
 from torchrl_irl.networks import make_actor
 from torchrl_irl.objectives import BehaviorCloningLoss
-from torchrl_irl.trainers.bc import BCState, train_bc, validation_metrics
+from torchrl_irl.trainers.base import TrainerHooks
+from torchrl_irl.trainers.bc import BCTrainer, validation_metrics
 
 
 def _data(env_id: str, n: int = 64, seed: int = 0) -> tuple[torch.nn.Module, TensorDict, TensorDict]:
@@ -27,22 +28,21 @@ def _run(actor, train, val, select_metric: str):
     loss = BehaviorCloningLoss(actor)
     best = copy.deepcopy(actor)
     history: list[dict] = []
-    state = train_bc(
+    trainer = BCTrainer(
         loss,
         train,
         val,
         torch.optim.Adam(loss.parameters(), lr=3e-2),
         num_steps=60,
         batch_size=16,
-        state=BCState(),
         best_actor=best,
         val_interval=5,
         select_metric=select_metric,
-        callback=lambda step, m: history.append({"step": step, **m}),
         generator=torch.Generator().manual_seed(0),
-        progress=False,
+        hooks=TrainerHooks(log=lambda m, step: history.append({"step": step, **m}), progress=False),
     )
-    return loss, best, state, history
+    trainer.train()
+    return loss, best, trainer.state, history
 
 
 @pytest.mark.parametrize("select_metric", ["auto", "action_mse", "loss_bc"])

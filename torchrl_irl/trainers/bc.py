@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import copy
 import logging
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
@@ -14,10 +13,11 @@ from tqdm import tqdm
 from torchrl_irl.data.demos import EPISODE_KEY
 from torchrl_irl.data.validate import check_batch_size
 from torchrl_irl.objectives.bc import BehaviorCloningLoss
+from torchrl_irl.trainers.base import Trainer, TrainerHooks, TrainerState, TrainResult
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["BCState", "split_episodes", "train_bc", "validation_metrics"]
+__all__ = ["BCState", "BCTrainer", "split_episodes", "validation_metrics"]
 
 
 def split_episodes(
@@ -40,24 +40,19 @@ def split_episodes(
 
 
 @dataclass
-class BCState:
-    """Progress of a BC run (checkpointed): step counter and the best validation value so far.
+class BCState(TrainerState):
+    """Progress of a BC run (checkpointed): gradient steps, the best validation value so far, the eval curve.
 
     ``best_val_loss`` holds the selection metric's best value (``loss_bc`` or ``action_mse``, lower is better).
     """
 
-    step: int = 0
     best_val_loss: float = float("inf")
     best_step: int = 0
-    history: list = field(default_factory=list)
-
-    def state_dict(self) -> dict:
-        return {"step": self.step, "best_val_loss": self.best_val_loss, "best_step": self.best_step}
 
     def load_state_dict(self, state: dict) -> None:
-        self.step = int(state["step"])
-        self.best_val_loss = float(state["best_val_loss"])
-        self.best_step = int(state["best_step"])
+        super().load_state_dict(state)
+        self.best_val_loss = float(self.best_val_loss)
+        self.best_step = int(self.best_step)
 
 
 SELECT_METRICS = ("auto", "loss_bc", "action_mse")
@@ -93,67 +88,103 @@ def _resolve_select_metric(select_metric: str, metrics: dict[str, float]) -> str
     return select_metric
 
 
-def train_bc(
-    loss: BehaviorCloningLoss,
-    train: TensorDictBase,
-    val: TensorDictBase | None,
-    optimizer: torch.optim.Optimizer,
-    *,
-    num_steps: int,
-    batch_size: int,
-    state: BCState,
-    best_actor: torch.nn.Module,
-    val_interval: int = 500,
-    select_metric: str = "auto",
-    callback: Callable[[int, dict], None] | None = None,
-    generator: torch.Generator | None = None,
-    progress: bool = True,
-) -> BCState:
-    """Run BC from ``state.step`` to ``num_steps`` gradient steps.
+class BCTrainer(Trainer):
+    """Behavioural cloning: minibatch SGD on demonstrations with best-on-validation selection.
 
-    Every ``val_interval`` steps the validation metrics are computed; the actor with the lowest
-    ``select_metric`` is copied into ``best_actor`` (with no validation set, the last actor is kept).
-    ``select_metric="auto"`` selects on the deterministic action's squared error for continuous actions and on
-    ``loss_bc`` (cross-entropy) for discrete ones: a held-out NLL also rewards a well-calibrated variance, which
-    the deterministic evaluation never uses. ``callback(step, metrics)`` is called at
-    each validation (the recipe logs and checkpoints there).
+    Every ``val_interval`` steps the validation metrics are computed; the actor with the lowest ``select_metric``
+    is copied into ``best_actor`` (with no validation set, the last actor is kept). ``select_metric="auto"``
+    selects on the deterministic action's squared error for continuous actions and on ``loss_bc``
+    (cross-entropy) for discrete ones: a held-out NLL also rewards a well-calibrated variance, which the
+    deterministic evaluation never uses. The hooks (:class:`~torchrl_irl.trainers.base.TrainerHooks`) run at
+    each validation: evaluation every ``hooks.eval_interval`` gradient steps, logging, checkpoint.
+
+    Args:
+        loss: the BC loss over the policy being trained.
+        train: training transitions (validated, normalised).
+        val: held-out transitions (whole episodes), or ``None``.
+        optimizer: over ``loss.parameters()``.
+
+    Keyword Args:
+        num_steps: gradient steps of the whole run.
+        batch_size: rows per gradient step, drawn uniformly with ``generator``.
+        best_actor: receives the selected actor's weights.
+        val_interval: gradient steps between validations.
+        select_metric: ``auto`` | ``loss_bc`` | ``action_mse``.
+        generator: the minibatch sampler's RNG (checkpointed by the caller).
+        hooks, state: see :class:`~torchrl_irl.trainers.base.Trainer`.
     """
-    check_batch_size(train, batch_size, key="batch_size")
-    if val is not None and val.shape[0] == 0:
-        raise ValueError(
-            "val: the validation set is empty (0 rows, expected >= 1). Pass val=None to keep the last actor, "
-            "or hold out whole episodes with split_episodes()."
-        )
-    n = train.shape[0]
-    pbar = tqdm(total=num_steps, initial=state.step, desc="bc", disable=not progress)
-    actor = loss.actor_network
-    running = []
-    while state.step < num_steps:
-        idx = torch.randint(0, n, (batch_size,), generator=generator)
-        out = loss(train[idx])
-        total = out["loss_bc"] + out["loss_entropy"] + out["loss_l2"]
-        optimizer.zero_grad(set_to_none=True)
-        total.backward()
-        optimizer.step()
-        state.step += 1
-        running.append(out["loss_bc"].item())
-        pbar.update(1)
-        if state.step % val_interval == 0 or state.step == num_steps:
-            metrics = {"train/loss_bc": sum(running) / len(running), "train/entropy": float(out["entropy"])}
-            running.clear()
-            if val is not None:
-                vm = validation_metrics(loss, val)
-                metrics.update({f"validation/{k}": x for k, x in vm.items()})
-                v = vm[_resolve_select_metric(select_metric, vm)]
-                if v < state.best_val_loss:
-                    state.best_val_loss, state.best_step = v, state.step
-                    best_actor.load_state_dict(copy.deepcopy(actor.state_dict()))
-                pbar.set_postfix(val=f"{v:.3f}")
-            else:
-                best_actor.load_state_dict(copy.deepcopy(actor.state_dict()))
-                state.best_step = state.step
-            metrics["validation/best_step"] = state.best_step
-            if callback is not None:
-                callback(state.step, metrics)
-    pbar.close()
-    return state
+
+    unit = "gradient steps"
+
+    def __init__(
+        self,
+        loss: BehaviorCloningLoss,
+        train: TensorDictBase,
+        val: TensorDictBase | None,
+        optimizer: torch.optim.Optimizer,
+        *,
+        num_steps: int,
+        batch_size: int,
+        best_actor: torch.nn.Module,
+        val_interval: int = 500,
+        select_metric: str = "auto",
+        generator: torch.Generator | None = None,
+        hooks: TrainerHooks | None = None,
+        state: BCState | None = None,
+    ) -> None:
+        super().__init__(hooks=hooks, state=state if state is not None else BCState())
+        check_batch_size(train, batch_size, key="batch_size")
+        if val is not None and val.shape[0] == 0:
+            raise ValueError(
+                "val: the validation set is empty (0 rows, expected >= 1). Pass val=None to keep the last actor, "
+                "or hold out whole episodes with split_episodes()."
+            )
+        if select_metric not in SELECT_METRICS:
+            raise ValueError(f"select_metric: expected one of {SELECT_METRICS}, got {select_metric!r}.")
+        self.loss, self.train_data, self.val_data, self.optimizer = loss, train, val, optimizer
+        self.num_steps, self.batch_size, self.best_actor = num_steps, batch_size, best_actor
+        self.val_interval, self.select_metric, self.generator = val_interval, select_metric, generator
+
+    def train(self, *, final_eval: bool = False) -> TrainResult:
+        """Train from ``state.step`` to ``num_steps``; ``final_eval``: evaluate the last actor at the end too."""
+        st, loss = self.state, self.loss
+        n = self.train_data.shape[0]
+        pbar = tqdm(total=self.num_steps, initial=st.step, desc="bc", disable=not self.hooks.progress)
+        actor = loss.actor_network
+        running: list[float] = []
+        last_report = st.step
+        while st.step < self.num_steps:
+            idx = torch.randint(0, n, (self.batch_size,), generator=self.generator)
+            out = loss(self.train_data[idx])
+            total = out["loss_bc"] + out["loss_entropy"] + out["loss_l2"]
+            self.optimizer.zero_grad(set_to_none=True)
+            total.backward()
+            self.optimizer.step()
+            st.step += 1
+            running.append(out["loss_bc"].item())
+            pbar.update(1)
+            if st.step % self.val_interval == 0 or st.step == self.num_steps:
+                metrics = {"train/loss_bc": sum(running) / len(running), "train/entropy": float(out["entropy"])}
+                running.clear()
+                self._select(actor, metrics, pbar)
+                self.end_step(last_report, metrics)
+                last_report = st.step
+        pbar.close()
+        if not final_eval:
+            self._evaluated_at = st.step  # the caller evaluates the selected actor itself
+        return self.finish(best_step=st.best_step, best_val_loss=st.best_val_loss)
+
+    def _select(self, actor: torch.nn.Module, metrics: dict[str, float], pbar: tqdm) -> None:
+        st = self.state
+        if self.val_data is not None:
+            vm = validation_metrics(self.loss, self.val_data)
+            metrics.update({f"validation/{k}": x for k, x in vm.items()})
+            v = vm[_resolve_select_metric(self.select_metric, vm)]
+            if v < st.best_val_loss:
+                st.best_val_loss, st.best_step = v, st.step
+                self.best_actor.load_state_dict(copy.deepcopy(actor.state_dict()))
+            pbar.set_postfix(val=f"{v:.3f}")
+        else:
+            self.best_actor.load_state_dict(copy.deepcopy(actor.state_dict()))
+            st.best_step = st.step
+        metrics["validation/best_step"] = st.best_step

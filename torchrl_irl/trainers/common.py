@@ -16,6 +16,7 @@ Recipe conventions (README documents them once):
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import os
@@ -38,6 +39,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl.checkpoint import Checkpoint, GlobalRNGState, RunCheckpointer
 
 from torchrl_irl.cli import fail
+from torchrl_irl.config import flat_config
 from torchrl_irl.config_schema import ConfigError, ConfigSchema
 from torchrl_irl.trainers.rundir import (
     LOCK_FILE,
@@ -173,12 +175,15 @@ class RunContext:
       :class:`~torchrl_irl.trainers.rundir.GracefulStop` (exit code 0) says how to resume.
 
     Args:
-        cfg: the recipe config; reads ``log_dir``, ``run_name`` (optional), ``checkpoint_dir``, ``resume``,
+        cfg: the recipe's typed config (:mod:`torchrl_irl.config`; stored flat, by command-line name, in every
+            manifest) or a flat OmegaConf config; reads ``log_dir``, ``run_name`` (optional), ``checkpoint_dir``, ``resume``,
             ``overwrite`` and ``resume_override`` (optional), ``checkpoint_interval``.
         algo: algorithm name, used in the default run name.
     """
 
-    def __init__(self, cfg: DictConfig, algo: str) -> None:
+    def __init__(self, cfg: Any, algo: str) -> None:
+        if dataclasses.is_dataclass(cfg):  # a typed recipe config: its flat view (command-line names) is stored
+            cfg = OmegaConf.create(flat_config(cfg))
         self.cfg = cfg
         run_name = cfg.get("run_name") or f"{algo}_{cfg.env.replace('/', '_')}_seed{cfg.seed}"
         self.run_dir = Path(cfg.log_dir) / run_name
