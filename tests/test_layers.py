@@ -2,7 +2,7 @@
 
 Layers, lowest first (a module may import its own package and any lower layer, never a higher one)::
 
-    integrity, config_schema, devices  →  envs, networks, tabular, cli  →  modules  →  eval, collectors, distributed  →  data
+    integrity, config, torchrl_compat  →  config_schema, devices  →  envs, networks, tabular, cli  →  modules  →  eval, collectors, distributed  →  data
         →  rewards, metrics, dagger, control  →  objectives, conditional  →  trainers
 
 ``recipes/`` and ``benchmarks/`` sit above all of them. The test parses every module (so a function-local or
@@ -20,7 +20,8 @@ import pytest
 import torchrl_irl
 
 LAYERS = [
-    {"integrity", "config_schema", "devices"},
+    {"integrity", "config", "torchrl_compat"},
+    {"config_schema", "devices"},
     {"envs", "networks", "tabular", "cli"},
     {"modules"},
     {"eval", "collectors", "distributed"},
@@ -143,3 +144,38 @@ def test_long_files_say_why(module):
             f"{path.relative_to(ROOT.parent)} has {lines} lines: split it by responsibility, or say at its top "
             '("Why this file is long: ...") why it is one unit.'
         )
+
+
+def _private_imports(path: Path) -> list[tuple[str, str, int]]:
+    """``(module, name, line)`` for each ``from X import _name`` of the library, TorchRL or tensordict."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            if node.module.split(".")[0] in ("torchrl_irl", "torchrl", "tensordict"):
+                out += [(node.module, a.name, node.lineno) for a in node.names if a.name.startswith("_")]
+    return out
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_private_names_stay_inside_their_module(module):
+    """A private name of another library module is promoted or not used; TorchRL's go through torchrl_compat."""
+    for source, name, line in _private_imports(_path(module)):
+        where = f"{module}:{line} imports {name} from {source}"
+        if source.split(".")[0] == "torchrl_irl":
+            assert source == module or (source + ".__init__").startswith(module), (
+                f"{where}: a private name stays inside its module; promote it (no underscore, documented) or move "
+                "the code that needs it."
+            )
+        else:
+            assert module == "torchrl_irl.torchrl_compat", (
+                f"{where}: TorchRL's private helpers are reached through torchrl_irl.torchrl_compat only."
+            )
+
+
+def test_the_private_name_check_catches_what_it_forbids(tmp_path):
+    path = tmp_path / "fake.py"
+    path.write_text("from torchrl.objectives.utils import _reduce\nfrom torchrl_irl.tabular.mdp import _x\n")
+    assert [(m, n) for m, n, _ in _private_imports(path)] == [
+        ("torchrl.objectives.utils", "_reduce"),
+        ("torchrl_irl.tabular.mdp", "_x"),
+    ]

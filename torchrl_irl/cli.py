@@ -20,6 +20,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from torchrl_irl.config import schema_of
 from torchrl_irl.config_schema import ConfigError, ConfigSchema
 
 __all__ = ["EXIT_USAGE", "check_env_id", "fail", "preflight"]
@@ -89,8 +90,6 @@ def preflight(config: type | str, argv: Sequence[str] | None = None, *, prog: st
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     if isinstance(config, type):
-        from torchrl_irl.config import schema_of
-
         schema = schema_of(config)
         if "--help" in argv or "-h" in argv:
             doc = (sys.modules[config.__module__].__doc__ or "").strip()

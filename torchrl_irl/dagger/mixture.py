@@ -10,7 +10,7 @@ from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torchrl.envs import ExplorationType, set_exploration_type
 
-from torchrl_irl.dagger.schedules import _check_probability
+from torchrl_irl.dagger.schedules import check_probability
 
 logger = logging.getLogger(__name__)
 
@@ -100,7 +100,7 @@ class MixturePolicy(TensorDictModuleBase):
 
     @beta.setter
     def beta(self, value: float) -> None:
-        self._beta = _check_probability(value, "beta")
+        self._beta = check_probability(value, "beta")
 
     def _act(self, policy: TensorDictModuleBase, tensordict: TensorDictBase, who: str) -> torch.Tensor:
         out = policy(tensordict.select(*policy.in_keys, strict=False).copy())

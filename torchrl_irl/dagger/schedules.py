@@ -31,7 +31,7 @@ __all__ = [
 ]
 
 
-def _check_probability(value: object, name: str) -> float:
+def check_probability(value: object, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, Real):
         raise TypeError(f"{name}: expected a number in [0, 1], got {type(value).__name__} {value!r}.")
     value = float(value)
@@ -75,7 +75,7 @@ class ConstantSchedule(BetaSchedule):
     """
 
     def __init__(self, beta: float) -> None:
-        self.beta_value = _check_probability(beta, "beta")
+        self.beta_value = check_probability(beta, "beta")
 
     def beta(self, round_index: int) -> float:
         return self.beta_value
@@ -93,8 +93,8 @@ class LinearSchedule(BetaSchedule):
     """
 
     def __init__(self, start: float = 1.0, end: float = 0.0, *, num_rounds: int) -> None:
-        self.start = _check_probability(start, "start")
-        self.end = _check_probability(end, "end")
+        self.start = check_probability(start, "start")
+        self.end = check_probability(end, "end")
         if self.end > self.start:
             raise ValueError(
                 f"LinearSchedule: expected a ramp-down (end <= start), got start={self.start}, end={self.end}. "
@@ -125,7 +125,7 @@ class ExponentialSchedule(BetaSchedule):
     """
 
     def __init__(self, p: float) -> None:
-        self.p = _check_probability(p, "p")
+        self.p = check_probability(p, "p")
 
     def beta(self, round_index: int) -> float:
         return self.p ** (round_index - 1)

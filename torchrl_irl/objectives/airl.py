@@ -12,14 +12,14 @@ from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from tensordict.utils import NestedKey
 
 from torchrl_irl.modules import check_stochastic_actor, policy_log_prob
-from torchrl_irl.objectives.gail import _AdversarialDiscriminatorLoss
+from torchrl_irl.objectives.gail import AdversarialDiscriminatorLoss
 
 logger = logging.getLogger(__name__)
 
 __all__ = ["AIRLDiscriminatorLoss"]
 
 
-class AIRLDiscriminatorLoss(_AdversarialDiscriminatorLoss):
+class AIRLDiscriminatorLoss(AdversarialDiscriminatorLoss):
     r"""AIRL's discriminator loss: a logistic classifier whose logit is ``f(s, a, s') − log π(a|s)``.
 
     Fu, Luo & Levine (2018), "Learning Robust Rewards with Adversarial Inverse Reinforcement Learning",

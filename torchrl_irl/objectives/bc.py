@@ -10,7 +10,8 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModule
 from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
-from torchrl.objectives.utils import _reduce  # TorchRL's own reduction helper (none/mean/sum)
+
+from torchrl_irl.torchrl_compat import reduce_loss
 
 __all__ = ["BehaviorCloningLoss"]
 
@@ -190,7 +191,7 @@ class BehaviorCloningLoss(LossModule):
                 out["log_prob"] = log_prob.detach().mean()
             out["entropy"] = entropy.detach().mean()
             l2 = sum(p.pow(2).sum() for p in self.actor_network_params.values(True, True)) * 0.5
-        out["loss_bc"] = _reduce(loss_bc, self.reduction)
-        out["loss_entropy"] = _reduce(-self.entropy_coeff * entropy, self.reduction)
+        out["loss_bc"] = reduce_loss(loss_bc, self.reduction)
+        out["loss_entropy"] = reduce_loss(-self.entropy_coeff * entropy, self.reduction)
         out["loss_l2"] = self.l2_coeff * l2
         return TensorDict(out, batch_size=[])

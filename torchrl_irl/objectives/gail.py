@@ -17,9 +17,9 @@ from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from tensordict.utils import NestedKey, unravel_key
 from torchrl.objectives import LossModule
-from torchrl.objectives.utils import _reduce  # TorchRL's own reduction helper (none/mean/sum)
 
 from torchrl_irl.rewards.networks import LOGITS_KEY
+from torchrl_irl.torchrl_compat import reduce_loss
 
 logger = logging.getLogger(__name__)
 
@@ -94,7 +94,7 @@ def _prefixed(prefix: NestedKey, key: NestedKey) -> tuple[str, ...]:
     return (*p, *k)
 
 
-class _AdversarialDiscriminatorLoss(LossModule):
+class AdversarialDiscriminatorLoss(LossModule):
     """Shared body of the GAIL and AIRL discriminator losses (not public: subclass one of those).
 
     A subclass provides the network (``_network_name``), the keys its logit needs (``_input_keys``), the logit
@@ -314,14 +314,14 @@ class _AdversarialDiscriminatorLoss(LossModule):
         total = n_e + n_a
         weight = torch.cat([logits.new_full((n_e,), total / (2 * n_e)), logits.new_full((n_a,), total / (2 * n_a))])
         per_sample = F.binary_cross_entropy_with_logits(logits, labels, weight=weight, reduction="none")
-        out: dict[str, torch.Tensor] = {"loss_discriminator": _reduce(per_sample, self.reduction)}
+        out: dict[str, torch.Tensor] = {"loss_discriminator": reduce_loss(per_sample, self.reduction)}
         entropy = binary_entropy_from_logits(logits)
         if self.gradient_penalty_coeff > 0:
             penalty, grad_norm = self._gradient_penalty(expert, agent)
-            out["loss_gradient_penalty"] = self.gradient_penalty_coeff * _reduce(penalty, self.reduction)
+            out["loss_gradient_penalty"] = self.gradient_penalty_coeff * reduce_loss(penalty, self.reduction)
             out["gradient_norm"] = grad_norm.detach().mean()
         if self.entropy_coeff > 0:
-            out["loss_entropy"] = -self.entropy_coeff * _reduce(weight * entropy, self.reduction)
+            out["loss_entropy"] = -self.entropy_coeff * reduce_loss(weight * entropy, self.reduction)
         logits_e, logits_a = logits.detach().split([n_e, n_a])
         entropy = entropy.detach()
         out["expert_accuracy"] = (logits_e > 0).float().mean()
@@ -333,7 +333,7 @@ class _AdversarialDiscriminatorLoss(LossModule):
         return TensorDict(out, batch_size=[])
 
 
-class GAILDiscriminatorLoss(_AdversarialDiscriminatorLoss):
+class GAILDiscriminatorLoss(AdversarialDiscriminatorLoss):
     r"""GAIL's discriminator loss on logits: expert transitions labelled 1, agent transitions 0.
 
     Ho & Ermon (2016), "Generative Adversarial Imitation Learning", arXiv:1606.03476. With the discriminator's

@@ -51,9 +51,9 @@ from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
-from torchrl.objectives.utils import _reduce  # TorchRL's own reduction helper (none/mean/sum)
 
 from torchrl_irl.rewards.cost import COST_KEY
+from torchrl_irl.torchrl_compat import reduce_loss
 
 logger = logging.getLogger(__name__)
 
@@ -436,16 +436,16 @@ class GCLCostLoss(LossModule):
         log_w = -bg_cost - bg_log_q
         log_z = torch.logsumexp(log_w, 0) - math.log(log_w.shape[0])
         per_demo = demo_cost + log_z
-        out: dict[str, torch.Tensor] = {"loss_ioc": _reduce(per_demo, self.reduction)}
+        out: dict[str, torch.Tensor] = {"loss_ioc": reduce_loss(per_demo, self.reduction)}
 
         reg_mask = demo_mask if demo_abs is None else demo_mask & ~demo_abs
         lcr = mono = None
         if self.lcr_weight > 0:
             lcr = lcr_penalty(demo_steps, reg_mask)
-            out["loss_lcr"] = self.lcr_weight * _reduce(lcr, self.reduction)
+            out["loss_lcr"] = self.lcr_weight * reduce_loss(lcr, self.reduction)
         if self.mono_weight > 0:
             mono = mono_penalty(demo_steps, reg_mask, self.mono_offset)
-            out["loss_mono"] = self.mono_weight * _reduce(mono, self.reduction)
+            out["loss_mono"] = self.mono_weight * reduce_loss(mono, self.reduction)
 
         with torch.no_grad():
             log_w = log_w.detach()

@@ -5,21 +5,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule
 from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
+from torchrl_irl.torchrl_compat import reduce_loss
+
 __all__ = ["GPSPolicyLoss"]
-
-
-def _reduce(x: torch.Tensor, reduction: str) -> torch.Tensor:
-    if reduction == "mean":
-        return x.mean()
-    if reduction == "sum":
-        return x.sum()
-    return x
 
 
 class GPSPolicyLoss(LossModule):
@@ -135,7 +128,7 @@ class GPSPolicyLoss(LossModule):
         penalty = 0.5 * self.rho * residual.pow(2).sum(-1)
         norm = residual.detach().norm(dim=-1)
         out = {
-            "loss_gps": _reduce(lagrangian + penalty, self.reduction),
+            "loss_gps": reduce_loss(lagrangian + penalty, self.reduction),
             "constraint_violation": norm.mean(),
             "constraint_violation_max": norm.max(),
             "lagrangian_term": lagrangian.detach().mean(),

@@ -29,7 +29,7 @@ from torch import nn
 from torchrl.modules import MLP
 
 from torchrl_irl.rewards.absorbing import discounted_sum
-from torchrl_irl.rewards.networks import ConcatMLP, _activation
+from torchrl_irl.rewards.networks import ConcatMLP, activation_class
 
 __all__ = ["COST_KEY", "GCL_REWARD_KEY", "CostNetwork", "CostReward"]
 
@@ -139,7 +139,7 @@ class CostNetwork(TensorDictModuleBase):
                 in_features=observation_dim,
                 out_features=feature_dim,
                 num_cells=list(hidden_sizes),
-                activation_class=_activation(activation),
+                activation_class=activation_class(activation),
             )
             # w_u = softplus(ρ); ρ = −2 gives w_u ≈ 0.13 at initialisation.
             self.action_weight_raw = nn.Parameter(torch.tensor(-2.0)) if uses_action else None

@@ -40,7 +40,7 @@ LOGITS_KEY = "logits_expert_is_high"
 _ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU, "silu": nn.SiLU}
 
 
-def _activation(name: str) -> type[nn.Module]:
+def activation_class(name: str) -> type[nn.Module]:
     if name not in _ACTIVATIONS:
         raise ValueError(f"activation: expected one of {sorted(_ACTIVATIONS)}, got {name!r}.")
     return _ACTIVATIONS[name]
@@ -88,7 +88,7 @@ class ConcatMLP(nn.Module):
             in_features=int(sum(in_dims)),
             out_features=1,
             num_cells=list(hidden_sizes),
-            activation_class=_activation(activation),
+            activation_class=activation_class(activation),
         )
 
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:

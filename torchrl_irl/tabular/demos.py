@@ -9,7 +9,7 @@ import torch
 from tensordict import TensorDict
 from torch import Tensor
 
-from torchrl_irl.tabular.mdp import FiniteMDP, _shape
+from torchrl_irl.tabular.mdp import FiniteMDP, shape_of
 
 __all__ = ["Demonstrations"]
 
@@ -41,19 +41,19 @@ class Demonstrations:
                     f"{getattr(x, 'dtype', type(x).__name__)}. Fix: pass indices as torch.long."
                 )
             if x.dim() != 2:
-                raise ValueError(f"demos.{name}: expected shape (num_demos, length), got {_shape(x)}.")
+                raise ValueError(f"demos.{name}: expected shape (num_demos, length), got {shape_of(x)}.")
             setattr(self, name, x.long())
         if self.states.shape != self.actions.shape:
             raise ValueError(
-                f"demos: states {_shape(self.states)} and actions {_shape(self.actions)} must have the same shape "
+                f"demos: states {shape_of(self.states)} and actions {shape_of(self.actions)} must have the same shape "
                 "(num_demos, length). Fix: one action per visited state."
             )
         n, t = self.states.shape
         if n == 0 or t == 0:
             raise ValueError(f"demos: empty demonstration set ({n} trajectories of length {t}). Fix: give >= 1 step.")
         if self.final_states is not None:
-            if _shape(self.final_states) != (n,):
-                raise ValueError(f"demos.final_states: expected shape ({n},), got {_shape(self.final_states)}.")
+            if shape_of(self.final_states) != (n,):
+                raise ValueError(f"demos.final_states: expected shape ({n},), got {shape_of(self.final_states)}.")
             self.final_states = self.final_states.long()
 
     @property

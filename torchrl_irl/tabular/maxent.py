@@ -32,7 +32,7 @@ from tqdm.auto import tqdm
 
 from torchrl_irl.tabular.demos import Demonstrations
 from torchrl_irl.tabular.mdp import FiniteMDP
-from torchrl_irl.tabular.solvers import SoftValueResult, _check_variant, soft_value_iteration, soft_visitation
+from torchrl_irl.tabular.solvers import SoftValueResult, check_variant, soft_value_iteration, soft_visitation
 
 logger = logging.getLogger(__name__)
 
@@ -295,7 +295,7 @@ class MaxEntIRL:
         start: Literal["demos", "mdp"] = "demos",
         reward_l2: float = 0.0,
     ) -> None:
-        _check_variant(mdp, variant)
+        check_variant(mdp, variant)
         if reward_l2 < 0:
             raise ValueError(f"reward_l2: expected >= 0, got {reward_l2}.")
         self.reward_l2 = float(reward_l2)

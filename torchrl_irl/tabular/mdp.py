@@ -51,11 +51,11 @@ logger = logging.getLogger(__name__)
 __all__ = ["FiniteMDP"]
 
 
-def _shape(x: Tensor) -> tuple[int, ...]:
+def shape_of(x: Tensor) -> tuple[int, ...]:
     return tuple(x.shape)
 
 
-def _action_major(reward: Tensor) -> Tensor:
+def action_major(reward: Tensor) -> Tensor:
     """A reward ``(S,)`` as ``(1, S)``, or ``(S, A)`` as a contiguous ``(A, S)``."""
     return reward.unsqueeze(0) if reward.dim() == 1 else reward.T.contiguous()
 
@@ -211,7 +211,7 @@ class FiniteMDP:
         probs = "shared (A, K)" if self.shared_successor_probs else "(S, A, K)"
         return (
             f"FiniteMDP(num_states={self.num_states}, num_actions={self.num_actions}, num_successors="
-            f"{self.num_successors}, successor_probs={probs}, features={_shape(self.features)}, horizon="
+            f"{self.num_successors}, successor_probs={probs}, features={shape_of(self.features)}, horizon="
             f"{self.horizon}, discount={self.discount}, dtype={self.dtype})"
         )
 
@@ -322,7 +322,7 @@ class FiniteMDP:
     # state-major conveniences (S, A) built on the action-major kernels
     def backup(self, reward: Tensor, values: Tensor, discount: float) -> Tensor:
         """Bellman backup ``r(s,a) + gamma * sum_s' p(s'|s,a) V(s')`` for ``reward`` ``(S,)`` or ``(S, A)``; ``(S, A)``."""
-        return self.backup_as(_action_major(reward), values, discount).T
+        return self.backup_as(action_major(reward), values, discount).T
 
     def expected_next(self, values: Tensor) -> Tensor:
         """``E[V(s') | s, a] = sum_s' p(s'|s,a) V(s')`` for a value vector ``(S,)``; returns ``(S, A)``."""
@@ -433,7 +433,7 @@ def _slots_from_transitions(transitions: Tensor, dtype: torch.dtype) -> tuple[Te
         if transitions.dim() != 3 or transitions.shape[0] != transitions.shape[2]:
             raise ValueError(
                 f"transitions: expected a dense tensor of shape (S, A, S) with p(s'|s,a) at [s, a, s'], got shape "
-                f"{_shape(transitions)}. Fix: reshape to (num_states, num_actions, num_states)."
+                f"{shape_of(transitions)}. Fix: reshape to (num_states, num_actions, num_states)."
             )
         s, a, _ = transitions.shape
         if not transitions.is_floating_point():
@@ -455,7 +455,7 @@ def _slots_from_transitions(transitions: Tensor, dtype: torch.dtype) -> tuple[Te
             rows, s = coo.shape
             if rows % s != 0:
                 raise ValueError(
-                    f"transitions: a sparse matrix must have shape (S*A, S) (row s*A + a), got {_shape(coo)} whose "
+                    f"transitions: a sparse matrix must have shape (S*A, S) (row s*A + a), got {shape_of(coo)} whose "
                     f"row count {rows} is not a multiple of S={s}. Fix: build it as (num_states*num_actions, "
                     "num_states)."
                 )
@@ -463,7 +463,7 @@ def _slots_from_transitions(transitions: Tensor, dtype: torch.dtype) -> tuple[Te
             s_idx, a_idx, sp_idx = idx[0] // a, idx[0] % a, idx[1]
         else:
             raise ValueError(
-                f"transitions: expected a sparse (S, A, S) or (S*A, S) tensor, got shape {_shape(coo)}. "
+                f"transitions: expected a sparse (S, A, S) or (S*A, S) tensor, got shape {shape_of(coo)}. "
                 "Fix: reshape it."
             )
         if not vals.is_floating_point():
@@ -529,7 +529,7 @@ def _check_slots(successors: Tensor, probs: Tensor, dtype: torch.dtype, atol: fl
         )
     if successors.dim() != 2 or successors.shape[1] < 1:
         raise ValueError(
-            f"successors: expected shape (num_states, num_successors), got {_shape(successors)}. "
+            f"successors: expected shape (num_states, num_successors), got {shape_of(successors)}. "
             "Fix: one row of successor state indices per state."
         )
     s = successors.shape[0]
@@ -544,15 +544,15 @@ def _check_slots(successors: Tensor, probs: Tensor, dtype: torch.dtype, atol: fl
     if probs.dim() == 3 and (probs.shape[0] != s or probs.shape[2] != k):
         raise ValueError(
             f"successor_probs: expected shape (num_states={s}, num_actions, num_successors={k}) or (num_actions, "
-            f"{k}), got {_shape(probs)}. Fix: one probability per (state, action, successor slot)."
+            f"{k}), got {shape_of(probs)}. Fix: one probability per (state, action, successor slot)."
         )
     if probs.dim() == 2 and probs.shape[1] != k:
         raise ValueError(
             f"successor_probs: expected shape (num_actions, num_successors={k}) for probabilities shared by all "
-            f"states, got {_shape(probs)}. Fix: match the number of successor slots."
+            f"states, got {shape_of(probs)}. Fix: match the number of successor slots."
         )
     if probs.dim() not in (2, 3):
-        raise ValueError(f"successor_probs: expected 2 or 3 dimensions, got shape {_shape(probs)}.")
+        raise ValueError(f"successor_probs: expected 2 or 3 dimensions, got shape {shape_of(probs)}.")
     probs = probs.to(dtype).contiguous()
     _check_probability_rows(probs, "successor_probs", atol)
     return successors.long().contiguous(), probs
@@ -570,7 +570,7 @@ def _check_features(features: Tensor, s: int, a: int, dtype: torch.dtype) -> Ten
     if not ok or features.shape[-1] < 1:
         raise ValueError(
             f"features: expected state features of shape (num_states={s}, feature_dim) or state-action features "
-            f"(num_states={s}, num_actions={a}, feature_dim), got {_shape(features)}. Fix: one feature row per "
+            f"(num_states={s}, num_actions={a}, feature_dim), got {shape_of(features)}. Fix: one feature row per "
             "state (or per state-action pair)."
         )
     if not (features.is_floating_point() or features.dtype in (torch.bool, torch.int64, torch.int32, torch.uint8)):
@@ -606,9 +606,9 @@ def _check_initial(p0: Tensor | None, s: int, dtype: torch.dtype, atol: float) -
         return torch.full((s,), 1.0 / s, dtype=dtype)
     if not isinstance(p0, Tensor):
         raise TypeError(f"initial_distribution: expected a torch.Tensor of shape ({s},), got {type(p0).__name__}.")
-    if _shape(p0) != (s,):
+    if shape_of(p0) != (s,):
         raise ValueError(
-            f"initial_distribution: expected shape (num_states,) = ({s},), got {_shape(p0)}. "
+            f"initial_distribution: expected shape (num_states,) = ({s},), got {shape_of(p0)}. "
             "Fix: one probability per state."
         )
     p0 = p0.to(dtype)
@@ -623,10 +623,10 @@ def _check_initial(p0: Tensor | None, s: int, dtype: torch.dtype, atol: float) -
 def _check_reward(reward: Tensor, s: int, a: int, dtype: torch.dtype, name: str) -> Tensor:
     if not isinstance(reward, Tensor):
         raise TypeError(f"{name}: expected a torch.Tensor of shape ({s},) or ({s}, {a}), got {type(reward).__name__}.")
-    if _shape(reward) not in ((s,), (s, a)):
+    if shape_of(reward) not in ((s,), (s, a)):
         raise ValueError(
             f"{name}: expected shape (num_states,) = ({s},) or (num_states, num_actions) = ({s}, {a}), got "
-            f"{_shape(reward)}. Fix: one reward per state (or per state-action pair)."
+            f"{shape_of(reward)}. Fix: one reward per state (or per state-action pair)."
         )
     reward = reward.to(dtype)
     if not torch.isfinite(reward).all():

@@ -23,7 +23,7 @@ import torch
 from torch import Tensor
 
 from torchrl_irl.tabular.demos import Demonstrations
-from torchrl_irl.tabular.mdp import FiniteMDP, _action_major, exp, logsumexp
+from torchrl_irl.tabular.mdp import FiniteMDP, action_major, exp, logsumexp
 
 logger = logging.getLogger(__name__)
 
@@ -127,7 +127,7 @@ def _buffer(
     return buf
 
 
-def _check_variant(mdp: FiniteMDP, variant: str) -> None:
+def check_variant(mdp: FiniteMDP, variant: str) -> None:
     if variant not in ("causal", "maxent"):
         raise ValueError(
             f"variant: expected 'causal' (maximum causal entropy, Ziebart 2010) or 'maxent' (Ziebart et al. 2008), "
@@ -186,10 +186,10 @@ def soft_value_iteration(
         >>> tuple(res.log_policy.shape)
         (6, 16, 5)
     """
-    _check_variant(mdp, variant)
+    check_variant(mdp, variant)
     reward = mdp.check_reward(reward)
     s, a = mdp.num_states, mdp.num_actions
-    reward_as = _action_major(reward)
+    reward_as = action_major(reward)
     if mdp.horizon is not None:
         horizon = mdp.horizon
         log_policy = _buffer(workspace, "log_policy_as", (horizon, a, s), mdp.dtype, mdp.device)
@@ -251,7 +251,7 @@ def value_iteration(
     """
     reward = mdp.check_reward(reward)
     s, a = mdp.num_states, mdp.num_actions
-    reward_as = _action_major(reward)
+    reward_as = action_major(reward)
     eye = torch.eye(a, dtype=mdp.dtype, device=mdp.device)
     if mdp.horizon is not None:
         horizon = mdp.horizon
@@ -324,7 +324,7 @@ def policy_evaluation(
     Returns ``(T, S)`` values for a finite horizon, or the discounted fixed point ``(S,)``.
     """
     policy_as = check_policy(mdp, policy).transpose(-1, -2)
-    reward_as = _action_major(mdp.check_reward(reward))
+    reward_as = action_major(mdp.check_reward(reward))
     s, a = mdp.num_states, mdp.num_actions
     if mdp.horizon is not None:
         horizon = mdp.horizon
