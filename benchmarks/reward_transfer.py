@@ -79,7 +79,7 @@ SOURCES = {  # name -> (recipe, overrides, reward form a fresh policy trains on)
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="Pendulum-v1")
-    parser.add_argument("--dynamics", default="m=1.5", help="the changed env (torchrl_irl.envs.parse_dynamics)")
+    parser.add_argument("--dynamics", default="m=1.5", help="the changed env (torchrl_irl.physics.parse_dynamics)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--alpha", type=float, default=None, help="MaxEnt temperature (default: per env, 0.3)")
     parser.add_argument("--retrain-frames", type=int, default=368640, help="each fresh policy's env steps")

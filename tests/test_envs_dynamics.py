@@ -1,4 +1,4 @@
-"""Changed dynamics (torchrl_irl.envs.parse_dynamics / dynamics_env_id / make_env(dynamics=...)): the edit changes
+"""Changed dynamics (torchrl_irl.physics.parse_dynamics / dynamics_env_id / make_env(dynamics=...)): the edit changes
 the physics, the default leaves the env bitwise as registered, bad edits name the valid choices."""
 
 from __future__ import annotations
@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from torchrl_irl.envs import DYNAMICS_NAMESPACE, dynamics_env_id, make_env, parse_dynamics
+from torchrl_irl.envs import make_env
+from torchrl_irl.physics import DYNAMICS_NAMESPACE, dynamics_env_id, parse_dynamics
 
 
 def _gym_rollout(env_id: str, actions: np.ndarray, seed: int = 0) -> np.ndarray:

@@ -22,11 +22,11 @@ from pathlib import Path
 
 from torchrl_irl.config import schema_of
 from torchrl_irl.config_schema import ConfigError, ConfigSchema
+from torchrl_irl.physics import DM_CONTROL_PREFIX
 
 __all__ = ["EXIT_USAGE", "check_env_id", "fail", "preflight"]
 
 EXIT_USAGE = 2
-DM_CONTROL_PREFIX = "dm_control/"
 
 
 def fail(err: BaseException, *, debug: bool) -> None:
