@@ -1,7 +1,8 @@
 """Run in a fresh interpreter by tests/test_distributed.py: the Ray batch contract, then a GAIL smoke through Ray.
 
-``python -m tests._ray_smoke LOG_DIR`` with ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0`` in the environment (Ray reads
-it at import: every Ray server and connection stays on 127.0.0.1). Prints one JSON line with the results.
+``python -m tests._ray_smoke LOG_DIR``, started without Ray's loopback switch (``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER``)
+and with Ray imported first: the library sets the switch itself (``torchrl_irl.distributed.pin_ray_to_loopback``),
+and every Ray server and connection stays on 127.0.0.1. Prints one JSON line with the results.
 """
 
 from __future__ import annotations

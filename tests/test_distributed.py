@@ -82,15 +82,17 @@ def test_ray_missing_says_exactly_what_to_install(monkeypatch):
 
 
 @needs_ray
-def test_local_ray_refuses_to_start_unless_pinned_to_loopback(monkeypatch):
+def test_the_library_sets_rays_loopback_switch_itself(monkeypatch):
     import ray
+    from ray._private import ray_constants, services
 
-    if ray.is_initialized():
-        pytest.skip("a Ray runtime is already running in this process")
     monkeypatch.delenv(RAY_LOOPBACK_ENV, raising=False)
-    with pytest.raises(RuntimeError, match=f"{RAY_LOOPBACK_ENV}=0"):
-        distributed.init_ray(None)
-    assert not ray.is_initialized()
+    monkeypatch.setattr(ray_constants, "ENABLE_RAY_CLUSTER", True)  # as a process started without the variable
+    distributed.pin_ray_to_loopback()
+    assert os.environ[RAY_LOOPBACK_ENV] == "0"  # the processes Ray spawns inherit it
+    assert ray_constants.ENABLE_RAY_CLUSTER is False
+    if not ray.is_initialized():
+        assert distributed._is_loopback(services.get_node_ip_address())
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -152,10 +154,11 @@ def test_loopback_check_rejects_other_addresses():
 @needs_ray
 @pytest.mark.skipif(shutil.which("ss") is None, reason="needs `ss` (iproute2) to check the sockets")
 def test_ray_collector_on_loopback_only_meets_the_contract_and_runs_gail(tmp_path):
-    """A fresh interpreter (Ray reads its loopback switch at import) starts local Ray, runs the batch contract over
+    """A fresh interpreter started without Ray's loopback switch (the library sets it) starts local Ray, runs the batch contract over
     RayCollector and a GAIL smoke to summary.json; meanwhile every TCP/UDP socket of it and of every process it
     spawned (GCS, raylet, workers) is polled with `ss`: all local and peer addresses are in 127.0.0.0/8."""
-    env = {**os.environ, RAY_LOOPBACK_ENV: "0", "RAY_USAGE_STATS_ENABLED": "0"}
+    env = {k: v for k, v in os.environ.items() if k != RAY_LOOPBACK_ENV}  # the library sets it itself
+    env["RAY_USAGE_STATS_ENABLED"] = "0"
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
     cmd = [sys.executable, "-m", "tests._ray_smoke", str(tmp_path)]
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

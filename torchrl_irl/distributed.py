@@ -38,6 +38,7 @@ import importlib.util
 import ipaddress
 import logging
 import os
+import sys
 from typing import Any
 
 import torch
@@ -60,6 +61,7 @@ __all__ = [
     "init_ray",
     "make_multisync_collector",
     "make_torchrl_collector",
+    "pin_ray_to_loopback",
     "ray_available",
     "require_ray",
     "worker_envs",
@@ -86,6 +88,21 @@ def require_ray(what: str = "collector='ray'") -> Any:
     return ray
 
 
+def pin_ray_to_loopback() -> None:
+    """Make a local Ray instance use 127.0.0.1 for every server it starts, in this process and its children.
+
+    Ray reads ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER`` when it is imported (``ray._private.ray_constants
+    .ENABLE_RAY_CLUSTER``): the variable is set here for the processes Ray spawns (GCS, raylet, workers inherit the
+    environment) and, as Ray is already imported in this one, its constant is set to match. That constant is the
+    only private name of Ray the library touches; if a Ray version lacks it, :func:`init_ray` still checks the
+    node's address after the start and refuses a non-loopback one.
+    """
+    os.environ[RAY_LOOPBACK_ENV] = "0"
+    constants = sys.modules.get("ray._private.ray_constants")
+    if constants is not None and hasattr(constants, "ENABLE_RAY_CLUSTER"):
+        constants.ENABLE_RAY_CLUSTER = False
+
+
 def _is_loopback(host: str) -> bool:
     try:
         return ipaddress.ip_address(host).is_loopback
@@ -97,9 +114,8 @@ def init_ray(address: str | None = None, *, num_cpus: int = 2) -> bool:
     """Connect to Ray: an existing cluster at ``address``, else a local instance on 127.0.0.1 only.
 
     A local instance (``address=None``) binds every server to the loopback address and starts no dashboard and no
-    usage-stats reporting. Ray decides its node address when it is imported, so the process must start with
-    ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0`` in its environment; without it this raises (a local instance would
-    otherwise listen on every interface).
+    usage-stats reporting: :func:`pin_ray_to_loopback` sets Ray's loopback switch first (nobody exports it by
+    hand), and the node's address is checked after the start.
 
     Args:
         address: ``"<head-ip>:6379"`` of a cluster started with ``ray start --head``, or ``"auto"``; ``None``
@@ -113,7 +129,7 @@ def init_ray(address: str | None = None, *, num_cpus: int = 2) -> bool:
 
     Raises:
         ImportError: Ray is not installed.
-        RuntimeError: a local instance was asked for but Ray is not pinned to the loopback address.
+        RuntimeError: the local instance came up on another address than the loopback one (it is shut down).
     """
     ray = require_ray()
     if ray.is_initialized():
@@ -122,13 +138,7 @@ def init_ray(address: str | None = None, *, num_cpus: int = 2) -> bool:
         ray.init(address=address, log_to_driver=True)
         logger.info("joined the Ray cluster at %s", address)
         return True
-    if os.environ.get(RAY_LOOPBACK_ENV) != "0":
-        raise RuntimeError(
-            f"collector=ray without ray_address starts a local Ray instance, which must stay on 127.0.0.1; Ray pins "
-            f"itself to the loopback address only when the process starts with {RAY_LOOPBACK_ENV}=0 "
-            f"(got {os.environ.get(RAY_LOOPBACK_ENV)!r}). Run e.g. `{RAY_LOOPBACK_ENV}=0 python recipes/gail/train.py "
-            "collector=ray num_workers=2`, or start a cluster (`ray start --head`) and pass ray_address=."
-        )
+    pin_ray_to_loopback()
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no report to Ray's servers from the processes it starts
     ray.init(
         num_cpus=num_cpus,

@@ -45,6 +45,7 @@ __all__ = [
     "NORM_KEY",
     "ObsNormStats",
     "env_horizon",
+    "env_id_of",
     "episode_seed",
     "make_env",
     "parse_env_id",
@@ -112,6 +113,15 @@ class ObsNormStats:
             if key in td.keys(include_nested=True):
                 td.set((*prefix, out_key), (td.get(key) - self.loc) / self.scale)
         return td
+
+
+def env_id_of(env: EnvBase) -> str | None:
+    """The id :func:`make_env` would build ``env`` from (gymnasium id or ``dm_control/<domain>-<task>``), if known."""
+    base = env.base_env if isinstance(env, TransformedEnv) else env
+    name, task = getattr(base, "env_name", None), getattr(base, "task_name", None)
+    if not isinstance(name, str):
+        return None
+    return f"{DM_CONTROL_PREFIX}{name}-{task}" if isinstance(task, str) and task else name
 
 
 def _base_env(env_id: str, *, device: str | torch.device, from_pixels: bool) -> EnvBase:

@@ -94,3 +94,41 @@ def test_replay_buffer_samples_uniformly_and_normalises(demos):
 def test_replay_buffer_refuses_batch_larger_than_demos(demos):
     with pytest.raises(DemoValidationError, match=r"demo_batch_size: 1000 is larger than the demonstration set \(600"):
         demo_replay_buffer(demos, 1000)
+
+
+def test_save_demos_with_env_derives_spec_id_and_scoring_returns(tmp_path):
+    """``save_demos(demos, path, env=...)``: no source needed for the spec, the env id or a seeded random return."""
+    from torchrl_irl.data import collect_demos, load_demo_source, save_demos
+    from torchrl_irl.envs import make_env
+
+    env = make_env("Pendulum-v1", seed=0)
+    demos = collect_demos(None, env, 2, seed=0, progress=False)  # a random "expert": its own return is what scores 1
+    # a random "expert" is no better than random: no metadata (raw returns), said in the log, never a bad score
+    path = save_demos(demos, tmp_path / "random", env=env)
+    assert json.loads((path / "demo_spec.json").read_text())["env_id"] == "Pendulum-v1"
+    loaded, meta = load_demo_source("Pendulum-v1", demo_path=path)
+    assert loaded.shape == demos.shape
+    # better demos (the random ones with their rewards raised) get an expert return and a seeded random baseline
+    good = demos.clone()
+    good["next", "reward"] = good["next", "reward"] + 10.0
+    path = save_demos(good, tmp_path / "good", env="Pendulum-v1", random_episodes=3, seed=1)
+    meta = json.loads((path / "metadata.json").read_text())
+    again = json.loads(
+        save_demos(good, tmp_path / "again", env="Pendulum-v1", random_episodes=3, seed=1)
+        .joinpath("metadata.json")
+        .read_text()
+    )
+    assert meta["random_return_mean"] == again["random_return_mean"]  # seeded
+    assert meta["env_id"] == "Pendulum-v1" and meta["expert_return_mean"] > meta["random_return_mean"]
+    _, meta_loaded = load_demo_source("Pendulum-v1", demo_path=path)
+    assert meta_loaded["expert_return_mean"] == pytest.approx(meta["expert_return_mean"])
+
+
+def test_save_demos_refuses_an_env_whose_id_it_cannot_tell(tmp_path, demos):
+    from torchrl_irl.data import save_demos
+
+    class Anonymous:  # an env that says neither its gymnasium id nor its dm-control domain and task
+        pass
+
+    with pytest.raises(ValueError, match="cannot tell the env id"):
+        save_demos(demos, tmp_path / "x", env=Anonymous())

@@ -47,7 +47,9 @@ from tqdm import tqdm
 
 from torchrl_irl.data.convert import to_demos
 from torchrl_irl.data.keys import DEMO_KEYS, EPISODE_KEY, METADATA_FILE, SPEC_FILE, STEP_KEY
-from torchrl_irl.data.validate import check_batch_size, check_demo_env, validate_demos
+from torchrl_irl.data.validate import check_batch_size, check_demo_env, spec_summary, validate_demos
+from torchrl_irl.envs import env_id_of, make_env
+from torchrl_irl.eval import evaluate
 from torchrl_irl.integrity import load_memmap_safe, read_json, replace_directory, verify_manifest, write_manifest
 
 logger = logging.getLogger(__name__)
@@ -159,10 +161,13 @@ def save_demos(
     demos: TensorDictBase | Sequence[TensorDictBase],
     path: str | os.PathLike,
     *,
+    env: EnvBase | str | None = None,
     spec: dict | None = None,
     metadata: dict | None = None,
     drop_incomplete: bool = False,
     validate: bool = True,
+    random_episodes: int = 10,
+    seed: int = 0,
 ) -> Path:
     """Write demonstrations as a TensorDict memmap directory, atomically (a crash leaves the old copy intact).
 
@@ -171,9 +176,16 @@ def save_demos(
     anything is written, so what is saved always loads with :func:`load_demos`.
 
     Keyword Args:
-        spec: the env's spec summary (+ ``env_id``), written as ``demo_spec.json``.
+        env: the env the demos come from (an env id, or a TorchRL env made by :func:`~torchrl_irl.envs.make_env`).
+            With it everything the recipes need is derived here: the spec summary and ``env_id``
+            (``demo_spec.json``), the demos are validated against the env, and -- unless ``metadata`` is given --
+            ``metadata.json`` gets the demos' own mean return as ``expert_return_mean`` and a seeded uniform-random
+            policy's mean return over ``random_episodes`` episodes as ``random_return_mean``, so runs on these demos
+            report expert-normalised scores.
+        spec: the env's spec summary (+ ``env_id``), written as ``demo_spec.json`` (derived from ``env`` if given).
         metadata: optional ``{"expert_return_mean": ..., "random_return_mean": ...}`` written as
             ``metadata.json``, for expert-normalised scores in the recipes (``demo_path=``).
+        random_episodes, seed: the random-policy baseline's episodes and seed (with ``env``).
         drop_incomplete: passed to :func:`to_demos`.
         validate: check the set before writing (default). ``False`` writes it as it is -- only to plant bad data
             in a test: :func:`load_demos` will refuse what fails validation.
@@ -197,8 +209,10 @@ def save_demos(
             fix="pass the expert's and a random policy's mean returns, or metadata=None to report raw returns.",
         )
     demos = to_demos(demos, drop_incomplete=drop_incomplete, source=str(path))
+    if env is not None:
+        env, spec, metadata = _from_env(env, demos, path, spec, metadata, random_episodes, seed)
     if validate:
-        demos = validate_demos(demos, source=str(path))
+        demos = validate_demos(demos, source=str(path), env=env)
     path.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.stage-"))
     try:
@@ -213,6 +227,55 @@ def save_demos(
         if stage.exists():
             shutil.rmtree(stage)
     return path
+
+
+def _from_env(
+    env: EnvBase | str,
+    demos: TensorDictBase,
+    path: Path,
+    spec: dict | None,
+    metadata: dict | None,
+    random_episodes: int,
+    seed: int,
+) -> tuple[EnvBase, dict, dict | None]:
+    """The env, spec and scoring metadata :func:`save_demos` derives from ``env=`` (given values win)."""
+    env_id = env if isinstance(env, str) else env_id_of(env)
+    if env_id is None:
+        raise ValueError(
+            f"save_demos({path}): cannot tell the env id of {type(env).__name__}; pass env='<gymnasium id>' (or "
+            "'dm_control/<domain>-<task>') or an env made by torchrl_irl.envs.make_env."
+        )
+    env = make_env(env_id) if isinstance(env, str) else env
+    spec = spec if spec is not None else {**spec_summary(env), "env_id": env_id}
+    if metadata is None:
+        returns = episode_returns(demos)
+        baseline = evaluate(None, env, num_episodes=random_episodes, seed=seed)
+        metadata = {
+            "env_id": env_id,
+            "expert_return_mean": float(returns.mean()),
+            "expert_return_source": f"the mean return of the {returns.numel()} saved episodes",
+            "random_return_mean": baseline.mean_return,
+            "random_return_std": baseline.std_return,
+            "random_return_source": f"uniform-random policy, {random_episodes} episodes, seed {seed}",
+        }
+        if not metadata["expert_return_mean"] > baseline.mean_return:
+            logger.warning(
+                "save_demos(%s): the demos' mean return %.1f is no better than a random policy's %.1f on %s: no "
+                "metadata.json is written, runs on these demos report raw returns.",
+                path,
+                metadata["expert_return_mean"],
+                baseline.mean_return,
+                env_id,
+            )
+            return env, spec, None
+        logger.info(
+            "save_demos(%s): %s, demos' return %.1f, random policy %.1f",
+            path,
+            env_id,
+            metadata["expert_return_mean"],
+            baseline.mean_return,
+        )
+    return env, spec, metadata
 
 
 def load_demos(
