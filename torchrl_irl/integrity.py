@@ -119,7 +119,11 @@ def verify_manifest(root: str | os.PathLike, *, fix: str, ignore: Iterable[str] 
         raise IntegrityError(f"{root}: no {MANIFEST_FILE} (sizes and hashes of its files) to check it against. {fix}")
     manifest = read_json(path, what="integrity manifest", fix=fix)
     entries = manifest.get("files") if isinstance(manifest, dict) else None
-    if manifest.get("format") != _FORMAT or not isinstance(entries, dict):
+    if (
+        not isinstance(entries, dict)
+        or manifest.get("format") != _FORMAT
+        or not all(isinstance(e, dict) for e in entries.values())
+    ):
         raise IntegrityError(f"integrity manifest {path}: expected format {_FORMAT!r} with a 'files' table. {fix}")
     extra = sorted(set(_files(root, ignore)) - set(entries))
     if extra:

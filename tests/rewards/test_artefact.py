@@ -9,6 +9,7 @@ import torch
 from torchrl.envs import TransformedEnv
 
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
+from torchrl_irl.integrity import write_manifest
 from torchrl_irl.rewards.absorbing import AbsorbingState
 from torchrl_irl.rewards.artefact import (
     build_reward_network,
@@ -41,7 +42,7 @@ def test_gail_reward_reloads_exactly_on_raw_keys(demos, batch, tmp_path):
     spec, _, norm, reward = _trained_gail(demos, absorbing=absorbing)
     export_reward(tmp_path / "reward", reward, network_spec=spec, description="test GAIL", obs_norm=norm, probe=batch)
     loaded = LearnedReward.from_run(tmp_path)  # a run directory: its reward/ is found
-    assert loaded.in_keys == ["observation", "action"] and loaded.description == "test GAIL"
+    assert loaded.in_keys == ["observation", "action"] and loaded.description.startswith("test GAIL; values ")
     expected = reward.freeze().compute_reward(norm.apply(batch.clone()))
     assert torch.equal(loaded.compute_reward(batch), expected)
     _, state = read_reward(tmp_path)
@@ -81,7 +82,7 @@ def test_export_is_plain_tensors_and_json(demos, batch, tmp_path):
     assert meta["network"]["builder"] == "make_discriminator"
     torch.load(out / "reward.pt", weights_only=True)  # loads without unpickling any object
     with pytest.raises(ValueError, match=r"reads 'observation_norm' but no obs_norm"):
-        export_reward(tmp_path / "bad", reward, network_spec=spec, description="d")
+        export_reward(tmp_path / "bad", reward, network_spec=spec, description="d", probe=batch)
 
 
 def test_airl_forms_and_refusals(demos, batch, tmp_path):
@@ -108,5 +109,6 @@ def test_airl_forms_and_refusals(demos, batch, tmp_path):
     (tmp_path / "reward" / "reward.json").write_text(
         json.dumps({**json.loads((tmp_path / "reward" / "reward.json").read_text()), "network": {"builder": "os"}})
     )
+    write_manifest(tmp_path / "reward")  # a hand edit with its manifest rewritten: the spec check still refuses
     with pytest.raises(ValueError, match=r"builder 'os' is not one of"):
         LearnedReward.from_run(tmp_path)

@@ -21,7 +21,7 @@ from torchrl.envs.transforms import Transform
 from torchrl_irl.devices import module_device
 from torchrl_irl.modules import check_stochastic_actor, policy_log_prob
 from torchrl_irl.rewards.absorbing import AbsorbingState
-from torchrl_irl.rewards.artefact import read_reward, rebuild_absorbing, rebuild_network
+from torchrl_irl.rewards.artefact import load_reward
 from torchrl_irl.rewards.networks import LOGITS_KEY
 
 logger = logging.getLogger(__name__)
@@ -31,7 +31,6 @@ __all__ = ["REWARD_FORMS", "LearnedReward", "learned_reward"]
 RewardForm = Literal["gail", "log_d", "airl", "f", "g"]
 REWARD_FORMS: tuple[str, ...] = ("gail", "log_d", "airl", "f", "g")
 _DEFAULT_IN_KEY = {"gail": LOGITS_KEY, "log_d": LOGITS_KEY, "airl": "reward_f", "f": "reward_f", "g": "reward_g"}
-_OTHER_FORMS = {"AIRLRewardNet": ("airl", "f", "g"), "make_discriminator": ("gail", "log_d", "f")}
 
 
 def learned_reward(value: torch.Tensor, form: RewardForm, log_prob: torch.Tensor | None = None) -> torch.Tensor:
@@ -265,8 +264,12 @@ class LearnedReward(Transform):
         (:mod:`torchrl_irl.rewards.artefact`). The loaded transform reads *raw* env keys (``observation``,
         ``action``, ...: listed in ``reward.json``'s ``input_keys``); the observation normalisation the network
         was trained with is applied inside it. With the trained form it gives exactly the trained values
-        (frozen normalisation statistics); ``description`` and ``artefact`` (the ``reward.json`` contents) say
-        what it is.
+        (frozen normalisation statistics); ``description`` (what was trained, the form it is read as, and how its
+        values are normalised) and ``artefact`` (the ``reward.json`` contents) say what it is.
+
+        The artefact is verified like a checkpoint before it is used (:func:`~torchrl_irl.rewards.artefact.load_reward`):
+        integrity manifest, every key and size bound of ``reward.json`` before anything is allocated, tensor shapes,
+        pickle-free ``reward.pt``, and the stored probe recomputed and compared.
 
         Which form to train a new policy on (AIRL, Fu et al. 2018, §5): ``"airl"`` (``f − log π``) re-creates the
         training reward, but ``log π`` must be the *new* policy's (pass ``actor=`` or collect with a policy that
@@ -289,70 +292,17 @@ class LearnedReward(Transform):
         Raises:
             FileNotFoundError: no exported reward at ``path``.
             ValueError: a form the exported network cannot give, or one the artefact refuses (``refused_forms`` of
-                ``reward.json``, e.g. a DAC-AIRL run's ``"airl"``: its SAC was trained on ``f``).
+                ``reward.json``, e.g. a DAC-AIRL run's ``"airl"``: its SAC was trained on ``f``); an
+                :class:`~torchrl_irl.integrity.IntegrityError` naming the file when a file is missing, altered,
+                swapped in from another run, malformed or too large.
 
         Examples:
             >>> reward = LearnedReward.from_run("runs/airl_Pendulum-v1_seed0", form="g")  # doctest: +SKIP
             >>> env = TransformedEnv(make_env("Pendulum-v1"), reward)  # doctest: +SKIP
         """
-        spec, state = read_reward(path)
-        trained = spec["form"]
-        form = trained if form is None else form
-        if form not in REWARD_FORMS:
+        if form is not None and form not in REWARD_FORMS:
             raise ValueError(f"form: expected one of {REWARD_FORMS}, got {form!r}.")
-        builder = spec["network"]["builder"]
-        refused = spec.get("refused_forms") or {}
-        if form in refused:
-            raise ValueError(f"form={form!r}: refused for the reward at {path}: {refused[form]}")
-        in_key = spec["in_key"]
-        in_key = tuple(in_key) if isinstance(in_key, list) else in_key
-        absorbing = rebuild_absorbing(spec)
-        if form == trained:
-            network = rebuild_network(spec, state)
-        elif builder == "AIRLRewardNet" and form in ("g", "f"):
-            network = rebuild_network(spec, state, g_only=form == "g")
-            in_key, absorbing = _DEFAULT_IN_KEY[form], None
-            if form == "g":
-                in_key = network.out_keys[0]
-        elif builder == "make_discriminator" and {form, trained} <= {"gail", "log_d", "f"}:
-            network = rebuild_network(spec, state)  # every one a function of the logit (f: the logit itself, DAC's)
-            in_key = LOGITS_KEY
-        else:
-            raise ValueError(
-                f"form={form!r}: the exported {builder} was trained with form {trained!r}; it can give "
-                f"{_OTHER_FORMS.get(builder, (trained,))}."
-            )
-        log_prob_key = spec.get("log_prob_key") or "action_log_prob"
-        out = cls(
-            network,
-            form=form,
-            in_key=in_key,
-            actor=actor if form == "airl" else None,
-            log_prob_key=tuple(log_prob_key) if isinstance(log_prob_key, list) else log_prob_key,
-            normalize=spec["normalize"] if normalize is None else normalize,
-            clip=spec["clip"],
-            absorbing=absorbing,
-        )
-        if form == trained:
-            stats = state["transform"]
-            if out.normalize != spec["normalize"]:
-                stats = {k: v for k, v in stats.items() if not k.startswith("reward_") and k != "frozen"}
-            out.load_state_dict(stats, strict=out.normalize == spec["normalize"])
-            out.freeze()
-        else:
-            if out.absorbing is not None:  # the counts describe the demos and the agent, whatever the form
-                counts = {
-                    k[len("absorbing.") :]: v for k, v in state["transform"].items() if k.startswith("absorbing.")
-                }
-                out.absorbing.load_state_dict(counts)
-            logger.info(
-                "LearnedReward.from_run: form %r instead of the trained %r; normalisation statistics start afresh.",
-                form,
-                trained,
-            )
-        out.description = spec["description"]
-        out.artefact = spec
-        return out
+        return load_reward(path, cls, form=form, actor=actor, normalize=normalize)
 
     @property
     def reward_network(self) -> TensorDictModuleBase:
