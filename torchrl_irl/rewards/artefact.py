@@ -429,8 +429,8 @@ def export_reward(
 # ---------------------------------------------------------------------------------------------- reading
 
 _FIX = (
-    "Nothing was loaded. Restore the run's reward/ directory from a copy, or rerun the recipe that wrote it (it "
-    "writes <run dir>/reward/ at each checkpoint and at the end)."
+    "Restore the run's reward/ directory from a copy, or rerun the recipe that wrote it (it writes <run dir>/reward/ "
+    "at each checkpoint and at the end); nothing of this artefact was used."
 )
 _NONE = type(None)
 # key: (accepted JSON types, required in format_version 1 artefacts); every key is required from version 2 on
@@ -644,9 +644,8 @@ def _load_state(file: Path) -> Any:
         ) from None
     except (RuntimeError, EOFError, OSError, ValueError, TypeError, KeyError, IndexError, AttributeError) as err:
         first = (str(err).strip().splitlines() or [""])[0][:200]
-        raise IntegrityError(
-            f"{file}: not a readable torch.save file (truncated or garbage: {type(err).__name__}: {first}). {_FIX}"
-        ) from None
+        why = "it ends before its data does" if isinstance(err, EOFError) or not first else first
+        raise IntegrityError(f"{file}: not a readable torch.save file, truncated or garbage ({why}). {_FIX}") from None
 
 
 def _tensor_table(value: Any, where: str, file: Path) -> dict[str, torch.Tensor]:
