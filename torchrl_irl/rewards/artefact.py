@@ -33,6 +33,10 @@ with the values both files recorded, so a ``reward.pt`` copied in from another r
 failure is one :class:`~torchrl_irl.integrity.IntegrityError` (a ``ValueError``) naming the file, what is wrong
 and the fix. Artefacts of ``format_version`` 1, written before the manifest, load with a warning that their files
 are unverified (their stored probe is still recomputed); a later version without its manifest is refused.
+
+Why this file is long: it is the one definition of the format -- the builders a spec may name, the input adapters
+a loaded reward is wrapped in, the writer, and the reader with every check of what the writer wrote. Kept in one
+module, a key added to the writer cannot be missed by the checks (``_SPEC_KEYS`` sits beside ``export_reward``).
 """
 
 from __future__ import annotations
