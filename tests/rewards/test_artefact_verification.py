@@ -158,6 +158,7 @@ SPEC_EDITS = {
     "negative clip": (lambda s: s.update(clip=-1.0), "clip: expected a positive finite bound"),
     "probe values short": (lambda s: s["probe"].update(reward=[0.5]), "probe.reward: expected"),
     "future version": (lambda s: s.update(format_version=99), "format_version 99"),
+    "unknown key": (lambda s: s.update(hidden_sizes=[30000]), "unknown keys ['hidden_sizes']"),
     "absorbing horizon a string": (
         lambda s: s.update(absorbing={"horizon": "200", "discount": 0.99, "agent_decay": 0.9}),
         "absorbing: expected horizon an integer",

@@ -581,6 +581,11 @@ def _check_spec(spec: Any, file: Path) -> int:
             "Re-export the reward with this version (rerun the recipe that wrote it)."
         )
     legacy = version in _LEGACY_VERSIONS
+    unknown = sorted(set(spec) - set(_SPEC_KEYS))
+    if unknown and not legacy:
+        raise IntegrityError(
+            f"{file}: unknown keys {unknown} (format_version {version} has {list(_SPEC_KEYS)}). {_FIX}"
+        )
     for key, (types, required_v1) in _SPEC_KEYS.items():
         if key not in spec:
             if required_v1 or not legacy:
