@@ -902,6 +902,63 @@ def _normalisation_text(reward: Any, *, trained_statistics: bool) -> str:
     return text
 
 
+def _as_requested(
+    base: Any,
+    network: TensorDictModuleBase,
+    spec: dict[str, Any],
+    state: dict[str, Any],
+    directory: Path,
+    reward_cls: type[_R],
+    *,
+    form: str,
+    normalize: str,
+    actor: TensorDictModuleBase | None,
+) -> _R:
+    """The verified trained transform ``base`` read as another form, normalisation mode or with an actor."""
+    trained, builder, state_file = spec["form"], spec["network"]["builder"], directory / STATE_FILE
+    in_key, view, absorbing = _key(spec["in_key"]), base.reward_network, base.absorbing
+    if form == trained:
+        pass
+    elif builder == "AIRLRewardNet" and form in ("g", "f"):
+        view = _inputs_view(network, spec, state, g_only=form == "g")
+        in_key, absorbing = (view.out_keys[0] if form == "g" else None), None
+    elif builder == "make_discriminator" and {form, trained} <= {"gail", "log_d", "f"}:
+        in_key = LOGITS_KEY  # every one a function of the logit (f: the logit itself, DAC's)
+    else:
+        raise ValueError(
+            f"form={form!r}: the exported {builder} was trained with form {trained!r}; it can give "
+            f"{_OTHER_FORMS.get(builder, (trained,))}."
+        )
+    out = reward_cls(
+        view,
+        form=form,
+        in_key=in_key,
+        actor=actor if form == "airl" else None,
+        log_prob_key=base.log_prob_key,
+        normalize=normalize,
+        clip=spec["clip"],
+        absorbing=absorbing,
+    )
+    if form == trained:
+        stats = state["transform"]
+        same = normalize == spec["normalize"]
+        if not same:
+            stats = {k: v for k, v in stats.items() if not k.startswith("reward_") and k != "frozen"}
+        _load_stats(out, stats, state_file, strict=same)
+        out.freeze()
+    else:
+        if out.absorbing is not None:  # the counts describe the demos and the agent, whatever the form
+            prefix = "absorbing."
+            counts = {k[len(prefix) :]: v for k, v in state["transform"].items() if k.startswith(prefix)}
+            _load_stats(out.absorbing, counts, state_file)
+        logger.info(
+            "LearnedReward.from_run: form %r instead of the trained %r; normalisation statistics start afresh.",
+            form,
+            trained,
+        )
+    return out
+
+
 def load_reward(
     path: str | os.PathLike,
     reward_cls: type[_R],
@@ -949,54 +1006,15 @@ def load_reward(
 
     form = trained if form is None else form
     normalize = spec["normalize"] if normalize is None else normalize
-    builder = spec["network"]["builder"]
     refused = spec.get("refused_forms") or {}
     if form in refused:
         raise ValueError(f"form={form!r}: refused for the reward at {path}: {refused[form]}")
     if form == trained and normalize == spec["normalize"] and actor is None:
         out = base
     else:
-        in_key = _key(spec["in_key"])
-        view = base.reward_network
-        if form == trained:
-            pass
-        elif builder == "AIRLRewardNet" and form in ("g", "f"):
-            view = _inputs_view(network, spec, state, g_only=form == "g")
-            in_key, absorbing = (view.out_keys[0] if form == "g" else None), None
-        elif builder == "make_discriminator" and {form, trained} <= {"gail", "log_d", "f"}:
-            in_key = LOGITS_KEY  # every one a function of the logit (f: the logit itself, DAC's)
-        else:
-            raise ValueError(
-                f"form={form!r}: the exported {builder} was trained with form {trained!r}; it can give "
-                f"{_OTHER_FORMS.get(builder, (trained,))}."
-            )
-        out = reward_cls(
-            view,
-            form=form,
-            in_key=in_key,
-            actor=actor if form == "airl" else None,
-            log_prob_key=log_prob_key,
-            normalize=normalize,
-            clip=spec["clip"],
-            absorbing=absorbing,
+        out = _as_requested(
+            base, network, spec, state, directory, reward_cls, form=form, normalize=normalize, actor=actor
         )
-        if form == trained:
-            stats = state["transform"]
-            same = normalize == spec["normalize"]
-            if not same:
-                stats = {k: v for k, v in stats.items() if not k.startswith("reward_") and k != "frozen"}
-            _load_stats(out, stats, state_file, strict=same)
-            out.freeze()
-        else:
-            if out.absorbing is not None:  # the counts describe the demos and the agent, whatever the form
-                prefix = "absorbing."
-                counts = {k[len(prefix) :]: v for k, v in state["transform"].items() if k.startswith(prefix)}
-                _load_stats(out.absorbing, counts, state_file)
-            logger.info(
-                "LearnedReward.from_run: form %r instead of the trained %r; normalisation statistics start afresh.",
-                form,
-                trained,
-            )
     same_stats = form == trained and normalize == spec["normalize"]
     read_as = "" if form == trained else f"; read as form {form!r} (trained {trained!r})"
     out.description = f"{spec['description']}{read_as}; {_normalisation_text(out, trained_statistics=same_stats)}"
