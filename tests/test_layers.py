@@ -179,3 +179,31 @@ def test_the_private_name_check_catches_what_it_forbids(tmp_path):
         ("torchrl.objectives.utils", "_reduce"),
         ("torchrl_irl.tabular.mdp", "_x"),
     ]
+
+
+#: Library code that may hold a recipe's whole typed config: the run directory stores it in every manifest.
+READS_WHOLE_CONFIG = {"torchrl_irl.trainers.common"}
+
+
+def _config_reads(path: Path) -> list[int]:
+    """Lines where a module names a recipe config (``cfg``/``config`` parameters or variables indexed for keys)."""
+    lines = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.arg) and node.arg == "cfg":
+            lines.append(node.lineno)
+        elif isinstance(node, ast.Name) and node.id == "cfg":
+            lines.append(node.lineno)
+    return sorted(set(lines))
+
+
+@pytest.mark.parametrize("module", [m for m in MODULES if not m.startswith("torchrl_irl.config")])
+def test_the_library_reads_no_recipe_config(module):
+    """Trainers, updates and collectors take built parts or typed groups (cfg.collector, cfg.eval), never a recipe's
+    config: its keys are read in recipes/<algo>/train.py, where a reader sees every part being built."""
+    if module in READS_WHOLE_CONFIG:
+        return
+    lines = _config_reads(_path(module))
+    assert not lines, (
+        f"{module} reads a recipe config (`cfg`) at lines {lines}: take the built part or the typed group it needs "
+        "(e.g. make_collector(cfg.collector, ...)) and leave reading the config to the recipe."
+    )

@@ -820,10 +820,10 @@ def _inputs_view(
 
 
 def rebuild_absorbing(spec: dict[str, Any]) -> AbsorbingState | None:
-    cfg = spec.get("absorbing")
-    if cfg is None:
+    absorbing = spec.get("absorbing")
+    if absorbing is None:
         return None
-    return AbsorbingState(int(cfg["horizon"]), discount=float(cfg["discount"]), agent_decay=float(cfg["agent_decay"]))
+    return AbsorbingState(int(absorbing["horizon"]), discount=float(absorbing["discount"]), agent_decay=float(absorbing["agent_decay"]))
 
 
 def probe_transitions(state: dict[str, Any]) -> tuple[TensorDictBase, torch.Tensor] | None:
