@@ -823,7 +823,9 @@ def rebuild_absorbing(spec: dict[str, Any]) -> AbsorbingState | None:
     absorbing = spec.get("absorbing")
     if absorbing is None:
         return None
-    return AbsorbingState(int(absorbing["horizon"]), discount=float(absorbing["discount"]), agent_decay=float(absorbing["agent_decay"]))
+    return AbsorbingState(
+        int(absorbing["horizon"]), discount=float(absorbing["discount"]), agent_decay=float(absorbing["agent_decay"])
+    )
 
 
 def probe_transitions(state: dict[str, Any]) -> tuple[TensorDictBase, torch.Tensor] | None:
