@@ -8,7 +8,8 @@ apprenticeship learning, and their metrics.
   :func:`policy_evaluation`, :func:`state_action_visitation`, :func:`sample_trajectories`.
 * :class:`MaxEntIRL` with :class:`LinearReward` (Ziebart et al. 2008; causal: Ziebart 2010) or
   :class:`DeepReward` (Wulfmeier et al. 2016, arXiv:1507.04888).
-* :class:`ProjectionApprenticeship` (Abbeel & Ng 2004).
+* :class:`ProjectionApprenticeship` and :class:`MaxMarginApprenticeship` (Abbeel & Ng 2004: projection and
+  max-margin forms; the QP solved exactly by :func:`min_norm_point`).
 * :func:`expected_value_difference`, :func:`feature_expectation_distance`, :func:`reward_correlation`.
 * :class:`FiniteMDPEnv`: a TorchRL env view of a finite MDP.
 """
@@ -16,6 +17,12 @@ apprenticeship learning, and their metrics.
 from torchrl_irl.tabular.apprenticeship import ApprenticeshipResult, ProjectionApprenticeship, apprenticeship_learning
 from torchrl_irl.tabular.demos import Demonstrations
 from torchrl_irl.tabular.env import FiniteMDPEnv
+from torchrl_irl.tabular.max_margin import (
+    MaxMarginApprenticeship,
+    MinNormPoint,
+    max_margin_apprenticeship,
+    min_norm_point,
+)
 from torchrl_irl.tabular.maxent import (
     DeepReward,
     LinearReward,
@@ -61,10 +68,14 @@ __all__ = [
     "MaxEntGradient",
     "MaxEntIRL",
     "MaxEntResult",
+    "MaxMarginApprenticeship",
+    "MinNormPoint",
     "ProjectionApprenticeship",
     "SoftValueResult",
     "ValueResult",
     "apprenticeship_learning",
+    "max_margin_apprenticeship",
+    "min_norm_point",
     "binaryworld",
     "check_policy",
     "deep_maxent_irl",
