@@ -52,3 +52,13 @@ def _release_run_dirs():
     common = sys.modules.get("torchrl_irl.trainers.common")
     if common is not None:
         common.release_runs()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _no_user_experts(tmp_path_factory):
+    """The user's experts (``$TORCHRL_IRL_ASSETS``, else ``~/.local/share/torchrl_irl/experts``) are read before the
+    shipped ones: point them at an empty folder so that an expert a developer trained never changes a result here
+    (subprocesses inherit it)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("TORCHRL_IRL_ASSETS", str(tmp_path_factory.mktemp("user_experts")))
+        yield

@@ -4,8 +4,9 @@
 
 Writes ``<export_dir>/<env-id>/`` with the policy weights, 25+ deterministic demonstration episodes (TED
 memmap) and ``metadata.json`` (returns, versions, seed, frames, command, wall time). ``export_dir`` defaults to
-the root every recipe reads (:func:`~torchrl_irl.data.assets_dir`: ``$TORCHRL_IRL_ASSETS``, else the package's
-``assets/experts``), whatever the working directory; the root is logged at the end and kept in summary.json. Resumable: rerun with
+the user's experts, which every recipe reads before the shipped ones (:func:`~torchrl_irl.data.assets_dir`:
+``$TORCHRL_IRL_ASSETS``, else ``~/.local/share/torchrl_irl/experts`` or the platform's user data dir), whatever
+the working directory, never the installed package; the root is logged at the end and kept in summary.json. Resumable: rerun with
 ``resume=true`` and it continues from the newest checkpoint (replay buffer, optimisers, RNG included).
 """
 
@@ -29,7 +30,7 @@ from torchrl.objectives import ClipPPOLoss, SACLoss, SoftUpdate
 from torchrl.objectives.value import GAE
 from tqdm import tqdm
 
-from torchrl_irl.data.experts import assets_dir, expert_dir, export_expert
+from torchrl_irl.data.experts import assets_dir, expert_dir, export_expert, resolve_export_root
 from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.envs import make_env
 from torchrl_irl.eval import evaluate
@@ -41,6 +42,8 @@ logger = logging.getLogger("recipes.expert")
 
 def main(argv: list[str]) -> dict:
     cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
+    if cfg.export:
+        resolve_export_root(cfg.export_dir)  # an export_dir inside the installed package is refused before training
     device = resolve_device(cfg.device)  # the learner's; the envs step on the CPU
     torch.set_num_threads(cfg.num_threads)
     seed_everything(cfg.seed)

@@ -110,7 +110,7 @@ def test_shipped_metadata_and_demos(env_id):
 
 
 def test_missing_expert_has_a_clear_error(tmp_path):
-    with pytest.raises(FileNotFoundError, match=r"no shipped expert.*python recipes/expert/train.py env=Nope-v0"):
+    with pytest.raises(FileNotFoundError, match=r"no expert in .*torchrl-irl expert env=Nope-v0"):
         load_metadata("Nope-v0", root=tmp_path)
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import torch
 
-from torchrl_irl.data import assets_dir
+from torchrl_irl.data import shipped_assets_dir
 
 # Each run: 2 envs x 128 steps per batch, tiny networks, one update of each kind per batch.
 TINY = [
@@ -64,7 +64,7 @@ def poisoned_expert_root(tmp_path: Path, env_id: str = "Pendulum-v1") -> Path:
     from torchrl_irl.data.demos import load_demo_spec, load_demos, save_demos
 
     root = tmp_path / "experts"
-    shutil.copytree(assets_dir() / env_id, root / env_id)
+    shutil.copytree(shipped_assets_dir() / env_id, root / env_id)
     demo_dir = root / env_id / "demos"
     demos = load_demos(demo_dir)
     demos["next", "reward"] = torch.full_like(demos["next", "reward"], float("nan"))

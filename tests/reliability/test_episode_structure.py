@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from torchrl_irl.data import DemoValidationError, assets_dir, load_demos, load_expert_demos, validate_demos
+from torchrl_irl.data import DemoValidationError, load_demos, load_expert_demos, shipped_assets_dir, validate_demos
 from torchrl_irl.data.demos import load_demo_spec, save_demos
 from torchrl_irl.data.validate import check_episode_structure, spec_summary
 from torchrl_irl.envs import make_env
@@ -21,7 +21,7 @@ RECIPES = ["bc", "dagger", "gail", "airl", "gcl"]
 
 def _tampered_root(tmp_path: Path, edit) -> Path:
     root = tmp_path / "experts"
-    shutil.copytree(assets_dir() / PENDULUM, root / PENDULUM)
+    shutil.copytree(shipped_assets_dir() / PENDULUM, root / PENDULUM)
     demo_dir = root / PENDULUM / "demos"
     demos = load_demos(demo_dir)
     demos = edit(demos)
@@ -89,7 +89,7 @@ def test_action_dtype_one_rule(demos):
 
 def test_demos_recorded_for_another_env_are_refused(tmp_path):
     root = tmp_path / "experts"
-    shutil.copytree(assets_dir() / PENDULUM, root / PENDULUM)
+    shutil.copytree(shipped_assets_dir() / PENDULUM, root / PENDULUM)
     spec_file = root / PENDULUM / "demos" / "demo_spec.json"
     spec = json.loads(spec_file.read_text())
     demos = load_demos(root / PENDULUM / "demos")
@@ -124,11 +124,11 @@ def test_every_learner_refuses_the_same_bad_demos(tmp_path, recipe_module, recip
 
 
 def test_missing_expert_for_an_unknown_env_id_says_gymnasium_does_not_know_it(tmp_path, recipe_module):
-    with pytest.raises(FileNotFoundError, match="gymnasium does not know this id.*HalfCheetah-v5.*no shipped expert"):
+    with pytest.raises(FileNotFoundError, match="gymnasium does not know this id.*HalfCheetah-v5.*no expert in"):
         recipe_module("gail").main(["env=HalfCheeta-v5", f"log_dir={tmp_path}"])
     with pytest.raises(FileNotFoundError) as err:
         recipe_module("gail").main(["env=Ant-v5", f"log_dir={tmp_path}"])
-    assert "gymnasium does not know" not in str(err.value) and "no shipped expert" in str(err.value)
+    assert "gymnasium does not know" not in str(err.value) and "no expert in" in str(err.value)
 
 
 def test_gail_runs_on_the_papers_subsampled_demos(tmp_path, recipe_module):

@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from tests.reliability._payload import plant_pickle
-from torchrl_irl.data import assets_dir, load_demos, load_expert, load_metadata
+from torchrl_irl.data import load_demos, load_expert, load_metadata, shipped_assets_dir
 from torchrl_irl.data.demos import save_demos
 from torchrl_irl.integrity import IntegrityError, write_manifest
 
@@ -22,7 +22,7 @@ PENDULUM = "Pendulum-v1"
 @pytest.fixture()
 def expert_root(tmp_path: Path) -> Path:
     root = tmp_path / "experts"
-    shutil.copytree(assets_dir() / PENDULUM, root / PENDULUM)
+    shutil.copytree(shipped_assets_dir() / PENDULUM, root / PENDULUM)
     return root
 
 

@@ -18,11 +18,13 @@ from torchrl_irl.data.experts import (
     assets_dir,
     available_experts,
     expert_dir,
+    expert_roots,
     export_expert,
     load_demo_source,
     load_expert,
     load_expert_demos,
     load_metadata,
+    shipped_assets_dir,
 )
 from torchrl_irl.data.registry import register as _register
 from torchrl_irl.data.validate import (
@@ -47,6 +49,7 @@ __all__ = [
     "demo_replay_buffer",
     "episode_returns",
     "expert_dir",
+    "expert_roots",
     "export_expert",
     "infer_truncation",
     "load_demo_source",
@@ -57,6 +60,7 @@ __all__ = [
     "num_episodes",
     "save_demos",
     "select_episodes",
+    "shipped_assets_dir",
     "spec_summary",
     "subsample",
     "to_demos",

@@ -1,9 +1,22 @@
-"""Experts shipped in ``assets/experts/<env-id>/``: policy weights, demonstrations and metadata.
+"""Experts: policy weights, demonstrations and metadata, one folder per env id (``<root>/<env-id>/``).
 
 ``load_expert("HalfCheetah-v5")`` rebuilds the TorchRL policy from the stored architecture and weights; it
-acts on raw ``observation`` in the env from :func:`torchrl_irl.envs.make_env`. Experts are trained by
-``recipes/expert/train.py``; the metadata records how (command, seed, frames, versions, wall time) and how
-well (deterministic mean ± std return, random-policy return for normalised scores).
+acts on raw ``observation`` in the env from :func:`torchrl_irl.envs.make_env`. Experts are trained by the expert
+recipe (``torchrl-irl expert``, or ``python recipes/expert/train.py`` in a checkout); the metadata records how
+(command, seed, frames, versions, wall time) and how well (deterministic mean ± std return, random-policy return
+for normalised scores).
+
+Two roots are read, the user's first (:func:`expert_roots`):
+
+1. the user's experts, :func:`assets_dir`: ``$TORCHRL_IRL_ASSETS``, else the platform's user data directory
+   (``$XDG_DATA_HOME/torchrl_irl/experts``, by default ``~/.local/share/torchrl_irl/experts``; macOS
+   ``~/Library/Application Support/torchrl_irl/experts``; Windows ``%LOCALAPPDATA%\\torchrl_irl\\experts``).
+   The expert recipe exports here, never into the installed package;
+2. the shipped experts, :func:`shipped_assets_dir`: ``torchrl_irl/_experts`` in an installed wheel,
+   ``assets/experts`` in a source checkout.
+
+An expert the user trained for an env id therefore takes the place of the shipped one (retrain, and every recipe
+uses the new expert); the loaders log which folder they read. An explicit ``root=`` reads that root only.
 """
 
 from __future__ import annotations
@@ -12,6 +25,7 @@ import json
 import logging
 import os
 import platform
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -42,39 +56,111 @@ WEIGHTS_FILE = "policy.pt"
 
 DEMOS_DIR = "demos"
 
+#: where a wheel installs ``assets/experts`` inside the package (setup.py's package_dir)
+INSTALLED_EXPERTS = "_experts"
+
 __all__ = [
     "assets_dir",
     "available_experts",
     "expert_dir",
+    "expert_roots",
     "export_expert",
-    "load_expert",
     "load_demo_source",
+    "load_expert",
     "load_expert_demos",
     "load_metadata",
+    "resolve_export_root",
+    "shipped_assets_dir",
 ]
 
 
+def _user_data_dir() -> Path:
+    """The platform's per-user data directory (what ``platformdirs.user_data_dir`` gives, without the dependency)."""
+    if sys.platform == "win32":
+        base = os.environ.get("LOCALAPPDATA") or str(Path.home() / "AppData" / "Local")
+        return Path(base)
+    if sys.platform == "darwin":
+        return Path.home() / "Library" / "Application Support"
+    return Path(os.environ.get("XDG_DATA_HOME") or Path.home() / ".local" / "share")
+
+
 def assets_dir() -> Path:
-    """``$TORCHRL_IRL_ASSETS`` or the repository's ``assets/experts``."""
+    """The user's experts: ``$TORCHRL_IRL_ASSETS``, else ``<user data dir>/torchrl_irl/experts``.
+
+    The expert recipe exports here by default, and the loaders read it before :func:`shipped_assets_dir`. It need
+    not exist. On Linux the user data dir is ``$XDG_DATA_HOME`` (default ``~/.local/share``).
+    """
     env = os.environ.get("TORCHRL_IRL_ASSETS")
     if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[2] / "assets" / "experts"
+        return Path(env).expanduser()
+    return _user_data_dir() / "torchrl_irl" / "experts"
+
+
+def shipped_assets_dir() -> Path:
+    """The experts shipped with the package: ``torchrl_irl/_experts`` when installed from the wheel, the
+    repository's ``assets/experts`` in a source checkout (an editable install or ``PYTHONPATH``)."""
+    package = Path(__file__).resolve().parents[1]
+    installed = package / INSTALLED_EXPERTS
+    return installed if installed.is_dir() else package.parent / "assets" / "experts"
+
+
+def expert_roots(root: str | os.PathLike | None = None) -> list[Path]:
+    """The roots the loaders read, in order: ``[root]`` when given, else ``[assets_dir(), shipped_assets_dir()]``."""
+    if root is not None:
+        return [Path(root)]
+    user, shipped = assets_dir(), shipped_assets_dir()
+    return [user] if _same_path(user, shipped) else [user, shipped]
+
+
+def _same_path(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve()
+    except OSError:
+        return False
 
 
 def expert_dir(env_id: str, root: str | os.PathLike | None = None) -> Path:
-    return Path(root or assets_dir()) / env_id.replace("/", "_")
+    """The folder of the expert for ``env_id``: under ``root`` when given, else under the first of
+    :func:`expert_roots` that holds one (the user's, then the shipped); where none does, the user's (where the
+    expert recipe would export it)."""
+    name = env_id.replace("/", "_")
+    roots = expert_roots(root)
+    for base in roots:
+        if (base / name / METADATA_FILE).exists():
+            return base / name
+    return roots[0] / name
 
 
 def available_experts(root: str | os.PathLike | None = None) -> list[str]:
-    base = Path(root or assets_dir())
-    if not base.exists():
-        return []
-    return sorted(_read_metadata(d / METADATA_FILE)["env_id"] for d in base.iterdir() if (d / METADATA_FILE).exists())
+    """The env ids with an expert under ``root``, else under any of :func:`expert_roots` (sorted, no repeats)."""
+    found: set[str] = set()
+    for base in expert_roots(root):
+        if base.is_dir():
+            found.update(
+                _read_metadata(d / METADATA_FILE)["env_id"] for d in base.iterdir() if (d / METADATA_FILE).exists()
+            )
+    return sorted(found)
+
+
+def _describe(folder: Path) -> str:
+    """``"the user's expert at <folder>"`` / ``"the shipped expert at <folder>"`` / ``"the expert at <folder>"``."""
+    if _same_path(folder.parent, shipped_assets_dir()):
+        return f"the shipped expert at {folder}"
+    if _same_path(folder.parent, assets_dir()):
+        shadowed = shipped_assets_dir() / folder.name
+        note = f", in place of the shipped one at {shadowed}" if (shadowed / METADATA_FILE).exists() else ""
+        return f"the user's expert at {folder}{note}"
+    return f"the expert at {folder}"
+
+
+def _restore_hint(folder: Path) -> str:
+    if _same_path(folder.parent, shipped_assets_dir()):
+        return f"Restore {folder} (checkout: git checkout assets/; installed: reinstall torchrl_irl)"
+    return f"Restore {folder}"
 
 
 def _read_metadata(path: Path) -> dict[str, Any]:
-    meta = read_json(path, what="expert metadata", fix="Restore it (git checkout assets/) or re-export the expert.")
+    meta = read_json(path, what="expert metadata", fix=f"{_restore_hint(path.parent)} or re-export the expert.")
     if not isinstance(meta, dict) or "env_id" not in meta:
         raise ValueError(f"expert metadata {path}: expected a JSON object with 'env_id', got {type(meta).__name__}.")
     return meta
@@ -90,7 +176,8 @@ def _unknown_env_id(env_id: str) -> str:
 
 
 def load_metadata(env_id: str, root: str | os.PathLike | None = None, *, scoring: bool = False) -> dict[str, Any]:
-    """The metadata of the expert for ``env_id`` under ``root`` (default :func:`assets_dir`), as a dict.
+    """The metadata of the expert for ``env_id`` under ``root`` (default: the first of :func:`expert_roots`
+    holding one), as a dict.
 
     Keys: ``expert_return_mean`` / ``expert_return_std`` (deterministic episodes) and ``random_return_mean``
     (the 1 and 0 of :func:`~torchrl_irl.eval.normalized_score`), ``demo_episodes``, ``demo_transitions``,
@@ -101,7 +188,7 @@ def load_metadata(env_id: str, root: str | os.PathLike | None = None, *, scoring
     random (``expert_return_mean <= random_return_mean``), up front rather than at a run's first evaluation.
 
     Raises:
-        FileNotFoundError: no expert for ``env_id`` under ``root`` (the message lists those there and the fix).
+        FileNotFoundError: no expert for ``env_id`` under the roots (the message lists those there and the fix).
         ValueError: with ``scoring``, an expert whose return does not exceed the random return.
 
     Examples:
@@ -109,22 +196,27 @@ def load_metadata(env_id: str, root: str | os.PathLike | None = None, *, scoring
         >>> meta["expert_return_mean"] > meta["random_return_mean"], meta["spec"]["action_shape"]
         (True, [1])
     """
-    path = expert_dir(env_id, root) / METADATA_FILE
-    if not path.exists():
-        unknown = _unknown_env_id(env_id)
-        raise FileNotFoundError(
-            f"{unknown}env={env_id!r}: no shipped expert at {path.parent}. Experts in "
-            f"{Path(root or assets_dir())}: {available_experts(root)} (another root: demo_root=... or "
-            f"$TORCHRL_IRL_ASSETS). Train one with: python recipes/expert/train.py env={env_id} (it exports to "
-            "that root); for your own demonstrations without an expert use demo_path=<dir> (README 'Your own "
-            "demonstrations')."
-        )
+    path = _locate(env_id, root) / METADATA_FILE
     meta = _read_metadata(path)
     if scoring:
-        check_scoring_returns(
-            meta, str(path), fix=f"train it longer (python recipes/expert/train.py env={env_id} ...)."
-        )
+        check_scoring_returns(meta, str(path), fix=f"train it longer (torchrl-irl expert env={env_id} ...).")
     return meta
+
+
+def _locate(env_id: str, root: str | os.PathLike | None) -> Path:
+    """:func:`expert_dir`, or FileNotFoundError naming the roots searched, the experts they hold and the fixes."""
+    folder = expert_dir(env_id, root)
+    if not (folder / METADATA_FILE).exists():
+        unknown = _unknown_env_id(env_id)
+        searched = " and ".join(str(r) for r in expert_roots(root))
+        raise FileNotFoundError(
+            f"{unknown}env={env_id!r}: no expert in {searched} (no {folder.name}/{METADATA_FILE}). Experts there: "
+            f"{available_experts(root)} (another root: demo_root=... or $TORCHRL_IRL_ASSETS). Train one with: "
+            f"torchrl-irl expert env={env_id} (python recipes/expert/train.py in a checkout; it exports to "
+            f"{assets_dir()}); for your own demonstrations without an expert use demo_path=<dir> (README 'Your own "
+            "demonstrations')."
+        )
+    return folder
 
 
 def _build_actor(meta: dict[str, Any], env) -> ProbabilisticActor:
@@ -134,15 +226,18 @@ def _build_actor(meta: dict[str, Any], env) -> ProbabilisticActor:
 
 
 def load_expert(env_id: str, *, root: str | os.PathLike | None = None, env=None) -> ProbabilisticActor:
-    """The shipped expert policy for ``env_id`` (a TorchRL ``ProbabilisticActor``, eval mode, no grads).
+    """The expert policy for ``env_id`` (a TorchRL ``ProbabilisticActor``, eval mode, no grads).
 
+    Read from ``root``, else from the first of :func:`expert_roots` holding one (the user's before the shipped);
+    the folder read is logged. Its ``integrity.json`` is checked before the weights are loaded (pickle-free).
     Act deterministically with ``set_exploration_type(ExplorationType.DETERMINISTIC)``.
 
     Raises:
-        FileNotFoundError: no expert is shipped for ``env_id``.
+        FileNotFoundError: no expert for ``env_id``.
         ValueError: the env's specs differ from the ones the expert was trained on.
     """
-    meta = load_metadata(env_id, root)
+    folder = _locate(env_id, root)
+    meta = load_metadata(env_id, folder.parent)
     env = env if env is not None else make_env(env_id)
     have = spec_summary(env)
     for key in ("observation_shape", "action_shape", "discrete"):
@@ -152,31 +247,36 @@ def load_expert(env_id: str, *, root: str | os.PathLike | None = None, env=None)
                 f"{meta['spec'][key]}. Make the env with torchrl_irl.envs.make_env({env_id!r})."
             )
     actor = _build_actor(meta, env)
-    folder = expert_dir(env_id, root)
     verify_manifest(
         folder,
         ignore=(DEMOS_DIR,),
-        fix=f"Restore {folder} (shipped: git checkout assets/) or re-export with recipes/expert/train.py env={env_id}.",
+        fix=f"{_restore_hint(folder)} or re-export it with torchrl-irl expert env={env_id}.",
     )
     state = torch.load(folder / WEIGHTS_FILE, map_location="cpu", weights_only=True)
     actor.load_state_dict(state)
     actor.eval().requires_grad_(False)
+    logger.info("expert policy for %s: %s", env_id, _describe(folder))
     return actor
 
 
 def load_expert_demos(env_id: str, *, root: str | os.PathLike | None = None):
-    """The shipped demonstrations for ``env_id`` (validated flat TED TensorDict).
+    """The expert's demonstrations for ``env_id`` (validated flat TED TensorDict).
 
-    The env id and spec stored with the demos (``demo_spec.json``) must be ``env_id``'s and the expert's.
+    Read from ``root``, else from the first of :func:`expert_roots` holding an expert for ``env_id`` (the user's
+    before the shipped); the folder read is logged. The env id and spec stored with the demos (``demo_spec.json``)
+    must be ``env_id``'s and the expert's; their ``integrity.json`` is checked.
     """
-    meta = load_metadata(env_id, root)  # clear error if nothing is shipped
-    folder = expert_dir(env_id, root) / DEMOS_DIR
+    expert = _locate(env_id, root)  # clear error if there is none
+    meta = load_metadata(env_id, expert.parent)
+    folder = expert / DEMOS_DIR
     if meta.get("env_id") != env_id:
         raise DemoValidationError(
             f"{folder.parent / METADATA_FILE}: records env {meta.get('env_id')!r}, found under {env_id!r}. "
-            f"Use the expert of {env_id!r} (python recipes/expert/train.py env={env_id})."
+            f"Use the expert of {env_id!r} (torchrl-irl expert env={env_id})."
         )
-    return load_demos(folder, env_id=env_id, spec=meta.get("spec"))
+    demos = load_demos(folder, env_id=env_id, spec=meta.get("spec"))
+    logger.info("expert demonstrations for %s: %s", env_id, _describe(expert))
+    return demos
 
 
 def load_demo_source(
@@ -248,6 +348,23 @@ def _versions() -> dict[str, str]:
     return out
 
 
+def resolve_export_root(export_dir: str | os.PathLike | None = None) -> Path:
+    """Where :func:`export_expert` writes: ``export_dir``, else the user's :func:`assets_dir`.
+
+    Raises:
+        ValueError: ``export_dir`` lies inside the installed package (a reinstall would replace it); the expert
+            recipe asks before it trains.
+    """
+    root = Path(export_dir) if export_dir is not None and str(export_dir) != "" else assets_dir()
+    package = Path(__file__).resolve().parents[1]
+    if (package / INSTALLED_EXPERTS).is_dir() and root.resolve().is_relative_to(package.resolve()):
+        raise ValueError(
+            f"export_dir={root}: inside the installed package {package}, which a reinstall replaces. Leave "
+            f"export_dir unset (the user's experts, {assets_dir()}) or name a directory of your own."
+        )
+    return root
+
+
 def export_expert(
     env_id: str,
     actor: ProbabilisticActor,
@@ -262,8 +379,15 @@ def export_expert(
     eval_episodes: int = 10,
     num_demo_episodes: int = 25,
 ) -> dict[str, Any]:
-    """Evaluate ``actor``, collect demos, and write weights + demos + metadata for ``env_id``."""
-    out = expert_dir(env_id, export_dir)
+    """Evaluate ``actor``, collect demos, and write weights + demos + metadata for ``env_id``.
+
+    Written to ``<export_dir>/<env-id>/``, by default under the user's :func:`assets_dir` (read before the shipped
+    experts). An installed package's own folder is refused: it belongs to the installation.
+
+    Raises:
+        ValueError: ``export_dir`` lies inside the installed package.
+    """
+    out = resolve_export_root(export_dir) / env_id.replace("/", "_")
     out.mkdir(parents=True, exist_ok=True)
     env = make_env(env_id, seed=seed + 20_000)
     res = evaluate(actor, env, num_episodes=eval_episodes, seed=seed + 20_000)
