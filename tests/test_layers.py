@@ -3,7 +3,7 @@
 Layers, lowest first (a module may import its own package and any lower layer, never a higher one)::
 
     integrity, config_schema, devices  →  envs, networks, tabular, cli  →  modules  →  eval, collectors, distributed  →  data
-        →  rewards, metrics, dagger, control  →  objectives, conditional  →  trainers
+        →  rewards, metrics, dagger, control  →  objectives, conditional  →  trainers  →  console
 
 ``recipes/`` and ``benchmarks/`` sit above all of them. The test parses every module (so a function-local or
 ``TYPE_CHECKING``-only import cannot hide an upward edge) and also imports each one.
@@ -28,6 +28,7 @@ LAYERS = [
     {"rewards", "metrics", "dagger", "control"},
     {"objectives", "conditional"},
     {"trainers"},
+    {"console"},  # the torchrl-irl command: it runs the recipes, which use every layer
 ]
 ROOT = Path(torchrl_irl.__file__).parent
 MODULES = sorted(

@@ -14,13 +14,11 @@ from __future__ import annotations
 
 import ast
 import difflib
-import importlib.util
 import runpy
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-import torchrl_irl
 from torchrl_irl.cli import EXIT_USAGE
 
 __all__ = ["available_recipes", "main", "recipe_script", "recipes_dir", "run_recipe", "run_script"]
@@ -30,15 +28,11 @@ SCRIPT = "train.py"
 
 
 def recipes_dir() -> Path:
-    """The folder holding ``<algo>/train.py``: the installed package ``torchrl_irl.recipes``, else the source
-    checkout's top-level ``recipes/`` (``torchrl_irl`` imported from a checkout through ``PYTHONPATH``)."""
-    try:
-        spec = importlib.util.find_spec("torchrl_irl.recipes")
-    except ImportError:
-        spec = None
-    if spec is not None and spec.submodule_search_locations:
-        return Path(next(iter(spec.submodule_search_locations)))
-    return Path(torchrl_irl.__file__).resolve().parents[1] / "recipes"
+    """The folder holding ``<algo>/train.py``: ``torchrl_irl/recipes`` in an installed wheel, else the source
+    checkout's top-level ``recipes/`` (an editable install, or ``torchrl_irl`` on ``PYTHONPATH``)."""
+    package = Path(__file__).resolve().parent
+    installed = package / "recipes"
+    return installed if installed.is_dir() else package.parent / "recipes"
 
 
 def available_recipes() -> dict[str, str]:
@@ -101,8 +95,6 @@ def _usage() -> str:
         "recipes:",
         *(f"  {name:<{width}}  {desc}" for name, desc in recipes.items()),
         "",
-        f"  --version  print the torchrl_irl version ({torchrl_irl.__version__})",
-        "",
     ]
     return "\n".join(lines)
 
@@ -113,9 +105,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not argv or argv[0] in ("-h", "--help", "help"):
         (sys.stdout if argv else sys.stderr).write(_usage())
         return 0 if argv else EXIT_USAGE
-    if argv[0] == "--version":
-        sys.stdout.write(f"torchrl_irl {torchrl_irl.__version__}\n")
-        return 0
     try:
         script = recipe_script(argv[0])
     except ValueError as err:
