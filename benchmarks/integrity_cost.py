@@ -20,7 +20,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks._common import RESULTS, commit, machine, write_result  # noqa: E402
-from torchrl_irl.data import assets_dir, load_demos  # noqa: E402
+from torchrl_irl.data import load_demos, shipped_assets_dir  # noqa: E402
 from torchrl_irl.data.validate import validate_demos  # noqa: E402
 from torchrl_irl.integrity import load_memmap_safe, verify_manifest  # noqa: E402
 
@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--repeats", type=int, default=21)
     args = parser.parse_args(argv)
     sets = sorted(
-        assets_dir().glob("*/demos"), key=lambda p: sum(f.stat().st_size for f in p.rglob("*") if f.is_file())
+        shipped_assets_dir().glob("*/demos"), key=lambda p: sum(f.stat().st_size for f in p.rglob("*") if f.is_file())
     )
     biggest = sets[-1]
     size = sum(f.stat().st_size for f in biggest.rglob("*") if f.is_file())
@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> dict:
     unhashed = _median_s(lambda: validate_demos(load_memmap_safe(biggest / "data"), source=str(biggest)), args.repeats)
     hashing = _median_s(lambda: verify_manifest(biggest, fix=""), args.repeats)
     out = {
-        "set": str(biggest.relative_to(assets_dir().parent.parent)),
+        "set": str(biggest.relative_to(shipped_assets_dir().parent.parent)),
         "bytes": size,
         "repeats": args.repeats,
         "load_demos_s": full,

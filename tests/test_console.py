@@ -3,6 +3,7 @@ loads, and runs a recipe exactly as ``python recipes/<algo>/train.py`` does."""
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
 import sys
@@ -74,3 +75,16 @@ def test_a_tiny_run_from_another_directory(tmp_path):
     out = _run(*args, "progress=false", "log_dir=runs", cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-3000:]
     assert list((tmp_path / "runs").rglob("summary.json"))
+
+
+def test_python_m_runs_a_recipe_in_an_editable_install(tmp_path):
+    """``pip install -e .`` maps ``torchrl_irl.recipes`` to the checkout's ``recipes/`` (setup.py's package_dir):
+    ``python -m torchrl_irl.recipes.<algo>`` then works from any directory (the wheel: .ci/wheel_smoke.sh)."""
+    spec = importlib.util.find_spec("torchrl_irl.recipes")
+    where = Path(next(iter(spec.submodule_search_locations))).resolve() if spec is not None else None
+    if where != ROOT / "recipes":
+        pytest.skip(f"torchrl_irl.recipes is {where}, not this checkout's recipes/ (pip install -e . here)")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    cmd = [sys.executable, "-m", "torchrl_irl.recipes.bc", "--help"]
+    out = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, check=False, timeout=120)
+    assert out.returncode == 0 and "num_steps" in out.stdout, out.stderr
