@@ -44,6 +44,7 @@ def test_shipped_dir_in_a_checkout_is_assets_experts():
     assert shipped_assets_dir() == root / "assets" / "experts"
     assert expert_roots() == [assets_dir(), shipped_assets_dir()]
     assert expert_roots("/x") == [Path("/x")]
+    assert expert_roots("") == expert_roots(None)  # a recipe's demo_root= left empty
 
 
 def _user_copy(env_id: str = PENDULUM) -> Path:

@@ -105,8 +105,9 @@ def shipped_assets_dir() -> Path:
 
 
 def expert_roots(root: str | os.PathLike | None = None) -> list[Path]:
-    """The roots the loaders read, in order: ``[root]`` when given, else ``[assets_dir(), shipped_assets_dir()]``."""
-    if root is not None:
+    """The roots the loaders read, in order: ``[root]`` when given (``None`` or ``""``: not given), else
+    ``[assets_dir(), shipped_assets_dir()]``."""
+    if root is not None and str(root) != "":
         return [Path(root)]
     user, shipped = assets_dir(), shipped_assets_dir()
     return [user] if _same_path(user, shipped) else [user, shipped]
