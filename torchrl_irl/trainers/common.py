@@ -17,10 +17,13 @@ Recipe conventions (README documents them once):
 from __future__ import annotations
 
 import dataclasses
+import errno
 import json
 import logging
 import os
+import pickle
 import random
+import re
 import shlex
 import shutil
 import signal
@@ -36,20 +39,26 @@ from typing import Any
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from torchrl.checkpoint import Checkpoint, GlobalRNGState, RunCheckpointer
+from torchrl.checkpoint import Checkpoint, CheckpointError, GlobalRNGState, RunCheckpointer
 
 from torchrl_irl.cli import fail
 from torchrl_irl.config import flat_config
 from torchrl_irl.config_schema import ConfigError, ConfigSchema
+from torchrl_irl.integrity import IntegrityError
+from torchrl_irl.trainers.replay_checkpoint import LEGACY_REPLAY_ADAPTER, ReplayBufferAdapter
 from torchrl_irl.trainers.rundir import (
+    CHECKPOINT_FORMAT,
     LOCK_FILE,
+    RUN_MARKER,
     GracefulStop,
     RunDirError,
     RunDirLock,
     VerifiedAdapter,
+    check_run_name,
     clean_checkpoint_leftovers,
     config_differences,
     intact_checkpoints,
+    move_aside_corrupted,
     saved_config,
 )
 
@@ -57,8 +66,13 @@ logger = logging.getLogger(__name__)
 
 __all__ = [
     "GeneratorState",
+    "EXIT_WORKER",
+    "EXIT_WRITE",
+    "CheckpointWriteError",
     "GracefulStop",
     "RunContext",
+    "cfg_get",
+    "resume_command",
     "RunDirError",
     "load_config",
     "release_runs",
@@ -155,8 +169,31 @@ def release_runs(*, failed: bool = False) -> None:
     _ACTIVE.clear()
 
 
-def _plain(cfg: DictConfig) -> dict[str, Any]:
-    return OmegaConf.to_container(cfg, resolve=True)
+def _plain(cfg: Any) -> dict[str, Any]:
+    """The config as plain Python values (an OmegaConf config, a dataclass instance or a mapping)."""
+    if isinstance(cfg, DictConfig):
+        return OmegaConf.to_container(cfg, resolve=True)
+    if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type):
+        return json.loads(json.dumps(dataclasses.asdict(cfg), default=str))
+    return dict(cfg)
+
+
+def cfg_get(cfg: Any, key: str, default: Any = None) -> Any:
+    """``cfg.get(key, default)`` for an OmegaConf config or a mapping, ``getattr`` for a dataclass config."""
+    if isinstance(cfg, (DictConfig, dict)):
+        return cfg.get(key, default)
+    return getattr(cfg, key, default)
+
+
+def _resolve_dir(value: Any, key: str) -> Path:
+    """``value`` as an absolute directory path (``~`` expanded only when typed), refused when it names a file."""
+    text = str(value)
+    if not text.strip() or any(ord(c) < 32 for c in text):
+        raise RunDirError(f"{key}={text!r}: expected a directory path (empty or with control characters).")
+    path = Path(text).expanduser().resolve()
+    if path.exists() and not path.is_dir():
+        raise RunDirError(f"{key}={text}: {path} is a file, not a directory. Pick a directory with {key}=...")
+    return path
 
 
 class RunContext:
@@ -185,8 +222,15 @@ class RunContext:
         if dataclasses.is_dataclass(cfg):  # a typed recipe config: its flat view (command-line names) is stored
             cfg = OmegaConf.create(flat_config(cfg))
         self.cfg = cfg
-        run_name = cfg.get("run_name") or f"{algo}_{cfg.env.replace('/', '_')}_seed{cfg.seed}"
-        self.run_dir = Path(cfg.log_dir) / run_name
+        env_name = str(cfg.env).replace("/", "_")
+        name = cfg_get(cfg, "run_name")  # null: the default name; anything typed is checked as typed
+        self.run_name = check_run_name(f"{algo}_{env_name}_seed{cfg.seed}" if name is None else name)
+        self.log_dir = _resolve_dir(cfg.log_dir, "log_dir")
+        self.run_dir = self.log_dir / self.run_name
+        checkpoint_dir = cfg_get(cfg, "checkpoint_dir")
+        self.checkpoint_dir = (
+            _resolve_dir(checkpoint_dir, "checkpoint_dir") if checkpoint_dir else self.run_dir / "checkpoints"
+        )
         self._created = not self.run_dir.exists()
         self._locks: list[RunDirLock] = []
         self._resume_path: Path | None = None
@@ -195,42 +239,61 @@ class RunContext:
         self._stop_signal: int | None = None
         self._old_handlers: dict[int, Any] = {}
         self.logger = None
-        self.checkpoint_dir = Path(cfg.get("checkpoint_dir") or (self.run_dir / "checkpoints"))
         try:
             self._prepare(cfg)
+            from torchrl.record.loggers.tensorboard import TensorboardLogger
+
+            self.logger = TensorboardLogger(exp_name=self.run_name, log_dir=str(self.log_dir))
+            config_text = OmegaConf.to_yaml(cfg) if isinstance(cfg, DictConfig) else OmegaConf.to_yaml(_plain(cfg))
+            _atomic_write_text(self.run_dir / "config.yaml", config_text)
+        except OSError as err:
+            self.release(failed=True)
+            raise RunDirError(
+                f"run directory {self.run_dir}: cannot be written ({err.strerror or err}"
+                f"{': ' + str(err.filename) if err.filename else ''}). Pick a writable log_dir= (or checkpoint_dir=)."
+            ) from err
         except BaseException:
             self.release(failed=True)
             raise
-        from torchrl.record.loggers.tensorboard import TensorboardLogger
-
-        self.logger = TensorboardLogger(exp_name=run_name, log_dir=str(Path(cfg.log_dir)))
-        _atomic_write_text(self.run_dir / "config.yaml", OmegaConf.to_yaml(cfg))
+        logger.info("run directory %s, checkpoints in %s", self.run_dir, self.checkpoint_dir)
         self._install_signal_handlers()
         _ACTIVE.append(weakref.ref(self))
         self.start_time = time.perf_counter()
 
     # -- run directory -------------------------------------------------------------------------------------------
+    def _outside_checkpoint_dir(self) -> bool:
+        return not self.checkpoint_dir.is_relative_to(self.run_dir)
+
     def _lock(self) -> None:
+        created = {d: not d.exists() for d in (self.run_dir, self.checkpoint_dir)}
         self._locks.append(RunDirLock(self.run_dir))
-        inside = self.checkpoint_dir.resolve().is_relative_to(self.run_dir.resolve())
-        if not inside:
+        if self._outside_checkpoint_dir():
             self._locks.append(RunDirLock(self.checkpoint_dir))
+        for folder, new in created.items():
+            if new and (folder == self.run_dir or self._outside_checkpoint_dir()):
+                self._mark(folder)
+
+    @staticmethod
+    def _mark(folder: Path) -> None:
+        _atomic_write_text(folder / RUN_MARKER, "a torchrl_irl run directory: overwrite=true may move it aside\n")
 
     def _holds_a_run(self) -> list[str]:
         """What marks a run here: its ``summary.json`` or any checkpoint (a start that failed before both is not)."""
         found = ["summary.json"] if (self.run_dir / "summary.json").exists() else []
         if self.checkpoint_dir.exists():
             found += [
-                f"{self.checkpoint_dir.name}/{p.name}" for p in self.checkpoint_dir.iterdir() if p.name != LOCK_FILE
+                f"{self.checkpoint_dir.name}/{p.name}"
+                for p in self.checkpoint_dir.iterdir()
+                if p.name not in (LOCK_FILE, RUN_MARKER)
             ]
         return sorted(found)
 
     def _prepare(self, cfg: DictConfig) -> None:
         self._lock()
-        resume = bool(cfg.get("resume"))
+        resume = bool(cfg_get(cfg, "resume"))
         if not resume:
             found = self._holds_a_run()
-            if found and not cfg.get("overwrite", False):
+            if found and not cfg_get(cfg, "overwrite", False):
                 raise RunDirError(
                     f"run directory {self.run_dir} already holds a run ({', '.join(found[:5])}). "
                     "Continue it with resume=true, pick another run_name=/log_dir=, or pass overwrite=true to move "
@@ -241,17 +304,29 @@ class RunContext:
         clean_checkpoint_leftovers(self.checkpoint_dir)
         if resume:
             self._choose_checkpoint(cfg)
+            if self._resume_path is not None:  # a run of an earlier version: mark the directories it resumes in
+                for folder in (self.run_dir, self.checkpoint_dir):
+                    if not (folder / RUN_MARKER).exists() and (
+                        folder == self.run_dir or self._outside_checkpoint_dir()
+                    ):
+                        self._mark(folder)
 
     def _move_aside(self) -> None:
+        folders = [self.run_dir] + ([self.checkpoint_dir] if self._outside_checkpoint_dir() else [])
+        unmarked = [str(f) for f in folders if f.exists() and not (f / RUN_MARKER).is_file()]
+        if unmarked:
+            raise RunDirError(
+                f"overwrite=true: {', '.join(unmarked)} holds no {RUN_MARKER} marker, so it is not a directory a "
+                "torchrl_irl run created (or one from a version before the marker); it is left as it is. Move it "
+                "yourself, or pick another run_name=/log_dir=/checkpoint_dir=."
+            )
         stamp = time.strftime("%Y%m%d-%H%M%S")
         for lock in self._locks:
             lock.release()
         self._locks.clear()
         moved = []
-        for folder in dict.fromkeys([self.run_dir, self.checkpoint_dir]):
-            if folder.exists() and (
-                folder == self.run_dir or not folder.resolve().is_relative_to(self.run_dir.resolve())
-            ):
+        for folder in folders:
+            if folder.exists():
                 aside = folder.with_name(f"{folder.name}.old-{stamp}-{os.getpid()}")
                 os.replace(folder, aside)
                 moved.append(str(aside))
@@ -264,12 +339,23 @@ class RunContext:
         if not candidates:
             logger.warning("resume=true but no intact checkpoint in %s: starting from scratch.", self.checkpoint_dir)
             return
-        self._resume_path = candidates[0]
-        saved = saved_config(self._resume_path)
+        self._use_checkpoint(candidates[0])
+
+    def _use_checkpoint(self, path: Path) -> None:
+        """Resume from ``path``: its format must be one this version reads, its config this run's (module doc)."""
+        cfg = self.cfg
+        self._resume_path = path
+        manifest_format = Checkpoint.manifest(path).get("metadata", {}).get("format_version", 1)
+        if not isinstance(manifest_format, int) or not 1 <= manifest_format <= CHECKPOINT_FORMAT:
+            raise RunDirError(
+                f"resume: checkpoint {path} has format_version {manifest_format!r}; this version reads 1 to "
+                f"{CHECKPOINT_FORMAT}. Resume it with the torchrl_irl version that wrote it, or start afresh."
+            )
+        saved = saved_config(path)
         if saved is None:
-            logger.warning("checkpoint %s stores no config; its settings cannot be compared.", self._resume_path)
+            logger.warning("checkpoint %s stores no config; its settings cannot be compared.", path)
             return
-        allowed = list(cfg.get("resume_override") or [])
+        allowed = list(cfg_get(cfg, "resume_override") or [])
         now = _plain(cfg)
         unknown = sorted(set(allowed) - set(now))
         if unknown:
@@ -278,16 +364,17 @@ class RunContext:
         if refused:
             listing = "; ".join(f"{k}: checkpoint {a!r}, now {b!r}" for k, (a, b) in refused.items())
             raise ConfigError(
-                f"resume=true: the checkpoint {self._resume_path} was made with other settings that change the "
+                f"resume=true: the checkpoint {path} was made with other settings that change the "
                 f"result ({listing}). Resume with the checkpoint's values, or allow the change deliberately with "
                 f"resume_override=[{','.join(refused)}] (recorded in summary.json), or start a new run "
                 "(run_name=... or overwrite=true)."
             )
+        _EXTRAS.pop(self.run_dir, None)
         if changes:
             logger.warning("resume_override: continuing with changed %s", changes)
-            _EXTRAS[self.run_dir.resolve()] = {
+            _EXTRAS[self.run_dir] = {
                 "resume_overrides": {k: {"checkpoint": a, "now": b} for k, (a, b) in changes.items()},
-                "resumed_from": str(self._resume_path),
+                "resumed_from": str(path),
             }
 
     def release(self, *, failed: bool = False) -> None:
@@ -327,8 +414,7 @@ class RunContext:
         return self._stop_signal is not None
 
     def graceful_stop(self, step: int, path: Path | None) -> GracefulStop:
-        argv = [a for a in sys.argv if not a.startswith(("resume=", "overwrite="))]
-        command = " ".join(["python", *(shlex.quote(a) for a in argv), "resume=true"])
+        command = resume_command(sys.argv)
         name = signal.Signals(self._stop_signal).name if self._stop_signal else "stop"
         message = f"stopped on {name} at step {step}; checkpoint {path}. Resume with: {command}"
         logger.warning("%s", message)
@@ -351,8 +437,12 @@ class RunContext:
         saved through :class:`~torchrl_irl.trainers.rundir.VerifiedAdapter` (sizes + SHA-256, pickle refused).
         """
         checkpoint = Checkpoint()
+        replay_adapters: dict[str, ReplayBufferAdapter] = {}
         for name, value in {"rng": PortableRNGState(), **components}.items():
-            checkpoint.register(name, value, adapter=VerifiedAdapter.for_component(value))
+            adapter = VerifiedAdapter.for_component(value)
+            if isinstance(adapter.inner, ReplayBufferAdapter):
+                replay_adapters[name] = adapter.inner
+            checkpoint.register(name, value, adapter=adapter)
         run = _StoppableCheckpointer(
             self,
             checkpoint,
@@ -361,11 +451,40 @@ class RunContext:
             keep_last=2,
             resume_path=self._resume_path,
         )
-        # device-agnostic: every tensor is read onto the CPU, then copied into the modules and optimisers wherever
-        # they live (a GPU run resumes on a CPU and vice versa); generators' states must be CPU tensors anyway
-        run.restore(map_location="cpu")
+        self._restore(run, replay_adapters)
         self._checkpointer = run
         return run
+
+    def _restore(self, run: _StoppableCheckpointer, replay_adapters: dict[str, ReplayBufferAdapter]) -> None:
+        """Restore from the chosen checkpoint; one refused while loading (planted or inconsistent content the
+        static checks cannot see, e.g. a replay capacity other than this run's) is moved aside like a corrupted
+        one and the previous intact checkpoint is used instead."""
+        while run.resume_path is not None:
+            records = Checkpoint.manifest(run.resume_path)["components"]
+            for name, adapter in replay_adapters.items():  # a checkpoint of format 1: TorchRL's dump, converted
+                adapter.reading_legacy(records.get(name, {}).get("adapter") == LEGACY_REPLAY_ADAPTER)
+            try:
+                # device-agnostic: every tensor is read onto the CPU, then copied into the modules and optimisers
+                # wherever they live (a GPU run resumes on a CPU and vice versa); generators' states are CPU tensors
+                run.restore(map_location="cpu")
+                return
+            except (CheckpointError, IntegrityError) as err:
+                cause = err if isinstance(err, IntegrityError) else err.__cause__
+                if not isinstance(cause, (IntegrityError, pickle.UnpicklingError)):
+                    raise
+                logger.warning("checkpoint %s refused while loading, falling back: %s", run.resume_path.name, cause)
+                move_aside_corrupted(run.resume_path)
+            finally:
+                for adapter in replay_adapters.values():
+                    adapter.reading_legacy(False)
+            candidates = intact_checkpoints(self.checkpoint_dir)
+            if not candidates:
+                raise IntegrityError(
+                    f"resume: no intact checkpoint left in {self.checkpoint_dir} (the refused ones were moved aside "
+                    "as corrupt-*). Restore one, or start afresh with resume=false overwrite=true."
+                )
+            self._use_checkpoint(candidates[0])
+            run.resume_path = candidates[0]
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.start_time
@@ -390,12 +509,16 @@ class _StoppableCheckpointer(RunCheckpointer):
         # RunCheckpointer.save, with the merged config in the manifest metadata
         if self.rotation is None or (step == self._last_step if force else step - self._last_step < self.interval):
             return None
-        path = self.rotation.save(
-            self.checkpoint,
-            step=step,
-            components=set(self.checkpoint.components) - self.exclude,
-            metadata={"step": step, "config": self._config},
-        )
+        previous = self.rotation.latest()
+        try:
+            path = self.rotation.save(
+                self.checkpoint,
+                step=step,
+                components=set(self.checkpoint.components) - self.exclude,
+                metadata={"step": step, "format_version": CHECKPOINT_FORMAT, "config": self._config},
+            )
+        except OSError as err:
+            raise CheckpointWriteError(err, step, previous) from err
         self._last_step = step
         self._run._saved = True
         logger.info("Saved checkpoint to %s", path)
@@ -409,21 +532,104 @@ class _StoppableCheckpointer(RunCheckpointer):
         return path
 
 
-def run_cli(main: Callable[[list[str]], Any], argv: Sequence[str] | None = None) -> None:
-    """Run a recipe's ``main`` as a command: user errors print one line and exit 2 (``--debug``: traceback).
+#: exit codes of a recipe command (README, "Exit codes"): 0 done or stopped on SIGTERM/SIGINT after its checkpoint,
+#: 2 a user error (bad override, unusable run directory, refused file), 3 the run could not write (disk full,
+#: quota, read-only or unwritable directory), 4 a collector worker process died. 3 and 4 leave the last checkpoint
+#: intact and print how to resume.
+EXIT_WRITE = 3
+EXIT_WORKER = 4
+_WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG})
+_WORKER_DIED = "At least one process failed"  # TorchRL's message when a collector worker process is gone
 
-    A graceful stop (SIGTERM/SIGINT) exits 0 after its checkpoint; the line saying how to resume is logged.
-    A run directory created by a run that failed before its first checkpoint is removed.
+
+class CheckpointWriteError(RuntimeError):
+    """Writing a checkpoint failed (``OSError``); the previous checkpoint is untouched (TorchRL writes a staging
+    directory and publishes it with a rename)."""
+
+    def __init__(self, err: OSError, step: int, previous: Path | None) -> None:
+        self.err, self.step, self.previous = err, step, previous
+        where = f"; the last checkpoint {previous} is intact" if previous else "; no earlier checkpoint exists"
+        super().__init__(f"writing the checkpoint at step {step} failed: {_os_reason(err)}{where}")
+
+
+def _os_reason(err: OSError) -> str:
+    code = errno.errorcode.get(err.errno, "") if err.errno else ""
+    what = "disk full" if err.errno in (errno.ENOSPC, errno.EDQUOT) else (err.strerror or str(err))
+    return f"{what} ({code}{', ' if code and err.filename else ''}{err.filename or ''})"
+
+
+def resume_command(argv: Sequence[str]) -> str:
+    """The command that resumes the run started with ``argv`` (``sys.argv``-style: the script first)."""
+    kept = [a for a in argv if not a.startswith(("resume=", "overwrite=")) and a != "--debug"]
+    return " ".join(["python", *(shlex.quote(a) for a in kept), "resume=true"])
+
+
+def _last_checkpoint() -> Path | None:
+    for ref in reversed(_ACTIVE):
+        run = ref()
+        if run is not None and run._checkpointer is not None and run._checkpointer.rotation is not None:
+            return run._checkpointer.rotation.latest()
+    return None
+
+
+def _write_error(err: BaseException) -> OSError | None:
+    """The ``OSError`` behind ``err`` when it is the machine refusing a write (disk full, read-only, no access)."""
+    while err is not None:
+        if isinstance(err, CheckpointWriteError):
+            return err.err
+        if isinstance(err, OSError) and err.errno in _WRITE_ERRNOS:
+            return err
+        err = err.__cause__
+    return None
+
+
+def _exit_line(message: str, code: int, *, debug: bool, err: BaseException) -> None:
+    if debug:
+        raise err
+    sys.stderr.write(f"error: {message}\n(add --debug for the traceback; exit code {code})\n")
+    raise SystemExit(code)
+
+
+def run_cli(main: Callable[[list[str]], Any], argv: Sequence[str] | None = None) -> None:
+    """Run a recipe's ``main`` as a command: every failure the user can act on ends in one line and a stated exit
+    code (``--debug``: the traceback instead).
+
+    * 2: a user error (bad override, unusable run directory, a refused file); a run directory created by a run that
+      failed before its first checkpoint is removed;
+    * 3: a write failed (disk full, quota, read-only or unwritable directory), at start or while checkpointing;
+    * 4: a collector worker process died;
+    * 0: a graceful stop (SIGTERM/SIGINT) after its checkpoint; the line saying how to resume is logged.
+
+    3 and 4 name the cause, the last intact checkpoint (TorchRL publishes a checkpoint with a rename, so an
+    interrupted write leaves the previous one as it was) and the command that resumes.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     argv = [a for a in argv if a != "--debug"]
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    command = resume_command([sys.argv[0], *argv])
     try:
         main(argv)
     except GracefulStop:
         release_runs()
         raise
-    except (ValueError, FileNotFoundError, RunDirError) as err:
+    except (ValueError, FileNotFoundError, RunDirError, CheckpointWriteError, OSError, RuntimeError) as err:
+        io_error = _write_error(err)
+        worker = isinstance(err, RuntimeError) and _WORKER_DIED in str(err)
+        if io_error is None and not worker and not isinstance(err, (ValueError, FileNotFoundError, RunDirError)):
+            raise
+        last = _last_checkpoint()
         release_runs(failed=True)
-        fail(err, debug=debug)
+        if io_error is None and not worker:
+            fail(err, debug=debug)
+        where = f"the last checkpoint {last} is intact" if last else "no checkpoint was written yet"
+        if worker:
+            which = re.search(r"worker \d+ \(exit code -?\d+\)", str(err))
+            cause, code = f"a collector worker process died ({which.group(0) if which else err})", EXIT_WORKER
+        elif isinstance(err, CheckpointWriteError):
+            cause, where, code = str(err), "", EXIT_WRITE
+        else:
+            cause, code = f"a write failed: {_os_reason(io_error)}", EXIT_WRITE
+        fix = "Free space or fix the directory, then resume" if code == EXIT_WRITE else "Resume"
+        message = f"{'; '.join(p for p in (cause, where) if p)}. {fix} with: {command}"
+        _exit_line(message, code, debug=debug, err=err)

@@ -24,6 +24,7 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+import torch
 from torchrl.checkpoint import (
     Checkpoint,
     CheckpointAdapter,
@@ -32,14 +33,16 @@ from torchrl.checkpoint import (
     JSONCheckpointAdapter,
     StateDictCheckpointAdapter,
 )
+from torchrl.data import ReplayBuffer
 
 from torchrl_irl.integrity import (
     IntegrityError,
     is_plain_data_pickle,
-    load_memmap_safe,
+    open_memmap_safe,
     verify_manifest,
     write_manifest,
 )
+from torchrl_irl.trainers.replay_checkpoint import ReplayBufferAdapter
 
 logger = logging.getLogger(__name__)
 
@@ -47,16 +50,26 @@ __all__ = [
     "FREE_KEYS",
     "GROWABLE_KEYS",
     "GracefulStop",
+    "CHECKPOINT_FORMAT",
+    "RUN_MARKER",
     "RunDirError",
     "RunDirLock",
+    "check_run_name",
     "VerifiedAdapter",
     "clean_checkpoint_leftovers",
     "config_differences",
     "intact_checkpoints",
+    "move_aside_corrupted",
     "verify_checkpoint",
 ]
 
 LOCK_FILE = ".lock"
+#: written into every run directory (and a checkpoint_dir outside it) when a run creates it; overwrite=true moves
+#: only a directory that holds it
+RUN_MARKER = ".torchrl_irl-run"
+#: the checkpoint layout written now (manifest metadata ``format_version``); checkpoints without it are format 1
+#: (replay buffers as TorchRL's dump, converted on load)
+CHECKPOINT_FORMAT = 2
 PREFIX = "checkpoint-"
 # keys that never change what a run computes (where it writes, what it prints, whether it exports at the end)
 FREE_KEYS = frozenset(
@@ -91,6 +104,37 @@ GROWABLE_KEYS = frozenset(
 
 class RunDirError(RuntimeError):
     """The run directory cannot be used as asked (locked by another run, holds another run, leftovers)."""
+
+
+def check_run_name(name: Any) -> str:
+    """``name`` if it is one safe path component, else :class:`RunDirError` with the reason.
+
+    Refused: empty, ``.``/``..``, a path separator, a leading ``~`` or ``-``, control characters, more than 200
+    characters. A run directory is always ``<log_dir>/<run_name>``, so every path a run writes stays in ``log_dir``.
+    """
+    text = str(name)
+    reason = None
+    if not isinstance(name, str) or not text.strip():
+        reason = "it is empty" if not text.strip() else f"it is a {type(name).__name__}, not a string"
+    elif text in (".", ".."):
+        reason = f"{text!r} is not a directory name"
+    elif "/" in text or "\\" in text or (os.altsep and os.altsep in text):
+        reason = "it holds a path separator (an absolute path or a path into another directory)"
+    elif text.startswith("~"):
+        reason = "it starts with '~' (a home directory)"
+    elif text.startswith("-"):
+        reason = "it starts with '-'"
+    elif any(ord(c) < 32 or ord(c) == 127 for c in text):
+        reason = "it holds control characters"
+    elif len(text) > 200:
+        reason = f"it is {len(text)} characters long (at most 200)"
+    if reason is not None:
+        raise RunDirError(
+            f"run_name={text!r}: must be a single directory name inside log_dir, but {reason}. "
+            "Pick a plain name (letters, digits, '-', '_', '.'), e.g. run_name=my_run; put the parent directory in "
+            "log_dir=."
+        )
+    return text
 
 
 class GracefulStop(SystemExit):
@@ -200,12 +244,21 @@ class VerifiedAdapter(CheckpointAdapter):
 
     def __init__(self, inner: CheckpointAdapter) -> None:
         self.inner = inner
-        self.adapter_id = inner.adapter_id
-        self.format_version = inner.format_version
+
+    @property
+    def adapter_id(self) -> str:
+        return self.inner.adapter_id
+
+    @property
+    def format_version(self) -> int:
+        return self.inner.format_version
 
     @classmethod
     def for_component(cls, value: Any) -> VerifiedAdapter:
-        """Wrap the adapter :class:`torchrl.checkpoint.Checkpoint` would infer for ``value``."""
+        """Wrap the adapter :class:`torchrl.checkpoint.Checkpoint` would infer for ``value``; a replay buffer gets
+        :class:`~torchrl_irl.trainers.replay_checkpoint.ReplayBufferAdapter` (filled rows only, nothing pickled)."""
+        if isinstance(value, ReplayBuffer):
+            return cls(ReplayBufferAdapter())
         if callable(getattr(value, "dump", None)) and callable(getattr(value, "load", None)):
             return cls(DumpLoadCheckpointAdapter())
         if callable(getattr(value, "state_dict", None)) and callable(getattr(value, "load_state_dict", None)):
@@ -229,10 +282,36 @@ class VerifiedAdapter(CheckpointAdapter):
 _FIX = "The checkpoint is not used; resume falls back to an older intact one, or start afresh (overwrite=true)."
 
 
+_READ_AS_DATA = (".memmap", ".json")  # raw tensor bytes and JSON: never unpickled
+
+
+def _screen_other_files(path: Path) -> None:
+    """Every file of a component is raw tensor bytes, JSON or a plain-data pickle; the one exception is the
+    ``transform.t`` of a replay buffer in TorchRL's dump format (previous checkpoints), which must load with
+    ``weights_only=True`` (plain tensors) here and is read that way by the replay adapter."""
+    for f in sorted(path.rglob("*")):
+        if not f.is_file() or f.suffix in _READ_AS_DATA or f.suffix in (".pickle", ".pkl"):
+            continue
+        rel = f.relative_to(path).as_posix()
+        if rel == "transform.t" and (path / "buffer_metadata.json").is_file():
+            try:
+                torch.load(f, map_location="cpu", weights_only=True)
+            except Exception as err:  # noqa: BLE001 - any failure of the safe loader is a refusal
+                raise IntegrityError(
+                    f"checkpoint component {path}: refusing {rel} (not plain tensors: {type(err).__name__}). {_FIX}"
+                ) from None
+            continue
+        raise IntegrityError(
+            f"checkpoint component {path}: refusing {rel} (this library writes only .memmap and .json files in a "
+            f"checkpoint; anything else could be a pickle). {_FIX}"
+        )
+
+
 def verify_component(path: Path) -> None:
     """Sizes and hashes of one component directory; any pickle in it must be plain data
-    (:func:`~torchrl_irl.integrity.is_plain_data_pickle`: TorchRL's replay buffer writes one); TensorDict
-    payloads without pickles are test-opened read-only with pickle refused."""
+    (:func:`~torchrl_irl.integrity.is_plain_data_pickle`: TorchRL's replay buffer dump of the previous checkpoints
+    holds one), any other file raw tensor bytes or JSON; TensorDict payloads without pickles are test-opened
+    read-only with pickle refused."""
     path = Path(path)
     pickles = sorted(p for p in path.rglob("*") if p.suffix in (".pickle", ".pkl"))
     unsafe = [p.relative_to(path).as_posix() for p in pickles if not is_plain_data_pickle(p)]
@@ -242,10 +321,11 @@ def verify_component(path: Path) -> None:
             f"unpickling it could run code). {_FIX}"
         )
     verify_manifest(path, fix=_FIX)
+    _screen_other_files(path)
     roots = {m.parent for m in path.rglob("meta.json") if not (m.parent.parent / "meta.json").exists()}
     for root in sorted(roots):
         if not any(p.is_relative_to(root) for p in pickles):
-            load_memmap_safe(root, fix=_FIX)
+            open_memmap_safe(root, fix=_FIX)
 
 
 def verify_checkpoint(path: Path) -> None:
@@ -294,9 +374,7 @@ def intact_checkpoints(directory: Path, *, move_aside: bool = True) -> list[Path
             continue
         if move_aside:
             for bad, _ in corrupted:
-                aside = bad.with_name(f"corrupt-{bad.name}-{time.strftime('%Y%m%d-%H%M%S')}")
-                os.replace(bad, aside)
-                logger.warning("moved the corrupted checkpoint aside to %s", aside)
+                move_aside_corrupted(bad)
         return candidates[i:]
     if corrupted:
         listing = "; ".join(f"{p.name}: {e}" for p, e in corrupted)
@@ -305,6 +383,14 @@ def intact_checkpoints(directory: Path, *, move_aside: bool = True) -> list[Path
             "resume=false overwrite=true (the run directory is moved aside, not deleted)."
         )
     return []
+
+
+def move_aside_corrupted(path: Path) -> Path:
+    """Rename a refused checkpoint ``corrupt-<name>-<time>`` (kept, no longer picked by the rotation)."""
+    aside = path.with_name(f"corrupt-{path.name}-{time.strftime('%Y%m%d-%H%M%S')}")
+    os.replace(path, aside)
+    logger.warning("moved the refused checkpoint aside to %s", aside)
+    return aside
 
 
 def saved_config(checkpoint: Path) -> dict[str, Any] | None:
