@@ -235,8 +235,8 @@ def test_plain_data_pickles_are_told_from_code(tmp_path):
 
 
 def test_payload_in_a_replay_buffer_checkpoint_is_refused(tmp_path):
-    """TorchRL's replay buffer dump writes prefetch.pkl (plain data, accepted); a payload in its place is refused
-    before TorchRL's loader (which unpickles it) runs."""
+    """A replay buffer checkpoint holds no pickle at all (rows as memmaps, the rest JSON); a payload planted where
+    TorchRL's dump keeps its prefetch.pkl is refused before any loader runs."""
     import pickle
 
     from tensordict import TensorDict
@@ -251,9 +251,10 @@ def test_payload_in_a_replay_buffer_checkpoint_is_refused(tmp_path):
     ckpt = Checkpoint()
     ckpt.register("replay_buffer", rb, adapter=VerifiedAdapter.for_component(rb))
     path = ckpt.save(tmp_path / "checkpoint-000000000001")
-    verify_checkpoint(path)  # the genuine dump passes
-    (prefetch,) = path.rglob("prefetch.pkl")
-    prefetch.write_bytes(pickle.dumps(_Payload(tmp_path / "MARKER")))
+    verify_checkpoint(path)  # the genuine checkpoint passes
+    assert not [p for p in path.rglob("*") if p.suffix in (".pkl", ".pickle", ".pt", ".t")]
+    (comp,) = path.glob("components/*-replay_buffer")
+    (comp / "prefetch.pkl").write_bytes(pickle.dumps(_Payload(tmp_path / "MARKER")))
     with pytest.raises(IntegrityError, match="refusing pickled content.*prefetch.pkl"):
         verify_checkpoint(path)
     fresh = ReplayBuffer(storage=LazyTensorStorage(10), batch_size=2)

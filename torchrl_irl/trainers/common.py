@@ -622,7 +622,7 @@ def run_cli(main: Callable[[list[str]], Any], argv: Sequence[str] | None = None)
         release_runs(failed=True)
         if io_error is None and not worker:
             fail(err, debug=debug)
-        where = f"the last checkpoint {last} is intact" if last else "no checkpoint was written yet"
+        where = f"the last checkpoint {last} is intact" if last else ""
         if worker:
             which = re.search(r"worker \d+ \(exit code -?\d+\)", str(err))
             cause, code = f"a collector worker process died ({which.group(0) if which else err})", EXIT_WORKER

@@ -43,7 +43,7 @@ from torchrl_irl.integrity import IntegrityError, is_plain_data_pickle, open_mem
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["LEGACY_REPLAY_ADAPTER", "REPLAY_ADAPTER", "ReplayBufferAdapter", "replay_state_path"]
+__all__ = ["LEGACY_REPLAY_ADAPTER", "REPLAY_ADAPTER", "ReplayBufferAdapter", "check_supported", "replay_state_path"]
 
 REPLAY_ADAPTER = "torchrl_irl.replay_buffer"
 LEGACY_REPLAY_ADAPTER = DumpLoadCheckpointAdapter.adapter_id
@@ -64,8 +64,12 @@ def _refuse(path: Path, what: str) -> IntegrityError:
     return IntegrityError(f"replay buffer checkpoint {path}: {what}. {_FIX}")
 
 
-def _supported(buffer: ReplayBuffer) -> TensorStorage:
-    """The buffer's storage, after checking the buffer is of the kind this adapter stores exactly."""
+def check_supported(buffer: ReplayBuffer) -> TensorStorage:
+    """The buffer's storage, after checking the buffer is of the kind this adapter stores exactly.
+
+    Raises:
+        TypeError: another storage, writer or sampler kind, or prefetched batches pending (the message lists them).
+    """
     storage = buffer.storage
     problems = []
     if not isinstance(storage, TensorStorage):
@@ -143,7 +147,7 @@ class ReplayBufferAdapter(CheckpointAdapter):
     def save(self, component: ReplayBuffer, path: Path, *, args: tuple[Any, ...], kwargs: Mapping[str, Any]) -> None:
         if args or kwargs:
             raise TypeError("ReplayBufferAdapter takes no save options.")
-        storage = _supported(component)
+        storage = check_supported(component)
         path = Path(path)
         path.mkdir(parents=True, exist_ok=True)
         n = len(storage)
@@ -187,7 +191,7 @@ class ReplayBufferAdapter(CheckpointAdapter):
         if args or kwargs:
             raise TypeError("ReplayBufferAdapter takes no load options.")
         path = Path(path)
-        storage = _supported(component)
+        storage = check_supported(component)
         capacity = int(storage.max_size)
         if (path / STATE_FILE).is_file():
             state, rows, transform_state, rng = self._read(path, capacity)
@@ -298,7 +302,9 @@ class ReplayBufferAdapter(CheckpointAdapter):
         buffer.empty()
         if rows is not None:
             device = getattr(storage, "device", None)
-            data = rows.clone() if device in (None, "auto") else rows.to(device)
+            data = rows.clone()  # off the checkpoint's files (opened read-only) before the storage copies it in
+            if device not in (None, "auto"):
+                data = data.to(device)
             storage.set(torch.arange(rows.shape[0]), data)
         full = buffer.state_dict()
         full["_writer"] = {"_cursor": state["cursor"], "_write_count": state["write_count"]}

@@ -42,7 +42,7 @@ from torchrl_irl.integrity import (
     verify_manifest,
     write_manifest,
 )
-from torchrl_irl.trainers.replay_checkpoint import ReplayBufferAdapter
+from torchrl_irl.trainers.replay_checkpoint import ReplayBufferAdapter, check_supported
 
 logger = logging.getLogger(__name__)
 
@@ -258,6 +258,7 @@ class VerifiedAdapter(CheckpointAdapter):
         """Wrap the adapter :class:`torchrl.checkpoint.Checkpoint` would infer for ``value``; a replay buffer gets
         :class:`~torchrl_irl.trainers.replay_checkpoint.ReplayBufferAdapter` (filled rows only, nothing pickled)."""
         if isinstance(value, ReplayBuffer):
+            check_supported(value)  # at registration, not at the first checkpoint
             return cls(ReplayBufferAdapter())
         if callable(getattr(value, "dump", None)) and callable(getattr(value, "load", None)):
             return cls(DumpLoadCheckpointAdapter())
