@@ -583,6 +583,20 @@ def _write_error(err: BaseException) -> OSError | None:
     return None
 
 
+def _dead_worker(err: BaseException) -> str | None:
+    """Which collector worker died, when ``err`` comes from TorchRL's check on its worker processes (it raises
+    ``RuntimeError`` naming the worker, or ``ValueError`` from ``Process.close`` while stopping the others)."""
+    which = re.search(r"worker \d+ \(exit code -?\d+\)", str(err)) if _WORKER_DIED in str(err) else None
+    if which:
+        return which.group(0)
+    tb = err.__traceback__
+    while tb is not None:
+        if tb.tb_frame.f_code.co_name == "_check_for_faulty_process":
+            return str(tb.tb_frame.f_locals.get("failed") or "a worker exited")
+        tb = tb.tb_next
+    return None
+
+
 def _exit_line(message: str, code: int, *, debug: bool, err: BaseException) -> None:
     if debug:
         raise err
@@ -615,17 +629,16 @@ def run_cli(main: Callable[[list[str]], Any], argv: Sequence[str] | None = None)
         raise
     except (ValueError, FileNotFoundError, RunDirError, CheckpointWriteError, OSError, RuntimeError) as err:
         io_error = _write_error(err)
-        worker = isinstance(err, RuntimeError) and _WORKER_DIED in str(err)
-        if io_error is None and not worker and not isinstance(err, (ValueError, FileNotFoundError, RunDirError)):
+        worker = _dead_worker(err)
+        if io_error is None and worker is None and not isinstance(err, (ValueError, FileNotFoundError, RunDirError)):
             raise
         last = _last_checkpoint()
         release_runs(failed=True)
-        if io_error is None and not worker:
+        if io_error is None and worker is None:
             fail(err, debug=debug)
         where = f"the last checkpoint {last} is intact" if last else ""
         if worker:
-            which = re.search(r"worker \d+ \(exit code -?\d+\)", str(err))
-            cause, code = f"a collector worker process died ({which.group(0) if which else err})", EXIT_WORKER
+            cause, code = f"a collector worker process died ({worker})", EXIT_WORKER
         elif isinstance(err, CheckpointWriteError):
             cause, where, code = str(err), "", EXIT_WRITE
         else:
