@@ -384,7 +384,8 @@ class RunContext:
             lock.release()
         self._locks.clear()
         if failed and self._created and not self._saved and self.run_dir.exists():
-            if not (self.checkpoint_dir.exists() and any(self.checkpoint_dir.iterdir())):
+            kept = (LOCK_FILE, RUN_MARKER)
+            if not (self.checkpoint_dir.exists() and any(p.name not in kept for p in self.checkpoint_dir.iterdir())):
                 if self.logger is not None:
                     self.logger.experiment.close()
                 shutil.rmtree(self.run_dir, ignore_errors=True)
