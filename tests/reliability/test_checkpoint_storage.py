@@ -348,6 +348,10 @@ def test_a_replay_of_the_previous_format_is_converted_exactly(tmp_path):
         assert sa[key] == sb[key], key
     with pytest.raises(IntegrityError, match="capacity 300, this run's is 500"):
         ReplayBufferAdapter().load(ReplayBuffer(storage=LazyTensorStorage(500)), tmp_path / "dump")
+    # plain data, so the static check passes, but a prefetch capacity of 1e12: refused before anything is allocated
+    (tmp_path / "dump" / "prefetch.pkl").write_bytes(pickle.dumps({"version": 1, "capacity": 10**12, "queue": ()}))
+    with pytest.raises(IntegrityError, match="prefetch.pkl declares .*1000000000000"):
+        ReplayBufferAdapter().load(ReplayBuffer(storage=LazyTensorStorage(300)), tmp_path / "dump")
 
 
 def test_an_expert_checkpoint_of_the_previous_format_resumes(tmp_path, previous_format):

@@ -259,9 +259,14 @@ class ReplayBufferAdapter(CheckpointAdapter):
         if prefetch.exists():
             if not is_plain_data_pickle(prefetch):
                 raise _refuse(path, "refusing pickled content ['prefetch.pkl'] (it imports or calls objects)")
-            queue = _PlainUnpickler(prefetch).load()
-            if not isinstance(queue, dict) or queue.get("queue") not in ((), []):
-                raise _refuse(path, "prefetch.pkl holds prefetched batches (not read); expected an empty queue")
+            state = _PlainUnpickler(prefetch).load()
+            declared = state if not isinstance(state, dict) else {k: state.get(k) for k in ("capacity", "queue")}
+            if declared not in ({"capacity": 0, "queue": ()}, {"capacity": 0, "queue": []}):
+                raise _refuse(
+                    path,
+                    f"prefetch.pkl declares {declared!r:.200}; the buffers checkpointed here prefetch nothing "
+                    "(expected capacity 0 and an empty queue)",
+                )
         if (path / "rng_state").exists():
             raise _refuse(path, "a buffer generator state (rng_state/) is not read in this format")
         n = storage_meta.get("len")
