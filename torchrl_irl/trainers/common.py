@@ -65,15 +65,15 @@ from torchrl_irl.trainers.rundir import (
 logger = logging.getLogger(__name__)
 
 __all__ = [
-    "GeneratorState",
     "EXIT_WORKER",
     "EXIT_WRITE",
     "CheckpointWriteError",
+    "GeneratorState",
     "GracefulStop",
     "RunContext",
+    "RunDirError",
     "cfg_get",
     "resume_command",
-    "RunDirError",
     "load_config",
     "release_runs",
     "run_cli",
@@ -201,8 +201,13 @@ class RunContext:
 
     * The run directory is locked (``fcntl.flock``) for the lifetime of the run: a second run into it fails at
       once naming the holder's PID.
+    * The run directory is ``<log_dir>/<run_name>``: ``run_name`` must be one safe directory name
+      (:func:`~torchrl_irl.trainers.rundir.check_run_name`); ``log_dir`` and ``checkpoint_dir`` are resolved once
+      and logged. A directory this run creates gets the run marker (``.torchrl_irl-run``).
     * ``resume=false`` into a directory that holds a run refuses, unless ``overwrite=true``, which moves the old
-      directory aside to ``<run_dir>.old-<time>`` (never deletes it).
+      directory aside to ``<run_dir>.old-<time>`` (never deletes it), and only if it holds the run marker.
+    * A checkpoint that cannot be written (disk full, read-only) raises :class:`CheckpointWriteError`; the
+      previous checkpoint is untouched. A checkpoint refused while loading falls back to the previous one.
     * Leftovers of an interrupted checkpoint write are cleaned before anything is read.
     * ``resume=true`` picks the newest *intact* checkpoint (sizes + SHA-256 of each component, pickle refused);
       a corrupted one is logged and moved aside. The merged config stored in it must match this run's on every
