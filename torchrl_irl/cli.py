@@ -67,6 +67,11 @@ def check_env_id(env_id: str) -> None:
     )
 
 
+#: How the running recipe was invoked, when not as ``python recipes/<algo>/train.py`` (the ``torchrl-irl`` command
+#: sets it to ``torchrl-irl <algo>``), for ``--help``.
+INVOKED_AS: str | None = None
+
+
 def _is_registered(env_id: object) -> bool:
     """Whether a recipe's default env is a gymnasium / dm-control id (so an ``env=`` override is checked as one)."""
     if not isinstance(env_id, str):
@@ -93,7 +98,7 @@ def preflight(config: type | str, argv: Sequence[str] | None = None, *, prog: st
         schema = schema_of(config)
         if "--help" in argv or "-h" in argv:
             doc = (sys.modules[config.__module__].__doc__ or "").strip()
-            sys.stdout.write(schema.help(prog or "python train.py", doc))
+            sys.stdout.write(schema.help(INVOKED_AS or prog or "python train.py", doc))
             raise SystemExit(0)
         try:
             overrides = schema.parse([a for a in argv if a != "--debug"])

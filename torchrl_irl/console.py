@@ -19,6 +19,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import torchrl_irl.cli as cli
 from torchrl_irl.cli import EXIT_USAGE
 
 __all__ = ["available_recipes", "main", "recipe_script", "recipes_dir", "run_recipe", "run_script"]
@@ -69,18 +70,20 @@ def run_recipe(name: str, argv: Sequence[str] = ()) -> None:
     Raises:
         ValueError: no such recipe.
     """
-    run_script(recipe_script(name), argv)
+    run_script(recipe_script(name), argv, prog=f"{PROG} {name}")
 
 
-def run_script(script: str | Path, argv: Sequence[str] = ()) -> None:
+def run_script(script: str | Path, argv: Sequence[str] = (), *, prog: str | None = None) -> None:
     """Run a recipe's ``train.py`` as ``__main__`` with ``sys.argv`` set to it and ``argv``, as ``python script
-    *argv`` would: it exits the way the script does (``SystemExit`` 0 on ``--help``, 2 on a bad override)."""
-    saved = sys.argv
+    *argv`` would: it exits the way the script does (``SystemExit`` 0 on ``--help``, 2 on a bad override).
+    ``prog``: how ``--help`` names the command (default: the recipe's own ``python recipes/<algo>/train.py``)."""
+    saved, saved_prog = sys.argv, cli.INVOKED_AS
     sys.argv = [str(script), *argv]
+    cli.INVOKED_AS = prog
     try:
         runpy.run_path(str(script), run_name="__main__")
     finally:
-        sys.argv = saved
+        sys.argv, cli.INVOKED_AS = saved, saved_prog
 
 
 def _usage() -> str:
@@ -110,7 +113,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as err:
         sys.stderr.write(f"error: {err}\n")
         return EXIT_USAGE
-    run_script(script, argv[1:])  # --help, a bad override or a failed run: the recipe's own SystemExit
+    run_script(script, argv[1:], prog=f"{PROG} {argv[0]}")  # --help, a bad override or a failed run: the recipe's own SystemExit
     return 0
 
 
