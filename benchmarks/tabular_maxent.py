@@ -16,6 +16,10 @@ the process CPU time, which is what the code itself costs.
 (b) EVD of the greedy policy for the learned reward, on 32 x 32 objectworlds (horizon 50, 64 objects), for
 linear MaxEnt (Ziebart et al. 2008) and Deep MaxEnt (Wulfmeier et al. 2016), over several seeds.
 
+(c) Apprenticeship learning (Abbeel & Ng 2004) on the same worlds and demos, projection vs max-margin (the QP
+solved exactly): EVD of the final policy mixture, and the margin ``||mu_E - mu_bar||`` it ends at
+(``python benchmarks/tabular_maxent.py --part apprenticeship``, ``tabular_maxent_apprenticeship.md``).
+
 Writes ``benchmarks/results/tabular_maxent_timing.md``, ``tabular_maxent_evd.md``, ``tabular_maxent_timing.png``
 and ``tabular_maxent_evd_vs_demos.png``.
 """
@@ -28,7 +32,8 @@ import os
 import sys
 
 ARGS = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-ARGS.add_argument("--part", choices=("timing", "evd", "all"), default="all")
+ARGS.add_argument("--part", choices=("timing", "evd", "apprenticeship", "all"), default="all")
+ARGS.add_argument("--apprenticeship-iterations", type=int, default=30, help="iterations per run in part (c)")
 ARGS.add_argument("--quick", action="store_true", help="small sizes and budgets (smoke run)")
 ARGS.add_argument("--threads", type=int, default=1, help="torch and BLAS threads (default 1)")
 ARGS.add_argument("--seeds", type=int, default=2, help="seeds per point in part (b)")
@@ -55,6 +60,8 @@ from _common import RESULTS, commit, machine  # noqa: E402
 from torchrl_irl.tabular import (  # noqa: E402
     DeepReward,
     MaxEntIRL,
+    MaxMarginApprenticeship,
+    ProjectionApprenticeship,
     expected_value_difference,
     maxent_gradient,
     objectworld,
@@ -288,6 +295,42 @@ def evd_vs_demos(quick: bool, seeds: int, iterations: int) -> tuple[dict, float]
     return results, statistics.mean(uniform)
 
 
+def evd_apprenticeship(quick: bool, seeds: int, iterations: int) -> tuple[dict, dict, float]:
+    """Part (c): EVD of the final mixture and the last margin, projection vs max-margin, per demo count."""
+    size, horizon = (12, 24) if quick else (32, 50)
+    demo_counts = (2, 8, 32) if quick else (1, 4, 16, 64)
+    methods = {"projection": ProjectionApprenticeship, "max-margin (exact QP)": MaxMarginApprenticeship}
+    names = [f"{m}, {f} features" for f in ("discrete", "continuous") for m in methods]
+    evd: dict[str, dict[int, list[float]]] = {name: {n: [] for n in demo_counts} for name in names}
+    margin: dict[str, dict[int, list[float]]] = {name: {n: [] for n in demo_counts} for name in names}
+    uniform = []
+    for seed in range(seeds):
+        worlds = {f: objectworld(size, horizon=horizon, features=f, seed=seed) for f in ("continuous", "discrete")}
+        truth = worlds["continuous"].reward
+        expert = value_iteration(worlds["continuous"], truth).policy
+        uniform.append(
+            expected_value_difference(worlds["continuous"], truth, policy=uniform_policy(worlds["continuous"]))
+        )
+        pool = sample_trajectories(
+            worlds["continuous"], expert, max(demo_counts), generator=torch.Generator().manual_seed(1000 + seed)
+        )
+        for n in demo_counts:
+            demos = pool.select(n)
+            for feats in ("discrete", "continuous"):
+                mdp = worlds[feats]
+                mu_e = demos.feature_expectations(mdp)
+                for method, cls in methods.items():
+                    res = cls(mdp, mu_e, epsilon=1e-6).fit(iterations)
+                    name = f"{method}, {feats} features"
+                    value = expected_value_difference(
+                        mdp, truth, policy=res.policies, mixture_weights=res.mixture_weights
+                    )
+                    evd[name][n].append(value)
+                    margin[name][n].append(float((mu_e - res.mixture_feature_expectations).norm()))
+                    print(f"  seed {seed} demos {n:4d} {name}: EVD {value:.2f} margin {margin[name][n][-1]:.4f}")
+    return evd, margin, statistics.mean(uniform)
+
+
 def evd_table(results: dict, uniform: float) -> str:
     counts = list(next(iter(results.values())))
     out = ["| method | " + " | ".join(f"{n} demos" for n in counts) + " |", "|---|" + "---|" * len(counts)]
@@ -386,6 +429,38 @@ def main(args: argparse.Namespace) -> None:
         ]
         (RESULTS / "tabular_maxent_timing.md").write_text("\n".join(text) + "\n")
         write_raw("tabular_maxent_timing_raw.json", command, {"rows": rows, "notes": notes})
+    if args.part in ("apprenticeship", "all"):
+        print("(c) apprenticeship learning: projection vs max-margin", flush=True)
+        evd, margin, uniform = evd_apprenticeship(args.quick, args.seeds, args.apprenticeship_iterations)
+        size, horizon = (12, 24) if args.quick else (32, 50)
+        title = f"objectworld {size}×{size}, T={horizon}, wind 0.3: mean ± sd over {args.seeds} seeds"
+        text = [
+            "### Apprenticeship learning: projection vs max-margin, EVD of the policy mixture",
+            "",
+            f"{title}; the same worlds and demo pools as the MaxEnt table; {args.apprenticeship_iterations} "
+            "iterations (or until the margin reaches 1e-6). EVD of the final mixture (pick π_j with probability "
+            "λ_j at the start of an episode) under the true reward; below it, ‖μ_E − μ̄‖ of that mixture. The "
+            "objectworld reward is not linear in either feature set, so a margin near 0 need not mean EVD 0.",
+            "",
+            evd_table(evd, uniform),
+            "",
+            "‖μ_E − μ̄‖ of the final mixture:",
+            "",
+            evd_table(margin, 0.0).rsplit("\n", 1)[0],
+            "",
+            header(f"python benchmarks/tabular_maxent.py --part apprenticeship --seeds {args.seeds}"),
+        ]
+        (RESULTS / "tabular_maxent_apprenticeship.md").write_text("\n".join(text) + "\n")
+        write_raw(
+            "tabular_maxent_apprenticeship_raw.json",
+            command,
+            {
+                "evd": {k: {str(n): v for n, v in per.items()} for k, per in evd.items()},
+                "margin": {k: {str(n): v for n, v in per.items()} for k, per in margin.items()},
+                "uniform": uniform,
+                "iterations": args.apprenticeship_iterations,
+            },
+        )
     if args.part in ("evd", "all"):
         print("(b) EVD vs number of demonstrations", flush=True)
         results, uniform = evd_vs_demos(args.quick, args.seeds, args.iterations)
