@@ -26,6 +26,7 @@ gamma: 0.99
 tau: 0.005
 lr: 3.0e-4
 alpha_init: 1.0
+sac_fast_path: true      # SACLoss+Adam+SoftUpdate written out on plain tensors (tested equal); false: TorchRL's
 # discriminator: agent side from the replay, expert side from the demos
 #   gail: GAILDiscriminatorLoss (the DAC paper); airl: AIRLDiscriminatorLoss, D = exp f / (exp f + pi(a|s)), log pi of
 #   the live policy recomputed for every sampled batch (both sides); SAC's reward is then f (SAC adds -alpha log pi)

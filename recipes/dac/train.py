@@ -178,7 +178,7 @@ def main(argv: list[str] | None = None) -> dict:
     to_device(sac_loss, device)  # log-alpha, target entropy, the target networks and the estimator's buffers
     target = SoftUpdate(sac_loss, tau=cfg.tau)
     sac_optim = torch.optim.Adam(sac_loss.parameters(), lr=cfg.lr)
-    sac_update = SACUpdate(sac_loss, sac_optim, target, replay)
+    sac_update = SACUpdate(sac_loss, sac_optim, target, replay, fast_path=cfg.sac_fast_path)
 
     # -- the learned reward as an artefact at each checkpoint and at the end (LearnedReward.from_run) -----------
     if airl:

@@ -17,6 +17,7 @@ lr: 3.0e-4
 gamma: 0.99
 tau: 0.005
 hidden_sizes: [256, 256]
+sac_fast_path: true        # SACLoss+Adam+SoftUpdate written out on plain tensors (tested equal); false: TorchRL's
 # PPO (discrete)
 ppo_frames_per_batch: 2048
 ppo_epochs: 10

@@ -35,6 +35,7 @@ from torchrl_irl.envs import make_env
 from torchrl_irl.eval import evaluate
 from torchrl_irl.networks import is_discrete, make_actor, make_qvalue, make_value
 from torchrl_irl.trainers import RunContext, load_config, run_cli, seed_everything
+from torchrl_irl.trainers.backprop_sac import WrittenOutSAC
 
 logger = logging.getLogger("recipes.expert")
 
@@ -83,6 +84,13 @@ def main(argv: list[str]) -> dict:
         optim = torch.optim.Adam(loss.parameters(), lr=cfg.ppo_lr)
         components = {"loss": loss, "optim": optim, "progress": progress}
     ckpt = run.checkpointer(cfg.checkpoint_interval, **components)
+    fast_sac = None  # the written-out SACLoss step (same parameters, optimiser state and targets: checkpoints match)
+    if algo == "sac" and cfg.sac_fast_path:
+        reason = WrittenOutSAC.unsupported(loss, optim, target)
+        if reason is None:
+            fast_sac = WrittenOutSAC(loss, optim, target)
+        else:
+            logger.info("sac_fast_path: the written-out SAC step is off (%s); stepping SACLoss.", reason)
     wall_before = progress.get("wall_time_s", 0.0)  # accumulated over resumed runs
     remaining = cfg.total_frames - progress["frames"]
     pbar = tqdm(total=cfg.total_frames, initial=progress["frames"], desc=f"{algo} {cfg.env}")
@@ -114,6 +122,10 @@ def main(argv: list[str]) -> dict:
                 buffer.extend(batch.reshape(-1))
                 if progress["frames"] >= cfg.init_random_frames:
                     for _ in range(int(n * cfg.utd_ratio)):
+                        if fast_sac is not None:
+                            out = fast_sac.step(buffer.sample())
+                            progress["updates"] += 1
+                            continue
                         out = loss(buffer.sample())
                         total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
                         optim.zero_grad(set_to_none=True)

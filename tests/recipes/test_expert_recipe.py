@@ -5,6 +5,7 @@ import json
 import pytest
 import torch
 from torchrl.envs import ExplorationType, set_exploration_type
+from torchrl.objectives import SoftUpdate
 
 from tests.recipes.conftest import tb_event_files
 from torchrl_irl.data import load_expert, load_expert_demos, load_metadata
@@ -111,3 +112,45 @@ def test_expert_exports_where_the_recipes_look(recipe, tmp_path, monkeypatch):
     bc = [a for a in BC_TINY if not a.startswith("num_demos=")]
     out = recipe("bc").main([*bc, "num_demos=2", "val_fraction=0.5", "num_steps=50", f"log_dir={tmp_path}"])
     assert out["expert_return_mean"] == summary["expert_return_mean"]
+
+
+def test_expert_checkpoint_from_the_sacloss_step_resumes_on_the_fast_step(recipe, tmp_path, monkeypatch):
+    """A checkpoint written with sac_fast_path=false (TorchRL's SACLoss step, today's layout: the loss's state
+    dict with its target critics and log-alpha, Adam's state over loss.parameters()) resumes with the written-out
+    step, which continues it as the SACLoss step would: the same parameters 200 updates later, to float32 rounding
+    amplified over 200 steps of a live run. A config without the key (checkpoints made before it) resumes too."""
+    import shutil
+
+    from torchrl_irl.trainers.backprop_sac import WrittenOutSAC
+    from torchrl_irl.trainers.rundir import config_differences
+
+    mod = recipe("expert")
+    losses, fast_steps = [], []
+
+    def soft_update(loss, tau):
+        losses.append(loss)
+        return SoftUpdate(loss, tau=tau)
+
+    class Recorded(WrittenOutSAC):
+        def step(self, batch, max_grad_norm=None):
+            fast_steps.append(1)
+            return super().step(batch, max_grad_norm)
+
+    monkeypatch.setattr(mod, "SoftUpdate", soft_update)
+    monkeypatch.setattr(mod, "WrittenOutSAC", Recorded)
+    args = ["env=Pendulum-v1", *TINY, "export=false"]
+    mod.main([*args, f"log_dir={tmp_path / 'a'}", "total_frames=300", "sac_fast_path=false"])
+    assert not fast_steps
+    run = "expert-sac_Pendulum-v1_seed0"
+    shutil.copytree(tmp_path / "a" / run, tmp_path / "b" / run, ignore=shutil.ignore_patterns(".lock"))
+    mod.main([*args, f"log_dir={tmp_path / 'a'}", "total_frames=500", "resume=true", "sac_fast_path=true"])
+    assert len(fast_steps) == 200  # the resumed run stepped the written-out path
+    mod.main([*args, f"log_dir={tmp_path / 'b'}", "total_frames=500", "resume=true", "sac_fast_path=false"])
+    assert len(fast_steps) == 200
+    first, fast, ref = (loss.state_dict() for loss in losses[-3:])
+    assert list(fast) == list(ref)
+    moved = max((fast[k] - first[k]).abs().max().item() for k in fast if k.startswith(("target", "qvalue", "log")))
+    worst = max((fast[k] - ref[k]).abs().max().item() for k in fast)
+    assert moved > 1e-2 and worst < 1e-3, (moved, worst)
+    refused, _ = config_differences({"env": "Pendulum-v1"}, {"env": "Pendulum-v1", "sac_fast_path": True})
+    assert not refused

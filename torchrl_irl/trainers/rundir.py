@@ -69,6 +69,7 @@ FREE_KEYS = frozenset(
         "resume_override",
         "progress",
         "device",
+        "sac_fast_path",  # the same SAC objective and update on plain tensors (float rounding only; tested)
         "export",
         "export_dir",
     }

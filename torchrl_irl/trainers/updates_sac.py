@@ -22,6 +22,7 @@ from tensordict import TensorDictBase
 from torchrl.data import ReplayBuffer
 from torchrl.objectives import SACLoss, SoftUpdate
 
+from torchrl_irl.trainers.backprop_sac import WrittenOutSAC
 from torchrl_irl.trainers.dac_data import ABSORBING_KEY
 from torchrl_irl.trainers.updates import NonFiniteGuard
 
@@ -47,6 +48,9 @@ class SACUpdate:
     Keyword Args:
         max_grad_norm: clip the gradient norm (``None`` or 0: no clipping).
         absorbing_key: the root flag of absorbing rows.
+        fast_path: step with :class:`~torchrl_irl.trainers.backprop_sac.WrittenOutSAC` (the same objective and
+            update on plain tensors, tested against ``SACLoss``) where it covers the loss, optimiser and updater;
+            elsewhere ``SACLoss``, with one log line saying why.
 
     Raises:
         ValueError: a loss with another reduction than ``"none"``.
@@ -61,6 +65,7 @@ class SACUpdate:
         *,
         max_grad_norm: float | None = None,
         absorbing_key: str = ABSORBING_KEY,
+        fast_path: bool = False,
     ) -> None:
         if loss.reduction != "none":
             raise ValueError(
@@ -76,6 +81,13 @@ class SACUpdate:
         self.params = [p for p in loss.parameters() if p.requires_grad]
         self.guard = NonFiniteGuard("SAC")
         self.steps = 0
+        self.fast: WrittenOutSAC | None = None
+        if fast_path:
+            reason = WrittenOutSAC.unsupported(loss, optimizer, target_update)
+            if reason is None:
+                self.fast = WrittenOutSAC(loss, optimizer, target_update)
+            else:
+                logger.info("SACUpdate: the written-out SAC step is off (%s); stepping SACLoss.", reason)
 
     def __call__(self) -> dict[str, torch.Tensor]:
         """Sample, price (the replay's transform), take one step; return detached diagnostics (tensors)."""
@@ -84,9 +96,11 @@ class SACUpdate:
 
     def step(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
         """One SAC step on an already priced ``batch`` (``("next", "reward")`` set)."""
-        out = self.loss(batch)
         real = ~batch.get(self.absorbing_key).reshape(-1)
         weight = real.to(torch.float32) / real.sum().clamp_min(1)
+        if self.fast is not None:
+            return self._fast_step(batch, real, weight)
+        out = self.loss(batch)
         loss_actor = (out["loss_actor"].reshape(-1) * weight).sum()
         loss_alpha = (out["loss_alpha"].reshape(-1) * weight).sum()
         loss_qvalue = out["loss_qvalue"].mean()
@@ -109,9 +123,26 @@ class SACUpdate:
             "sac/absorbing_fraction": 1 - real.float().mean(),
         }
 
+    @torch.no_grad()
+    def _fast_step(self, batch: TensorDictBase, real: torch.Tensor, weight: torch.Tensor) -> dict[str, torch.Tensor]:
+        total, diag = self.fast.compute(self.fast.batch_tensors(batch), actor_weight=weight)
+        if self.guard.ok(total):
+            self.fast.apply(self.max_grad_norm)
+            self.steps += 1
+        return {
+            "sac/loss_actor": diag["loss_actor"],
+            "sac/loss_qvalue": diag["loss_qvalue"],
+            "sac/loss_alpha": diag["loss_alpha"],
+            "sac/alpha": self.loss.log_alpha.detach().exp(),
+            "sac/reward_mean": batch.get(("next", "reward")).mean(),
+            "sac/absorbing_fraction": 1 - real.float().mean(),
+        }
+
     def state_dict(self) -> dict[str, int]:
         return {"steps": self.steps, **self.guard.state_dict()}
 
     def load_state_dict(self, state: dict[str, int]) -> None:
         self.steps = int(state["steps"])
         self.guard.load_state_dict({k: state[k] for k in ("consecutive", "skipped")})
+        if self.fast is not None:  # the optimiser may have been reloaded beside this
+            self.fast.refresh()
