@@ -226,6 +226,94 @@ def worker_torchrl(env_id: str, updates: int, learning_starts: int, seed: int, f
     }
 
 
+def worker_step_only(impl: str, env_id: str, updates: int, learning_starts: int, seed: int) -> dict:
+    """Updates alone (``--mode step``): ``learning_starts`` random env steps fill the replay, then ``updates``
+    updates back to back, timed (no env steps or policy calls in the window). SB3: ``model.train(gradient_steps=N)``,
+    its own update loop; ours: the recipe's update line on ``buffer.sample()``."""
+    import warnings
+
+    import torch
+
+    warnings.filterwarnings("ignore")
+    torch.set_num_threads(1)
+    if impl == "sb3":
+        import gymnasium as gym
+        import stable_baselines3
+        from stable_baselines3 import SAC
+
+        model = SAC(
+            "MlpPolicy",
+            gym.make(env_id),
+            learning_rate=3e-4,
+            buffer_size=learning_starts + 10,
+            learning_starts=learning_starts,
+            batch_size=BATCH,
+            tau=0.005,
+            gamma=0.99,
+            train_freq=1,
+            gradient_steps=1,
+            ent_coef="auto",
+            policy_kwargs={"net_arch": list(HIDDEN)},
+            seed=seed,
+            device="cpu",
+            verbose=0,
+        )
+        model.learn(total_timesteps=learning_starts, progress_bar=False)  # random steps only: no update yet
+        assert model._n_updates == 0
+        model.train(gradient_steps=5, batch_size=BATCH)  # warm-up
+        cpu0, wall0 = time.process_time(), time.perf_counter()
+        model.train(gradient_steps=updates, batch_size=BATCH)
+        cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
+        versions = {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__}
+        return {"impl": "sb3", "updates": updates, "cpu_s": cpu, "wall_s": wall, "versions": versions}
+    import torchrl
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+    from torchrl.envs.utils import RandomPolicy
+    from torchrl.objectives import SACLoss, SoftUpdate
+
+    from torchrl_irl.envs import make_env
+    from torchrl_irl.networks import make_actor, make_qvalue
+    from torchrl_irl.trainers import seed_everything
+    from torchrl_irl.trainers.backprop_sac import WrittenOutSAC
+
+    seed_everything(seed)
+    env = make_env(env_id, seed=seed)
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    actor = make_actor(env.action_spec, obs_dim, hidden_sizes=HIDDEN)
+    qvalue = make_qvalue(env.action_spec, obs_dim, hidden_sizes=HIDDEN)
+    buffer = ReplayBuffer(storage=LazyTensorStorage(learning_starts), batch_size=BATCH)
+    rollout = env.rollout(learning_starts, RandomPolicy(env.action_spec), break_when_any_done=False)
+    buffer.extend(rollout.reshape(-1))
+    with torch.no_grad():
+        actor(rollout[:1].clone())
+        qvalue(rollout[:1].clone())
+    loss = SACLoss(actor, qvalue, num_qvalue_nets=2, loss_function="l2", action_spec=env.action_spec)
+    loss.make_value_estimator(gamma=0.99)
+    target = SoftUpdate(loss, tau=0.005)
+    optim = torch.optim.Adam(loss.parameters(), lr=3e-4)
+    step = WrittenOutSAC(loss, optim, target) if impl == "fast" else None
+
+    def update() -> None:
+        if step is not None:
+            step.step(buffer.sample())
+            return
+        out = loss(buffer.sample())
+        total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
+        optim.zero_grad(set_to_none=True)
+        total.backward()
+        optim.step()
+        target.step()
+
+    for _ in range(5):  # warm-up
+        update()
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    for _ in range(updates):
+        update()
+    cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
+    versions = {"torchrl": torchrl.__version__, "torch": torch.__version__}
+    return {"impl": impl, "updates": updates, "cpu_s": cpu, "wall_s": wall, "versions": versions}
+
+
 # ---------------------------------------------------------------------------------------------------------------
 # the driver
 # ---------------------------------------------------------------------------------------------------------------
@@ -339,7 +427,50 @@ def render(raw: dict) -> str:
         f"Command: `{raw['command']}`",
         "",
     ]
+    if "step" in raw:
+        lines += render_step(raw["step"], names)
     return "\n".join(lines)
+
+
+def render_step(step: dict, names: dict[str, str]) -> list[str]:
+    s = step["summary"]
+    med, ratios, per = s["median_updates_per_cpu_s"], s["median_ratios"], s["per_repeat_ratios"]
+    lines = [
+        "#### The updates alone",
+        "",
+        f"The same three, {step['updates']} updates back to back after {step['learning_starts']} random env steps "
+        "filled the replay (no env steps or policy calls in the timed window; SB3: `model.train(gradient_steps=N)`), "
+        f"{step['repeats']} repeats, fresh processes, rotating order.",
+        "",
+        "| implementation | updates per CPU-s (median) | per-repeat |",
+        "|---|---|---|",
+    ]
+    for impl in IMPLS:
+        runs = ", ".join(f"{r['updates_per_cpu_s']:.1f}" for r in step["runs"] if r["impl"] == impl)
+        lines.append(f"| {names[impl]} | **{med[impl]:.1f}** | {runs} |")
+    lines += [
+        "",
+        "| ratio (median of per-repeat ratios) | value | per repeat |",
+        "|---|---|---|",
+        *(
+            f"| {k} | **{ratios[k]:.2f}×** | {', '.join(f'{x:.2f}' for x in per[k])} |"
+            for k in ("fast/sb3", "fast/sacloss", "sacloss/sb3")
+        ),
+        "",
+        f"Matmul: {', '.join(f'{g:.0f}' for g in s['matmul_gflops'])} GFLOP/s; the written-out step reaches "
+        f"**{s['median_fast_fraction_of_matmul_limit']:.0%}** of the matmul limit (per repeat "
+        f"{', '.join(f'{x:.0%}' for x in s['fast_fraction_of_matmul_limit'])}).",
+        "",
+        "Load (`uptime`) before each run: "
+        + "; ".join(
+            f"{r['impl']} #{r['repeat']}: {r['uptime_before'].split('load average:')[-1].strip()}" for r in step["runs"]
+        )
+        + ".",
+        f"{step['stamp']}.",
+        f"Command: `{step['command']}`",
+        "",
+    ]
+    return lines
 
 
 def main() -> None:
@@ -351,12 +482,20 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sb3-venv", default=str(Path.home() / "venv-sb3"))
     p.add_argument("--render-only", action="store_true", help="re-render sac_speed.md from the raw JSON")
+    p.add_argument(
+        "--mode",
+        choices=["loop", "step"],
+        default="loop",
+        help="loop: updates with their env steps (the recipe's loop); step: updates alone, added to the raw JSON",
+    )
     p.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.worker:
         kind, *rest = args.worker
         if kind == "matmul":
             res = worker_matmul()
+        elif kind.endswith("-step"):
+            res = worker_step_only(kind[: -len("-step")], rest[0], int(rest[1]), int(rest[2]), int(rest[3]))
         elif kind == "sb3":
             res = worker_sb3(rest[0], int(rest[1]), int(rest[2]), int(rest[3]))
         else:
@@ -371,11 +510,12 @@ def main() -> None:
     sb3_python = str(ensure_sb3_venv(Path(args.sb3_venv)))
     runs, matmuls = [], []
     common = [args.env, str(args.updates), str(args.learning_starts), str(args.seed)]
+    suffix = "-step" if args.mode == "step" else ""
     for rep in range(args.repeats):
         order = list(IMPLS[rep % 3 :] + IMPLS[: rep % 3])
         for impl in order:
             before = uptime()
-            res = run_worker(sb3_python if impl == "sb3" else sys.executable, [impl, *common])
+            res = run_worker(sb3_python if impl == "sb3" else sys.executable, [impl + suffix, *common])
             res.update(
                 repeat=rep,
                 updates_per_cpu_s=res["updates"] / res["cpu_s"],
@@ -390,6 +530,23 @@ def main() -> None:
         logger.warning("repeat %d matmul 256^3: %.1f GFLOP/s", rep, mm["gflops"])
         matmuls.append(mm)
     flops = flops_per_update()
+    if args.mode == "step":  # beside the loop measurement already in the raw JSON
+        raw = json.loads((RESULTS / "sac_speed_raw.json").read_text())
+        raw["step"] = {
+            "stamp": stamp(),
+            "command": "python benchmarks/sac_speed.py " + " ".join(sys.argv[1:]),
+            "updates": args.updates,
+            "learning_starts": args.learning_starts,
+            "repeats": args.repeats,
+            "runs": runs,
+            "matmul": matmuls,
+            "summary": summarise(runs, matmuls, flops),
+        }
+        (RESULTS / "sac_speed_raw.json").write_text(json.dumps(raw, indent=2))
+        text = render(raw)
+        print(text)  # noqa: T201 - benchmarks report on stdout
+        write_result("sac_speed.md", text)
+        return
     raw = {
         "commit": commit(),
         "machine": machine(),
