@@ -164,3 +164,12 @@ def test_unsupported_configurations_are_named():
         warnings.simplefilter("ignore")
         with pytest.raises(TypeError, match="WrittenOutSAC: "):
             WrittenOutSAC(smooth, torch.optim.Adam(smooth.parameters()), SoftUpdate(smooth, tau=0.1))
+
+
+def test_prioritised_replay_weights_are_refused():
+    """SACLoss weights its losses by a batch's priority weights; the written-out step does not, so it refuses them."""
+    step = WrittenOutSAC(*_sac())
+    batch = _batch(8, seed=0)
+    batch["priority_weight"] = torch.ones(8)
+    with pytest.raises(ValueError, match="priority_weight"):
+        step.step(batch)

@@ -1,8 +1,9 @@
 """TorchRL's ``SACLoss`` step written out on plain tensors: forward, hand-derived backward, fused Adam, soft update.
 
-A SAC update at the MuJoCo shapes (256×256 MLPs, batch 256) is about 0.56 GFLOP in about thirty matmuls; on one CPU
-core TorchRL's ``SACLoss`` + ``Adam`` + ``SoftUpdate`` spends a third of its time around them (TensorDict
-bookkeeping, ``vmap`` over the twin critics, the autograd graph, the optimiser's per-parameter Python).
+A SAC update at the MuJoCo shapes (256×256 MLPs, batch 256) is about 0.58 GFLOP in some thirty matmuls; around them
+TorchRL's ``SACLoss`` + ``Adam`` + ``SoftUpdate`` adds TensorDict bookkeeping, ``vmap`` over the twin critics, the
+autograd graph and the optimiser's per-parameter Python (``benchmarks/sac_speed.py`` measures both paths beside
+Stable-Baselines3's SAC; ``benchmarks/results/sac_speed.md``).
 :class:`WrittenOutSAC` computes the same objective as ``SACLoss.forward`` (torchrl 0.15: SAC v2, two or more Q-nets,
 an ``"l2"`` critic loss, learned temperature with ``target_entropy="auto"``, TD(0) target reading
 ``("next", "terminated")``) and its gradient by hand:
@@ -138,6 +139,7 @@ class WrittenOutSAC:
         (self.grad_log_alpha,) = self.grads.of([self.log_alpha])
         keys = loss.tensor_keys
         self.action_key, self.reward_key, self.terminated_key = keys.action, keys.reward, keys.terminated
+        self.priority_weight_key = keys.priority_weight
         self.actor_in = loss.actor_network.module[0].in_keys[0]
         self.q_obs_key = loss.qvalue_network.in_keys[0]
         dist_kwargs = loss.actor_network.module[1].distribution_kwargs
@@ -280,7 +282,18 @@ class WrittenOutSAC:
     # ------------------------------------------------------------------------------------------------------------
 
     def batch_tensors(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
-        """The tensors one step reads from a replay batch (``[B]`` TensorDict)."""
+        """The tensors one step reads from a replay batch (``[B]`` TensorDict).
+
+        Raises:
+            ValueError: the batch carries prioritised-replay weights, which ``SACLoss`` would apply and this step
+                does not.
+        """
+        if self.loss.use_prioritized_weights and self.priority_weight_key in batch.keys():
+            raise ValueError(
+                f"WrittenOutSAC: the batch carries {self.priority_weight_key!r} (prioritised replay); SACLoss weights "
+                "its losses by them and the written-out step does not. Use sac_fast_path=false with a prioritised "
+                "replay."
+            )
         nxt = batch.get("next")
         out = {
             "obs": batch.get(self.actor_in),
