@@ -15,6 +15,8 @@ import pytest
 
 from tests.recipes._adversarial import assert_same, read_component
 from tests.reliability.conftest import GAIL_TINY
+from torchrl_irl.config import schema_of
+from torchrl_irl.config.render import load_config_class, typed_recipes
 from torchrl_irl.config_schema import ConfigError
 from torchrl_irl.trainers import GracefulStop, RunDirError
 from torchrl_irl.trainers.rundir import RunDirLock
@@ -242,13 +244,14 @@ ALL_RECIPES = sorted(p.parent.name for p in (ROOT / "recipes").glob("*/train.py"
 
 @pytest.mark.parametrize("name", ALL_RECIPES)
 def test_every_recipe_answers_help_and_bad_overrides_without_importing_torch(name):
-    code = (
-        "import sys\n"
-        "from torchrl_irl.cli import preflight\n"
-        f"path = {str(ROOT / 'recipes' / name / 'train.py')!r}\n"
+    path = ROOT / "recipes" / name / "train.py"
+    code = (  # the script run as `python recipes/<name>/train.py ARGS` would run it
+        "import runpy, sys\n"
+        f"path = {str(path)!r}\n"
         "for argv in (['--help'], ['seed=1.5']):\n"
+        "    sys.argv = [path, *argv]\n"
         "    try:\n"
-        "        preflight(path, argv)\n"
+        "        runpy.run_path(path, run_name='__main__')\n"
         "    except SystemExit as e:\n"
         "        print('exit', e.code)\n"
         "print('torch imported:', 'torch' in sys.modules)\n"
@@ -259,7 +262,11 @@ def test_every_recipe_answers_help_and_bad_overrides_without_importing_torch(nam
     assert out.stdout.count("exit 0") == 1 and out.stdout.count("exit 2") == 1, out.stdout + out.stderr
     assert "torch imported: False" in out.stdout
     assert "seed: expected an integer" in out.stderr
-    from omegaconf import OmegaConf
+    if path in typed_recipes(ROOT / "recipes"):
+        keys = list(schema_of(load_config_class(path)).keys)
+    else:
+        from omegaconf import OmegaConf
 
-    for key in OmegaConf.load(ROOT / "recipes" / name / "config.yaml"):
+        keys = list(OmegaConf.load(path.with_name("config.yaml")))
+    for key in keys:
         assert f"  {key} " in out.stdout, (name, key)
