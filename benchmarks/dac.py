@@ -77,7 +77,7 @@ def _row(a: argparse.Namespace, run_dir: Path, load: list[float]) -> dict | None
         "num_demos": a.num_demos,
         "seed": a.seed,
         "total_frames": a.total_frames,
-        "env_steps": int(summary["env_steps"] if finished else state["frames"]),
+        "env_steps": int(summary["env_steps"] if finished else state.get("step", state.get("frames"))),
         "sac_steps": int(summary["sac_steps"] if finished else state["sac_steps"]),
         "finished": finished,
         "stopped_at_target": reached,

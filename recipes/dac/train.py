@@ -5,62 +5,134 @@
     python recipes/dac/train.py discriminator=airl state_only=true # AIRL's D; its reward g(s) transfers
     python recipes/dac/train.py env=HalfCheetah-v5 num_demos=4 total_frames=300000 buffer_size=300000 eval_interval=10000
 
-Reads top to bottom: config → demos (validated; their env reward dropped) → one frozen observation normaliser
-from the demos → the demos as replay rows (absorbing entries after terminations) → actor, twin Q, discriminator
-→ learned reward (the replay's sample-time transform: every sampled batch is priced by the discriminator as it is
-then) → SACLoss + SoftUpdate, discriminator loss → the off-policy loop
-(:class:`~torchrl_irl.trainers.dac.DACTrainer`: collect → replay → discriminator step → SAC step) → final
-deterministic evaluation on the env reward → summary.json, and the learned reward as an artefact
-(``<run dir>/reward``, :meth:`~torchrl_irl.rewards.transform.LearnedReward.from_run`; ``recipes/reward_transfer``).
-
-``discriminator=airl`` (Fu, Luo & Levine 2018, arXiv:1710.11248): ``D = exp f / (exp f + π(a|s))`` with
-``f = g(s[,a]) + γ·h(s') − h(s)`` (:class:`~torchrl_irl.rewards.networks.AIRLRewardNet` on ``observation_dac``,
-γ = ``gamma``). ``log π(a|s)`` is the *live* SAC policy's, recomputed by
-:class:`~torchrl_irl.objectives.airl.AIRLDiscriminatorLoss` for every discriminator batch -- the replay sample
-and the expert rows alike -- never stored at collection. The absorbing state ``s_a`` is a state of the reward
-network like any other: the transition into it is priced ``g(s,a) + γ·h(s_a) − h(s)`` (``terminated`` is cleared,
-the episode goes on in ``s_a``) and the self-loop ``g(s_a, 0) − (1 − γ)·h(s_a)``; the policy makes no decision in
-``s_a`` (its one action has probability 1), so ``log π := 0`` on absorbing rows and their logit is ``f``.
-
-SAC's reward under AIRL is ``f`` alone, not ``f − log π``: AIRL's policy objective is
-``E[Σ γᵗ (log D − log(1 − D))] = E[Σ γᵗ (f − log π)]``, i.e. ``f`` under maximum-entropy RL with temperature 1
-(Fu et al. 2018, §4-5), and SAC already is that RL -- its soft Q-target and actor loss add ``−α log π`` for every
-step. Feeding it ``f − log π`` would count the entropy twice (temperature 1 + α). With α learned (``alpha_init``,
-TorchRL's target entropy) the temperature is tuned rather than fixed at 1.
-
-Why a recipe of its own rather than ``policy_optimizer=sac`` in the GAIL/AIRL recipes: the on-policy loop relabels
-each collected batch once and runs GAE; here nothing is relabelled at collection, the reward is computed per
-sampled batch, the critic is a twin Q with targets, the discriminator's agent side is the replay, and terminations
-become absorbing *transitions* rather than the closed-form correction of
-:class:`~torchrl_irl.rewards.absorbing.AbsorbingState`. Sharing one config would leave a dozen keys of each
-optimiser dead under the other.
+Reads top to bottom: config → demos (validated; their env reward dropped; one frozen observation normaliser) → the
+demos as replay rows (absorbing entries after terminations) → actor, twin Q, discriminator → learned reward (the
+replay's sample-time transform: every sampled batch is priced by the discriminator as it is then) → SACLoss +
+SoftUpdate, discriminator loss → lean collector → :class:`~torchrl_irl.trainers.dac.DACTrainer` (collect → replay
+→ discriminator step → SAC step) → final deterministic evaluation on the env reward → summary.json, and the learned
+reward as an artefact (``<run dir>/reward``). AIRL's discriminator and why SAC is trained on its ``f``:
+:mod:`torchrl_irl.trainers.dac`.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from typing import Literal
+
+from torchrl_irl.config import DataConfig, EnvConfig, EvalConfig, RunConfig, group, option
+
+
+@dataclass
+class CollectionConfig:
+    """The lean gymnasium collector; uniform random actions for the first init_random_frames frames."""
+
+    num_envs: int = option(1, "envs stepped side by side (a batch is summed over them)")
+    frames_per_batch: int = option(50, "frames collected between update rounds (summed over num_envs)")
+    total_frames: int = option(12000, "env steps of the whole run")
+    init_random_frames: int = option(1000, "frames of uniform random actions before the SAC policy collects")
+
+
+@dataclass
+class SACConfig:
+    """TorchRL's SACLoss + SoftUpdate on a replay of agent transitions (no reward stored)."""
+
+    utd_ratio: float = option(1.0, "SAC steps per collected frame after the warm-up")
+    buffer_size: int = option(
+        100000, "replay capacity (checkpoints store the whole capacity: keep it near total_frames)"
+    )
+    batch_size: int = option(256, "SAC batch, drawn uniformly from the replay")
+    hidden_sizes: list[int] = option([256, 256], "actor and twin-Q MLP widths")
+    activation: Literal["relu", "tanh"] = option("relu", "actor hidden activation")
+    gamma: float = option(0.99, "discount (and AIRL's shaping discount)")
+    tau: float = option(0.005, "target networks' soft-update rate")
+    lr: float = option(3.0e-4, "Adam step size of actor, twin Q and temperature")
+    alpha_init: float = option(1.0, "initial entropy temperature (learned to TorchRL's target entropy)")
+
+
+@dataclass
+class DiscriminatorConfig:
+    """The discriminator (agent side from the replay, expert side from the demos) and the reward it gives SAC."""
+
+    kind: Literal["gail", "airl"] = option(
+        "gail",
+        "gail: GAILDiscriminatorLoss (the DAC paper) | airl: D = exp f / (exp f + pi), SAC trained on f",
+        alias="discriminator",
+    )
+    inputs: Literal["state_action", "state", "state_next_state"] = option(
+        "state_action", "gail: what D reads", alias="discriminator_inputs"
+    )
+    hidden_sizes: list[int] = option([64, 64], "gail: MLP widths", alias="discriminator_hidden_sizes")
+    state_only: bool = option(False, "airl: g(s) instead of g(s, a) (the disentangled reward that transfers)")
+    g_hidden_sizes: list[int] = option([64, 64], "airl: f = g(s[,a]) + gamma h(s') - h(s), shaping discount gamma")
+    h_hidden_sizes: list[int] = option([64, 64], "airl: the potential h")
+    action_bound_eps: float = option(1.0e-6, "airl: expert actions on a tanh bound are clamped this close for log pi")
+    lr: float = option(3.0e-4, "Adam step size", alias="discriminator_lr")
+    every: int = option(1, "one discriminator step every k SAC steps", alias="discriminator_every")
+    batch_size: int = option(256, "rows per side per step", alias="discriminator_batch_size")
+    gradient_penalty_coeff: float = option(10.0, "gradient penalty on real states (absorbing rows left out)")
+    entropy_coeff: float = option(0.0, "Bernoulli-entropy bonus", alias="discriminator_entropy_coeff")
+    reward_form: Literal["logit", "gail", "log_d"] = option(
+        "logit", "gail only: logit: log D - log(1-D) (DAC) | gail: -log(1-D) > 0 | log_d: log D < 0"
+    )
+    absorbing_state: bool = option(True, "a terminated transition goes to an absorbing state, its own replay entry")
+    allow_variable_horizon: bool = option(False, "without absorbing_state: accept terminations (survival bias)")
+
+
+@dataclass
+class StopConfig:
+    """Ending the run before its budget."""
+
+    at_score: float | None = option(
+        None, "stop once stop_patience evaluations in a row reach it", alias="stop_at_score"
+    )
+    patience: int = option(2, "consecutive evaluations at or above stop_at_score", alias="stop_patience")
+
+
+@dataclass
+class Config:
+    env: EnvConfig = group(EnvConfig, id="Pendulum-v1")
+    data: DataConfig = group(DataConfig, num_demos=4)
+    collector: CollectionConfig = field(default_factory=CollectionConfig)
+    sac: SACConfig = field(default_factory=SACConfig)
+    reward_model: DiscriminatorConfig = field(default_factory=DiscriminatorConfig)
+    eval: EvalConfig = group(EvalConfig, interval=2000, episodes=5, final_episodes=10)
+    stop: StopConfig = field(default_factory=StopConfig)
+    run: RunConfig = group(RunConfig, checkpoint_interval=2000)
+
+
 if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
     from torchrl_irl.cli import preflight
 
-    preflight(__file__)
+    preflight(Config, prog="python recipes/dac/train.py")
 
 import logging
-from pathlib import Path
 
 import torch
 from torchrl.objectives import SACLoss, SoftUpdate
 
+from torchrl_irl.collectors import GymVectorCollector
+from torchrl_irl.config import load
 from torchrl_irl.data import load_demo_source, select_episodes, subsample
 from torchrl_irl.devices import resolve_device, to_device
-from torchrl_irl.envs import NORM_KEY, make_env
+from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env, parse_env_id
+from torchrl_irl.eval import BatchedEvaluator, score_from_metadata
 from torchrl_irl.networks import is_discrete, make_actor
 from torchrl_irl.objectives.airl import AIRLDiscriminatorLoss
 from torchrl_irl.objectives.gail import GAILDiscriminatorLoss
 from torchrl_irl.rewards.artefact import build_reward_network, reward_network_spec
 from torchrl_irl.rewards.networks import LOGITS_KEY
 from torchrl_irl.rewards.transform import LearnedReward
-from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything
+from torchrl_irl.trainers import GeneratorState, RunContext, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.adversarial_recipe import prepare_demos
-from torchrl_irl.trainers.dac import DACRewardExport, dac_reward_probe, run_dac
+from torchrl_irl.trainers.base import TrainerHooks
+from torchrl_irl.trainers.dac import (
+    DACRewardExport,
+    DACTrainer,
+    StopAtScore,
+    check_same_obs_norm,
+    dac_reward_description,
+    dac_reward_probe,
+)
 from torchrl_irl.trainers.dac_data import (
     ABSORBING_KEY,
     DAC_OBS_KEY,
@@ -76,152 +148,193 @@ logger = logging.getLogger("recipes.dac")
 
 
 def main(argv: list[str] | None = None) -> dict:
-    # -- config -------------------------------------------------------------------------------------------------
+    # -- config and run directory --------------------------------------------------------------------------------
     argv = list(argv or [])
-    cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
-    device = resolve_device(cfg.device)  # the learner's; the envs step and the replay is stored on the CPU
-    torch.set_num_threads(cfg.num_threads)
-    seed_everything(cfg.seed)
+    cfg = load(Config, argv)
+    env_id, seed, sac, rm = cfg.env.id, cfg.env.seed, cfg.sac, cfg.reward_model
+    device = resolve_device(cfg.run.device)  # the learner's; the envs step and the replay is stored on the CPU
+    torch.set_num_threads(cfg.run.num_threads)
+    seed_everything(seed)
     run = RunContext(cfg, "dac")
-    all_demos, meta = load_demo_source(cfg.env, demo_path=cfg.demo_path, root=cfg.demo_root)
 
     # -- demonstrations: first N episodes, validated, env reward dropped; as replay rows with absorbing entries --
-    demos = select_episodes(all_demos, cfg.num_demos)
-    demos = subsample(demos, cfg.subsample_every, generator=torch.Generator().manual_seed(cfg.seed))
-    probe_env = make_env(cfg.env)
+    all_demos, meta = load_demo_source(env_id, demo_path=cfg.data.demo_path, root=cfg.data.demo_root)
+    if cfg.stop.at_score is not None and meta is None:
+        raise ValueError(
+            f"stop_at_score={cfg.stop.at_score}: the score is expert-normalised, and these demos carry no expert and "
+            "random returns (metadata.json); set stop_at_score=null or use demos with metadata."
+        )
+    if parse_env_id(env_id)[0] != "gym":
+        raise ValueError(f"dac: env={env_id!r} is not a gymnasium id; this recipe collects with the lean collector.")
+    demos = select_episodes(all_demos, cfg.data.num_demos)
+    demos = subsample(demos, cfg.data.subsample_every, generator=torch.Generator().manual_seed(seed))
+    probe_env = make_env(env_id)
     action_spec = probe_env.action_spec_unbatched
     if is_discrete(action_spec):
-        raise ValueError(f"dac: SAC needs continuous actions, {cfg.env} has {type(action_spec).__name__} actions.")
-    demos, obs_norm = prepare_demos(
-        demos, cfg.env, probe_env, batch_size=cfg.discriminator_batch_size, subsampled=cfg.subsample_every > 1
-    )
-    expert = to_device(dac_transitions(demos, absorbing=cfg.absorbing_state), device)  # once, built on the CPU
+        raise ValueError(f"dac: SAC needs continuous actions, {env_id} has {type(action_spec).__name__} actions.")
+    subsampled = cfg.data.subsample_every > 1
+    demos, obs_norm = prepare_demos(demos, env_id, probe_env, batch_size=rm.batch_size, subsampled=subsampled)
+    expert = to_device(dac_transitions(demos, absorbing=rm.absorbing_state), device)  # once, built on the CPU
 
     # -- networks: policy on observation_norm; twin Q and discriminator on [observation_norm, absorbing] -------
-    obs_dim = probe_env.observation_spec["observation"].shape[-1]
-    action_dim = action_spec.shape[-1]
-    hidden = tuple(cfg.hidden_sizes)
-    actor = to_device(
-        make_actor(action_spec, obs_dim, hidden_sizes=hidden, activation=cfg.activation, in_key=NORM_KEY), device
-    )
+    obs_dim, action_dim = probe_env.observation_spec["observation"].shape[-1], action_spec.shape[-1]
+    hidden = tuple(sac.hidden_sizes)
+    actor = make_actor(action_spec, obs_dim, hidden_sizes=hidden, activation=sac.activation, in_key=NORM_KEY)
+    actor = to_device(actor, device)
     qvalue = to_device(make_dac_qvalue(obs_dim, action_dim, hidden_sizes=hidden), device)
-    airl = cfg.discriminator == "airl"
+    airl = rm.kind == "airl"
+    if airl and rm.reward_form != "logit":
+        raise ValueError(
+            f"reward_form={rm.reward_form!r}: the forms of reward_form are GAIL's; with discriminator=airl SAC's "
+            "reward is AIRL's f (torchrl_irl.trainers.dac). Leave reward_form at its default (logit)."
+        )
     if airl:
-        if cfg.reward_form != "logit":
-            raise ValueError(
-                f"reward_form={cfg.reward_form!r}: the forms of reward_form are GAIL's; with discriminator=airl "
-                "SAC's reward is AIRL's f (recipe docstring). Leave reward_form at its default (logit)."
-            )
-        disc_spec = reward_network_spec(
-            "AIRLRewardNet",
-            obs_dim + 1,
-            action_dim,
-            discount=cfg.gamma,
-            state_only=cfg.state_only,
-            g_hidden_sizes=list(cfg.g_hidden_sizes),
-            h_hidden_sizes=list(cfg.h_hidden_sizes),
-            observation_key=DAC_OBS_KEY,
-        )
+        g_h = {"g_hidden_sizes": list(rm.g_hidden_sizes), "h_hidden_sizes": list(rm.h_hidden_sizes)}
+        net = {"discount": sac.gamma, "state_only": rm.state_only, **g_h}
     else:
-        disc_spec = reward_network_spec(
-            "make_discriminator",
-            obs_dim + 1,
-            action_dim,
-            inputs=cfg.discriminator_inputs,
-            hidden_sizes=list(cfg.discriminator_hidden_sizes),
-            observation_key=DAC_OBS_KEY,
-        )
+        net = {"inputs": rm.inputs, "hidden_sizes": list(rm.hidden_sizes)}
+    name = "AIRLRewardNet" if airl else "make_discriminator"
+    disc_spec = reward_network_spec(name, obs_dim + 1, action_dim, observation_key=DAC_OBS_KEY, **net)
     discriminator = to_device(build_reward_network(disc_spec), device)
 
-    # -- the learned reward, applied to every sampled batch; the replay it prices ------------------------------
-    # DAC's reward log D - log(1 - D) is the logit itself: LearnedReward's identity form on the logit. AIRL: f.
-    if airl:
-        form, in_key = "f", None
-    else:
-        form, in_key = ("f", LOGITS_KEY) if cfg.reward_form == "logit" else (cfg.reward_form, None)
+    # -- the learned reward, applied to every sampled batch (DAC: the logit log D - log(1 - D); AIRL: f) --------
+    form, in_key = ("f", LOGITS_KEY) if not airl and rm.reward_form == "logit" else (rm.reward_form, None)
+    form = "f" if airl else form
     reward = to_device(LearnedReward(discriminator, form=form, in_key=in_key, normalize="none"), device)
-    # the replay is stored on the CPU; LearnedReward moves each sample to the discriminator's device as it prices it
-    replay = make_agent_replay(cfg.buffer_size, cfg.batch_size, reward)
+    replay = make_agent_replay(sac.buffer_size, sac.batch_size, reward)  # on the CPU; priced on the device
 
-    # -- losses and updates: discriminator (replay vs demos, gradient penalty), SAC ----------------------------
-    disc_generator = torch.Generator().manual_seed(cfg.seed + 1)
+    # -- losses and updates: discriminator (replay vs demos, gradient penalty on real states), SAC ---------------
+    disc_generator = torch.Generator().manual_seed(seed + 1)
     common = {
-        "expert_batch_size": cfg.discriminator_batch_size,
+        "expert_batch_size": rm.batch_size,
         "agent_batch_size": None,  # the replay sample is already uniform
-        "gradient_penalty_coeff": cfg.gradient_penalty_coeff,
-        "entropy_coeff": cfg.discriminator_entropy_coeff,
+        "gradient_penalty_coeff": rm.gradient_penalty_coeff,
+        "entropy_coeff": rm.entropy_coeff,
         "generator": disc_generator,
-        # the penalty's smoothness prior covers real states: the absorbing rows and indicator stay out of it
-        "penalty_skip_key": ABSORBING_KEY,
+        "penalty_skip_key": ABSORBING_KEY,  # the absorbing rows and the indicator stay out of the penalty
         "penalty_indicator_key": DAC_OBS_KEY,
     }
     if airl:  # log π of the live actor, recomputed per batch on both sides; 0 in the absorbing state
+        eps = rm.action_bound_eps
         disc_loss = AIRLDiscriminatorLoss(
-            discriminator, actor, action_bound_eps=cfg.action_bound_eps, no_policy_key=ABSORBING_KEY, **common
+            discriminator, actor, action_bound_eps=eps, no_policy_key=ABSORBING_KEY, **common
         )
     else:
         disc_loss = GAILDiscriminatorLoss(discriminator, **common)
-    to_device(disc_loss, device)  # its own buffers beside the networks
-    disc_optim = torch.optim.Adam(disc_loss.parameters(), lr=cfg.discriminator_lr)
+    to_device(disc_loss, device)
+    disc_optim = torch.optim.Adam(disc_loss.parameters(), lr=rm.lr)
     disc_update = DiscriminatorUpdate(disc_loss, disc_optim, expert=expert, num_updates=1)
     sac_loss = SACLoss(
         actor,
         qvalue,
         num_qvalue_nets=2,
         loss_function="l2",
-        alpha_init=cfg.alpha_init,
+        alpha_init=sac.alpha_init,
         action_spec=action_spec,
         reduction="none",  # per-row losses: absorbing rows are masked out of the actor loss
         scalar_output_mode="exclude",
     )
-    sac_loss.make_value_estimator(gamma=cfg.gamma)
+    sac_loss.make_value_estimator(gamma=sac.gamma)
     to_device(sac_loss, device)  # log-alpha, target entropy, the target networks and the estimator's buffers
-    target = SoftUpdate(sac_loss, tau=cfg.tau)
-    sac_optim = torch.optim.Adam(sac_loss.parameters(), lr=cfg.lr)
-    sac_update = SACUpdate(sac_loss, sac_optim, target, replay)
-
-    # -- the learned reward as an artefact at each checkpoint and at the end (LearnedReward.from_run) -----------
-    if airl:
-        g_of = "s" if cfg.state_only else "s,a"
-        described = (
-            f"DAC-AIRL reward f = g({g_of}) + γh(s') − h(s) on {cfg.env}, SAC trained on f (form 'g' is the "
-            f"transferable part), seed {cfg.seed}"
-        )
-        refused = {
-            "airl": "this DAC run trained SAC on AIRL's f (SAC adds its own −α log π); f − log π would count the "
-            "policy's entropy twice. Use form 'f' (the training reward) or 'g' (the transferable part), with "
-            "entropy_alpha > 0 in recipes/reward_transfer for MaxEnt RL."
-        }
-    else:
-        described = (
-            f"DAC reward (GAIL discriminator, {cfg.discriminator_inputs}, form {cfg.reward_form}) on {cfg.env}, "
-            f"seed {cfg.seed}"
-        )
-        refused = {}
+    sac_optim = torch.optim.Adam(sac_loss.parameters(), lr=sac.lr)
+    sac_update = SACUpdate(sac_loss, sac_optim, SoftUpdate(sac_loss, tau=sac.tau), replay)
+    described, refused = dac_reward_description(rm.kind, env_id, seed, rm.state_only, rm.inputs, rm.reward_form)
     export = DACRewardExport(reward, disc_spec, described, dac_reward_probe(demos), refused_forms=refused)
 
-    # -- the off-policy loop, then the final evaluation ---------------------------------------------------------
-    return run_dac(
-        cfg,
-        run,
-        argv,
-        actor=actor,
-        warmup_actor=to_device(uniform_random_actor(action_spec), device),
-        obs_norm=obs_norm,
-        meta=meta,
+    # -- collector, evaluation, the trainer and its checkpoints (replay included: a bitwise resume) ------------
+    c = cfg.collector
+    collector = GymVectorCollector(
+        env_id, actor, num_envs=c.num_envs, frames_per_batch=c.frames_per_batch, total_frames=c.total_frames,
+        obs_norm=obs_norm, seed=seed, device=device,
+    )  # fmt: skip
+    evaluator = BatchedEvaluator(env_id, obs_norm=obs_norm)
+
+    def evaluate() -> dict[str, float]:
+        res = evaluator(actor, num_episodes=cfg.eval.episodes, seed=seed + 10_000)
+        score = {} if meta is None else {"eval/normalized_score": score_from_metadata(res.mean_return, meta)}
+        return {"eval/return": res.mean_return, **score}
+
+    stop = [] if cfg.stop.at_score is None else [StopAtScore(cfg.stop.at_score, cfg.stop.patience)]
+    hooks = TrainerHooks(evaluate, cfg.eval.interval, run.log, callbacks=stop, progress=cfg.run.progress)
+    trainer = DACTrainer(
+        collector,
         replay=replay,
         discriminator_update=disc_update,
         sac_update=sac_update,
-        demo_transitions=int(demos.shape[0]),
-        components={
-            "sac_loss": sac_loss,
-            "sac_optim": sac_optim,
-            "discriminator": discriminator,
-            "discriminator_optim": disc_optim,
-            "discriminator_generator": GeneratorState(disc_generator),
-        },
-        reward_export=export,
+        actor=actor,
+        warmup_actor=to_device(uniform_random_actor(action_spec), device),
+        init_random_frames=c.init_random_frames,
+        utd_ratio=sac.utd_ratio,
+        discriminator_every=rm.every,
+        discriminator_batch_size=rm.batch_size,
+        absorbing=rm.absorbing_state,
+        allow_variable_horizon=rm.allow_variable_horizon,
+        device=device,
+        hooks=hooks,
     )
+    saved_norm = ObsNormStats.from_state_dict(obs_norm.state_dict())
+    parts = {"sac_loss": sac_loss, "sac_optim": sac_optim, "discriminator": discriminator}
+    parts |= {"discriminator_optim": disc_optim, "discriminator_generator": GeneratorState(disc_generator)}
+    parts |= {"replay_buffer": replay, "discriminator_update": disc_update, "sac_update": sac_update}
+    ckpt = run.checkpointer(
+        cfg.run.checkpoint_interval, **parts, collector=collector, obs_norm=saved_norm, state=trainer
+    )  # fmt: skip
+    check_same_obs_norm(saved_norm, obs_norm)
+    frames_at_start = trainer.state.step
+
+    def write_reward(frames: int) -> None:
+        export.write(run.run_dir, frames, obs_norm=obs_norm, env_id=env_id, absorbing=rm.absorbing_state)
+
+    def checkpoint(step: int) -> None:  # the reward artefact beside each checkpoint
+        if ckpt.save(step) is not None:
+            write_reward(step)
+
+    trainer.hooks.checkpoint = checkpoint
+    result = trainer.train()
+    collector.shutdown()
+    ckpt.save(result.steps, force=True)
+    write_reward(result.steps)
+
+    # -- the final policy on the env's true reward; summary.json ------------------------------------------------
+    final = evaluator(actor, num_episodes=cfg.eval.final_episodes, seed=seed + 20_000)
+    evaluator.close()
+    score = score_from_metadata(final.mean_return, meta)
+    run.log({"final/return": final.mean_return, "final/normalized_score": score}, result.steps)
+    st = trainer.state
+    summary = {
+        "algo": "dac",
+        "env": env_id,
+        "seed": seed,
+        "num_demos": cfg.data.num_demos,
+        "demo_transitions": int(demos.shape[0]),
+        "env_steps": result.steps,
+        "env_steps_this_session": result.steps - frames_at_start,
+        "sac_steps": st.sac_steps,
+        "discriminator_steps": st.discriminator_steps,
+        "absorbing_entries": st.absorbing_entries,
+        "final_eval_return": final.mean_return,
+        "final_eval_return_std": final.std_return,
+        "final_eval_episodes": cfg.eval.final_episodes,
+        "normalized_score": score,
+        "expert_return_mean": meta["expert_return_mean"] if meta is not None else None,
+        "random_return_mean": meta["random_return_mean"] if meta is not None else None,
+        "eval_curve": result.eval_curve,
+        "stop_at_score": cfg.stop.at_score,
+        "stopped_at_target": result.stopped_early == StopAtScore.reason,
+        "wall_time_s": result.wall_time_s,
+        "env_steps_per_s": result.steps / max(result.wall_time_s, 1e-9),
+        "saw_termination": st.saw_termination,
+        "absorbing_state": rm.absorbing_state,
+        "discriminator": rm.kind,
+        "state_only": rm.state_only,
+        "command": "python recipes/dac/train.py " + " ".join(argv),
+    }
+    write_summary(run.run_dir, summary)
+    run.close()
+    shown = "n/a" if score is None else f"{score:.3f}"
+    logger.info("DAC %s: return %.1f ± %.1f, normalised score %s, %d env steps, %d SAC steps in %.0f s",
+                env_id, final.mean_return, final.std_return, shown, result.steps, st.sac_steps, result.wall_time_s)  # fmt: skip
+    return summary
 
 
 if __name__ == "__main__":

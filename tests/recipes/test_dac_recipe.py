@@ -130,6 +130,76 @@ def test_dac_resume_equals_uninterrupted(recipe, tmp_path, discriminator):
     _assert_from_run_prices_like_training(a, airl=discriminator == "airl")
 
 
+def _saved_steps(monkeypatch) -> list[int]:
+    """The steps at which the run's checkpointer writes a checkpoint (scheduled or forced), in order."""
+    from torchrl_irl.trainers import common
+
+    steps: list[int] = []
+    original = common._StoppableCheckpointer._save
+
+    def record(self, step, *, force):
+        path = original(self, step, force=force)
+        if path is not None:
+            steps.append(step)
+        return path
+
+    monkeypatch.setattr(common._StoppableCheckpointer, "_save", record)
+    return steps
+
+
+@pytest.mark.parametrize("stop_at", [150, 400], ids=["off-schedule", "last-step"])
+def test_dac_sigterm_stop_keeps_the_checkpoint_schedule(recipe, tmp_path, monkeypatch, stop_at):
+    """Issue 26 item 7: SIGTERM at an off-schedule step (150; checkpoints every 100) writes its stop checkpoint and
+    moves no later one -- after the resume they fall at 200, 300, 400 as in the uninterrupted run -- and the final
+    checkpoint and evaluation curve (integer steps) equal the uninterrupted run's. A stop at the last step, right
+    after its evaluation, is not evaluated again on resume."""
+    import os
+    import signal
+
+    from torchrl_irl.trainers import GracefulStop
+    from torchrl_irl.trainers.dac import DACTrainer
+
+    mod = recipe("dac")
+    args = [*TINY, "total_frames=400"]
+    saved = _saved_steps(monkeypatch)
+    straight = mod.main([*args, f"log_dir={tmp_path / 'straight'}"])
+    assert saved == [100, 200, 300, 400]
+    saved.clear()
+    end_step = DACTrainer.end_step
+
+    def signalled(self, previous, metrics):
+        if self.state.step == stop_at:
+            os.kill(os.getpid(), signal.SIGTERM)  # handled at once, in this thread: stop at this step's checkpoint
+        return end_step(self, previous, metrics)
+
+    monkeypatch.setattr(DACTrainer, "end_step", signalled)
+    with pytest.raises(GracefulStop, match=f"stopped on SIGTERM at step {stop_at}") as stop:
+        mod.main([*args, f"log_dir={tmp_path / 'stopped'}"])
+    assert stop.value.code == 0
+    monkeypatch.setattr(DACTrainer, "end_step", end_step)
+    resumed = mod.main([*args, "resume=true", f"log_dir={tmp_path / 'stopped'}"])
+    expected = [100, 150, 200, 300, 400] if stop_at == 150 else [100, 200, 300, 400]
+    assert saved == expected
+    assert resumed["eval_curve"] == straight["eval_curve"] and [r[0] for r in straight["eval_curve"]] == [
+        100,
+        200,
+        300,
+        400,
+    ]
+    assert all(type(row[0]) is int for row in resumed["eval_curve"])
+    assert resumed["final_eval_return"] == straight["final_eval_return"]
+    a, b = tmp_path / "straight" / RUN, tmp_path / "stopped" / RUN
+    for name in Checkpoint.manifest(latest_checkpoint(a))["components"]:
+        if name == "replay_buffer":
+            ra, rb = _replay(a), _replay(b)
+            assert_same(ra.storage[:400].to_dict(), rb.storage[:400].to_dict(), name)
+            continue
+        sa, sb = read_component(a, name), read_component(b, name)
+        if name == "state":
+            sa.pop("wall_time_s"), sb.pop("wall_time_s")
+        assert_same(sa, sb, name)
+
+
 def test_dac_recipe_rejects_discrete_actions(recipe, tmp_path):
     with pytest.raises(ValueError, match="continuous actions"):
         recipe("dac").main(["env=CartPole-v1", "num_demos=2", f"log_dir={tmp_path}", "progress=false"])

@@ -18,7 +18,8 @@ from torchrl_irl.objectives.airl import AIRLDiscriminatorLoss
 from torchrl_irl.objectives.gail import GAILDiscriminatorLoss
 from torchrl_irl.rewards.networks import LOGITS_KEY, AIRLRewardNet, make_discriminator
 from torchrl_irl.rewards.transform import LearnedReward
-from torchrl_irl.trainers.dac import DACTrainer
+from torchrl_irl.trainers.base import TrainerHooks
+from torchrl_irl.trainers.dac import DACTrainer, StopAtScore
 from torchrl_irl.trainers.dac_data import (
     ABSORBING_KEY,
     DAC_OBS_KEY,
@@ -179,7 +180,7 @@ def _tiny_run(env_id: str, *, absorbing: bool, frames: int, seed: int = 0, airl:
         discriminator_every=1,
         discriminator_batch_size=32,
         absorbing=absorbing,
-        progress=False,
+        hooks=TrainerHooks(progress=False),
     )
     seen: list[dict] = []
     snapshot = copy.deepcopy(disc)  # the discriminator as it was when the first rows were collected
@@ -325,15 +326,19 @@ def test_stop_at_score_ends_the_run_after_patience_evaluations_in_a_row():
     """Scores 0.5, 0.95, 0.8, 0.92, 0.93: one eval >= 0.9 is not enough, the 4th and 5th in a row end the run."""
     trainer, _ = _tiny_run("Pendulum-v1", absorbing=True, frames=400)
     scores = iter([0.5, 0.95, 0.8, 0.92, 0.93, 0.99, 0.99])
-    trainer.eval_fn = lambda: {"eval/return": 0.0, "eval/normalized_score": next(scores)}
-    trainer.eval_interval = 20  # = frames_per_batch: one evaluation per batch
-    trainer.stop_at_score, trainer.stop_patience = 0.9, 2
-    state = trainer.train()
-    assert [row[2] for row in state.eval_curve] == [0.5, 0.95, 0.8, 0.92, 0.93]
-    assert state.frames == 100 and trainer.reached_target()
-    trainer.stop_at_score = None  # without a target the same trainer runs its whole budget
-    trainer.eval_fn = lambda: {"eval/return": 0.0, "eval/normalized_score": 1.0}
-    assert trainer.train().frames == 400
+    trainer.hooks.evaluate = lambda: {"eval/return": 0.0, "eval/normalized_score": next(scores)}
+    trainer.hooks.eval_interval = 20  # = frames_per_batch: one evaluation per batch
+    trainer.hooks.callbacks = [StopAtScore(0.9, patience=2)]
+    result = trainer.train()
+    assert [row[2] for row in result.eval_curve] == [0.5, 0.95, 0.8, 0.92, 0.93]
+    assert [row[0] for row in result.eval_curve] == [20, 40, 60, 80, 100]
+    assert all(type(row[0]) is int for row in result.eval_curve)
+    assert result.steps == 100 and result.stopped_early == "stop_at_score"
+    assert trainer.train().steps == 100  # the curve already reached the target: stopped before collecting
+    trainer.hooks.callbacks = []  # without a target the same trainer runs its whole budget
+    trainer.hooks.evaluate = lambda: {"eval/return": 0.0, "eval/normalized_score": 1.0}
+    result = trainer.train()
+    assert result.steps == 400 and result.stopped_early is None
 
 
 def test_stop_at_score_needs_an_evaluation():
@@ -350,5 +355,5 @@ def test_stop_at_score_needs_an_evaluation():
             discriminator_every=1,
             discriminator_batch_size=8,
             absorbing=True,
-            stop_at_score=0.9,
+            hooks=TrainerHooks(callbacks=[StopAtScore(0.9)]),
         )

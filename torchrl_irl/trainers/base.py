@@ -107,6 +107,10 @@ class Trainer:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.state.load_state_dict(state)
         self._clock = time.perf_counter() - self.state.wall_time_s
+        # a run checkpointed right after an evaluation (its last step, a graceful stop there) is not evaluated
+        # again by finish(): the resumed curve equals the uninterrupted one
+        curve = self.state.eval_curve
+        self._evaluated_at = int(curve[-1][0]) if curve and int(curve[-1][0]) == self.state.step else None
 
     # -- shared machinery for subclasses ---------------------------------------------------------------------------
     def next_eval_after(self, step: int) -> int | None:

@@ -387,8 +387,10 @@ class _StoppableCheckpointer(RunCheckpointer):
         self._config = _plain(run.cfg)
 
     def _save(self, step: int, *, force: bool) -> Path | None:
-        # RunCheckpointer.save, with the merged config in the manifest metadata
-        if self.rotation is None or (step == self._last_step if force else step - self._last_step < self.interval):
+        # RunCheckpointer.save, with the merged config in the manifest metadata, on a fixed schedule: the first step
+        # at or past each multiple of the interval, so an off-schedule save (a graceful stop's) moves no later one
+        due = step // self.interval > self._last_step // self.interval
+        if self.rotation is None or (step == self._last_step if force else not due):
             return None
         path = self.rotation.save(
             self.checkpoint,
