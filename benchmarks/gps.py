@@ -33,7 +33,7 @@ from _common import ROOT, commit, machine, mean_std, stamp, write_result
 _PENDULUM_LG_TRACKING = [
     "dynamics=lg",
     "lg_tracking=true",
-    "iterations=3",
+    "num_iterations=3",
     "first_ilqr_iterations=3",
     "ilqr_iterations=3",
     "lg_samples=10",
@@ -46,7 +46,7 @@ _IP_LG_TRACKING = [
     "horizon=100",
     "initial_guess=zeros",
     "num_conditions=4",
-    "iterations=8",
+    "num_iterations=8",
     "first_ilqr_iterations=5",
     "ilqr_iterations=5",
     "eval_ilqr_iterations=20",
@@ -68,7 +68,7 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
         [
             "horizon=1000",
             "num_conditions=4",
-            "iterations=4",
+            "num_iterations=4",
             "first_ilqr_iterations=10",
             "eval_ilqr_iterations=10",
             "augment_samples=4",
@@ -81,7 +81,7 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
         "Reacher-v5",
         [
             "num_conditions=16",
-            "iterations=4",
+            "num_iterations=4",
             "first_ilqr_iterations=30",
             "eval_ilqr_iterations=30",
             "augment_samples=2",
@@ -92,7 +92,7 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
     ),
     "pendulum_lg": (
         "Pendulum-v1",
-        ["dynamics=lg", "iterations=3", "first_ilqr_iterations=3", "ilqr_iterations=3", "lg_samples=10"],
+        ["dynamics=lg", "num_iterations=3", "first_ilqr_iterations=3", "ilqr_iterations=3", "lg_samples=10"],
         None,
     ),
     # the same budget as pendulum_lg; the fit's rollouts stabilised by a frozen-time LQR of the fit so far
@@ -116,7 +116,7 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
         "Pendulum-v1",
         [
             "dynamics=lg",
-            "iterations=6",
+            "num_iterations=6",
             "first_ilqr_iterations=5",
             "ilqr_iterations=5",
             "lg_samples=20",
@@ -131,7 +131,7 @@ TASKS = {  # name -> (env, GPS overrides, TRPO overrides or None)
             "horizon=100",
             "initial_guess=zeros",
             "num_conditions=4",
-            "iterations=6",
+            "num_iterations=6",
             "first_ilqr_iterations=5",
             "ilqr_iterations=5",
             "eval_ilqr_iterations=20",

@@ -156,7 +156,7 @@ def _tiny(name: str) -> list[str]:
         "gps": "tests.recipes.test_gps_recipe",
         "dac": "tests.recipes.test_dac_recipe",
     }[name]
-    extra = {"gps": ["iterations=2"], "dac": ["total_frames=300"]}.get(name, [])
+    extra = {"gps": ["num_iterations=2"], "dac": ["total_frames=300"]}.get(name, [])
     names = {"gail": "GAIL_TINY", "airl": "AIRL_TINY"}
     return [*getattr(importlib.import_module(module), names.get(name, "TINY")), *extra]
 

@@ -2,35 +2,120 @@
 
     python recipes/gps/train.py                               # Pendulum-v1 swing-up, analytic model, ~1 min
     python recipes/gps/train.py env=InvertedPendulum-v5       # MuJoCo finite-difference derivatives
+    python recipes/gps/train.py env=Reacher-v5 num_conditions=32
     python recipes/gps/train.py env=InvertedPendulum-v5 dynamics=lg
 
 Reads top to bottom: config → control task (dynamics, cost, observation map) → initial conditions → policy →
-GPSPolicyLoss → checkpointer (restores in place on resume=true) → the loop (:class:`GuidedPolicySearch`: iLQR
-on the augmented Lagrangian → supervised policy step → dual step, diagnostics to TensorBoard every iteration) →
-evaluation on the env's true reward from held-out initial states: the policy alone, the iLQR controller, a
-uniform random policy → summary.json.
+GPSPolicyLoss → one GPS iteration (:class:`~torchrl_irl.trainers.gps.GuidedPolicySearch`: iLQR on the augmented
+Lagrangian → supervised policy step → dual step) → the loop (:class:`~torchrl_irl.trainers.gps.GPSTrainer`,
+diagnostics to TensorBoard every iteration, checkpoints restored in place on resume=true) → evaluation on the
+env's true reward from held-out initial states: the policy alone, the iLQR controller, a uniform random policy →
+summary.json.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from typing import Literal
+
+from torchrl_irl.config import EnvConfig, RunConfig, group, option
+
+
+@dataclass
+class GPSConfig:
+    """The budget and the trajectory step: one trajectory per initial condition (env.reset(seed=seed*1000+i))."""
+
+    num_iterations: int = option(8, "GPS iterations (the natural budget)")
+    total_frames: int | None = option(None, "cap on env samples (dynamics=lg only; the model-based runs use none)")
+    num_conditions: int = option(16, "initial conditions, one optimised trajectory each")
+    horizon: int | None = option(None, "null: the env's episode length (it depends on the env; InvertedPendulum: 250)")
+    initial_guess: Literal["auto", "zeros"] = option("auto", "auto: Pendulum an energy-pumping rollout, others zeros")
+    ilqr_iterations: int = option(5, "iLQR iterations per trajectory step (warm-started)")
+    first_ilqr_iterations: int = option(100, "iLQR iterations of the first trajectory step (from the initial guess)")
+    coupling: bool = option(True, "false: iLQR on the task cost alone, no multipliers: BC of the iLQR trajectories")
+
+
+@dataclass
+class DynamicsConfig:
+    """The model iLQR differentiates."""
+
+    kind: Literal["model", "lg"] = option(
+        "model", "model: Pendulum torch equations, MuJoCo mjd_transitionFD | lg: fitted linear-Gaussian",
+        alias="dynamics",
+    )  # fmt: skip
+    lg_samples: int = option(20, "lg: rollouts per condition and iteration")
+    lg_noise: float = option(0.1, "lg: exploration noise on the controls")
+    lg_tracking: bool = option(False, "lg: the rollouts' feedback is a frozen-time LQR of the fit so far")
+
+
+@dataclass
+class DualConfig:
+    """Augmented Lagrangian: rho_k = min(rho_init * rho_growth^k, rho_max); dual step lambda += dual_lr * residual.
+
+    The penalty adds rho * I to iLQR's Q_uu: a rho far above the cost's control curvature (Pendulum: 0.002) shrinks
+    the feedback gains (logged: feedback_gain_norm); with dynamics=lg start weak: rho_init=0.01 rho_growth=3.
+    """
+
+    rho_init: float = option(1.0, "initial penalty weight")
+    rho_growth: float = option(1.5, "penalty growth per iteration")
+    rho_max: float = option(100.0, "penalty cap")
+    dual_lr: float | None = option(None, "null: dual_lr = rho (method of multipliers); 0: no dual step")
+
+
+@dataclass
+class PolicyConfig:
+    """A deterministic MLP on the env observation and its supervised step."""
+
+    hidden_sizes: list[int] = option([64, 64], "MLP widths (tanh)")
+    normalize_observations: bool = option(True, "standardise with statistics of the first iteration's pairs (frozen)")
+    lr: float = option(3.0e-3, "Adam step size")
+    policy_epochs: int = option(30, "passes over the pairs per iteration")
+    augment_samples: int = option(0, "extra pairs per (x_t, u_t): x_t + noise labelled u_t + K_t noise")
+    augment_noise: float = option(0.0, "std of that noise")
+    minibatch_size: int = option(256, "pairs per gradient step")
+
+
+@dataclass
+class EvalConfig:
+    """The policy alone and the iLQR controller, from held-out resets (seeds 10000 + seed * 100 + i)."""
+
+    episodes: int = option(10, "held-out initial states", alias="eval_episodes")
+    interval: int = option(
+        1, "iterations between evaluations of the policy alone (0: final only)", alias="eval_interval", low=0
+    )
+    ilqr_iterations: int = option(100, "iLQR iterations of the reference controller", alias="eval_ilqr_iterations")
+
+
+@dataclass
+class Config:
+    env: EnvConfig = group(EnvConfig, id="Pendulum-v1")
+    gps: GPSConfig = field(default_factory=GPSConfig)
+    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
+    dual: DualConfig = field(default_factory=DualConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    run: RunConfig = group(RunConfig, checkpoint_interval=1)
+
+
 if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
     from torchrl_irl.cli import preflight
 
-    preflight(__file__)
+    preflight(Config, prog="python recipes/gps/train.py")
 
 import logging
-from pathlib import Path
 
 import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
-from tqdm import tqdm
 
+from torchrl_irl.config import load
 from torchrl_irl.control.tasks import make_task
 from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.objectives.gps import GPSPolicyLoss
-from torchrl_irl.trainers import RunContext, load_config, run_cli, seed_everything, write_summary
+from torchrl_irl.trainers import RunContext, run_cli, seed_everything, write_summary
+from torchrl_irl.trainers.base import TrainerHooks
 from torchrl_irl.trainers.gps import (
+    GPSTrainer,
     GuidedPolicySearch,
     ObservationStandardizer,
     evaluate_ilqr,
@@ -50,91 +135,78 @@ def fraction_of(ret: float, reference: float, random: float) -> float:
 def main(argv: list[str] | None = None) -> dict:
     # -- config -------------------------------------------------------------------------------------------------
     argv = list(argv or [])
-    cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
-    device = resolve_device(cfg.device)  # the policy's device; iLQR and the simulator stay on the CPU
-    torch.set_num_threads(cfg.num_threads)
-    seed_everything(cfg.seed)
+    cfg = load(Config, argv)
+    env_id, seed, g, p = cfg.env.id, cfg.env.seed, cfg.gps, cfg.policy
+    device = resolve_device(cfg.run.device)  # the policy's device; iLQR and the simulator stay on the CPU
+    torch.set_num_threads(cfg.run.num_threads)
+    seed_everything(seed)
     run = RunContext(cfg, "gps")
 
     # -- task and initial conditions (one optimised trajectory each) ---------------------------------------------
-    task = make_task(cfg.env, horizon=cfg.horizon, initial_guess=cfg.initial_guess)
-    train_seeds = [cfg.seed * 1000 + i for i in range(cfg.num_conditions)]
-    eval_seeds = [10_000 + cfg.seed * 100 + i for i in range(cfg.eval_episodes)]
+    task = make_task(env_id, horizon=g.horizon, initial_guess=g.initial_guess)
+    train_seeds = [seed * 1000 + i for i in range(g.num_conditions)]
+    eval_seeds = [10_000 + seed * 100 + i for i in range(cfg.eval.episodes)]
     x0 = task.initial_states(train_seeds)
 
     # -- policy and its loss ------------------------------------------------------------------------------------
     obs_dim = task.observation(x0[:1]).shape[-1]
     # first layer: observation statistics frozen from the first θ-step's pairs (ObservationStandardizer)
-    layers, width = ([ObservationStandardizer(obs_dim)] if cfg.normalize_observations else []), obs_dim
-    for h in cfg.hidden_sizes:
+    layers, width = ([ObservationStandardizer(obs_dim)] if p.normalize_observations else []), obs_dim
+    for h in p.hidden_sizes:
         layers += [nn.Linear(width, h), nn.Tanh()]
         width = h
     actor = TensorDictModule(nn.Sequential(*layers, nn.Linear(width, task.action_dim)), ["observation"], ["action"])
-    loss = to_device(GPSPolicyLoss(actor, rho=cfg.rho_init), device)
-    optim = torch.optim.Adam(loss.parameters(), lr=cfg.lr)
+    d = cfg.dual
+    loss = to_device(GPSPolicyLoss(actor, rho=d.rho_init), device)
+    optim = torch.optim.Adam(loss.parameters(), lr=p.lr)
+
+    # -- one iteration: τ-step (iLQR) → θ-step (GPSPolicyLoss) → λ-step; the loop and its checkpoints -----------
     gps = GuidedPolicySearch(
         task,
         loss,
         optim,
         x0,
-        rho_init=cfg.rho_init,
-        rho_growth=cfg.rho_growth,
-        rho_max=cfg.rho_max,
-        dual_lr=cfg.dual_lr,
-        policy_epochs=cfg.policy_epochs,
-        minibatch_size=cfg.minibatch_size,
-        ilqr_iterations=cfg.ilqr_iterations,
-        first_ilqr_iterations=cfg.first_ilqr_iterations,
-        dynamics=cfg.dynamics,
-        lg_samples=cfg.lg_samples,
-        lg_noise=cfg.lg_noise,
-        augment_samples=cfg.augment_samples,
-        augment_noise=cfg.augment_noise,
-        lg_tracking=cfg.lg_tracking,
-        coupling=cfg.coupling,
-        generator=torch.Generator().manual_seed(cfg.seed),
+        rho_init=d.rho_init,
+        rho_growth=d.rho_growth,
+        rho_max=d.rho_max,
+        dual_lr=d.dual_lr,
+        policy_epochs=p.policy_epochs,
+        minibatch_size=p.minibatch_size,
+        ilqr_iterations=g.ilqr_iterations,
+        first_ilqr_iterations=g.first_ilqr_iterations,
+        dynamics=cfg.dynamics.kind,
+        lg_samples=cfg.dynamics.lg_samples,
+        lg_noise=cfg.dynamics.lg_noise,
+        augment_samples=p.augment_samples,
+        augment_noise=p.augment_noise,
+        lg_tracking=cfg.dynamics.lg_tracking,
+        coupling=g.coupling,
+        generator=torch.Generator().manual_seed(seed),
     )
-    ckpt = run.checkpointer(cfg.checkpoint_interval, loss=loss, optim=optim, gps=gps)
+    ckpt = run.checkpointer(cfg.run.checkpoint_interval, loss=loss, optim=optim, gps=gps)  # restores on resume
 
-    # -- the loop: τ-step (iLQR) → θ-step (GPSPolicyLoss) → λ-step; diagnostics every iteration ------------------
-    history = gps.history  # restored on resume
-    bar = tqdm(total=cfg.iterations, initial=gps.iteration, disable=not cfg.progress, desc="gps")
-    while gps.iteration < cfg.iterations:
-        if cfg.total_frames is not None and gps.env_samples >= cfg.total_frames:
-            logger.info("total_frames=%d reached after %d env samples: stopping.", cfg.total_frames, gps.env_samples)
-            break
-        diagnostics = gps.step()
-        if cfg.eval_interval and gps.iteration % cfg.eval_interval == 0:  # the learning curve: the policy alone
-            diagnostics["eval_return"] = float(evaluate_policy(task, actor, eval_seeds).mean())
-        history.append(diagnostics)
-        run.log({f"train/{k}": v for k, v in diagnostics.items()}, gps.iteration)
-        ckpt.save(gps.iteration)
-        bar.update(1)
-        bar.set_postfix(cost=f"{diagnostics['cost']:.1f}", viol=f"{diagnostics['constraint_violation_mean']:.3g}")
-    bar.close()
-    ckpt.save(gps.iteration, force=True)
+    def evaluate() -> dict[str, float]:  # the learning curve: the policy alone
+        return {"eval/return": float(evaluate_policy(task, actor, eval_seeds).mean())}
+
+    hooks = TrainerHooks(evaluate, cfg.eval.interval, run.log, ckpt.save, progress=cfg.run.progress)
+    result = GPSTrainer(gps, num_iterations=g.num_iterations, total_frames=g.total_frames, hooks=hooks).train()
+    ckpt.save(result.steps, force=True)
 
     # -- evaluation on the env's true reward from held-out initial states ---------------------------------------
     policy_returns = evaluate_policy(task, actor, eval_seeds)
-    ilqr_returns, _ = evaluate_ilqr(task, eval_seeds, max_iterations=cfg.eval_ilqr_iterations)
-    random_returns = evaluate_random(task, eval_seeds, seed=cfg.seed)
+    ilqr_returns, _ = evaluate_ilqr(task, eval_seeds, max_iterations=cfg.eval.ilqr_iterations)
+    random_returns = evaluate_random(task, eval_seeds, seed=seed)
     fraction = fraction_of(policy_returns.mean(), ilqr_returns.mean(), random_returns.mean())
-    run.log(
-        {
-            "final/return": policy_returns.mean(),
-            "final/ilqr_return": ilqr_returns.mean(),
-            "final/fraction_of_ilqr": fraction,
-        },
-        gps.iteration,
-    )
+    final = {"final/return": policy_returns.mean(), "final/ilqr_return": ilqr_returns.mean()}
+    run.log({**final, "final/fraction_of_ilqr": fraction}, result.steps)
     summary = {
         "algo": "gps",
-        "env": cfg.env,
-        "seed": cfg.seed,
-        "dynamics": cfg.dynamics,
-        "coupling": cfg.coupling,
-        "iterations": gps.iteration,
-        "num_conditions": cfg.num_conditions,
+        "env": env_id,
+        "seed": seed,
+        "dynamics": cfg.dynamics.kind,
+        "coupling": g.coupling,
+        "iterations": result.steps,
+        "num_conditions": g.num_conditions,
         "horizon": task.horizon,
         "final_return_mean": float(policy_returns.mean()),
         "final_return_std": float(policy_returns.std()),
@@ -146,7 +218,7 @@ def main(argv: list[str] | None = None) -> dict:
         "ilqr_returns": ilqr_returns.tolist(),
         "env_steps": int(gps.env_samples),  # samples of the simulator as a black box (dynamics=lg)
         "model_steps": int(gps.model_steps),  # iLQR line-search steps through the model (dynamics=model)
-        "history": history,
+        "history": gps.history,
         "wall_time_s": run.elapsed(),
         "command": "python recipes/gps/train.py " + " ".join(argv),
     }
@@ -154,7 +226,7 @@ def main(argv: list[str] | None = None) -> dict:
     run.close()
     logger.info(
         "GPS %s: policy %.1f ± %.1f, iLQR %.1f, random %.1f: fraction of iLQR %.3f",
-        cfg.env,
+        env_id,
         policy_returns.mean(),
         policy_returns.std(),
         ilqr_returns.mean(),

@@ -27,7 +27,7 @@ def _params(run_dir):
 
 
 def test_gps_recipe_smoke_logs_diagnostics_checkpoints_and_summary(recipe, tmp_path):
-    summary = recipe("gps").main([*TINY, "iterations=2", f"log_dir={tmp_path}"])
+    summary = recipe("gps").main([*TINY, "num_iterations=2", f"log_dir={tmp_path}"])
     run_dir = tmp_path / "gps_Pendulum-v1_seed0"
     saved = json.loads((run_dir / "summary.json").read_text())
     for key in ("final_return_mean", "ilqr_return_mean", "random_return_mean", "fraction_of_ilqr", "env_steps"):
@@ -48,9 +48,9 @@ def test_gps_recipe_smoke_logs_diagnostics_checkpoints_and_summary(recipe, tmp_p
 
 def test_gps_resume_equals_uninterrupted(recipe, tmp_path):
     mod = recipe("gps")
-    straight = mod.main([*TINY, "iterations=2", f"log_dir={tmp_path / 'a'}"])
-    mod.main([*TINY, "iterations=1", f"log_dir={tmp_path / 'b'}"])
-    resumed = mod.main([*TINY, "iterations=2", "resume=true", f"log_dir={tmp_path / 'b'}"])
+    straight = mod.main([*TINY, "num_iterations=2", f"log_dir={tmp_path / 'a'}"])
+    mod.main([*TINY, "num_iterations=1", f"log_dir={tmp_path / 'b'}"])
+    resumed = mod.main([*TINY, "num_iterations=2", "resume=true", f"log_dir={tmp_path / 'b'}"])
     assert resumed["iterations"] == 2
     (la, ga), (lb, gb) = (_params(tmp_path / d / "gps_Pendulum-v1_seed0") for d in ("a", "b"))
     assert la.keys() == lb.keys() and la
@@ -66,3 +66,15 @@ def test_gps_recipe_rejects_bad_overrides(recipe, tmp_path):
         recipe("gps").main(["num_condition=3", f"log_dir={tmp_path}"])
     with pytest.raises(ValueError, match="env: no control task for 'HalfCheetah-v5'"):
         recipe("gps").main(["env=HalfCheetah-v5", f"log_dir={tmp_path}"])
+
+
+def test_gps_budget_is_num_iterations_at_least_one(recipe, tmp_path):
+    """The global rename (iterations -> num_iterations) and no untrained run: iterations=0 used to report the
+    initial policy as the result."""
+    from torchrl_irl.config import ConfigError
+
+    with pytest.raises(ConfigError, match="num_iterations"):
+        recipe("gps").main(["iterations=2", f"log_dir={tmp_path}"])
+    with pytest.raises(ConfigError, match=r"num_iterations: expected int, in \[1, inf\)"):
+        recipe("gps").main(["num_iterations=0", f"log_dir={tmp_path}"])
+    assert not any(tmp_path.iterdir())

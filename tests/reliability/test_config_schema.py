@@ -107,9 +107,13 @@ def test_help_lists_type_default_and_comment(gail):
 
 def test_gps_dual_lr_zero_is_the_documented_penalty_only_run():
     """README and config document ``dual_lr=0`` (no dual step); it must pass the schema, a negative step not."""
-    gps = ConfigSchema.from_yaml(ROOT / "recipes/gps/config.yaml")
-    assert gps.parse_overrides(["dual_lr=0"])["dual_lr"] == 0.0
-    with pytest.raises(ConfigError, match="dual_lr"):
-        gps.parse_overrides(["dual_lr=-0.5"])
-    with pytest.raises(ConfigError, match="lr"):  # other learning rates stay strictly positive
-        gps.parse_overrides(["lr=0"])
+    from tests.recipes.conftest import load_recipe
+    from torchrl_irl.config import ConfigError as TypedConfigError
+    from torchrl_irl.config import schema_of
+
+    gps = schema_of(load_recipe("gps").Config)
+    assert gps.build(["dual_lr=0"]).dual.dual_lr == 0.0
+    with pytest.raises(TypedConfigError, match="dual_lr"):
+        gps.build(["dual_lr=-0.5"])
+    with pytest.raises(TypedConfigError, match="lr"):  # other learning rates stay strictly positive
+        gps.build(["lr=0"])

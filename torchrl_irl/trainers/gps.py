@@ -1,4 +1,5 @@
-"""Guided Policy Search by dual gradient descent: the loop, its diagnostics, and evaluation on the env.
+"""Guided Policy Search by dual gradient descent: the iteration (:class:`GuidedPolicySearch`), the loop around it
+(:class:`GPSTrainer`), its diagnostics, and evaluation on the env.
 
 One iteration, exactly the deck's three steps (``000_…``, "How to Solve this Optimization?") on the augmented
 Lagrangian ``L(τ, θ, λ) = c(τ) + Σ_t λ_tᵀ (π_θ(x_t) − u_t) + ρ/2 ‖π_θ(x_t) − u_t‖²``:
@@ -23,6 +24,7 @@ all those simulator steps are the env samples GPS uses.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -30,6 +32,7 @@ import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
+from tqdm import tqdm
 
 from torchrl_irl.control import (
     ILQR,
@@ -45,10 +48,12 @@ from torchrl_irl.control.tasks import ControlTask
 from torchrl_irl.devices import check_on_device, module_device, to_device
 from torchrl_irl.envs import ObsNormStats
 from torchrl_irl.objectives.gps import GPSPolicyLoss
+from torchrl_irl.trainers.base import Trainer, TrainerHooks, TrainResult
 
 logger = logging.getLogger(__name__)
 
 __all__ = [
+    "GPSTrainer",
     "ObservationStandardizer",
     "GuidedPolicySearch",
     "evaluate_ilqr",
@@ -99,7 +104,9 @@ def policy_function(actor: TensorDictModule) -> Callable[[torch.Tensor], torch.T
 
 
 class GuidedPolicySearch:
-    """The GPS loop on a :class:`~torchrl_irl.control.tasks.ControlTask` (see the module docstring).
+    """One GPS iteration at a time on a :class:`~torchrl_irl.control.tasks.ControlTask` (see the module docstring);
+    :class:`GPSTrainer` runs the loop. The constructor takes 18 keyword settings: each is a distinct knob of one of
+    the three steps or of the sampled dynamics, and grouping them would only hide which step reads which.
 
     Args:
         task: dynamics, cost and observation map.
@@ -384,6 +391,85 @@ class GuidedPolicySearch:
 
 
 # ---------------------------------------------------------------------- evaluation on the env (true reward)
+class GPSTrainer(Trainer):
+    """The GPS loop: :meth:`GuidedPolicySearch.step` per iteration, then the hooks (evaluation of the policy alone
+    every ``hooks.eval_interval`` iterations, TensorBoard, checkpoint).
+
+    The iteration's counters, trajectories, multipliers and per-iteration diagnostics live in ``gps`` (its state
+    is the ``gps`` checkpoint component); the trainer's own counters are rebuilt from it when :meth:`train` starts,
+    so a checkpoint written before this trainer existed resumes. Each evaluation's return is also stored in that
+    iteration's diagnostics as ``eval_return`` (summary ``history``). The caller evaluates the final policy itself
+    (against the iLQR controller and a random policy), so :meth:`train` runs no final evaluation.
+
+    Args:
+        gps: the iteration, built from the task, the policy loss and its optimiser.
+
+    Keyword Args:
+        num_iterations: GPS iterations of the whole run (>= 1).
+        total_frames: stop once ``gps.env_samples`` reached it (``dynamics="lg"``); ``None``: no cap.
+        hooks: see :class:`~torchrl_irl.trainers.base.Trainer` (a step is one iteration).
+    """
+
+    unit = "iterations"
+
+    def __init__(
+        self,
+        gps: GuidedPolicySearch,
+        *,
+        num_iterations: int,
+        total_frames: int | None = None,
+        hooks: TrainerHooks | None = None,
+    ) -> None:
+        if num_iterations < 1:
+            raise ValueError(
+                f"num_iterations: expected >= 1, got {num_iterations} (0 would report an untrained policy)."
+            )
+        super().__init__(hooks=hooks)
+        self.gps, self.num_iterations, self.total_frames = gps, int(num_iterations), total_frames
+
+    def _sync_state(self) -> None:
+        st, history = self.state, self.gps.history
+        st.step = int(self.gps.iteration)
+        st.eval_curve = [
+            [i + 1, float(h["eval_return"]), math.nan] for i, h in enumerate(history) if "eval_return" in h
+        ]
+        self._evaluated_at = st.eval_curve[-1][0] if st.eval_curve else None
+
+    def evaluate(self, metrics: dict[str, float] | None = None) -> dict[str, float]:
+        res = super().evaluate(metrics)
+        if "eval/return" in res and self.gps.history:
+            self.gps.history[-1]["eval_return"] = float(res["eval/return"])
+            if metrics is not None:
+                metrics["train/eval_return"] = float(res["eval/return"])
+        return res
+
+    def train(self) -> TrainResult:
+        """Iterate from ``gps.iteration`` to ``num_iterations`` (or the ``total_frames`` cap)."""
+        gps, st = self.gps, self.state
+        self._sync_state()
+        bar = tqdm(total=self.num_iterations, initial=st.step, disable=not self.hooks.progress, desc="gps")
+        while gps.iteration < self.num_iterations:
+            if self.total_frames is not None and gps.env_samples >= self.total_frames:
+                logger.info(
+                    "total_frames=%d reached after %d env samples: stopping.", self.total_frames, gps.env_samples
+                )
+                self._stop_reason = "total_frames"
+                break
+            previous = st.step
+            diagnostics = gps.step()
+            st.step = gps.iteration
+            gps.history.append(diagnostics)
+            metrics = {f"train/{k}": v for k, v in diagnostics.items()}
+            stop = self.end_step(previous, metrics)
+            bar.update(1)
+            bar.set_postfix(cost=f"{diagnostics['cost']:.1f}", viol=f"{diagnostics['constraint_violation_mean']:.3g}")
+            if stop:
+                break
+        bar.close()
+        self._evaluated_at = st.step  # the final evaluation is the caller's (policy, iLQR, random)
+        return self.finish()
+
+
 def evaluate_policy(task: ControlTask, actor: TensorDictModule, seeds: list[int]) -> np.ndarray:
     """Env returns of the policy alone (no controller, no model), one episode per reset seed."""
     policy = policy_function(actor)
