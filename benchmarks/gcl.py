@@ -44,19 +44,19 @@ VARIANTS = {  # name -> (recipe, overrides)
 COMMON = ["policy_optimizer={policy}", "gamma=0.95", "lr=3e-4", "num_envs=8", "frames_per_batch=1600", "progress=false"]
 HELDOUT, RANDOM_EPISODES = 10, 10
 # --compare-samplers: Algorithm 1's sampler by RL (PPO on −c) vs by trajectory optimisation (iLQR on c)
-SAMPLERS = {  # name -> overrides; PPO starts from a random policy, iLQR from the BC fit of the demos or from zeros
-    "PPO": ["policy_optimizer=ppo", *COMMON[1:]],
-    "iLQR": ["sampler=ilqr", "ilqr_init=bc"],
-    "iLQR, zero init": ["sampler=ilqr", "ilqr_init=zeros"],
+SAMPLERS = {  # name -> (recipe, overrides); PPO starts from a random policy, iLQR from the BC fit or from zeros
+    "PPO": ("gcl", ["policy_optimizer=ppo", *COMMON[1:]]),
+    "iLQR": ("gcl_ilqr", ["ilqr_init=bc"]),
+    "iLQR, zero init": ("gcl_ilqr", ["ilqr_init=zeros"]),
 }
 # env -> (env-step budget, overrides for every sampler). InvertedPendulum: the cost compares the first H = 100
 # steps of the 1000-step episodes (terminations priced by absorbing steps); iLQR through MuJoCo finite
 # differences (10 simulator steps per point and iteration) is sized to the shared CPU: 2 conditions x 10
 # rollouts, 3 iLQR iterations per GCL iteration, 3 evaluation episodes of 1000 steps.
-IP_ILQR = ["ilqr_conditions=2", "ilqr_samples_per_condition=10", "ilqr_iterations=3", "final_eval_episodes=3"]
-SAMPLER_ENVS = {
-    "Pendulum-v1": (40_000, []),
-    "InvertedPendulum-v5": (20_000, ["horizon=100", "allow_variable_horizon=true", *IP_ILQR]),
+IP_ILQR = ["ilqr_conditions=2", "ilqr_samples_per_condition=10", "ilqr_iterations=3"]  # recipes/gcl_ilqr only
+SAMPLER_ENVS = {  # env -> (budget, overrides of every sampler, overrides of the iLQR sampler)
+    "Pendulum-v1": (40_000, [], []),
+    "InvertedPendulum-v5": (20_000, ["horizon=100", "allow_variable_horizon=true", "final_eval_episodes=3"], IP_ILQR),
 }
 
 
@@ -167,7 +167,7 @@ def render_samplers(raw: dict) -> str:
         "### Guided Cost Learning: policy-gradient sampler vs trajectory-optimising sampler (Algorithm 1, line 6)\n\n"
         f"{table}\n\n"
         "Same demos, cost network, cost steps and env-step budget per env. PPO: the recipe's default sampler, score of "
-        "its final deterministic policy. iLQR (`sampler=ilqr`): linear-Gaussian controllers from iLQR on the learned "
+        "its final deterministic policy. iLQR (`recipes/gcl_ilqr`): linear-Gaussian controllers from iLQR on the learned "
         "cost, sampled in the env; the policy scored is the iLQR feedback controller planned on the final learned "
         "cost through the model (analytic Pendulum; MuJoCo finite differences for InvertedPendulum) from each "
         "evaluation state. References, scored on the same evaluation states: the BC policy of the demos (the "
@@ -208,18 +208,20 @@ def compare_samplers(args: argparse.Namespace) -> None:
     raw = {"commit": _START_COMMIT, "machine": machine(), "uptime_start": _uptime(), "command": cmd, "runs": []}
     with tempfile.TemporaryDirectory() as tmp:
         for seed, env, name in [(s, e, n) for s in args.seeds for e in envs for n in SAMPLERS]:  # seed 0 first
-            budget, extra = SAMPLER_ENVS.get(env, (args.total_frames, []))
+            budget, extra, ilqr_extra = SAMPLER_ENVS.get(env, (args.total_frames, [], []))
+            recipe, overrides = SAMPLERS[name]
+            extra = [*extra, *ilqr_extra] if recipe == "gcl_ilqr" else extra
             run_args = [f"env={env}", f"seed={seed}", f"total_frames={budget}", "num_threads=1", "progress=false"]
-            run_args += [*SAMPLERS[name], *extra, f"heldout_demos={HELDOUT}", f"random_episodes={RANDOM_EPISODES}"]
+            run_args += [*overrides, *extra, f"heldout_demos={HELDOUT}", f"random_episodes={RANDOM_EPISODES}"]
             run_args += list(args.extra)
             log_dir = Path(tmp) / f"{env}_{name.replace(' ', '_').replace(',', '')}_{seed}"
             log_dir.mkdir()
             started = time.perf_counter()
-            proc = _launch("gcl", run_args, log_dir)
+            proc = _launch(recipe, run_args, log_dir)
             proc.wait()
             proc.log_file.close()
             try:
-                summary = _collect((env, seed, name, "gcl", run_args), proc.returncode, log_dir, started)
+                summary = _collect((env, seed, name, recipe, run_args), proc.returncode, log_dir, started)
             except RuntimeError as err:  # recorded and shown in the table; the other runs go on
                 logging.error("%s", err)
                 summary = {"env": env, "seed": seed, "variant": name, "failed": str(err)[-1500:]}

@@ -31,6 +31,7 @@ RECIPES = (
     "gps",
     "expert",
     "dac",
+    "gcl_ilqr",
     "reward_transfer",
 )
 GPU_RECIPES = ("gail", "airl", "gcl", "trpo", "bc", "dagger", "conditional", "expert", "maxent", "gps", "dac")
@@ -66,7 +67,7 @@ def test_every_recipe_rejects_a_bad_device_before_any_work(name, tmp_path):
 
 @pytest.mark.parametrize(
     ("name", "extra"),
-    [("gcl", ["sampler=ilqr", "env=InvertedPendulum-v5"])],
+    [("gcl_ilqr", ["env=InvertedPendulum-v5"])],
 )
 def test_cpu_only_learners_refuse_an_explicit_cuda_with_the_fix(name, extra, tmp_path):
     with pytest.raises(ValueError, match="device=auto|CUDA is not available"):

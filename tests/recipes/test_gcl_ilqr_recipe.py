@@ -1,4 +1,4 @@
-"""recipes/gcl with sampler=ilqr: iLQR on the learned cost as GCL's sampler (Algorithm 1, line 6)."""
+"""recipes/gcl_ilqr: iLQR on the learned cost as GCL's sampler (Algorithm 1, line 6)."""
 
 from __future__ import annotations
 
@@ -17,10 +17,9 @@ from torchrl_irl.trainers import GracefulStop
 
 pytestmark = pytest.mark.skipif("Pendulum-v1" not in available_experts(), reason="Pendulum-v1 expert not shipped")
 
-RUN = "gcl_Pendulum-v1_seed0"
+RUN = "gcl_ilqr_Pendulum-v1_seed0"
 
 TINY = [
-    "sampler=ilqr",
     "num_threads=1",
     "num_demos=3",
     "heldout_demos=2",
@@ -39,20 +38,20 @@ TINY = [
 
 
 def test_ilqr_sampler_on_an_env_without_dynamics_fails_clearly(recipe, tmp_path):
-    train = recipe("gcl")
-    with pytest.raises(ValueError, match=r"sampler=ilqr: 'HalfCheetah-v5' has no dynamics source.*sampler=null"):
-        train.main(["sampler=ilqr", "env=HalfCheetah-v5", f"log_dir={tmp_path}"])
-    assert not any(tmp_path.iterdir()), "nothing may be written before the refusal"
-    with pytest.raises(ValueError, match="sampler: expected null"):
-        train.main(["sampler=ppo", f"log_dir={tmp_path}"])
+    train = recipe("gcl_ilqr")
+    with pytest.raises(ValueError, match=r"'HalfCheetah-v5' has no dynamics source.*recipes/gcl"):
+        train.main(["env=HalfCheetah-v5", f"log_dir={tmp_path}"])
+    assert not any(tmp_path.iterdir())
     with pytest.raises(ValueError, match="ilqr_init"):
-        train.main(["sampler=ilqr", "ilqr_init=expert", f"log_dir={tmp_path}"])
+        train.main(["ilqr_init=expert", f"log_dir={tmp_path}"])
+    with pytest.raises(ValueError, match="ilqr_max_std"):
+        train.main(["ilqr_max_std=0", f"log_dir={tmp_path}"])
 
 
 def test_ilqr_sampler_run_counts_env_samples_and_logs(recipe, tmp_path):
     """2 iterations × 2 conditions × 2 rollouts × 200 steps = 1600 env samples; D_samp keeps all 8 trajectories."""
-    summary = recipe("gcl").main([*TINY, "total_frames=1600", f"log_dir={tmp_path}"])
-    run_dir = tmp_path / "gcl_Pendulum-v1_seed0"
+    summary = recipe("gcl_ilqr").main([*TINY, "total_frames=1600", f"log_dir={tmp_path}"])
+    run_dir = tmp_path / RUN
     on_disk = json.loads((run_dir / "summary.json").read_text())
     assert on_disk["env_steps"] == summary["env_steps"] == 1600
     assert on_disk["sample_trajectories"] == 8 and on_disk["sampling_policies"] == 2 and on_disk["iterations"] == 2
@@ -84,8 +83,9 @@ def test_ilqr_sampler_sigterm_then_resume_equals_uninterrupted(recipe, tmp_path)
     progress, k = 1 or 2), then resume=true to 3: the cost network, its optimiser, the bank (every trajectory,
     controller set and log q table), the sampler's warm start and generator, the RNG, the counters and the curve are
     equal bit for bit, and so is the final planner's return."""
-    train = recipe("gcl")
-    tiny = [*TINY, "ilqr_samples_per_condition=1", "checkpoint_interval=400", "total_frames=1200"]  # 400 steps/it
+    train = recipe("gcl_ilqr")
+    tiny = [a for a in TINY if not a.startswith("ilqr_samples_per_condition=")]  # a key is given once
+    tiny += ["ilqr_samples_per_condition=1", "checkpoint_interval=400", "total_frames=1200"]  # 400 steps/it
     straight = train.main([*tiny, f"log_dir={tmp_path / 'a'}"])
     stopped = tmp_path / "b" / RUN
 
@@ -118,7 +118,7 @@ def test_ilqr_sampler_sigterm_then_resume_equals_uninterrupted(recipe, tmp_path)
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_gcl_ilqr_learns_pendulum(recipe, tmp_path, seed):
-    """Pendulum-v1, sampler=ilqr (BC init, defaults), 40k env steps: the iLQR controller planned on the learned
+    """Pendulum-v1, recipes/gcl_ilqr (BC init, defaults), 40k env steps: the iLQR controller planned on the learned
     cost scores >= 0.8 and the learned cost's per-transition reward correlation (held-out expert + random
     episodes) is >= 0.7.
 
@@ -129,8 +129,6 @@ def test_gcl_ilqr_learns_pendulum(recipe, tmp_path, seed):
     The BC policy alone scores as well on Pendulum (0.95 / 1.00): the score guards against regressions, the
     correlation is the cost-learning claim.
     """
-    summary = recipe("gcl").main(
-        ["sampler=ilqr", f"seed={seed}", "total_frames=40000", "progress=false", f"log_dir={tmp_path}"]
-    )
+    summary = recipe("gcl_ilqr").main([f"seed={seed}", "total_frames=40000", "progress=false", f"log_dir={tmp_path}"])
     assert summary["normalized_score"] >= 0.8, summary["curve"]
     assert summary["reward_correlation"]["all/pearson"] >= 0.7, summary["reward_correlation"]

@@ -1,7 +1,7 @@
 r"""Guided Cost Learning with the trajectory-optimising sampler: iLQR on the learned cost, linear-Gaussian samples.
 
 Finn, Levine & Abbeel (2016), "Guided Cost Learning", arXiv:1603.00448, Algorithm 1 as written (line 6: "update
-q_k(τ) using D_traj (trajectory optimization)"), beside the recipe's default PPO/TRPO sampler. One iteration::
+q_k(τ) using D_traj (trajectory optimization)"), beside ``recipes/gcl``'s PPO/TRPO sampler. One iteration::
 
     c_θ (float64 copy) ──▶ iLQR from each of C initial conditions, warm-started at the last controls,
                            quadratic expansion of c_θ(x, u) by autograd through the cost network
@@ -23,7 +23,7 @@ Checkpoints: :class:`ILQRSampler` (warm start, initial guess, call count, noise 
 :class:`~torchrl_irl.objectives.gcl_controllers.ControllerBank` (every trajectory and controller set, the log q
 tables) and :class:`GCLILQRState` (counters, curve) have ``state_dict`` / ``load_state_dict``; with the cost
 network, its optimiser and the cost update's generator they are all a run needs to continue bit for bit
-(``recipes/gcl``, ``resume=true``).
+(``recipes/gcl_ilqr``, ``resume=true``). The loop is :class:`GCLILQRTrainer`.
 """
 
 from __future__ import annotations
@@ -31,13 +31,12 @@ from __future__ import annotations
 import copy
 import logging
 import math
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import torch
-from tensordict import TensorDict
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm import tqdm
@@ -45,10 +44,14 @@ from tqdm import tqdm
 from torchrl_irl.control.ilqr import ILQRResult, TrajectoryCost
 from torchrl_irl.control.lg_controller import ConvexifiedILQR, LinearGaussianController, maxent_controller
 from torchrl_irl.control.tasks import ControlTask, make_task
+from torchrl_irl.data import num_episodes
+from torchrl_irl.data.demos import EPISODE_KEY
 from torchrl_irl.envs import NORM_KEY, ObsNormStats
+from torchrl_irl.metrics import collect_random_transitions, reward_fn_from_module, reward_recovery
 from torchrl_irl.objectives.gcl_controllers import STATE_KEY, ControllerBank
 from torchrl_irl.rewards.cost import CostNetwork
 from torchrl_irl.trainers.adversarial import check_fixed_horizon
+from torchrl_irl.trainers.base import Trainer, TrainerHooks, TrainerState, TrainResult
 from torchrl_irl.trainers.gcl import GCLCostUpdate
 
 logger = logging.getLogger(__name__)
@@ -56,7 +59,10 @@ logger = logging.getLogger(__name__)
 __all__ = [
     "ILQR_ENVS",
     "GCLILQRState",
+    "GCLILQRTrainer",
     "ILQRSampler",
+    "cost_reward_recovery",
+    "heldout_episodes",
     "LearnedCost",
     "evaluate_actor",
     "evaluate_planner",
@@ -69,13 +75,55 @@ __all__ = [
 ILQR_ENVS = {"Pendulum-v1": (0,), "InvertedPendulum-v5": ()}
 
 
+def heldout_episodes(demos: TensorDictBase, num_demos: int, heldout_demos: int, env_id: str) -> TensorDictBase | None:
+    """The last ``heldout_demos`` episodes of ``demos`` (never trained on: the first ``num_demos`` train), or None.
+
+    Raises:
+        ValueError: the two counts overlap (their sum exceeds the episodes there are).
+    """
+    available = num_episodes(demos)
+    if num_demos + heldout_demos > available:
+        raise ValueError(
+            f"num_demos ({num_demos}) + heldout_demos ({heldout_demos}) exceeds the {available} shipped episodes of "
+            f"{env_id}; held-out episodes must never be trained on. Lower one of them."
+        )
+    if not heldout_demos:
+        return None
+    ids = torch.unique(demos[EPISODE_KEY])
+    return demos[torch.isin(demos[EPISODE_KEY], ids[available - heldout_demos :])]
+
+
+def cost_reward_recovery(
+    cost: CostNetwork,
+    obs_norm: ObsNormStats,
+    env_id: str,
+    heldout: TensorDictBase | None,
+    random_episodes: int,
+    seed: int,
+    allow_variable_horizon: bool,
+    horizon: int,
+) -> dict[str, float]:
+    """Pearson/Spearman of −c_θ vs the env reward on held-out expert and ``random_episodes`` random episodes
+    (collected with ``seed``; never trained on). With ``allow_variable_horizon`` the episode returns run over the
+    same ``horizon`` steps as the cost loss's trajectories (absorbing steps priced by the learned cost)."""
+    sources = {}
+    if heldout is not None:
+        sources["expert"] = obs_norm.apply(heldout.clone())
+    if random_episodes:
+        sources["random"] = obs_norm.apply(collect_random_transitions(env_id, random_episodes, seed=seed))
+    if not sources:
+        return {}
+    absorbing = {"absorbing_reward": -float(cost.absorbing_cost), "horizon": horizon} if allow_variable_horizon else {}
+    return reward_recovery(reward_fn_from_module(cost, "cost", transform=lambda c: -c), sources, **absorbing)
+
+
 def check_ilqr_env(env_id: str) -> None:
     """Raise unless ``env_id`` has a dynamics source for the iLQR sampler (naming the ones that do)."""
     if env_id not in ILQR_ENVS:
         raise ValueError(
-            f"sampler=ilqr: {env_id!r} has no dynamics source for iLQR. Known: Pendulum-v1 (analytic torch model) "
-            "and InvertedPendulum-v5 (MuJoCo finite differences). Use the policy-gradient sampler (sampler=null, "
-            "policy_optimizer=ppo|trpo) for this env."
+            f"env: {env_id!r} has no dynamics source for iLQR (recipes/gcl_ilqr). Known: Pendulum-v1 (analytic torch "
+            "model) and InvertedPendulum-v5 (MuJoCo finite differences). Use recipes/gcl (the policy-gradient "
+            "sampler, policy_optimizer=ppo|trpo) for this env."
         )
 
 
@@ -144,31 +192,34 @@ def zeros_guess(task: ControlTask) -> Callable[[torch.Tensor, int], torch.Tensor
 
 
 @dataclass
-class GCLILQRState:
-    """Counters and curves of a run (``env_steps``: real env samples; ``model_steps``: iLQR's model steps)."""
+class GCLILQRState(TrainerState):
+    """Counters and curves of a run: ``step`` counts real env samples (also :attr:`env_steps`); ``model_steps``
+    iLQR's model steps; ``history`` one row of diagnostics per iteration."""
 
     iteration: int = 0
-    env_steps: int = 0
     model_steps: int = 0
-    wall_time_s: float = 0.0
-    stopped: bool = False
     history: list[dict[str, float]] = field(default_factory=list)
 
+    @property
+    def env_steps(self) -> int:
+        return self.step
+
+    @env_steps.setter
+    def env_steps(self, value: int) -> None:
+        self.step = int(value)
+
     def state_dict(self) -> dict:
-        return {
-            "iteration": self.iteration,
-            "env_steps": self.env_steps,
-            "model_steps": self.model_steps,
-            "wall_time_s": self.wall_time_s,
-            "history": [dict(h) for h in self.history],
-        }
+        out = super().state_dict()
+        out["history"] = [dict(h) for h in self.history]
+        return out
 
     def load_state_dict(self, state: dict) -> None:
-        self.iteration, self.env_steps, self.model_steps = (
-            int(state[k]) for k in ("iteration", "env_steps", "model_steps")
-        )
-        self.wall_time_s = float(state["wall_time_s"])
-        self.history = [dict(h) for h in state["history"]]
+        if "step" not in state and "env_steps" in state:  # a checkpoint written before the trainer protocol
+            state = {**state, "step": state["env_steps"]}
+        super().load_state_dict(state)
+        self.iteration, self.model_steps = int(self.iteration), int(self.model_steps)
+        self.wall_time_s = float(self.wall_time_s)
+        self.history = [dict(h) for h in self.history]
 
 
 class ILQRSampler:
@@ -418,43 +469,79 @@ def evaluate_actor(
     return np.asarray(returns)
 
 
-def run_gcl_ilqr(
-    sampler: ILQRSampler,
-    bank: ControllerBank,
-    cost_update: GCLCostUpdate,
-    cost: CostNetwork,
-    *,
-    total_frames: int,
-    allow_variable_horizon: bool,
-    log: Callable[[dict[str, float], int], None],
-    progress: bool = True,
-    should_stop: Callable[[], bool] | None = None,
-    state: GCLILQRState | None = None,
-    checkpoint: Callable[[int], object] | None = None,
-) -> GCLILQRState:
+class GCLILQRTrainer(Trainer):
     """Algorithm 1 with the iLQR sampler until ``total_frames`` env samples (see the module docstring).
 
-    ``state`` continues a run (restored from a checkpoint with the sampler, bank, cost and optimiser); a fresh one
-    by default. ``checkpoint(env_steps)`` is called after every iteration (e.g. the run's checkpointer's ``save``,
-    which may raise :class:`~torchrl_irl.trainers.rundir.GracefulStop` on a pending signal). ``should_stop`` (e.g.
-    the run's SIGTERM/SIGINT flag) is checked after every iteration; the state then says ``stopped``.
+    One step is one GCL iteration: plan on ``c_θ`` → sample the controllers in the env → ``D_samp ∪ D_traj`` →
+    the cost steps; then the hooks (TensorBoard, checkpoint: a pending SIGTERM/SIGINT stops after the iteration in
+    progress). The policy is the iLQR controller planned on the final cost, evaluated by the caller
+    (:func:`evaluate_planner`), so ``hooks.evaluate`` is usually ``None``.
+
+    Args:
+        sampler: the iLQR sampler (its ``task`` and ``obs_norm`` price the cost's inputs).
+        bank: ``D_samp`` over controller sets (also the cost update's).
+        cost_update: GCL's cost step (:class:`~torchrl_irl.trainers.gcl.GCLCostUpdate`, no assembler).
+        cost: the learned cost network.
+
+    Keyword Args:
+        total_frames: env samples of the whole run.
+        allow_variable_horizon: accept terminations in the sampler's rollouts (absorbing steps of learned cost).
+        hooks, state: see :class:`~torchrl_irl.trainers.base.Trainer`; ``state`` a :class:`GCLILQRState`.
     """
-    state = GCLILQRState() if state is None else state
-    start, carried = time.perf_counter(), state.wall_time_s
-    bar = tqdm(
-        total=total_frames, initial=state.env_steps, desc="GCL (iLQR sampler)", disable=not progress, unit="step"
-    )
-    while state.env_steps < total_frames:
-        planned = LearnedCost(cost, sampler.task.observation, sampler.obs_norm)
-        res, ctrl, model_steps = sampler.plan(planned)
+
+    unit = "env steps"
+
+    def __init__(
+        self,
+        sampler: ILQRSampler,
+        bank: ControllerBank,
+        cost_update: GCLCostUpdate,
+        cost: CostNetwork,
+        *,
+        total_frames: int,
+        allow_variable_horizon: bool = False,
+        hooks: TrainerHooks | None = None,
+        state: GCLILQRState | None = None,
+    ) -> None:
+        super().__init__(hooks=hooks, state=state if state is not None else GCLILQRState())
+        self.sampler, self.bank, self.cost_update, self.cost = sampler, bank, cost_update, cost
+        self.total_frames, self.allow_variable_horizon = int(total_frames), bool(allow_variable_horizon)
+
+    def train(self) -> TrainResult:
+        """Iterate until ``total_frames`` env samples (the caller closes the sampler's envs)."""
+        st = self.state
+        bar = tqdm(total=self.total_frames, initial=st.step, desc="GCL (iLQR sampler)", disable=not self.hooks.progress)
+        while st.step < self.total_frames:
+            previous = st.step
+            metrics, steps = self._iteration()
+            bar.update(steps)
+            logger.info(
+                "GCL-iLQR iteration %d: %d env steps, learned cost %.2f, sample return (env) %.1f, ess %.1f",
+                st.iteration,
+                st.step,
+                metrics["ilqr/learned_cost"],
+                metrics["train/episode_return"],
+                metrics.get("cost/ess", math.nan),
+            )
+            st.history.append({"iteration": st.iteration, **metrics})
+            if self.end_step(previous, metrics):
+                break
+        bar.close()
+        return self.finish()
+
+    def _iteration(self) -> tuple[dict[str, float], int]:
+        st, sampler = self.state, self.sampler
+        res, ctrl, model_steps = sampler.plan(LearnedCost(self.cost, sampler.task.observation, sampler.obs_norm))
         traj, terminated, steps, returns = sampler.sample(ctrl)
-        check_fixed_horizon(terminated, where="iLQR sampler rollouts", allow_variable_horizon=allow_variable_horizon)
-        bank.register_controller(ctrl)
-        bank.extend(traj, terminated)
-        metrics = cost_update.cost_steps()
-        state.env_steps += steps
-        state.model_steps += model_steps
-        state.iteration += 1
+        check_fixed_horizon(
+            terminated, where="iLQR sampler rollouts", allow_variable_horizon=self.allow_variable_horizon
+        )
+        self.bank.register_controller(ctrl)
+        self.bank.extend(traj, terminated)
+        metrics = self.cost_update.cost_steps()
+        st.step += steps
+        st.model_steps += model_steps
+        st.iteration += 1
         accepted = res.step_sizes[res.step_sizes > 0]
         std = torch.sqrt(torch.diagonal(ctrl.cov, dim1=-2, dim2=-1))
         metrics.update(
@@ -469,27 +556,32 @@ def run_gcl_ilqr(
                 "sampler/action_std_mean": float(std.mean()),
                 "sampler/action_std_max": float(std.max()),
                 "train/episode_return": float(np.mean(returns)),
-                "env_steps": float(state.env_steps),
-                "model_steps": float(state.model_steps),
+                "env_steps": float(st.step),
+                "model_steps": float(st.model_steps),
             }
         )
-        log(metrics, state.env_steps)
-        state.history.append({"iteration": state.iteration, **metrics})
-        logger.info(
-            "GCL-iLQR iteration %d: %d env steps, learned cost %.2f, sample return (env) %.1f, ess %.1f",
-            state.iteration,
-            state.env_steps,
-            metrics["ilqr/learned_cost"],
-            metrics["train/episode_return"],
-            metrics.get("cost/ess", math.nan),
-        )
-        bar.update(steps)
-        state.wall_time_s = carried + time.perf_counter() - start
-        if checkpoint is not None:
-            checkpoint(state.env_steps)
-        if should_stop is not None and should_stop():
-            state.stopped = True
-            break
-    bar.close()
-    state.wall_time_s = carried + time.perf_counter() - start
-    return state
+        return metrics, steps
+
+
+def run_gcl_ilqr(
+    sampler: ILQRSampler,
+    bank: ControllerBank,
+    cost_update: GCLCostUpdate,
+    cost: CostNetwork,
+    *,
+    total_frames: int,
+    allow_variable_horizon: bool,
+    log: Callable[[dict[str, float], int], None],
+    progress: bool = True,
+    state: GCLILQRState | None = None,
+    checkpoint: Callable[[int], object] | None = None,
+) -> GCLILQRState:
+    """:class:`GCLILQRTrainer` called the way ``recipes/gcl``'s ``sampler=ilqr`` branch did; that branch moves to
+    ``recipes/gcl_ilqr`` (which uses the trainer), and this function goes with it."""
+    hooks = TrainerHooks(log=log, checkpoint=checkpoint, progress=progress)
+    trainer = GCLILQRTrainer(
+        sampler, bank, cost_update, cost, total_frames=total_frames, allow_variable_horizon=allow_variable_horizon,
+        hooks=hooks, state=state,
+    )  # fmt: skip
+    trainer.train()
+    return trainer.state
