@@ -21,9 +21,9 @@ from torchrl_irl.objectives.gcl import (
     mono_penalty,
     trajectory_cost,
 )
-from torchrl_irl.objectives.gcl_samples import SampleBank, trajectory_log_prob
 from torchrl_irl.rewards.cost import GCL_REWARD_KEY, CostNetwork, CostReward
 from torchrl_irl.rewards.transform import LearnedReward
+from torchrl_irl.trainers.gcl_samples import SampleBank, trajectory_log_prob
 
 OBS, ACT, H = 3, 1, 8
 N_DEMO, N_SAMP = 4, 6

@@ -10,9 +10,9 @@ from tensordict import TensorDict
 
 from torchrl_irl.control.lg_controller import LinearGaussianController
 from torchrl_irl.objectives.gcl import GCLCostLoss, effective_sample_size, importance_weights, trajectory_cost
-from torchrl_irl.objectives.gcl_controllers import ControllerBank, controller_set_log_prob
 from torchrl_irl.rewards.cost import CostNetwork
 from torchrl_irl.trainers.gcl import GCLCostUpdate
+from torchrl_irl.trainers.gcl_controllers import ControllerBank, controller_set_log_prob
 
 H, N_STATE, M = 8, 2, 1
 

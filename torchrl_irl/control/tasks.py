@@ -37,8 +37,9 @@ class ControlTask:
         get_state: reads the state ``(n,)`` of a (reset) gymnasium env.
         initial_guess: ``(x0 (B, n), T) -> U (B, T, m)``, iLQR's starting controls.
         control_low, control_high: the action bounds.
-        ilqr_options: keyword arguments for :class:`~torchrl_irl.control.ilqr.ILQR` (e.g. fewer line-search
-            steps where every model step is a MuJoCo call).
+        ilqr_options: keyword arguments for :class:`~torchrl_irl.control.ilqr.ILQR`. Every task of
+            :func:`make_task` leaves them empty: all, the MuJoCo ones included, run ILQR's default line search (11
+            step sizes, 1 to 2^-10, tried in one batch).
     """
 
     env_id: str
@@ -161,10 +162,6 @@ def _reacher_observation(x: torch.Tensor) -> torch.Tensor:
 def _mujoco_state(env: gym.Env) -> np.ndarray:
     data = env.unwrapped.data
     return np.concatenate([data.qpos, data.qvel]).copy()
-
-
-# every forward step is a MuJoCo call: a shorter line search (tried in one batch) keeps iLQR iterations cheap
-_MUJOCO_ILQR = {"step_sizes": (1.0, 0.5, 0.25, 0.1, 0.03, 0.01)}
 
 
 def make_task(env_id: str, *, horizon: int | None = None, initial_guess: str = "auto") -> ControlTask:

@@ -9,8 +9,8 @@ sampled it. This module holds
 * :class:`TrajectoryAssembler` -- collector batches ``[num_envs, T]`` → completed episodes ``[n, H]`` with the
   ``log q`` the collecting policy recorded (episodes spanning batches are carried over, never cut);
 
-GCL's ``D_samp`` (:class:`~torchrl_irl.objectives.gcl_samples.SampleBank`: all past samples and their
-log-densities under every past policy) lives with GCL, in :mod:`torchrl_irl.objectives.gcl_samples`.
+GCL's ``D_samp`` (:class:`~torchrl_irl.trainers.gcl_samples.SampleBank`: all past samples and their
+log-densities under every past policy) lives with GCL, in :mod:`torchrl_irl.trainers.gcl_samples`.
 
 Horizon convention (the same for demos and samples). A trajectory is the first ``H`` steps of an episode,
 ``H`` = the env's time limit unless set lower:

@@ -29,7 +29,7 @@ Note:
     below (the demo costs cannot run to −∞ alone). Every background trajectory then needs ``log q`` under the
     distribution the *appended* batch was drawn from: the mixture of the sampling policies and of a density of
     the demonstrations. The loss reads that value from ``log_q`` in both groups; computing it is the job of
-    :class:`~torchrl_irl.objectives.gcl_samples.SampleBank` (the mixture over all past policies, and a rough demo
+    :class:`~torchrl_irl.trainers.gcl_samples.SampleBank` (the mixture over all past policies, and a rough demo
     density fitted by behavioural cloning -- the expert's own density is unknown).
 
     **Horizons.** All trajectories are compared over the same horizon ``H`` (the env's time limit): a time-limit

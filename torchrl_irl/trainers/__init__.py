@@ -11,8 +11,14 @@ from torchrl_irl.trainers.common import (
     seed_everything,
     write_summary,
 )
+from torchrl_irl.trainers.dac import DACTrainer, StopAtScore
+from torchrl_irl.trainers.gcl_ilqr import GCLILQRTrainer
+from torchrl_irl.trainers.gps import GPSTrainer
 
 __all__ = [
+    "DACTrainer",
+    "GCLILQRTrainer",
+    "GPSTrainer",
     "GeneratorState",
     "GracefulStop",
     "RunContext",
@@ -20,6 +26,7 @@ __all__ = [
     "load_config",
     "release_runs",
     "run_cli",
+    "StopAtScore",
     "seed_everything",
     "write_summary",
 ]

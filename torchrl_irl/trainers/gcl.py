@@ -29,8 +29,8 @@ from torchrl_irl.data.trajectories import TrajectoryAssembler
 from torchrl_irl.devices import to_device
 from torchrl_irl.objectives.bc import BehaviorCloningLoss
 from torchrl_irl.objectives.gcl import GCLCostLoss
-from torchrl_irl.objectives.gcl_controllers import ControllerBank
-from torchrl_irl.objectives.gcl_samples import SampleBank
+from torchrl_irl.trainers.gcl_controllers import ControllerBank
+from torchrl_irl.trainers.gcl_samples import SampleBank
 
 logger = logging.getLogger(__name__)
 
@@ -122,8 +122,8 @@ class GCLCostUpdate:
     Args:
         loss: the :class:`~torchrl_irl.objectives.gcl.GCLCostLoss`.
         optimizer: over ``loss.parameters()``.
-        bank: ``D_samp`` (:class:`~torchrl_irl.objectives.gcl_samples.SampleBank`, or
-            :class:`~torchrl_irl.objectives.gcl_controllers.ControllerBank` for the iLQR sampler); its ``demos``
+        bank: ``D_samp`` (:class:`~torchrl_irl.trainers.gcl_samples.SampleBank`, or
+            :class:`~torchrl_irl.trainers.gcl_controllers.ControllerBank` for the iLQR sampler); its ``demos``
             are the demo trajectories.
         assembler: turns batches into whole trajectories; ``None`` when the caller grows the bank itself and
             calls :meth:`cost_steps` (the iLQR sampler).

@@ -20,7 +20,7 @@ evaluation reset state (same warm start: the BC rollout) and its feedback law ``
 in the env on the true reward (:func:`evaluate_planner`). No neural policy is fitted.
 
 Checkpoints: :class:`ILQRSampler` (warm start, initial guess, call count, noise generator),
-:class:`~torchrl_irl.objectives.gcl_controllers.ControllerBank` (every trajectory and controller set, the log q
+:class:`~torchrl_irl.trainers.gcl_controllers.ControllerBank` (every trajectory and controller set, the log q
 tables) and :class:`GCLILQRState` (counters, curve) have ``state_dict`` / ``load_state_dict``; with the cost
 network, its optimiser and the cost update's generator they are all a run needs to continue bit for bit
 (``recipes/gcl_ilqr``, ``resume=true``). The loop is :class:`GCLILQRTrainer`.
@@ -48,11 +48,11 @@ from torchrl_irl.data import num_episodes
 from torchrl_irl.data.demos import EPISODE_KEY
 from torchrl_irl.envs import NORM_KEY, ObsNormStats
 from torchrl_irl.metrics import collect_random_transitions, reward_fn_from_module, reward_recovery
-from torchrl_irl.objectives.gcl_controllers import STATE_KEY, ControllerBank
 from torchrl_irl.rewards.cost import CostNetwork
 from torchrl_irl.trainers.adversarial import check_fixed_horizon
 from torchrl_irl.trainers.base import Trainer, TrainerHooks, TrainerState, TrainResult
 from torchrl_irl.trainers.gcl import GCLCostUpdate
+from torchrl_irl.trainers.gcl_controllers import STATE_KEY, ControllerBank
 
 logger = logging.getLogger(__name__)
 

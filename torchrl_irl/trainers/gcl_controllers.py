@@ -5,7 +5,7 @@ optimisation)". Each iteration ``κ`` produces ``C`` time-varying linear-Gaussia
 initial condition, :func:`~torchrl_irl.control.lg_controller.maxent_controller`); :class:`ControllerBank` keeps
 every trajectory sampled from them and their exact log-densities under every past controller set, and hands
 :class:`~torchrl_irl.trainers.gcl.GCLCostUpdate` the background batches with their mixture ``log q`` -- the same
-interface as :class:`~torchrl_irl.objectives.gcl_samples.SampleBank`, so the cost update is unchanged.
+interface as :class:`~torchrl_irl.trainers.gcl_samples.SampleBank`, so the cost update is unchanged.
 
 Note:
     **What q is here.** As for the policy-gradient sampler, the dynamics factors ``p(x_1) Π p(x_{t+1}|x_t, u_t)``
@@ -33,7 +33,7 @@ from torchrl.data.replay_buffers import RandomSampler
 
 from torchrl_irl.control.lg_controller import LinearGaussianController
 from torchrl_irl.data.trajectories import ABSORBING_KEY, MASK_KEY
-from torchrl_irl.objectives.gcl_samples import _PolicyEvaluator, _trajectory_log_prob
+from torchrl_irl.trainers.gcl_samples import trajectory_log_prob
 
 logger = logging.getLogger(__name__)
 
@@ -126,10 +126,10 @@ class ControllerBank:
         self.policy_of = torch.zeros(0, dtype=torch.int64)
         self.terminated = torch.zeros(0, dtype=torch.bool)
         self.demo_table = torch.zeros(self.demos.shape[0], 0, dtype=torch.float64)
-        self._density = _PolicyEvaluator(demo_density, 1e-6) if demo_density is not None else None
+        self._density = demo_density
         self.sample_log_density = torch.zeros(0, dtype=torch.float64)
         self.demo_log_density = (
-            _trajectory_log_prob(self._density, self.demos, None, action_key, 262_144)[0]
+            trajectory_log_prob(self._density, self.demos, action_key=action_key)
             if self._density is not None
             else torch.zeros(0, dtype=torch.float64)
         )
@@ -195,7 +195,7 @@ class ControllerBank:
         term = torch.zeros(n, dtype=torch.bool) if terminated is None else terminated.reshape(n).bool()
         self.terminated = torch.cat([self.terminated, term])
         if self._density is not None:
-            extra = _trajectory_log_prob(self._density, trajectories, None, self.action_key, 262_144)[0]
+            extra = trajectory_log_prob(self._density, trajectories, action_key=self.action_key)
             self.sample_log_density = torch.cat([self.sample_log_density, extra])
 
     def _mixture(self, table: torch.Tensor) -> torch.Tensor:
@@ -208,7 +208,7 @@ class ControllerBank:
         self, sample_index: torch.Tensor, *, num_demos: int, append_demos: bool = True
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """``log z`` of a background batch (see :meth:`SampleBank.background_log_q
-        <torchrl_irl.objectives.gcl_samples.SampleBank.background_log_q>`): ``(log_q_samples, log_q_demos)``."""
+        <torchrl_irl.trainers.gcl_samples.SampleBank.background_log_q>`): ``(log_q_samples, log_q_demos)``."""
         if len(self) == 0:
             raise RuntimeError("ControllerBank.background_log_q: D_samp is empty; extend it first.")
         sample_index = torch.as_tensor(sample_index, dtype=torch.int64)
