@@ -14,7 +14,7 @@ shared loop (:class:`~torchrl_irl.trainers.adversarial.AdversarialTrainer`: coll
 correlation on held-out expert and random episodes → summary.json.
 
 With ``sampler=ilqr`` the sampler is trajectory optimisation (:mod:`torchrl_irl.trainers.gcl_ilqr`): after
-``d̂``, ``D_samp`` is a :class:`~torchrl_irl.objectives.gcl_controllers.ControllerBank` and each iteration plans
+``d̂``, ``D_samp`` is a :class:`~torchrl_irl.trainers.gcl_controllers.ControllerBank` and each iteration plans
 with iLQR on ``c_θ``, samples its linear-Gaussian controllers in the env and takes the same cost steps; the final
 policy is the iLQR controller planned on the learned cost. Checkpoints hold the cost network and its optimiser,
 the bank (every trajectory, controller set and density table), the sampler's warm start and noise generator, the
@@ -42,8 +42,6 @@ from torchrl_irl.envs import NORM_KEY, env_horizon, episode_seed, make_env
 from torchrl_irl.eval import score_from_metadata
 from torchrl_irl.metrics import collect_random_transitions, reward_fn_from_module, reward_recovery
 from torchrl_irl.objectives.gcl import GCLCostLoss
-from torchrl_irl.objectives.gcl_controllers import STATE_KEY, ControllerBank
-from torchrl_irl.objectives.gcl_samples import SampleBank
 from torchrl_irl.rewards.artefact import build_reward_network, reward_network_spec
 from torchrl_irl.rewards.cost import GCL_REWARD_KEY, CostReward
 from torchrl_irl.rewards.transform import LearnedReward
@@ -58,6 +56,7 @@ from torchrl_irl.trainers.adversarial_recipe import (
     set_log_std,
 )
 from torchrl_irl.trainers.gcl import FitFlag, GCLCostUpdate, fit_demo_density
+from torchrl_irl.trainers.gcl_controllers import STATE_KEY, ControllerBank
 from torchrl_irl.trainers.gcl_ilqr import (
     GCLILQRState,
     ILQRSampler,
@@ -71,6 +70,7 @@ from torchrl_irl.trainers.gcl_ilqr import (
     state_from_observation,
     zeros_guess,
 )
+from torchrl_irl.trainers.gcl_samples import SampleBank
 
 logger = logging.getLogger("recipes.gcl")
 
