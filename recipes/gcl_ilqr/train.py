@@ -128,12 +128,12 @@ from torchrl_irl.envs import NORM_KEY, env_horizon, episode_seed, make_env
 from torchrl_irl.eval import score_from_metadata
 from torchrl_irl.networks import make_actor
 from torchrl_irl.objectives.gcl import GCLCostLoss
-from torchrl_irl.objectives.gcl_controllers import STATE_KEY, ControllerBank
 from torchrl_irl.rewards.artefact import build_reward_network, reward_network_spec
 from torchrl_irl.trainers import GeneratorState, RunContext, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.adversarial_recipe import prepare_demos, reward_model_action_args
 from torchrl_irl.trainers.base import TrainerHooks
 from torchrl_irl.trainers.gcl import GCLCostUpdate, fit_demo_density
+from torchrl_irl.trainers.gcl_controllers import STATE_KEY, ControllerBank
 from torchrl_irl.trainers.gcl_ilqr import (
     GCLILQRTrainer,
     ILQRSampler,
