@@ -27,6 +27,9 @@ from pathlib import Path
 from _common import RESULTS, ROOT, commit, machine, stamp, write_result
 from omegaconf import OmegaConf
 
+from torchrl_irl.config import RENAMED, flat_config
+from torchrl_irl.config.render import load_config_class, typed_recipes
+
 #: recipe -> (summary key of its headline number, what it is, higher is better)
 METRICS = {
     "gail": ("normalized_score", "expert-normalised score", True),
@@ -77,7 +80,7 @@ def result_config(recipe: str) -> dict:
     (:data:`UNREAD_UNDER`: ``recipes/dac``'s AIRL options under its default ``discriminator: gail``, the DAC it
     always was).
     """
-    cfg = OmegaConf.to_container(OmegaConf.load(ROOT / "recipes" / recipe / "config.yaml"), resolve=True)
+    cfg = recipe_defaults(recipe)
     out = {k: v for k, v in cfg.items() if k not in NON_RESULT_KEYS}
     for (key, value), unread in UNREAD_UNDER.get(recipe, {}).items():
         if out.get(key) == value:
@@ -87,8 +90,19 @@ def result_config(recipe: str) -> dict:
     return out
 
 
+def recipe_defaults(recipe: str) -> dict:
+    """``{command-line name: default}`` of a recipe: a typed recipe's ``Config`` (its grouped ``config.yaml`` is
+    rendered from it), else its flat ``config.yaml``."""
+    train = ROOT / "recipes" / recipe / "train.py"
+    if train in typed_recipes(ROOT / "recipes"):
+        return flat_config(load_config_class(train)())
+    return OmegaConf.to_container(OmegaConf.load(train.with_name("config.yaml")), resolve=True)
+
+
 def config_changes(measured: dict, now: dict) -> list[str]:
-    """The keys whose value differs between a row's config and today's (a new key set to an OFF default is not)."""
+    """The keys whose value differs between a row's config and today's (a new key set to an OFF default is not;
+    a key renamed since, :data:`torchrl_irl.config.RENAMED`, is compared under its new name)."""
+    measured = {RENAMED.get(k, k) if RENAMED.get(k) in now else k: v for k, v in measured.items()}
     changed = [k for k in sorted(set(measured) | set(now)) if k in measured and now.get(k) != measured[k]]
     changed += [k for k in sorted(set(now) - set(measured)) if now[k] not in OFF]
     return changed
@@ -96,7 +110,7 @@ def config_changes(measured: dict, now: dict) -> list[str]:
 
 def default_command(recipe: str, seed: int) -> list[str]:
     args = [f"seed={seed}"]
-    if "progress" in OmegaConf.load(ROOT / "recipes" / recipe / "config.yaml"):
+    if "progress" in recipe_defaults(recipe):
         args.append("progress=false")
     return args
 
