@@ -78,3 +78,14 @@ def test_gps_budget_is_num_iterations_at_least_one(recipe, tmp_path):
     with pytest.raises(ConfigError, match=r"num_iterations: expected int, in \[1, inf\)"):
         recipe("gps").main(["num_iterations=0", f"log_dir={tmp_path}"])
     assert not any(tmp_path.iterdir())
+
+
+def test_gps_evaluates_the_policy_on_multiples_of_eval_interval(recipe, tmp_path):
+    """eval_interval=2 over 3 iterations: one evaluation, after iteration 2, in that iteration's diagnostics;
+    eval_interval=0: none during training (the final evaluation is the recipe's)."""
+    summary = recipe("gps").main([*TINY, "num_iterations=3", "eval_interval=2", f"log_dir={tmp_path / 'a'}"])
+    assert ["eval_return" in h for h in summary["history"]] == [False, True, False]
+    scalars = read_scalars(tmp_path / "a" / "gps_Pendulum-v1_seed0")
+    assert [step for step, _ in scalars["eval/return"]] == [2]
+    summary = recipe("gps").main([*TINY, "num_iterations=1", "eval_interval=0", f"log_dir={tmp_path / 'b'}"])
+    assert not any("eval_return" in h for h in summary["history"]) and summary["iterations"] == 1
