@@ -10,7 +10,7 @@ Each ``recipes/<algo>/train.py`` starts with::
 which imports only OmegaConf and YAML (and gymnasium's registry for an ``env=`` override), so ``--help`` and a
 bad override (``total_frames=abc``, ``resume=maybe``, an env id gymnasium does not know) get their answer in
 about a second rather than after torch and TorchRL load. Errors print one line and exit 2; ``--debug`` shows
-the traceback instead. :func:`torchrl_irl.trainers.common.run_cli` does the same for errors found later.
+the traceback instead. :func:`torchrl_irl.trainers.exits.run_cli` does the same for errors found later.
 """
 
 from __future__ import annotations

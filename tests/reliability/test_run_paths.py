@@ -21,7 +21,8 @@ from omegaconf import OmegaConf
 
 from tests.reliability.conftest import GAIL_TINY
 from torchrl_irl.trainers import rundir
-from torchrl_irl.trainers.common import EXIT_WORKER, EXIT_WRITE, RunContext, release_runs, run_cli
+from torchrl_irl.trainers.common import EXIT_WORKER, EXIT_WRITE, RunContext, release_runs
+from torchrl_irl.trainers.exits import run_cli
 from torchrl_irl.trainers.rundir import RUN_MARKER, RunDirError, intact_checkpoints, verify_checkpoint
 
 ROOT = Path(__file__).resolve().parents[2]

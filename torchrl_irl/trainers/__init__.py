@@ -7,11 +7,11 @@ from torchrl_irl.trainers.common import (
     RunDirError,
     load_config,
     release_runs,
-    run_cli,
     seed_everything,
     write_summary,
 )
 from torchrl_irl.trainers.dac import DACTrainer, StopAtScore
+from torchrl_irl.trainers.exits import run_cli
 from torchrl_irl.trainers.gcl_ilqr import GCLILQRTrainer
 from torchrl_irl.trainers.gps import GPSTrainer
 

@@ -42,6 +42,7 @@ from tensordict import TensorDictBase
 from torch import nn
 
 from torchrl_irl.trainers.backprop import FlatGrads, FusedAdamStep
+from torchrl_irl.trainers.dac_data import AbsorbingQNet
 
 __all__ = ["SAC_CHECKED_VERSIONS", "WrittenOutSAC"]
 
@@ -165,8 +166,6 @@ class WrittenOutSAC:
 
     @staticmethod
     def _q_structure(module: nn.Module) -> tuple[str, nn.Module, bool]:
-        from torchrl_irl.trainers.dac_data import AbsorbingQNet
-
         if isinstance(module, AbsorbingQNet):
             return "module.mlp.", module.mlp, True
         return "module.", module, False

@@ -23,7 +23,6 @@ import logging
 import os
 import pickle
 import random
-import re
 import shlex
 import shutil
 import signal
@@ -32,7 +31,7 @@ import tempfile
 import threading
 import time
 import weakref
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +40,6 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torchrl.checkpoint import Checkpoint, CheckpointError, GlobalRNGState, RunCheckpointer
 
-from torchrl_irl.cli import fail
 from torchrl_irl.config import flat_config
 from torchrl_irl.config_schema import ConfigError, ConfigSchema
 from torchrl_irl.integrity import IntegrityError
@@ -73,10 +71,11 @@ __all__ = [
     "RunContext",
     "RunDirError",
     "cfg_get",
+    "last_checkpoint",
+    "os_error_reason",
     "resume_command",
     "load_config",
     "release_runs",
-    "run_cli",
     "seed_everything",
     "write_summary",
 ]
@@ -544,10 +543,10 @@ class _StoppableCheckpointer(RunCheckpointer):
 #: 2 a user error (bad override, unusable run directory, refused file), 3 the run could not write (disk full,
 #: quota, read-only or unwritable directory), 4 a collector worker process died. 3 and 4 leave the last checkpoint
 #: intact and print how to resume.
+
+
 EXIT_WRITE = 3
 EXIT_WORKER = 4
-_WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG})
-_WORKER_DIED = "At least one process failed"  # TorchRL's message when a collector worker process is gone
 
 
 class CheckpointWriteError(RuntimeError):
@@ -557,10 +556,10 @@ class CheckpointWriteError(RuntimeError):
     def __init__(self, err: OSError, step: int, previous: Path | None) -> None:
         self.err, self.step, self.previous = err, step, previous
         where = f"; the last checkpoint {previous} is intact" if previous else "; no earlier checkpoint exists"
-        super().__init__(f"writing the checkpoint at step {step} failed: {_os_reason(err)}{where}")
+        super().__init__(f"writing the checkpoint at step {step} failed: {os_error_reason(err)}{where}")
 
 
-def _os_reason(err: OSError) -> str:
+def os_error_reason(err: OSError) -> str:
     code = errno.errorcode.get(err.errno, "") if err.errno else ""
     what = "disk full" if err.errno in (errno.ENOSPC, errno.EDQUOT) else (err.strerror or str(err))
     return f"{what} ({code}{', ' if code and err.filename else ''}{err.filename or ''})"
@@ -572,85 +571,10 @@ def resume_command(argv: Sequence[str]) -> str:
     return " ".join(["python", *(shlex.quote(a) for a in kept), "resume=true"])
 
 
-def _last_checkpoint() -> Path | None:
+def last_checkpoint() -> Path | None:
+    """The newest checkpoint of the newest live run of this process (``None`` if it saved none)."""
     for ref in reversed(_ACTIVE):
         run = ref()
         if run is not None and run._checkpointer is not None and run._checkpointer.rotation is not None:
             return run._checkpointer.rotation.latest()
     return None
-
-
-def _write_error(err: BaseException) -> OSError | None:
-    """The ``OSError`` behind ``err`` when it is the machine refusing a write (disk full, read-only, no access)."""
-    while err is not None:
-        if isinstance(err, CheckpointWriteError):
-            return err.err
-        if isinstance(err, OSError) and err.errno in _WRITE_ERRNOS:
-            return err
-        err = err.__cause__
-    return None
-
-
-def _dead_worker(err: BaseException) -> str | None:
-    """Which collector worker died, when ``err`` comes from TorchRL's check on its worker processes (it raises
-    ``RuntimeError`` naming the worker, or ``ValueError`` from ``Process.close`` while stopping the others)."""
-    which = re.search(r"worker \d+ \(exit code -?\d+\)", str(err)) if _WORKER_DIED in str(err) else None
-    if which:
-        return which.group(0)
-    tb = err.__traceback__
-    while tb is not None:
-        if tb.tb_frame.f_code.co_name == "_check_for_faulty_process":
-            return str(tb.tb_frame.f_locals.get("failed") or "a worker exited")
-        tb = tb.tb_next
-    return None
-
-
-def _exit_line(message: str, code: int, *, debug: bool, err: BaseException) -> None:
-    if debug:
-        raise err
-    sys.stderr.write(f"error: {message}\n(add --debug for the traceback; exit code {code})\n")
-    raise SystemExit(code)
-
-
-def run_cli(main: Callable[[list[str]], Any], argv: Sequence[str] | None = None) -> None:
-    """Run a recipe's ``main`` as a command: every failure the user can act on ends in one line and a stated exit
-    code (``--debug``: the traceback instead).
-
-    * 2: a user error (bad override, unusable run directory, a refused file); a run directory created by a run that
-      failed before its first checkpoint is removed;
-    * 3: a write failed (disk full, quota, read-only or unwritable directory), at start or while checkpointing;
-    * 4: a collector worker process died;
-    * 0: a graceful stop (SIGTERM/SIGINT) after its checkpoint; the line saying how to resume is logged.
-
-    3 and 4 name the cause, the last intact checkpoint (TorchRL publishes a checkpoint with a rename, so an
-    interrupted write leaves the previous one as it was) and the command that resumes.
-    """
-    argv = list(sys.argv[1:] if argv is None else argv)
-    debug = "--debug" in argv
-    argv = [a for a in argv if a != "--debug"]
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    command = resume_command([sys.argv[0], *argv])
-    try:
-        main(argv)
-    except GracefulStop:
-        release_runs()
-        raise
-    except (ValueError, FileNotFoundError, RunDirError, CheckpointWriteError, OSError, RuntimeError) as err:
-        io_error = _write_error(err)
-        worker = _dead_worker(err)
-        if io_error is None and worker is None and not isinstance(err, (ValueError, FileNotFoundError, RunDirError)):
-            raise
-        last = _last_checkpoint()
-        release_runs(failed=True)
-        if io_error is None and worker is None:
-            fail(err, debug=debug)
-        where = f"the last checkpoint {last} is intact" if last else ""
-        if worker:
-            cause, code = f"a collector worker process died ({worker})", EXIT_WORKER
-        elif isinstance(err, CheckpointWriteError):
-            cause, where, code = str(err), "", EXIT_WRITE
-        else:
-            cause, code = f"a write failed: {_os_reason(io_error)}", EXIT_WRITE
-        fix = "Free space or fix the directory, then resume" if code == EXIT_WRITE else "Resume"
-        message = f"{'; '.join(p for p in (cause, where) if p)}. {fix} with: {command}"
-        _exit_line(message, code, debug=debug, err=err)
