@@ -2,188 +2,215 @@
 
     python recipes/expert/train.py env=HalfCheetah-v5 total_frames=100000
 
-Writes ``<export_dir>/<env-id>/`` with the policy weights, 25+ deterministic demonstration episodes (TED
-memmap) and ``metadata.json`` (returns, versions, seed, frames, command, wall time). ``export_dir`` defaults to
-the root every recipe reads (:func:`~torchrl_irl.data.assets_dir`: ``$TORCHRL_IRL_ASSETS``, else the package's
-``assets/experts``), whatever the working directory; the root is logged at the end and kept in summary.json. Resumable: rerun with
-``resume=true`` and it continues from the newest checkpoint (replay buffer, optimisers, RNG included).
+Writes ``<export_dir>/<env-id>/``: the weights, deterministic demonstrations (TED memmap), ``metadata.json``;
+``export_dir`` defaults to the root every recipe reads ($TORCHRL_IRL_ASSETS, else the package's assets/experts).
+Resumable: rerun with ``resume=true`` (replay buffer, optimisers, RNG included).
+
+Reads top to bottom: config → env → actor and critics → SAC (or PPO) loss, optimiser, replay → checkpoint restore →
+collector and trainer → export (or a final evaluation) → summary.json.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from typing import Literal
+
+from torchrl_irl.config import EnvConfig, RunConfig, group, option
+
+
+@dataclass
+class AgentConfig:
+    """Which algorithm, and the networks and discount both share."""
+
+    algo: Literal["auto", "sac", "ppo"] = option("auto", "auto: sac for continuous actions, ppo for discrete")
+    hidden_sizes: list[int] = option([256, 256], "actor and critic MLP widths")
+    gamma: float = option(0.99, "discount")
+
+
+@dataclass
+class ExpertCollectorConfig:
+    """TorchRL's Collector on one env (random exploration); the run's frame budget."""
+
+    total_frames: int = option(20000, "env steps of the whole run")
+    frames_per_batch: int = option(1000, "SAC: env steps per collected batch")
+
+
+@dataclass
+class SACConfig:
+    """TorchRL's SACLoss (two Q-nets, learned temperature) on a uniform replay (continuous actions)."""
+
+    init_random_frames: int = option(5000, "uniformly random actions before the first update")
+    utd_ratio: float = option(1.0, "gradient steps per collected frame")
+    batch_size: int = option(256, "replay rows per gradient step")
+    buffer_size: int = option(300000, "replay capacity (checkpoints store the whole capacity: keep it near the budget)")
+    lr: float = option(3.0e-4, "Adam step size")
+    tau: float = option(0.005, "target-network soft update")
+
+
+@dataclass
+class ExpertPPOConfig:
+    """TorchRL's ClipPPOLoss with GAE (discrete actions)."""
+
+    frames_per_batch: int = option(2048, "env steps per batch", alias="ppo_frames_per_batch")
+    epochs: int = option(10, "passes over each batch", alias="ppo_epochs")
+    minibatch_size: int = option(64, "rows per gradient step", alias="ppo_minibatch_size")
+    lr: float = option(3.0e-4, "Adam step size", alias="ppo_lr")
+    entropy_coeff: float = option(0.0, "entropy bonus", alias="ppo_entropy_coeff")
+    gae_lambda: float = option(0.95, "GAE lambda")
+    clip_epsilon: float = option(0.2, "ratio clip")
+
+
+@dataclass
+class ExpertEvalConfig:
+    """Deterministic evaluation on the env's reward (3 episodes during training)."""
+
+    interval: int = option(10000, "env steps between evaluations", alias="eval_interval")
+    episodes: int = option(10, "episodes of the export's (or the final) evaluation", alias="eval_episodes")
+
+
+@dataclass
+class ExportConfig:
+    """The exported expert: weights, demonstrations, metadata.json."""
+
+    enabled: bool = option(True, "export the expert at the end (false: evaluate it instead)", alias="export")
+    export_dir: str | None = option(None, "null: where every recipe looks ($TORCHRL_IRL_ASSETS, else assets/experts)")
+    num_demo_episodes: int = option(25, "deterministic demonstration episodes written")
+
+
+@dataclass
+class Config:
+    env: EnvConfig = group(EnvConfig, id="Pendulum-v1")
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    collector: ExpertCollectorConfig = field(default_factory=ExpertCollectorConfig)
+    sac: SACConfig = field(default_factory=SACConfig)
+    ppo: ExpertPPOConfig = field(default_factory=ExpertPPOConfig)
+    eval: ExpertEvalConfig = field(default_factory=ExpertEvalConfig)
+    export: ExportConfig = field(default_factory=ExportConfig)
+    run: RunConfig = group(RunConfig, checkpoint_interval=10000)
+
+
 if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
     from torchrl_irl.cli import preflight
 
-    preflight(__file__)
+    preflight(Config, prog="python recipes/expert/train.py")
 
 import copy
 import logging
+from functools import partial
 from pathlib import Path
 
 import torch
-from tensordict.nn import InteractionType
-from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.envs import ExplorationType, set_exploration_type
 from torchrl.objectives import ClipPPOLoss, SACLoss, SoftUpdate
 from torchrl.objectives.value import GAE
-from tqdm import tqdm
 
+from torchrl_irl.config import load
 from torchrl_irl.data.experts import assets_dir, expert_dir, export_expert
 from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.envs import make_env
 from torchrl_irl.eval import evaluate
 from torchrl_irl.networks import is_discrete, make_actor, make_qvalue, make_value
-from torchrl_irl.trainers import RunContext, load_config, run_cli, seed_everything
+from torchrl_irl.trainers import RunContext, run_cli, seed_everything, write_summary
+from torchrl_irl.trainers.base import TrainerHooks
+from torchrl_irl.trainers.expert import PPOTrainer, SACStep, SACTrainer, make_rollout_collector
 
 logger = logging.getLogger("recipes.expert")
 
 
-def main(argv: list[str]) -> dict:
-    cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
-    device = resolve_device(cfg.device)  # the learner's; the envs step on the CPU
-    torch.set_num_threads(cfg.num_threads)
-    seed_everything(cfg.seed)
-    env = make_env(cfg.env, seed=cfg.seed)
-    eval_env = make_env(cfg.env, seed=cfg.seed + 10_000)
+def main(argv: list[str] | None = None) -> dict:
+    # -- config, env, networks ----------------------------------------------------------------------------------
+    argv = list(argv or [])
+    cfg = load(Config, argv)
+    device = resolve_device(cfg.run.device)  # the learner's; the envs step on the CPU
+    torch.set_num_threads(cfg.run.num_threads)
+    seed_everything(cfg.env.seed)
+    env = make_env(cfg.env.id, seed=cfg.env.seed)
+    eval_env = make_env(cfg.env.id, seed=cfg.env.seed + 10_000)
     obs_dim = env.observation_spec["observation"].shape[-1]
-    algo = cfg.algo if cfg.algo != "auto" else ("ppo" if is_discrete(env.action_spec) else "sac")
+    algo = cfg.agent.algo if cfg.agent.algo != "auto" else ("ppo" if is_discrete(env.action_spec) else "sac")
     run = RunContext(cfg, f"expert-{algo}")
-    hidden = tuple(cfg.hidden_sizes)
-    actor_kwargs = {"hidden_sizes": hidden}
-    actor = make_actor(env.action_spec, obs_dim, **actor_kwargs)
-    progress = {"frames": 0, "updates": 0, "wall_time_s": 0.0}
+    hidden = tuple(cfg.agent.hidden_sizes)
+    actor = make_actor(env.action_spec, obs_dim, hidden_sizes=hidden)
+    make_critic = partial(make_qvalue, env.action_spec) if algo == "sac" else make_value  # Q(s, a) or V(s)
+    critic = make_critic(obs_dim, hidden_sizes=hidden)
+    with torch.no_grad():  # lazy layers take their shapes from one reset
+        td = env.reset()
+        actor(td)
+        critic(td)
+    actor, critic = to_device(actor, device), to_device(critic, device)
 
+    # -- loss, optimiser, replay (SAC) or advantage (PPO), collector, trainer --------------------------------------
+    def evaluate_now() -> dict[str, float]:  # 3 deterministic episodes on the env's reward
+        return {"eval/return": evaluate(actor, eval_env, num_episodes=3).mean_return}
+
+    hooks = TrainerHooks(evaluate=evaluate_now, eval_interval=cfg.eval.interval, log=run.log, progress=cfg.run.progress)
+    total = cfg.collector.total_frames
+    collector = partial(make_rollout_collector, env, actor, device=device)  # built at train() for the frames to go
     if algo == "sac":
-        qvalue = make_qvalue(env.action_spec, obs_dim, hidden_sizes=hidden)
-        with torch.no_grad():
-            td = env.reset()
-            actor(td)
-            qvalue(td)
-        actor, qvalue = to_device(actor, device), to_device(qvalue, device)
-        loss = SACLoss(actor, qvalue, num_qvalue_nets=2, loss_function="l2", action_spec=env.action_spec)
-        loss.make_value_estimator(gamma=cfg.gamma)
+        s = cfg.sac
+        loss = SACLoss(actor, critic, num_qvalue_nets=2, loss_function="l2", action_spec=env.action_spec)
+        loss.make_value_estimator(gamma=cfg.agent.gamma)
         loss = to_device(loss, device)
-        target = SoftUpdate(loss, tau=cfg.tau)
-        optim = torch.optim.Adam(loss.parameters(), lr=cfg.lr)
-        buffer = ReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size, device=device), batch_size=cfg.batch_size)
-        components = {"loss": loss, "optim": optim, "replay_buffer": buffer, "progress": progress}
+        optim = torch.optim.Adam(loss.parameters(), lr=s.lr)
+        buffer = ReplayBuffer(storage=LazyTensorStorage(s.buffer_size, device=device), batch_size=s.batch_size)
+        collect = partial(collector, frames_per_batch=cfg.collector.frames_per_batch)
+        sac_step = SACStep(loss, optim, SoftUpdate(loss, tau=s.tau))
+        trainer = SACTrainer(
+            collect, buffer, sac_step, total_frames=total,
+            init_random_frames=s.init_random_frames, utd_ratio=s.utd_ratio, hooks=hooks,
+        )  # fmt: skip
+        parts = {"replay_buffer": buffer}
     else:
-        critic = make_value(obs_dim, hidden_sizes=hidden)
-        with torch.no_grad():
-            td = env.reset()
-            actor(td)
-            critic(td)
-        actor, critic = to_device(actor, device), to_device(critic, device)
-        loss = ClipPPOLoss(
-            actor, critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.ppo_entropy_coeff, normalize_advantage=True
+        p = cfg.ppo
+        ppo = ClipPPOLoss(
+            actor, critic, clip_epsilon=p.clip_epsilon, entropy_coeff=p.entropy_coeff, normalize_advantage=True
         )
-        loss = to_device(loss, device)
-        gae = to_device(GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False), device)
-        optim = torch.optim.Adam(loss.parameters(), lr=cfg.ppo_lr)
-        components = {"loss": loss, "optim": optim, "progress": progress}
-    ckpt = run.checkpointer(cfg.checkpoint_interval, **components)
-    wall_before = progress.get("wall_time_s", 0.0)  # accumulated over resumed runs
-    remaining = cfg.total_frames - progress["frames"]
-    pbar = tqdm(total=cfg.total_frames, initial=progress["frames"], desc=f"{algo} {cfg.env}")
-    if remaining > 0:
-        fpb = cfg.frames_per_batch if algo == "sac" else cfg.ppo_frames_per_batch
-        collector = Collector(
-            env,
-            actor,
-            frames_per_batch=fpb,
-            total_frames=remaining,
-            init_random_frames=max(0, cfg.init_random_frames - progress["frames"]) if algo == "sac" else None,
-            exploration_type=InteractionType.RANDOM,
-            auto_register_policy_transforms=False,
-            # off the CPU: the policy and the stored batch on the learner's device, the env on the CPU
-            **(
-                {} if device.type == "cpu" else {"policy_device": device, "env_device": "cpu", "storing_device": device}
-            ),
-        )
-        next_eval = (progress["frames"] // cfg.eval_interval + 1) * cfg.eval_interval
-        for batch in collector:
-            n = batch.numel()
-            progress["frames"] += n
-            pbar.update(n)
-            metrics = {}
-            done_mask = batch["next", "done"].squeeze(-1)
-            if done_mask.any():
-                metrics["train/episode_return"] = batch["next", "episode_reward"][done_mask].mean().item()
-            if algo == "sac":
-                buffer.extend(batch.reshape(-1))
-                if progress["frames"] >= cfg.init_random_frames:
-                    for _ in range(int(n * cfg.utd_ratio)):
-                        out = loss(buffer.sample())
-                        total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
-                        optim.zero_grad(set_to_none=True)
-                        total.backward()
-                        optim.step()
-                        target.step()
-                        progress["updates"] += 1
-                    metrics.update({k: out[k].item() for k in ("loss_actor", "loss_qvalue", "alpha", "entropy")})
-            else:
-                for _ in range(cfg.ppo_epochs):
-                    with torch.no_grad():
-                        gae(batch)
-                    flat = batch.reshape(-1)
-                    for idx in torch.randperm(flat.numel()).split(cfg.ppo_minibatch_size):
-                        out = loss(flat[idx])
-                        total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
-                        optim.zero_grad(set_to_none=True)
-                        total.backward()
-                        torch.nn.utils.clip_grad_norm_(loss.parameters(), 0.5)
-                        optim.step()
-                        progress["updates"] += 1
-                collector.update_policy_weights_()
-            if progress["frames"] >= next_eval:
-                next_eval += cfg.eval_interval
-                res = evaluate(actor, eval_env, num_episodes=3)
-                metrics["eval/return"] = res.mean_return
-                pbar.set_postfix(eval=f"{res.mean_return:.0f}")
-                logger.info("frames=%d eval return %.1f", progress["frames"], res.mean_return)
-            run.log(metrics, step=progress["frames"])
-            progress["wall_time_s"] = wall_before + run.elapsed()
-            ckpt.save(progress["frames"])
-        collector.shutdown()
-    pbar.close()
-    progress["wall_time_s"] = wall_before + run.elapsed()
+        loss = to_device(ppo, device)
+        gae = to_device(GAE(gamma=cfg.agent.gamma, lmbda=p.gae_lambda, value_network=critic, average_gae=False), device)
+        optim = torch.optim.Adam(loss.parameters(), lr=p.lr)
+        collect = partial(collector, frames_per_batch=p.frames_per_batch)
+        trainer = PPOTrainer(
+            collect, loss, optim, gae, total_frames=total, epochs=p.epochs, minibatch_size=p.minibatch_size,
+            hooks=hooks,
+        )  # fmt: skip
+        parts = {}
+    # the components every expert checkpoint has had (resume=true restores them in place; `rng` is added)
+    ckpt = run.checkpointer(cfg.run.checkpoint_interval, loss=loss, optim=optim, **parts, progress=trainer.progress)
+    hooks.checkpoint = ckpt.save
+    progress = trainer.progress  # frames, updates, wall_time_s
+    trainer.train()
     ckpt.save(progress["frames"], force=True)
-    summary = {"env": cfg.env, "algo": algo, "frames": progress["frames"], "wall_time_s": progress["wall_time_s"]}
-    if cfg.export:
+
+    # -- export (weights, demos, metadata) or a final evaluation; summary.json -----------------------------------
+    summary = {"env": cfg.env.id, "algo": algo, "frames": progress["frames"], "wall_time_s": progress["wall_time_s"]}
+    if cfg.export.enabled:
         # the root the recipes read unless told otherwise (demo_root=): never a path relative to the working dir
-        export_root = Path(cfg.export_dir) if cfg.export_dir else assets_dir()
+        export_root = Path(cfg.export.export_dir) if cfg.export.export_dir else assets_dir()
         meta = export_expert(
-            cfg.env,
+            cfg.env.id,
             actor if device.type == "cpu" else copy.deepcopy(actor).to("cpu"),  # CPU weights, CPU demo rollouts
             arch={"hidden_sizes": list(hidden), "in_key": "observation"},
             export_dir=export_root,
-            seed=cfg.seed,
+            seed=cfg.env.seed,
             frames=progress["frames"],
             wall_time_s=progress["wall_time_s"],
             # the command that reproduces the run: where it logged and whether it was resumed do not matter
             command="python recipes/expert/train.py "
             + " ".join(a for a in argv if not a.startswith(("resume=", "log_dir=", "checkpoint_dir="))),
             algo=algo,
-            eval_episodes=cfg.eval_episodes,
-            num_demo_episodes=cfg.num_demo_episodes,
+            eval_episodes=cfg.eval.episodes,
+            num_demo_episodes=cfg.export.num_demo_episodes,
         )
-        summary.update(
-            {
-                "expert_return_mean": meta["expert_return_mean"],
-                "random_return_mean": meta["random_return_mean"],
-                "export_root": str(export_root.resolve()),
-            }
-        )
+        summary.update({k: meta[k] for k in ("expert_return_mean", "random_return_mean")})
+        summary["export_root"] = str(export_root.resolve())
         hint = "" if export_root.resolve() == assets_dir().resolve() else f" (pass demo_root={export_root.resolve()})"
         logger.info(
-            "expert for %s exported to %s: the recipes read it%s", cfg.env, expert_dir(cfg.env, export_root), hint
+            "expert for %s exported to %s: the recipes read it%s", cfg.env.id, expert_dir(cfg.env.id, export_root), hint
         )
     else:
         with set_exploration_type(ExplorationType.DETERMINISTIC):
-            summary["eval_return"] = evaluate(actor, eval_env, num_episodes=cfg.eval_episodes).mean_return
-    from torchrl_irl.trainers import write_summary
-
+            summary["eval_return"] = evaluate(actor, eval_env, num_episodes=cfg.eval.episodes).mean_return
     write_summary(run.run_dir, summary)
     run.close()
     logger.info("summary: %s", summary)

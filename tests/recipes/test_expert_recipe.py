@@ -6,7 +6,7 @@ import pytest
 import torch
 from torchrl.envs import ExplorationType, set_exploration_type
 
-from tests.recipes.conftest import tb_event_files
+from tests.recipes.conftest import read_scalars, tb_event_files
 from torchrl_irl.data import load_expert, load_expert_demos, load_metadata
 from torchrl_irl.envs import make_env
 
@@ -111,3 +111,57 @@ def test_expert_exports_where_the_recipes_look(recipe, tmp_path, monkeypatch):
     bc = [a for a in BC_TINY if not a.startswith("num_demos=")]
     out = recipe("bc").main([*bc, "num_demos=2", "val_fraction=0.5", "num_steps=50", f"log_dir={tmp_path}"])
     assert out["expert_return_mean"] == summary["expert_return_mean"]
+
+
+#: The last commit with the expert recipe's loop written inline (its checkpoints must resume with the trainers).
+INLINE_RECIPE_COMMIT = "bbc48cd95004b84e0c61330e29c19f5ecf1ed010"
+
+
+def _recipe_at(commit: str, directory):
+    """``recipes/expert/{train.py,config.yaml}`` as they were at ``commit``, imported from ``directory``."""
+    import importlib.util
+    import shutil
+    import subprocess
+    import sys
+
+    from tests.recipes.conftest import ROOT
+
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("needs a git checkout of the repository (reads the recipe of an earlier commit)")
+    directory.mkdir(parents=True)
+    for name in ("train.py", "config.yaml"):
+        text = subprocess.run(
+            ["git", "-C", str(ROOT), "show", f"{commit}:recipes/expert/{name}"], check=True, capture_output=True
+        ).stdout
+        (directory / name).write_bytes(text)
+    spec = importlib.util.spec_from_file_location("recipe_expert_inline", directory / "train.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_checkpoint_of_the_inline_recipe_resumes_with_the_trainer(recipe, tmp_path, monkeypatch):
+    """A run checkpointed by the recipe before SACTrainer existed resumes with it: every component restored."""
+    old = _recipe_at(INLINE_RECIPE_COMMIT, tmp_path / "old_recipe")
+    args = ["env=Pendulum-v1", f"log_dir={tmp_path}", "export=false", *TINY]
+    assert old.main([*args, "total_frames=300"])["frames"] == 300  # 200 SAC updates (from 200 frames on)
+
+    mod = recipe("expert")
+    seen = {}
+
+    class Recording(mod.SACTrainer):
+        def train(self):
+            seen["progress"] = dict(self.progress)
+            seen["replay"] = len(self.replay_buffer)
+            seen["optim_state"] = len(self.sac_step.optimizer.state)
+            return super().train()
+
+    monkeypatch.setattr(mod, "SACTrainer", Recording)
+    summary = mod.main([*args, "total_frames=500", "resume=true"])
+    assert seen["progress"]["frames"] == 300 and seen["progress"]["updates"] == 200
+    assert seen["progress"]["wall_time_s"] > 0
+    assert seen["replay"] == 300 and seen["optim_state"] > 0  # the replay and Adam's moments came back
+    assert summary["frames"] == 500 and summary["wall_time_s"] > seen["progress"]["wall_time_s"]
+    scalars = read_scalars(tmp_path / "expert-sac_Pendulum-v1_seed0")
+    assert sorted({s for s, _ in scalars["loss_actor"]}) == [200, 300, 400, 500]  # 2 batches old, 2 new

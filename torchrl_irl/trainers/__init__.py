@@ -11,12 +11,16 @@ from torchrl_irl.trainers.common import (
     seed_everything,
     write_summary,
 )
+from torchrl_irl.trainers.expert import PPOTrainer, SACStep, SACTrainer
 
 __all__ = [
     "GeneratorState",
     "GracefulStop",
+    "PPOTrainer",
     "RunContext",
     "RunDirError",
+    "SACStep",
+    "SACTrainer",
     "load_config",
     "release_runs",
     "run_cli",
