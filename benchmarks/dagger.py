@@ -234,7 +234,7 @@ def main() -> None:
                         f"num_steps_initial={args.num_steps_initial}",
                         f"num_steps_per_round={args.num_steps_per_round}",
                         f"beta_schedule={args.beta_schedule}",
-                        f"val_episodes={args.val_episodes}",
+                        f"eval_episodes={args.val_episodes}",
                         f"final_eval_episodes={args.final_eval_episodes}",
                         f"num_threads={args.num_threads}",
                     ],

@@ -3,369 +3,237 @@
     python recipes/dagger/train.py env=Pendulum-v1 num_demos=1 num_rounds=5 frames_per_round=1000
 
 Ross, Gordon & Bagnell (2011), arXiv:1011.0686, Algorithm 3.1, as TorchRL parts: ``MixturePolicy`` acts in a
-``Collector`` whose ``postproc`` is ``ExpertRelabel`` (one expert call per batch), ``AggregatedDataset`` keeps
-D = D_0 ∪ D_1 ∪ ... with each row's round, ``BehaviorCloningLoss`` retrains on D, every round's policy is kept
-and the best on validation is returned. Round 0 is plain BC on the same demos: the baseline, evaluated on
-the same final episodes (``bc_*`` in summary.json).
+``Collector`` whose ``postproc`` is ``ExpertRelabel``, ``AggregatedDataset`` keeps D = D_0 ∪ D_1 ∪ ..., BC retrains
+on D, the best round on validation is returned. Round 0 is plain BC on the same demos (``bc_*`` in summary.json).
 
-Reads top to bottom: config → task (env, expert, demos, normaliser) → learner + loss → DAgger parts →
-checkpointer → rounds (logged per round) → final evaluation → summary.json.
+Reads top to bottom: config → task (expert, demos, normaliser, envs) → learner + loss → DAgger parts → trainer
+(rounds, checkpoints) → final evaluation → summary.json.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from typing import Literal
+
+from torchrl_irl.config import EnvConfig, RunConfig, group, option
+
+
+@dataclass
+class DAggerDataConfig:
+    """The initial expert episodes D_0 (round 0 = BC on them)."""
+
+    num_demos: int = option(1, "initial expert episodes")
+    demo_root: str | None = option(None, "directory of experts (null: $TORCHRL_IRL_ASSETS, else the shipped ones)")
+    demo_path: str | None = option(None, "your own demo directory (docs: your own demonstrations); overrides the root")
+
+
+@dataclass
+class DAggerCollectorConfig:
+    """How each round's rollouts are collected (the shared collector names; DAgger takes torchrl | multisync)."""
+
+    kind: Literal["torchrl", "multisync"] = option(
+        "torchrl", "torchrl: TorchRL's Collector in this process | multisync: num_workers processes", alias="collector"
+    )
+    num_envs: int = option(1, "vectorised envs (PointMassNav-v0 only; gymnasium envs: 1)")
+    num_workers: int | None = option(None, "multisync: worker processes (null: 1; PointMassNav-v0: num_envs split)")
+    frames_per_round: int = option(1000, "env steps sampled with π_i and labelled by the expert, per round")
+    frames_per_batch: int | None = option(None, "collector batch (one expert call each); null: one batch per round")
+    total_frames: int | None = option(None, "if set, the budget instead of num_rounds: total_frames / frames_per_round")
+
+
+@dataclass
+class DAggerConfig:
+    """The rounds, the β schedule and the policy returned."""
+
+    num_rounds: int = option(5, "rounds after the initial fit")
+    beta_schedule: Literal["constant", "linear", "exponential", "expert_first"] = option("expert_first", "β_i")
+    beta: float | None = option(None, "constant: β (needed there, refused elsewhere)")
+    beta_start: float | None = option(None, "linear: β_1 (null: 1)")
+    beta_end: float | None = option(None, "linear: β_num_rounds (null: 0)")
+    beta_p: float | None = option(None, "exponential: β_i = p^(i-1) (needed there, refused elsewhere)")
+    warm_start: bool = option(True, "continue from the last round's weights (false: re-initialise each round)")
+    selection: Literal["return", "agreement"] = option("return", "validation criterion for the returned policy")
+    agreement_tol: float = option(0.05, "continuous actions agree within this fraction of the action range")
+
+
+@dataclass
+class BCFitConfig:
+    """BC after each aggregation (natural budget: gradient steps)."""
+
+    num_steps_initial: int = option(2000, "gradient steps of round 0")
+    num_steps_per_round: int = option(1000, "gradient steps after each aggregation")
+    batch_size: int = option(256, "rows per gradient step")
+    lr: float = option(1.0e-3, "Adam step size")
+    loss_type: Literal["auto", "nll", "cross_entropy", "mse"] = option(
+        "auto", "auto: continuous: mse on the deterministic action; discrete: cross_entropy"
+    )
+    entropy_coeff: float = option(1.0e-3, "policy entropy bonus")
+    l2_coeff: float = option(0.0, "weight decay on the policy")
+
+
+@dataclass
+class DAggerPolicyConfig:
+    """The learner."""
+
+    kind: Literal["auto", "mlp", "branched"] = option("auto", "auto: branched if the env has a command", alias="policy")
+    hidden_sizes: list[int] = option([256, 256], "MLP widths")
+    head_sizes: list[int] = option([64], "branched policy: hidden sizes of each command's head")
+    normalize_obs: bool = option(True, "frozen statistics from the initial demos, shared by env, demos and rounds")
+
+
+@dataclass
+class DAggerEvalConfig:
+    """Validation every round (same start states) and the final evaluation (other seeds)."""
+
+    episodes: int = option(5, "validation episodes per round", alias="eval_episodes")
+    final_episodes: int = option(10, "episodes of the final evaluation", alias="final_eval_episodes")
+    max_episode_steps: int = option(1000, "rollouts stop here if the env has no time limit of its own")
+    eval_bc_baseline: bool = option(True, "also evaluate the round-0 policy (BC on the same demos) on the final seeds")
+
+
+@dataclass
+class Config:
+    env: EnvConfig = group(EnvConfig, id="Pendulum-v1")
+    data: DAggerDataConfig = field(default_factory=DAggerDataConfig)
+    collector: DAggerCollectorConfig = field(default_factory=DAggerCollectorConfig)
+    dagger: DAggerConfig = field(default_factory=DAggerConfig)
+    optim: BCFitConfig = field(default_factory=BCFitConfig)
+    policy: DAggerPolicyConfig = field(default_factory=DAggerPolicyConfig)
+    eval: DAggerEvalConfig = field(default_factory=DAggerEvalConfig)
+    run: RunConfig = group(RunConfig, checkpoint_interval=1)
+
+
 if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
     from torchrl_irl.cli import preflight
 
-    preflight(__file__)
+    preflight(Config, prog="python recipes/dagger/train.py")
 
 import logging
-from functools import partial
-from pathlib import Path
 
 import torch
 
-from torchrl_irl.conditional import (
-    COMMAND_KEY,
-    POINT_MASS_ENV_ID,
-    PointMassNavEnv,
-    collect_command_demos,
-    make_conditional_actor,
-    make_scripted_expert,
-    point_mass_env,
-    success_rate_per_command,
-)
+from torchrl_irl.conditional import success_rate_per_command
+from torchrl_irl.config import load
 from torchrl_irl.dagger import AggregatedDataset, ExpertRelabel, MixturePolicy, make_schedule
-from torchrl_irl.dagger.rollouts import rollout_episodes
-from torchrl_irl.data import (
-    episode_returns,
-    load_demo_source,
-    load_expert,
-    load_metadata,
-    select_episodes,
-    validate_demos,
-)
-from torchrl_irl.data.validate import time_limit
 from torchrl_irl.devices import resolve_device, to_device
-from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
-from torchrl_irl.eval import normalized_score
-from torchrl_irl.networks import is_discrete, make_actor
+from torchrl_irl.envs import NORM_KEY, ObsNormStats
 from torchrl_irl.objectives import BehaviorCloningLoss
-from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything, write_summary
+from torchrl_irl.trainers import GeneratorState, RunContext, run_cli, seed_everything, write_summary
+from torchrl_irl.trainers.base import TrainerHooks
 from torchrl_irl.trainers.dagger import (
-    DAGGER_COLLECTORS,
-    DAggerState,
+    BCFit,
+    DAggerTrainer,
     PolicyArchive,
-    agreement_rate,
-    train_dagger,
-    validate_policy,
+    RoundLog,
+    RoundRollouts,
+    SavePolicies,
+    round_history,
 )
+from torchrl_irl.trainers.dagger_task import check_rollouts, load_task, with_obs_norm
 
 logger = logging.getLogger("recipes.dagger")
 
 
-def _check_config(cfg) -> None:
-    resolve_device(cfg.device)  # checked before any work; main() moves the learner there
-    if cfg.collector not in (None, *DAGGER_COLLECTORS):
-        raise ValueError(
-            f"collector: expected null (TorchRL's Collector in this process) or one of {DAGGER_COLLECTORS}, got "
-            f"{cfg.collector!r}. Use collector=multisync num_workers=N for worker processes."
-        )
-    workers = cfg.num_workers or 1
-    if cfg.num_workers is not None and cfg.collector != "multisync":
-        raise ValueError(f"num_workers: set with collector=multisync only, got collector={cfg.collector!r}.")
-    if cfg.env == POINT_MASS_ENV_ID and cfg.num_envs % workers:  # gymnasium ids: one env per worker
-        raise ValueError(f"num_workers: expected a divisor of num_envs={cfg.num_envs}, got {workers}.")
-    if cfg.num_demos < 1:
-        raise ValueError(f"num_demos: DAgger starts from BC on >= 1 expert episode, got {cfg.num_demos}.")
-    if cfg.total_frames is not None:
-        if cfg.total_frames % cfg.frames_per_round:
-            raise ValueError(
-                f"total_frames={cfg.total_frames} is not a multiple of frames_per_round={cfg.frames_per_round}; "
-                "DAgger collects whole rounds."
-            )
-        cfg.num_rounds = cfg.total_frames // cfg.frames_per_round
-    if cfg.num_envs < 1 or cfg.frames_per_round % cfg.num_envs:
-        raise ValueError(
-            f"num_envs: expected >= 1 dividing frames_per_round={cfg.frames_per_round}, got {cfg.num_envs}."
-        )
-    if cfg.num_envs > 1 and cfg.env != POINT_MASS_ENV_ID:
-        raise ValueError(
-            f"num_envs: vectorised collection is for {POINT_MASS_ENV_ID} only; use num_envs=1 for {cfg.env}."
-        )
-    if cfg.selection not in ("return", "agreement"):
-        raise ValueError(f"selection: expected 'return' or 'agreement', got {cfg.selection!r}.")
-    if cfg.policy not in ("auto", "mlp", "branched"):
-        raise ValueError(f"policy: expected 'auto', 'mlp' or 'branched', got {cfg.policy!r}.")
-
-
 def main(argv: list[str] | None = None) -> dict:
-    cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
-    _check_config(cfg)
-    torch.set_num_threads(cfg.num_threads)
-    seed_everything(cfg.seed)
+    cfg = load(Config, argv or [])
+    c, d, o, ev, seed = cfg.collector, cfg.dagger, cfg.optim, cfg.eval, cfg.env.seed
+    num_rounds = check_rollouts(
+        cfg.env.id, c.kind, c.num_envs, c.num_workers, c.frames_per_round, c.total_frames, d.num_rounds
+    )
+    device = resolve_device(cfg.run.device)  # the learner's: BC on the device; rollouts through a CPU copy of it
+    torch.set_num_threads(cfg.run.num_threads)
+    seed_everything(seed)
     run = RunContext(cfg, "dagger")
-    point_mass = cfg.env == POINT_MASS_ENV_ID
 
-    # -- task: expert, initial demos D_0, expert/random returns -------------------------------------------------
-    if point_mass:
-        expert = make_scripted_expert()
-        probe_env = PointMassNavEnv()
-        demos = collect_command_demos(expert, cfg.num_demos, seed=cfg.seed + 10_000)
-        returns_env = PointMassNavEnv((100,))
-        expert_r = float(
-            episode_returns(rollout_episodes(expert, returns_env, 100, max_steps=probe_env.horizon, seed=0)).mean()
-        )
-        random_r = float(
-            episode_returns(rollout_episodes(None, returns_env, 100, max_steps=probe_env.horizon, seed=0)).mean()
-        )
-        max_steps = probe_env.horizon
-    else:
-        meta = load_metadata(cfg.env, cfg.demo_root, scoring=True)
-        probe_env = make_env(cfg.env)
-        expert = load_expert(cfg.env, root=cfg.demo_root, env=probe_env)
-        # D_0: the shipped demos or the user's own (demo_path=); the labelling expert's returns score the learner
-        # unless the user's directory has its own metadata.json
-        all_demos, demo_meta = load_demo_source(cfg.env, demo_path=cfg.demo_path, root=cfg.demo_root)
-        meta = demo_meta or meta
-        demos = select_episodes(all_demos, cfg.num_demos)
-        expert_r, random_r = meta["expert_return_mean"], meta["random_return_mean"]
-        max_steps = cfg.max_episode_steps
-    demos = validate_demos(demos, env=probe_env, source=f"{cfg.env} demos", max_episode_steps=time_limit(cfg.env))
-
-    # One frozen normaliser (from D_0) for demos, every round's states and every env the learner acts in.
-    obs_norm = ObsNormStats.from_observations(demos["observation"]) if cfg.normalize_obs else None
+    # -- task: expert, initial demos D_0, scoring returns; one frozen normaliser (from D_0) for every env -------
+    task = load_task(cfg.env.id, num_demos=cfg.data.num_demos, seed=seed, demo_root=cfg.data.demo_root,
+                     demo_path=cfg.data.demo_path, max_episode_steps=ev.max_episode_steps)  # fmt: skip
+    demos = task.demos
+    obs_norm = ObsNormStats.from_observations(demos["observation"]) if cfg.policy.normalize_obs else None
     if obs_norm is not None:
         obs_norm.apply(demos)
     in_key = NORM_KEY if obs_norm is not None else "observation"
-
-    def env_factory(batch: int, seed: int):
-        if point_mass:
-            return point_mass_env(batch, seed=seed, obs_norm=obs_norm)
-        return make_env(cfg.env, seed=seed, obs_norm=obs_norm)
-
-    # collector=multisync: one worker's envs, built in its process (num_envs split over the workers)
-    workers = cfg.num_workers or 1
-    worker_env = (
-        partial(point_mass_env, cfg.num_envs // workers, obs_norm=obs_norm)
-        if point_mass
-        else partial(make_env, cfg.env, obs_norm=obs_norm)
-    )
-
-    collect_env = env_factory(cfg.num_envs, cfg.seed)
-    val_env = env_factory(cfg.val_episodes if point_mass else 1, cfg.seed + 1000)
-    final_env = env_factory(cfg.final_eval_episodes if point_mass else 1, cfg.seed + 2000)
+    side_by_side = task.point_mass  # the point-mass task steps its episodes side by side; gymnasium: one env
+    collect_env = task.make_env(c.num_envs, seed, obs_norm)
+    val_env = task.make_env(ev.episodes if side_by_side else 1, seed + 1000, obs_norm)
+    final_env = task.make_env(ev.final_episodes if side_by_side else 1, seed + 2000, obs_norm)
 
     # -- learner and BC loss on the expert's labels ------------------------------------------------------------
-    action_spec = probe_env.action_spec
-    obs_dim = probe_env.observation_spec["observation"].shape[-1]
-    has_command = COMMAND_KEY in probe_env.observation_spec.keys()
-    kind = ("branched" if has_command else "mlp") if cfg.policy == "auto" else cfg.policy
-    if kind == "branched" and not has_command:
-        raise ValueError(f"policy=branched needs a command in the observation; {cfg.env} has none. Use policy=mlp.")
-
-    def make_learner():
-        if kind == "branched":
-            return make_conditional_actor(
-                "branched",
-                action_spec,
-                obs_dim,
-                probe_env.num_commands,
-                hidden_sizes=tuple(cfg.hidden_sizes),
-                head_sizes=tuple(cfg.head_sizes),
-                in_key=in_key,
-            )
-        return make_actor(action_spec, obs_dim, hidden_sizes=tuple(cfg.hidden_sizes), in_key=in_key)
-
-    device = resolve_device(cfg.device)  # the learner's: BC on the device; rollouts through a CPU copy of it
-    actor, best_actor = to_device(make_learner(), device), to_device(make_learner(), device)
-    loss = BehaviorCloningLoss(actor, loss_type=cfg.loss_type, entropy_coeff=cfg.entropy_coeff, l2_coeff=cfg.l2_coeff)
+    kind = task.policy_kind(cfg.policy.kind)
+    learner = lambda: task.make_learner(kind, cfg.policy.hidden_sizes, cfg.policy.head_sizes, in_key)  # noqa: E731
+    actor, best_actor = to_device(learner(), device), to_device(learner(), device)
+    loss = BehaviorCloningLoss(actor, loss_type=o.loss_type, entropy_coeff=o.entropy_coeff, l2_coeff=o.l2_coeff)
     loss = to_device(loss, device)
-    optim = torch.optim.Adam(loss.parameters(), lr=cfg.lr)
+    optim = torch.optim.Adam(loss.parameters(), lr=o.lr)
 
-    # -- DAgger parts ----------------------------------------------------------------------------------------
-    relabel = ExpertRelabel(expert)
+    # -- DAgger parts: relabelling, aggregation, mixture, schedule, rollouts, the BC fit --------------------------
+    relabel = ExpertRelabel(task.expert)
     loss.set_keys(action=relabel.out_key)
     keys = list(dict.fromkeys([*actor.in_keys, *relabel.in_keys]))
-    dataset = AggregatedDataset(demos.shape[0] + cfg.num_rounds * cfg.frames_per_round, keys=keys)
-    mixture = MixturePolicy(expert, actor, generator=torch.Generator().manual_seed(cfg.seed + 1))
-    schedule = make_schedule(
-        cfg.beta_schedule,
-        beta=cfg.beta,
-        start=cfg.beta_start,
-        end=cfg.beta_end,
-        num_rounds=cfg.num_rounds if cfg.beta_schedule == "linear" else None,
-        p=cfg.beta_p,
-    )
-    discrete = is_discrete(action_spec)
-    low = None if discrete else action_spec.space.low
-    high = None if discrete else action_spec.space.high
-    agreement = partial(agreement_rate, discrete=discrete, low=low, high=high, tol=cfg.agreement_tol)
-    validate = partial(
-        validate_policy,
-        env=val_env,
-        relabel=ExpertRelabel(expert),  # its own counters: validation labels are not training labels
-        num_episodes=cfg.val_episodes,
-        max_steps=max_steps,
-        seed=cfg.seed + 1000,
-        discrete=discrete,
-        action_low=low,
-        action_high=high,
-        agreement_tol=cfg.agreement_tol,
-        expert_return=expert_r,
-        random_return=random_r,
-    )
+    dataset = AggregatedDataset(demos.shape[0] + num_rounds * c.frames_per_round, keys=keys)
+    mixture = MixturePolicy(task.expert, actor, generator=torch.Generator().manual_seed(seed + 1))
+    linear = d.beta_schedule == "linear"
+    schedule = make_schedule(d.beta_schedule, beta=d.beta, start=d.beta_start, end=d.beta_end, p=d.beta_p,
+                             num_rounds=num_rounds if linear else None)  # fmt: skip
+    workers = c.num_workers or 1
+    rollouts = RoundRollouts(
+        relabel, frames_per_round=c.frames_per_round, frames_per_batch=c.frames_per_batch, kind=c.kind,
+        env=collect_env, env_fn=task.worker_env_fn(c.num_envs // workers, obs_norm), num_workers=workers,
+        seed=seed * 1_000_003,
+    )  # fmt: skip
+    gen, archive = torch.Generator().manual_seed(seed), PolicyArchive()
+    fit = BCFit(loss, optim, dataset, batch_size=o.batch_size, warm_start=d.warm_start, generator=gen)
 
-    # -- checkpoints (restored in place on resume=true) -------------------------------------------------------
-    gen = torch.Generator().manual_seed(cfg.seed)
-    state, archive = DAggerState(), PolicyArchive()
-    components = {
-        "loss": loss,
-        "optim": optim,
-        "dataset": dataset,
-        "archive": archive,
-        "state": state,
-        "relabel": relabel,
-        "sampler": GeneratorState(gen),
-        "coins": GeneratorState(mixture.generator),
-    }
-    if obs_norm is not None:
-        components["obs_norm"] = obs_norm
-    ckpt = run.checkpointer(cfg.checkpoint_interval, **components)
-    if state.round < 0:
+    # -- trainer (validated every round, the best kept) and checkpoints (restored in place on resume=true) -------
+    policies = SavePolicies(archive, run.run_dir / "policies")
+    hooks = TrainerHooks(log=RoundLog(run.log), callbacks=[policies], progress=cfg.run.progress)
+    trainer = DAggerTrainer(
+        fit, dataset, mixture, rollouts, schedule, num_rounds=num_rounds, num_steps_initial=o.num_steps_initial,
+        num_steps_per_round=o.num_steps_per_round, archive=archive, selection_key=d.selection,
+        validate=task.validator(val_env, num_episodes=ev.episodes, seed=seed + 1000, agreement_tol=d.agreement_tol),
+        agreement_fn=task.agreement(d.agreement_tol), hooks=hooks,
+    )  # fmt: skip
+    parts = {"loss": loss, "optim": optim, "dataset": dataset, "archive": archive, "state": trainer}
+    parts.update(relabel=relabel, sampler=GeneratorState(gen), coins=GeneratorState(mixture.generator))
+    ckpt = run.checkpointer(cfg.run.checkpoint_interval, **parts, **({"obs_norm": obs_norm} if obs_norm else {}))
+    hooks.checkpoint = ckpt.save
+    if trainer.state.round < 0:
         dataset.add(demos, round_index=0, label_from="action")
+    result = trainer.train()
+    state = trainer.state
+    ckpt.save(result.steps, force=True)
 
-    policies_dir = run.run_dir / "policies"
-
-    def on_round(i: int, metrics: dict) -> None:
-        logged = {k.replace("validation/", "dagger/"): v for k, v in metrics.items()}
-        run.log(logged, i)
-        if "validation/normalized_score" in metrics:
-            run.log(
-                {"by_labelled_steps/normalized_score": metrics["validation/normalized_score"]}, state.labelled_steps
-            )
-        archive.save(policies_dir)
-        ckpt.save(i + 1)
-        logger.info(
-            "round %d: β=%.2f, dataset %d, return %.1f, agreement %.2f",
-            i,
-            metrics.get("dagger/beta", 1.0),
-            len(dataset),
-            metrics["validation/return"],
-            metrics["validation/agreement"],
-        )
-
-    train_dagger(
-        loss,
-        optim,
-        dataset,
-        mixture,
-        relabel,
-        collect_env,
-        schedule,
-        num_rounds=cfg.num_rounds,
-        frames_per_round=cfg.frames_per_round,
-        frames_per_batch=cfg.frames_per_batch,
-        num_steps_initial=cfg.num_steps_initial,
-        num_steps_per_round=cfg.num_steps_per_round,
-        batch_size=cfg.batch_size,
-        state=state,
-        archive=archive,
-        validate=validate,
-        selection_key=cfg.selection,
-        warm_start=cfg.warm_start,
-        collect_seed=cfg.seed * 1_000_003,
-        generator=gen,
-        agreement_fn=agreement,
-        callback=on_round,
-        collector=cfg.collector or "torchrl",
-        num_workers=workers,
-        env_fn=worker_env,
+    # -- final evaluation of the policy chosen on validation, on other start states; summary.json --------------
+    ret, ret_std = task.returns(
+        archive.load_into(state.best_round, best_actor), final_env, ev.final_episodes, seed + 2000
     )
-    ckpt.save(state.round + 1, force=True)
-
-    # -- final evaluation of the policy chosen on validation, on other start states --------------------------
-    def final_eval(module) -> tuple[float, float]:
-        eps = rollout_episodes(module, final_env, cfg.final_eval_episodes, max_steps=max_steps, seed=cfg.seed + 2000)
-        rets = episode_returns(eps)
-        return float(rets.mean()), float(rets.std(unbiased=False)) if rets.numel() > 1 else 0.0
-
-    archive.load_into(state.best_round, best_actor)
-    ret, ret_std = final_eval(best_actor)
-    score = normalized_score(ret, expert_r, random_r)
-    run.log({"final/return": ret, "final/normalized_score": score}, state.round)
+    run.log({"final/return": ret, "final/normalized_score": task.score(ret)}, state.round)
     summary = {
-        "algo": "dagger",
-        "env": cfg.env,
-        "seed": cfg.seed,
-        "num_demos": cfg.num_demos,
-        "demo_transitions": int(demos.shape[0]),
-        "num_rounds": cfg.num_rounds,
-        "frames_per_round": cfg.frames_per_round,
-        "beta_schedule": repr(schedule),
-        "policy": kind,
-        "labelled_steps": state.labelled_steps,
-        "expert_calls": int(relabel.num_expert_calls),
-        "env_steps": cfg.num_rounds * cfg.frames_per_round,
-        "dataset_rounds": dataset.round_counts(),
-        "best_round": state.best_round,
-        "best_validation_score": state.best_score,
-        "final_return_mean": ret,
-        "final_return_std": ret_std,
-        "normalized_score": score,
-        "expert_return_mean": expert_r,
-        "random_return_mean": random_r,
-        "history": [
-            {
-                "round": int(h["dagger/round"]),
-                "labelled_steps": int(h["dagger/labelled_steps"]),
-                "dataset_size": int(h["dagger/dataset_size"]),
-                "beta": h.get("dagger/beta"),
-                "validation_return": h["validation/return"],
-                "validation_normalized_score": h.get("validation/normalized_score"),
-                "agreement": h["validation/agreement"],
-                "agreement_collected": h.get("dagger/agreement_collected"),
-            }
-            for h in state.history
-        ],
-    }
-    if cfg.eval_bc_baseline:
-        bc_actor = archive.load_into(0, make_learner())
-        bc_ret, bc_std = final_eval(bc_actor)
-        summary.update(
-            {
-                "bc_final_return_mean": bc_ret,
-                "bc_final_return_std": bc_std,
-                "bc_normalized_score": normalized_score(bc_ret, expert_r, random_r),
-            }
-        )
-    if point_mass:
-        summary["success_per_command"] = success_rate_per_command(
-            best_actor if obs_norm is None else _normalised(best_actor, obs_norm),
-            num_episodes_per_command=cfg.final_eval_episodes,
-            seed=cfg.seed + 3000,
-        )
+        "algo": "dagger", "env": cfg.env.id, "seed": seed, "num_demos": cfg.data.num_demos,
+        "demo_transitions": int(demos.shape[0]), "num_rounds": num_rounds, "frames_per_round": c.frames_per_round,
+        "beta_schedule": repr(schedule), "policy": kind, "labelled_steps": state.labelled_steps,
+        "expert_calls": int(relabel.num_expert_calls), "env_steps": num_rounds * c.frames_per_round,
+        "dataset_rounds": dataset.round_counts(), "best_round": state.best_round,
+        "best_validation_score": state.best_score, "final_return_mean": ret, "final_return_std": ret_std,
+        "normalized_score": task.score(ret), "expert_return_mean": task.expert_return,
+        "random_return_mean": task.random_return, "history": round_history(state.history),
+    }  # fmt: skip
+    if ev.eval_bc_baseline:  # round 0: BC on the same demos, on the same final episodes
+        bc_ret, bc_std = task.returns(archive.load_into(0, learner()), final_env, ev.final_episodes, seed + 2000)
+        summary.update(bc_final_return_mean=bc_ret, bc_final_return_std=bc_std, bc_normalized_score=task.score(bc_ret))
+    if task.point_mass:
+        policy = best_actor if obs_norm is None else with_obs_norm(best_actor, obs_norm)
+        rates = success_rate_per_command(policy, num_episodes_per_command=ev.final_episodes, seed=seed + 3000)
+        summary["success_per_command"] = rates
     summary["wall_time_s"] = run.elapsed()
     write_summary(run.run_dir, summary)
     run.close()
+    bc = summary.get("bc_normalized_score")
     logger.info(
         "DAgger %s: best round %d, return %.1f ± %.1f, normalised score %.3f (BC on the same demos: %s)",
-        cfg.env,
-        state.best_round,
-        ret,
-        ret_std,
-        score,
-        summary.get("bc_normalized_score"),
-    )
+        cfg.env.id, state.best_round, ret, ret_std, task.score(ret), "not evaluated" if bc is None else f"{bc:.3f}",
+    )  # fmt: skip
     return summary
-
-
-def _normalised(actor, obs_norm: ObsNormStats):
-    """``actor`` preceded by the frozen normaliser (for evaluation helpers that build their own raw env)."""
-    from tensordict.nn import TensorDictModule, TensorDictSequential
-
-    norm = TensorDictModule(lambda x: (x - obs_norm.loc) / obs_norm.scale, in_keys=["observation"], out_keys=[NORM_KEY])
-    return TensorDictSequential(norm, actor)
 
 
 if __name__ == "__main__":

@@ -55,8 +55,8 @@ def test_dagger_recipe_with_multisync_workers(tmp_path):
 @pytest.mark.parametrize(
     ("overrides", "match"),
     [
-        (["collector=lean"], "collector: expected null"),
-        (["collector=ray"], "collector: expected null"),
+        (["collector=lean"], "collector: expected"),
+        (["collector=ray"], "collector: expected"),
         (["num_workers=2"], "num_workers: set with collector=multisync only"),
         (["collector=multisync", "num_workers=3"], "num_workers: expected a divisor of num_envs=4"),
     ],

@@ -48,7 +48,7 @@ def test_first_aggregation_keeps_the_expert_level(tmp_path):
         [
             f"env={ENV}",
             "num_rounds=1",
-            "val_episodes=2",
+            "eval_episodes=2",
             "final_eval_episodes=2",
             "eval_bc_baseline=false",
             f"log_dir={tmp_path}",

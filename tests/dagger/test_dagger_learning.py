@@ -27,7 +27,15 @@ from torchrl_irl.dagger import AggregatedDataset, ExpertFirstSchedule, ExpertRel
 from torchrl_irl.dagger.rollouts import rollout_episodes
 from torchrl_irl.data import available_experts, episode_returns
 from torchrl_irl.objectives import BehaviorCloningLoss
-from torchrl_irl.trainers.dagger import DAggerState, PolicyArchive, agreement_rate, train_dagger, validate_policy
+from torchrl_irl.trainers.base import TrainerHooks
+from torchrl_irl.trainers.dagger import (
+    BCFit,
+    DAggerTrainer,
+    PolicyArchive,
+    RoundRollouts,
+    agreement_rate,
+    validate_policy,
+)
 
 NUM_ROUNDS, FRAMES_PER_ROUND, NUM_ENVS = 3, 600, 12
 
@@ -75,27 +83,26 @@ def test_dagger_beats_bc_from_the_same_demos():
         action_low=low,
         action_high=high,
     )
-    state, archive = DAggerState(), PolicyArchive()
-    train_dagger(
-        loss,
-        optim,
+    archive = PolicyArchive()
+    fit = BCFit(loss, optim, dataset, batch_size=128, generator=torch.Generator().manual_seed(0))
+    rollouts = RoundRollouts(relabel, frames_per_round=FRAMES_PER_ROUND, env=PointMassNavEnv((NUM_ENVS,)))
+    trainer = DAggerTrainer(
+        fit,
         dataset,
         mixture,
-        relabel,
-        PointMassNavEnv((NUM_ENVS,)),
+        rollouts,
         ExpertFirstSchedule(),
         num_rounds=NUM_ROUNDS,
-        frames_per_round=FRAMES_PER_ROUND,
         num_steps_initial=500,
         num_steps_per_round=300,
-        batch_size=128,
-        state=state,
         archive=archive,
         validate=validate,
-        generator=torch.Generator().manual_seed(0),
         agreement_fn=partial(agreement_rate, discrete=False, low=low, high=high),
-        progress=False,
+        hooks=TrainerHooks(progress=False),
     )
+    result = trainer.train()
+    state = trainer.state
+    assert result.unit == "rounds" and result.steps == NUM_ROUNDS + 1 and len(result.eval_curve) == NUM_ROUNDS + 1
     # Bookkeeping: every round's policy kept, one expert call per round, labels = demos + rounds' frames.
     assert sorted(archive.weights) == list(range(NUM_ROUNDS + 1))
     assert int(relabel.num_expert_calls) == NUM_ROUNDS
@@ -131,7 +138,7 @@ def test_dagger_beats_bc_on_pendulum_from_one_demo(tmp_path):
             "frames_per_round=400",
             "num_steps_initial=1000",
             "num_steps_per_round=500",
-            "val_episodes=5",
+            "eval_episodes=5",
             "final_eval_episodes=10",
             "num_threads=1",
             f"log_dir={tmp_path}",

@@ -20,7 +20,7 @@ TINY = [
     "batch_size=64",
     "hidden_sizes=[32,32]",
     "head_sizes=[16]",
-    "val_episodes=8",
+    "eval_episodes=8",
     "final_eval_episodes=8",
     "num_threads=1",
 ]
@@ -146,7 +146,7 @@ def test_dagger_recipe_smoke_on_a_shipped_expert(tmp_path):
             "num_steps_per_round=40",
             "batch_size=64",
             "hidden_sizes=[32,32]",
-            "val_episodes=1",
+            "eval_episodes=1",
             "final_eval_episodes=1",
             "eval_bc_baseline=false",
             "num_threads=1",
@@ -169,5 +169,7 @@ def test_dagger_recipe_smoke_on_a_shipped_expert(tmp_path):
     ],
 )
 def test_dagger_recipe_rejects_bad_config(tmp_path, override, match):
+    given = {o.split("=")[0] for o in override}  # a key is given once: the override replaces TINY's
+    base = [a for a in TINY if a.split("=")[0] not in given]
     with pytest.raises(ValueError, match=match):
-        load_recipe("dagger").main([*TINY, *override, f"log_dir={tmp_path}"])
+        load_recipe("dagger").main([*base, *override, f"log_dir={tmp_path}"])

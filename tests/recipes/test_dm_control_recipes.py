@@ -60,7 +60,7 @@ def test_bc_and_dagger_on_dm_control(recipe, tmp_path):
     )
     assert bc["env"] == ENV and bc["final_return_mean"] >= 0
     dagger_args = ["num_demos=1", "num_rounds=1", "frames_per_round=200", "num_steps_initial=30"]
-    dagger_args += ["num_steps_per_round=20", "batch_size=64", "hidden_sizes=[32,32]", "val_episodes=1"]
+    dagger_args += ["num_steps_per_round=20", "batch_size=64", "hidden_sizes=[32,32]", "eval_episodes=1"]
     dagger_args += ["final_eval_episodes=1", "num_threads=1", "eval_bc_baseline=false"]
     dagger = recipe("dagger").main([f"env={ENV}", *dagger_args, f"log_dir={tmp_path}"])
     assert dagger["env"] == ENV and dagger["labelled_steps"] == 1000 + 200  # D_0 (one episode) + one round

@@ -7,11 +7,14 @@ from pathlib import Path
 import pytest
 from omegaconf import OmegaConf
 
+from torchrl_irl.config.render import typed_recipes
 from torchrl_irl.config_schema import ConfigError, ConfigSchema
 from torchrl_irl.trainers import load_config
 
 ROOT = Path(__file__).resolve().parents[2]
-CONFIGS = sorted((ROOT / "recipes").glob("*/config.yaml"))
+#: The recipes still configured by a hand-written config.yaml (typed recipes: tests/config/test_typed_config.py).
+TYPED = {p.with_name("config.yaml") for p in typed_recipes(ROOT / "recipes")}
+CONFIGS = sorted(p for p in (ROOT / "recipes").glob("*/config.yaml") if p not in TYPED)
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.parent.name)
@@ -82,8 +85,11 @@ def test_refused_overrides_name_key_value_and_expectation(gail, override, messag
 
 
 def test_choices_come_from_the_comment_only_when_unambiguous():
-    dagger = ConfigSchema.from_yaml(ROOT / "recipes/dagger/config.yaml").keys
-    assert dagger["selection"].choices == ("return", "agreement")  # prose before the first choice
+    from tests.recipes.conftest import load_recipe
+    from torchrl_irl.config import schema_of
+
+    dagger = schema_of(load_recipe("dagger").Config).keys  # typed: the choices are the Literal's
+    assert dagger["selection"].choices == ("return", "agreement")
     assert dagger["beta_schedule"].choices == ("constant", "linear", "exponential", "expert_first")
     maxent = ConfigSchema.from_yaml(ROOT / "recipes/maxent/config.yaml").keys
     assert maxent["features"].choices is None  # choices depend on another key (';'): left to the recipe

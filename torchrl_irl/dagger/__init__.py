@@ -6,7 +6,7 @@
 * schedules for ``β_i`` (:mod:`torchrl_irl.dagger.schedules`);
 * :class:`AggregatedDataset` -- ``D ← D ∪ D_i`` in a TorchRL replay buffer, with each row's round.
 
-The loop that joins them is :func:`torchrl_irl.trainers.dagger.train_dagger`; the recipe is
+The loop that joins them is :class:`torchrl_irl.trainers.dagger.DAggerTrainer`; the recipe is
 ``recipes/dagger/train.py``.
 """
 
