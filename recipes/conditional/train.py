@@ -8,18 +8,75 @@ one head per command, selected by the command; ``policy=unconditioned`` (observa
 without it, ``policy=command_input`` is the paper's concatenation baseline.
 
 Reads top to bottom: config → scripted-expert demos with balanced commands (validated, split by episode) →
-policy → BC loss → training with best-on-validation selection → success rate per command → summary.json.
+policy → BC loss → trainer (best-on-validation selection) → success rate per command → summary.json.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from typing import Literal
+
+from torchrl_irl.config import EnvConfig, EvalConfig, RunConfig, group, option
+
+
+@dataclass
+class TaskConfig:
+    """The point-mass navigation task and its scripted-expert demos (commands balanced: A, B, C, A, ...)."""
+
+    num_demos: int = option(60, "expert episodes")
+    horizon: int = option(50, "steps per episode")
+    goal_radius: float = option(0.2, "a goal is reached within this distance")
+    noise_std: float = option(0.05, "action noise of the dynamics")
+
+
+@dataclass
+class CommandPolicyConfig:
+    """The command-conditioned policy."""
+
+    kind: Literal["branched", "command_input", "unconditioned"] = option(
+        "branched",
+        "branched: one head per command | command_input: command concatenated | unconditioned",
+        alias="policy",
+    )
+    hidden_sizes: list[int] = option([64, 64], "trunk (branched) or whole MLP")
+    head_sizes: list[int] = option([32], "hidden sizes of each command's head (branched)")
+
+
+@dataclass
+class OptimConfig:
+    """BC and its minibatch SGD (natural budget: gradient steps)."""
+
+    num_steps: int = option(1500, "gradient steps of the whole run")
+    batch_size: int = option(128, "rows per gradient step (at most the training set)")
+    lr: float = option(3.0e-3, "Adam step size")
+    loss_type: Literal["auto", "nll", "cross_entropy", "mse"] = option(
+        "mse", "mse: validation selects on action error (a tanh-Gaussian NLL rewards shrinking scales here)"
+    )
+    entropy_coeff: float = option(1.0e-3, "policy entropy bonus")
+    l2_coeff: float = option(0.0, "weight decay on the policy")
+    val_fraction: float = option(0.2, "fraction of episodes held out for best-on-validation selection")
+    val_interval: int = option(250, "gradient steps between validations")
+    select_metric: Literal["auto", "loss_bc", "action_mse"] = option(
+        "auto", "auto: action_mse for continuous actions, loss_bc for discrete"
+    )
+
+
+@dataclass
+class Config:
+    env: EnvConfig = group(EnvConfig, id="PointMassNav-v0")
+    task: TaskConfig = field(default_factory=TaskConfig)
+    policy: CommandPolicyConfig = field(default_factory=CommandPolicyConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    eval: EvalConfig = group(EvalConfig, interval=500, episodes=20, final_episodes=100)  # episodes per command
+    run: RunConfig = group(RunConfig, checkpoint_interval=500)
+
+
 if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
     from torchrl_irl.cli import preflight
 
-    preflight(__file__)
+    preflight(Config, prog="python recipes/conditional/train.py")
 
 import logging
-from pathlib import Path
 
 import torch
 
@@ -32,105 +89,105 @@ from torchrl_irl.conditional import (
     make_scripted_expert,
     success_rate_per_command,
 )
+from torchrl_irl.config import load
 from torchrl_irl.data import validate_demos
 from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.objectives import BehaviorCloningLoss
-from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything, write_summary
-from torchrl_irl.trainers.bc import BCState, split_episodes, train_bc
+from torchrl_irl.trainers import GeneratorState, RunContext, run_cli, seed_everything, write_summary
+from torchrl_irl.trainers.base import TrainerHooks
+from torchrl_irl.trainers.bc import BCTrainer, split_episodes
 
 logger = logging.getLogger("recipes.conditional")
 
 
 def main(argv: list[str] | None = None) -> dict:
-    cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
-    if cfg.env != POINT_MASS_ENV_ID:
-        raise ValueError(f"env: this recipe runs the command-conditioned task {POINT_MASS_ENV_ID!r}, got {cfg.env!r}.")
-    device = resolve_device(cfg.device)  # the learner's; the point-mass envs step on the CPU
-    torch.set_num_threads(cfg.num_threads)
-    seed_everything(cfg.seed)
-    run = RunContext(cfg, f"conditional_{cfg.policy}")
-    env_kwargs = {"horizon": cfg.horizon, "goal_radius": cfg.goal_radius, "noise_std": cfg.noise_std}
+    cfg = load(Config, argv or [])
+    if cfg.env.id != POINT_MASS_ENV_ID:
+        raise ValueError(
+            f"env: this recipe runs the command-conditioned task {POINT_MASS_ENV_ID!r}, got {cfg.env.id!r}."
+        )
+    device = resolve_device(cfg.run.device)  # the learner's; the point-mass envs step on the CPU
+    torch.set_num_threads(cfg.run.num_threads)
+    seed = cfg.env.seed
+    seed_everything(seed)
+    kind, o = cfg.policy.kind, cfg.optim
+    run = RunContext(cfg, f"conditional_{kind}")
+    env_kwargs = {"horizon": cfg.task.horizon, "goal_radius": cfg.task.goal_radius, "noise_std": cfg.task.noise_std}
 
     # -- demonstrations labelled with a command, split by episode ------------------------------------------
-    demos = collect_command_demos(make_scripted_expert(), cfg.num_demos, seed=cfg.seed + 10_000, env_kwargs=env_kwargs)
+    demos = collect_command_demos(make_scripted_expert(), cfg.task.num_demos, seed=seed + 10_000, env_kwargs=env_kwargs)
     probe_env = PointMassNavEnv(**env_kwargs)
     demos = validate_demos(demos, env=probe_env, source="point-mass demos", batch_size=None)
-    gen = torch.Generator().manual_seed(cfg.seed)
-    train, val = split_episodes(demos, cfg.val_fraction, generator=gen)
+    gen = torch.Generator().manual_seed(seed)
+    train, val = split_episodes(demos, o.val_fraction, generator=gen)
     counts = torch.bincount(train[COMMAND_KEY], minlength=probe_env.num_commands).tolist()
     logger.info("demos: %d transitions (%d for training; per command %s)", demos.shape[0], train.shape[0], counts)
 
     # -- policy and loss -------------------------------------------------------------------------------------
     def make_policy():
-        return make_conditional_actor(
-            cfg.policy,
-            probe_env.action_spec,
-            probe_env.observation_spec["observation"].shape[-1],
-            probe_env.num_commands,
-            hidden_sizes=tuple(cfg.hidden_sizes),
-            head_sizes=tuple(cfg.head_sizes),
-        )
+        obs_dim, n = probe_env.observation_spec["observation"].shape[-1], probe_env.num_commands
+        hidden, heads = tuple(cfg.policy.hidden_sizes), tuple(cfg.policy.head_sizes)
+        return make_conditional_actor(kind, probe_env.action_spec, obs_dim, n, hidden_sizes=hidden, head_sizes=heads)
 
     actor, best_actor = to_device(make_policy(), device), to_device(make_policy(), device)
-    loss = BehaviorCloningLoss(actor, loss_type=cfg.loss_type, entropy_coeff=cfg.entropy_coeff, l2_coeff=cfg.l2_coeff)
+    loss = BehaviorCloningLoss(actor, loss_type=o.loss_type, entropy_coeff=o.entropy_coeff, l2_coeff=o.l2_coeff)
     loss = to_device(loss, device)
-    optim = torch.optim.Adam(loss.parameters(), lr=cfg.lr)
-    state = BCState()
-    ckpt = run.checkpointer(
-        cfg.checkpoint_interval, loss=loss, best_actor=best_actor, optim=optim, state=state, sampler=GeneratorState(gen)
-    )
+    optim = torch.optim.Adam(loss.parameters(), lr=o.lr)
 
+    # -- success rate per command as the evaluation, the trainer, checkpoints ------------------------------------
     def success(policy, episodes: int, seed: int) -> dict[str, float]:
         return success_rate_per_command(policy, num_episodes_per_command=episodes, seed=seed, env_kwargs=env_kwargs)
 
-    def on_validation(step: int, metrics: dict) -> None:
-        if step % cfg.eval_interval == 0:
-            rates = success(actor, cfg.eval_episodes, cfg.seed + 1000)
-            metrics.update({f"eval/success_{name}": rate for name, rate in rates.items()})
-            metrics["eval/success_mean"] = sum(rates.values()) / len(rates)
-        run.log(metrics, step)
-        ckpt.save(step)
+    def evaluate() -> dict[str, float]:
+        rates = success(actor, cfg.eval.episodes, seed + 1000)
+        return {
+            **{f"eval/success_{name}": r for name, r in rates.items()},
+            "eval/success_mean": sum(rates.values()) / len(rates),
+        }
 
-    train_bc(
+    trainer = BCTrainer(
         loss,
         to_device(train, device),  # once, after the split on the CPU
         to_device(val, device),
         optim,
-        num_steps=cfg.num_steps,
-        batch_size=min(cfg.batch_size, train.shape[0]),
-        state=state,
+        num_steps=o.num_steps,
+        batch_size=min(o.batch_size, train.shape[0]),
         best_actor=best_actor,
-        val_interval=cfg.val_interval,
-        select_metric=cfg.select_metric,
-        callback=on_validation,
+        val_interval=o.val_interval,
+        select_metric=o.select_metric,
         generator=gen,
+        hooks=TrainerHooks(evaluate=evaluate, eval_interval=cfg.eval.interval, log=run.log, progress=cfg.run.progress),
     )
-    ckpt.save(state.step, force=True)
+    parts = {"loss": loss, "best_actor": best_actor, "optim": optim, "state": trainer, "sampler": GeneratorState(gen)}
+    ckpt = run.checkpointer(cfg.run.checkpoint_interval, **parts)
+    trainer.hooks.checkpoint = ckpt.save
+    result = trainer.train()
+    ckpt.save(result.steps, force=True)
 
     # -- success rate per command, on start states never used for selection ------------------------------------
-    rates = success(best_actor, cfg.final_eval_episodes, cfg.seed + 3000)
+    rates = success(best_actor, cfg.eval.final_episodes, seed + 3000)
     mean = sum(rates.values()) / len(rates)
-    run.log({**{f"final/success_{k}": v for k, v in rates.items()}, "final/success_mean": mean}, state.step)
+    run.log({**{f"final/success_{k}": v for k, v in rates.items()}, "final/success_mean": mean}, result.steps)
     summary = {
         "algo": "conditional_bc",
-        "env": cfg.env,
-        "policy": cfg.policy,
-        "seed": cfg.seed,
-        "num_demos": cfg.num_demos,
+        "env": cfg.env.id,
+        "policy": kind,
+        "seed": seed,
+        "num_demos": cfg.task.num_demos,
         "demo_transitions": int(train.shape[0]),
-        "steps": state.step,
-        "best_step": state.best_step,
-        "select_metric": cfg.select_metric,
-        "best_val_loss": state.best_val_loss if val is not None else None,
+        "steps": result.steps,
+        "best_step": result.extras["best_step"],
+        "select_metric": o.select_metric,
+        "best_val_loss": result.extras["best_val_loss"] if val is not None else None,
         "success_per_command": rates,
         "success_mean": mean,
-        "final_eval_episodes_per_command": cfg.final_eval_episodes,
+        "final_eval_episodes_per_command": cfg.eval.final_episodes,
         "env_steps": 0,
         "wall_time_s": run.elapsed(),
     }
     write_summary(run.run_dir, summary)
     run.close()
-    logger.info("conditional BC (%s): success per command %s", cfg.policy, {k: round(v, 2) for k, v in rates.items()})
+    logger.info("conditional BC (%s): success per command %s", kind, {k: round(v, 2) for k, v in rates.items()})
     return summary
 
 
