@@ -27,6 +27,9 @@ from pathlib import Path
 from _common import RESULTS, ROOT, commit, machine, stamp, write_result
 from omegaconf import OmegaConf
 
+from torchrl_irl.config import RENAMED, flat_config, load
+from torchrl_irl.config.render import load_config_class, typed_recipes
+
 #: recipe -> (summary key of its headline number, what it is, higher is better)
 METRICS = {
     "gail": ("normalized_score", "expert-normalised score", True),
@@ -69,6 +72,14 @@ UNREAD_UNDER: dict[str, dict[tuple[str, object], tuple[str, ...]]] = {
 }
 
 
+def recipe_defaults(recipe: str) -> dict:
+    """The recipe's default config, flat (command-line names): its typed ``Config`` class, else its config.yaml."""
+    train = ROOT / "recipes" / recipe / "train.py"
+    if train in typed_recipes(ROOT / "recipes"):
+        return flat_config(load(load_config_class(train), []))
+    return OmegaConf.to_container(OmegaConf.load(ROOT / "recipes" / recipe / "config.yaml"), resolve=True)
+
+
 def result_config(recipe: str) -> dict:
     """The recipe's default config without the keys that cannot change its result.
 
@@ -77,18 +88,23 @@ def result_config(recipe: str) -> dict:
     (:data:`UNREAD_UNDER`: ``recipes/dac``'s AIRL options under its default ``discriminator: gail``, the DAC it
     always was).
     """
-    cfg = OmegaConf.to_container(OmegaConf.load(ROOT / "recipes" / recipe / "config.yaml"), resolve=True)
-    out = {k: v for k, v in cfg.items() if k not in NON_RESULT_KEYS}
+    out = {k: v for k, v in recipe_defaults(recipe).items() if k not in NON_RESULT_KEYS}
     for (key, value), unread in UNREAD_UNDER.get(recipe, {}).items():
         if out.get(key) == value:
             out = {k: v for k, v in out.items() if k not in (key, *unread)}
     if out.get("collector") == "auto" and not str(out.get("env", "")).startswith("dm_control/"):
         out["collector"] = "lean"
+    if recipe == "dagger" and out.get("collector") == "torchrl":
+        out["collector"] = None  # DAgger's in-process Collector, written null before the key took the shared name
     return out
 
 
 def config_changes(measured: dict, now: dict) -> list[str]:
-    """The keys whose value differs between a row's config and today's (a new key set to an OFF default is not)."""
+    """The keys whose value differs between a row's config and today's (a new key set to an OFF default is not).
+
+    A key the recipe has renamed since (:data:`torchrl_irl.config.RENAMED`) is compared under its new name.
+    """
+    measured = {RENAMED[k] if k in RENAMED and k not in now else k: v for k, v in measured.items()}
     changed = [k for k in sorted(set(measured) | set(now)) if k in measured and now.get(k) != measured[k]]
     changed += [k for k in sorted(set(now) - set(measured)) if now[k] not in OFF]
     return changed
@@ -96,7 +112,7 @@ def config_changes(measured: dict, now: dict) -> list[str]:
 
 def default_command(recipe: str, seed: int) -> list[str]:
     args = [f"seed={seed}"]
-    if "progress" in OmegaConf.load(ROOT / "recipes" / recipe / "config.yaml"):
+    if "progress" in recipe_defaults(recipe):
         args.append("progress=false")
     return args
 

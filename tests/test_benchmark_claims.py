@@ -62,9 +62,11 @@ def test_default_commands_were_measured_with_todays_configs():
             f"recipes/{row['recipe']}/config.yaml changed since its default was measured (seed {row['seed']}, commit "
             f"{row['commit']}): {changed}. Rerun: python benchmarks/defaults.py --recipes {row['recipe']} --reuse"
         )
-        assert row["command"] == f"python recipes/{row['recipe']}/train.py " + " ".join(
+        # progress=false changes no result (a recipe that gained the key keeps its measured row)
+        quiet = " progress=false"
+        assert row["command"].replace(quiet, "") == f"python recipes/{row['recipe']}/train.py " + " ".join(
             defaults.default_command(row["recipe"], row["seed"])
-        )
+        ).replace(quiet, "")
         assert re.fullmatch(r"[0-9a-f]{7,}", row["commit"]), (
             f"{row['recipe']} seed {row['seed']}: dirty or unknown commit"
         )

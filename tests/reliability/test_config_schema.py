@@ -91,7 +91,7 @@ def test_choices_come_from_the_comment_only_when_unambiguous():
     dagger = schema_of(load_recipe("dagger").Config).keys  # typed: the choices are the Literal's
     assert dagger["selection"].choices == ("return", "agreement")
     assert dagger["beta_schedule"].choices == ("constant", "linear", "exponential", "expert_first")
-    maxent = ConfigSchema.from_yaml(ROOT / "recipes/maxent/config.yaml").keys
+    maxent = schema_of(load_recipe("maxent").Config).keys
     assert maxent["features"].choices is None  # choices depend on another key (';'): left to the recipe
 
 

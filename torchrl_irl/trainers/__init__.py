@@ -11,9 +11,12 @@ from torchrl_irl.trainers.common import (
     seed_everything,
     write_summary,
 )
+from torchrl_irl.trainers.dagger import DAggerTrainer
 from torchrl_irl.trainers.expert import PPOTrainer, SACStep, SACTrainer
+from torchrl_irl.trainers.maxent import TabularIRLTrainer
 
 __all__ = [
+    "DAggerTrainer",
     "GeneratorState",
     "GracefulStop",
     "PPOTrainer",
@@ -21,6 +24,7 @@ __all__ = [
     "RunDirError",
     "SACStep",
     "SACTrainer",
+    "TabularIRLTrainer",
     "load_config",
     "release_runs",
     "run_cli",
