@@ -165,3 +165,41 @@ def test_checkpoint_of_the_inline_recipe_resumes_with_the_trainer(recipe, tmp_pa
     assert summary["frames"] == 500 and summary["wall_time_s"] > seen["progress"]["wall_time_s"]
     scalars = read_scalars(tmp_path / "expert-sac_Pendulum-v1_seed0")
     assert sorted({s for s, _ in scalars["loss_actor"]}) == [200, 300, 400, 500]  # 2 batches old, 2 new
+
+
+def test_sac_trainer_calls_any_step_object_utd_times_per_frame():
+    """The SAC step is a part: any ``step(batch) -> metrics`` slots in (a written-out SAC step, a test double)."""
+    from functools import partial
+
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+
+    from torchrl_irl.networks import make_actor
+    from torchrl_irl.trainers import SACTrainer
+    from torchrl_irl.trainers.base import TrainerHooks
+    from torchrl_irl.trainers.expert import make_rollout_collector
+
+    env = make_env("Pendulum-v1", seed=0)
+    actor = make_actor(env.action_spec, env.observation_spec["observation"].shape[-1], hidden_sizes=(8,))
+    with torch.no_grad():
+        actor(env.reset())
+    calls = []
+
+    def step(batch):
+        calls.append(batch.shape[0])
+        return {"loss_actor": torch.tensor(float(len(calls)))}
+
+    logged = []
+    trainer = SACTrainer(
+        partial(make_rollout_collector, env, actor, frames_per_batch=100),
+        ReplayBuffer(storage=LazyTensorStorage(1000), batch_size=16),
+        step,
+        total_frames=400,
+        init_random_frames=200,
+        utd_ratio=0.5,
+        hooks=TrainerHooks(log=lambda m, s: logged.append((s, m)), progress=False),
+    )
+    result = trainer.train()
+    assert result.steps == 400 and trainer.progress["frames"] == 400 and trainer.progress["updates"] == 150
+    assert calls == [16] * 150  # from 200 frames on: 3 batches of 100 frames, 50 steps each
+    assert [s for s, _ in logged] == [100, 200, 300, 400]
+    assert [m.get("loss_actor") for _, m in logged] == [None, 50.0, 100.0, 150.0]

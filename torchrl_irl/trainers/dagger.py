@@ -155,7 +155,7 @@ class DAggerTrainer(Trainer):
     at step ``i + 1``). A step is one round (``state.step``: rounds completed, round 0 included); the validation
     return and normalised score make the evaluation curve.
 
-    The constructor takes DAgger's parts as keyword arguments (15, more than the house ~10): each is a separate
+    The constructor takes DAgger's parts as keyword arguments (14, more than the house ~10): each is a separate
     piece of Algorithm 3.1 that a caller swaps on its own (schedule, rollouts, fit, validation, selection).
 
     Args:
