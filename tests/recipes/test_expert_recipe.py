@@ -7,7 +7,7 @@ import torch
 from torchrl.envs import ExplorationType, set_exploration_type
 from torchrl.objectives import SoftUpdate
 
-from tests.recipes.conftest import tb_event_files
+from tests.recipes.conftest import read_scalars, tb_event_files
 from torchrl_irl.data import load_expert, load_expert_demos, load_metadata
 from torchrl_irl.envs import make_env
 
@@ -121,6 +121,7 @@ def test_expert_checkpoint_from_the_sacloss_step_resumes_on_the_fast_step(recipe
     amplified over 200 steps of a live run. A config without the key (checkpoints made before it) resumes too."""
     import shutil
 
+    import torchrl_irl.trainers.expert as expert_trainers
     from torchrl_irl.trainers.backprop_sac import WrittenOutSAC
     from torchrl_irl.trainers.rundir import config_differences
 
@@ -137,7 +138,7 @@ def test_expert_checkpoint_from_the_sacloss_step_resumes_on_the_fast_step(recipe
             return super().step(batch, max_grad_norm)
 
     monkeypatch.setattr(mod, "SoftUpdate", soft_update)
-    monkeypatch.setattr(mod, "WrittenOutSAC", Recorded)
+    monkeypatch.setattr(expert_trainers, "WrittenOutSAC", Recorded)
     args = ["env=Pendulum-v1", *TINY, "export=false"]
     mod.main([*args, f"log_dir={tmp_path / 'a'}", "total_frames=300", "sac_fast_path=false"])
     assert not fast_steps
@@ -154,3 +155,95 @@ def test_expert_checkpoint_from_the_sacloss_step_resumes_on_the_fast_step(recipe
     assert moved > 1e-2 and worst < 1e-3, (moved, worst)
     refused, _ = config_differences({"env": "Pendulum-v1"}, {"env": "Pendulum-v1", "sac_fast_path": True})
     assert not refused
+
+
+#: The last commit with the expert recipe's loop written inline (its checkpoints must resume with the trainers).
+INLINE_RECIPE_COMMIT = "bbc48cd95004b84e0c61330e29c19f5ecf1ed010"
+
+
+def _recipe_at(commit: str, directory):
+    """``recipes/expert/{train.py,config.yaml}`` as they were at ``commit``, imported from ``directory``."""
+    import importlib.util
+    import shutil
+    import subprocess
+    import sys
+
+    from tests.recipes.conftest import ROOT
+
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("needs a git checkout of the repository (reads the recipe of an earlier commit)")
+    directory.mkdir(parents=True)
+    for name in ("train.py", "config.yaml"):
+        text = subprocess.run(
+            ["git", "-C", str(ROOT), "show", f"{commit}:recipes/expert/{name}"], check=True, capture_output=True
+        ).stdout
+        (directory / name).write_bytes(text)
+    spec = importlib.util.spec_from_file_location("recipe_expert_inline", directory / "train.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_checkpoint_of_the_inline_recipe_resumes_with_the_trainer(recipe, tmp_path, monkeypatch):
+    """A run checkpointed by the recipe before SACTrainer existed resumes with it: every component restored."""
+    old = _recipe_at(INLINE_RECIPE_COMMIT, tmp_path / "old_recipe")
+    args = ["env=Pendulum-v1", f"log_dir={tmp_path}", "export=false", *TINY]
+    assert old.main([*args, "total_frames=300"])["frames"] == 300  # 200 SAC updates (from 200 frames on)
+
+    mod = recipe("expert")
+    seen = {}
+
+    class Recording(mod.SACTrainer):
+        def train(self):
+            seen["progress"] = dict(self.progress)
+            seen["replay"] = len(self.replay_buffer)
+            seen["optim_state"] = len(self.sac_step.optimizer.state)
+            return super().train()
+
+    monkeypatch.setattr(mod, "SACTrainer", Recording)
+    summary = mod.main([*args, "total_frames=500", "resume=true"])
+    assert seen["progress"]["frames"] == 300 and seen["progress"]["updates"] == 200
+    assert seen["progress"]["wall_time_s"] > 0
+    assert seen["replay"] == 300 and seen["optim_state"] > 0  # the replay and Adam's moments came back
+    assert summary["frames"] == 500 and summary["wall_time_s"] > seen["progress"]["wall_time_s"]
+    scalars = read_scalars(tmp_path / "expert-sac_Pendulum-v1_seed0")
+    assert sorted({s for s, _ in scalars["loss_actor"]}) == [200, 300, 400, 500]  # 2 batches old, 2 new
+
+
+def test_sac_trainer_calls_any_step_object_utd_times_per_frame():
+    """The SAC step is a part: any ``step(batch) -> metrics`` slots in (a written-out SAC step, a test double)."""
+    from functools import partial
+
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+
+    from torchrl_irl.networks import make_actor
+    from torchrl_irl.trainers import SACTrainer
+    from torchrl_irl.trainers.base import TrainerHooks
+    from torchrl_irl.trainers.expert import make_rollout_collector
+
+    env = make_env("Pendulum-v1", seed=0)
+    actor = make_actor(env.action_spec, env.observation_spec["observation"].shape[-1], hidden_sizes=(8,))
+    with torch.no_grad():
+        actor(env.reset())
+    calls = []
+
+    def step(batch):
+        calls.append(batch.shape[0])
+        return {"loss_actor": torch.tensor(float(len(calls)))}
+
+    logged = []
+    trainer = SACTrainer(
+        partial(make_rollout_collector, env, actor, frames_per_batch=100),
+        ReplayBuffer(storage=LazyTensorStorage(1000), batch_size=16),
+        step,
+        total_frames=400,
+        init_random_frames=200,
+        utd_ratio=0.5,
+        hooks=TrainerHooks(log=lambda m, s: logged.append((s, m)), progress=False),
+    )
+    result = trainer.train()
+    assert result.steps == 400 and trainer.progress["frames"] == 400 and trainer.progress["updates"] == 150
+    assert calls == [16] * 150  # from 200 frames on: 3 batches of 100 frames, 50 steps each
+    assert [s for s, _ in logged] == [100, 200, 300, 400]
+    assert [m.get("loss_actor") for _, m in logged] == [None, 50.0, 100.0, 150.0]

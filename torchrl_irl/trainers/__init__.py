@@ -1,5 +1,8 @@
-"""Thin training loops and the helpers every recipe shares (config, run directory, logging, checkpoints)."""
+"""Training loops, one :class:`~torchrl_irl.trainers.base.Trainer` per algorithm, and what every recipe shares
+(run directory, logging, checkpoints, the command-line exit)."""
 
+from torchrl_irl.trainers.base import Trainer, TrainerHooks, TrainerState, TrainResult
+from torchrl_irl.trainers.bc import BCTrainer
 from torchrl_irl.trainers.common import (
     GeneratorState,
     GracefulStop,
@@ -11,22 +14,35 @@ from torchrl_irl.trainers.common import (
     write_summary,
 )
 from torchrl_irl.trainers.dac import DACTrainer, StopAtScore
+from torchrl_irl.trainers.dagger import DAggerTrainer
 from torchrl_irl.trainers.exits import run_cli
+from torchrl_irl.trainers.expert import PPOTrainer, SACStep, SACTrainer
 from torchrl_irl.trainers.gcl_ilqr import GCLILQRTrainer
 from torchrl_irl.trainers.gps import GPSTrainer
+from torchrl_irl.trainers.maxent import TabularIRLTrainer
 
 __all__ = [
+    "BCTrainer",
     "DACTrainer",
+    "DAggerTrainer",
     "GCLILQRTrainer",
     "GPSTrainer",
     "GeneratorState",
     "GracefulStop",
+    "PPOTrainer",
     "RunContext",
     "RunDirError",
+    "SACStep",
+    "SACTrainer",
+    "StopAtScore",
+    "TabularIRLTrainer",
+    "TrainResult",
+    "Trainer",
+    "TrainerHooks",
+    "TrainerState",
     "load_config",
     "release_runs",
     "run_cli",
-    "StopAtScore",
     "seed_everything",
     "write_summary",
 ]

@@ -80,6 +80,11 @@ class TrainerHooks:
     progress: bool = True
 
 
+def _number(value: Any) -> float:
+    """A curve entry: ``None`` (no score without the expert's metadata) is NaN."""
+    return math.nan if value is None else float(value)
+
+
 class Trainer:
     """Base of every algorithm's loop: hooks, schedule, state and result (subclasses write :meth:`train`).
 
@@ -125,9 +130,7 @@ class Trainer:
         with torch.random.fork_rng(devices=[]):
             res = dict(self.hooks.evaluate())
         st = self.state
-        st.eval_curve.append(
-            [int(st.step), float(res.get("eval/return", math.nan)), float(res.get("eval/normalized_score", math.nan))]
-        )
+        st.eval_curve.append([int(st.step), _number(res.get("eval/return")), _number(res.get("eval/normalized_score"))])
         self._evaluated_at = st.step
         if metrics is not None:
             metrics.update(res)
