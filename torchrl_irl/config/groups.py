@@ -72,7 +72,7 @@ class PolicyConfig:
     )
     hidden_sizes: list[int] = option([64, 64], "policy and value MLP widths")
     activation: Literal["tanh", "relu"] = option("tanh", "hidden activation")
-    init_log_std: float = option(0.0, "initial state-independent log-std of the Gaussian")
+    init_log_std: float = option(0.0, "initial state-independent log-std of the Gaussian", low=-20.0, high=5.0)
     gamma: float = option(0.95, "discount")
     gae_lambda: float = option(0.95, "GAE lambda (bootstraps on truncation, not on termination)")
     normalize_advantage: bool = option(True, "standardise advantages per batch")

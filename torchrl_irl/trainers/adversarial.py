@@ -16,7 +16,8 @@ recipe tests poison it with NaN).
 This module holds only the loop (:class:`AdversarialTrainer`, its counters :class:`AdversarialState`, the stage
 timer); it knows no algorithm's internals. Its parts live where their names say: the lean collector in
 :mod:`torchrl_irl.collectors`, the discriminator / PPO / TRPO steps in :mod:`torchrl_irl.trainers.updates`,
-GCL's cost step in :mod:`torchrl_irl.trainers.gcl`, and the config-to-object builders in
+GCL's cost step in :mod:`torchrl_irl.trainers.gcl`, the builders of the policy side in
+:mod:`torchrl_irl.trainers.builders`, and what the recipes share around the loop in
 :mod:`torchrl_irl.trainers.adversarial_recipe`.
 
 Note:
@@ -37,7 +38,6 @@ Note:
 from __future__ import annotations
 
 import logging
-import math
 import time
 from collections import defaultdict
 from collections.abc import Callable, Iterable
@@ -50,6 +50,7 @@ from tqdm import tqdm
 
 from torchrl_irl.devices import check_on_device, to_device
 from torchrl_irl.rewards.transform import LearnedReward
+from torchrl_irl.trainers.base import Trainer, TrainerHooks, TrainerState, TrainResult
 from torchrl_irl.trainers.updates import PPOUpdate, TRPOUpdate
 
 logger = logging.getLogger(__name__)
@@ -63,8 +64,9 @@ STAGES = ("collect", "discriminator", "relabel", "gae", "policy", "eval", "log_c
 class StageTimer:
     """Accumulates wall-clock and CPU (process) seconds per named stage (``with timer("gae"): ...``).
 
-    CPU time is what the benchmark reports beside wall time: on a shared machine wall time also counts the
-    other processes' turns, process time does not.
+    Stages may nest: an inner stage's seconds are its own and are left out of the outer one's (evaluation inside
+    the log-and-checkpoint stage counts as ``eval`` only). CPU time is what the benchmark reports beside wall time:
+    on a shared machine wall time also counts the other processes' turns, process time does not.
 
     Why not ``torchrl._utils.timeit``: it measures wall time only, keeps its totals in one process-wide class
     registry (two trainers in one process, or a test running several, would add into each other's stages), and is
@@ -76,24 +78,28 @@ class StageTimer:
         self.cpu_totals: dict[str, float] = defaultdict(float)
         self.last: dict[str, float] = {}
         self.last_cpu: dict[str, float] = {}
-        self._name: str | None = None
-        self._t0 = 0.0
-        self._c0 = 0.0
+        self._pending: str | None = None
+        self._stack: list[list] = []  # [name, wall start, cpu start, inner wall, inner cpu]
 
     def __call__(self, name: str) -> StageTimer:
-        self._name = name
+        self._pending = name
         return self
 
     def __enter__(self) -> StageTimer:
-        self._t0, self._c0 = time.perf_counter(), time.process_time()
+        self._stack.append([self._pending, time.perf_counter(), time.process_time(), 0.0, 0.0])
         return self
 
     def __exit__(self, *exc: object) -> None:
-        dt, dc = time.perf_counter() - self._t0, time.process_time() - self._c0
-        self.totals[self._name] += dt
-        self.cpu_totals[self._name] += dc
-        self.last[self._name] = dt
-        self.last_cpu[self._name] = dc
+        name, t0, c0, inner_wall, inner_cpu = self._stack.pop()
+        dt, dc = time.perf_counter() - t0, time.process_time() - c0
+        if self._stack:  # the outer stage leaves these seconds out
+            self._stack[-1][3] += dt
+            self._stack[-1][4] += dc
+        dt, dc = dt - inner_wall, dc - inner_cpu
+        self.totals[name] += dt
+        self.cpu_totals[name] += dc
+        self.last[name] = dt
+        self.last_cpu[name] = dc
 
     def reset(self) -> None:
         for d in (self.totals, self.cpu_totals, self.last, self.last_cpu):
@@ -119,40 +125,48 @@ def check_fixed_horizon(terminated: torch.Tensor, *, where: str, allow_variable_
 
 
 @dataclass
-class AdversarialState:
-    """Counters of an adversarial run (checkpointed)."""
+class AdversarialState(TrainerState):
+    """Counters of an adversarial run (checkpointed): ``step`` counts env frames (also ``frames``)."""
 
-    frames: int = 0
     batches: int = 0
-    wall_time_s: float = 0.0
-    eval_curve: list = field(default_factory=list)
     stage_seconds: dict = field(default_factory=dict)
     stage_cpu_seconds: dict = field(default_factory=dict)
     saw_termination: bool = False
 
+    @property
+    def frames(self) -> int:
+        return self.step
+
+    @frames.setter
+    def frames(self, value: int) -> None:
+        self.step = value
+
     def state_dict(self) -> dict[str, Any]:
-        return {
-            "frames": self.frames,
-            "batches": self.batches,
-            "wall_time_s": self.wall_time_s,
-            "eval_curve": [list(map(float, row)) for row in self.eval_curve],
-            "stage_seconds": dict(self.stage_seconds),
-            "stage_cpu_seconds": dict(self.stage_cpu_seconds),
-            "saw_termination": self.saw_termination,
-        }
+        out = super().state_dict()
+        out["frames"] = out.pop("step")  # the checkpoint's name for it since the first release
+        out["stage_seconds"], out["stage_cpu_seconds"] = dict(self.stage_seconds), dict(self.stage_cpu_seconds)
+        return out
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.frames = int(state["frames"])
-        self.batches = int(state["batches"])
-        self.wall_time_s = float(state["wall_time_s"])
-        self.eval_curve = [list(row) for row in state["eval_curve"]]
-        self.stage_seconds = dict(state["stage_seconds"])
-        self.stage_cpu_seconds = dict(state.get("stage_cpu_seconds", {}))
-        self.saw_termination = bool(state["saw_termination"])
+        state = dict(state)
+        state.setdefault("step", state.pop("frames", 0))
+        state.setdefault("stage_cpu_seconds", {})
+        super().load_state_dict(state)
+        self.batches, self.wall_time_s = int(self.batches), float(self.wall_time_s)
+        self.stage_seconds, self.stage_cpu_seconds = dict(self.stage_seconds), dict(self.stage_cpu_seconds)
+        self.saw_termination = bool(self.saw_termination)
 
 
-class AdversarialTrainer:
+class AdversarialTrainer(Trainer):
     """GAIL / AIRL / GCL training: collect → reward model → relabel → GAE → policy, with logs, evals and checkpoints.
+
+    A step is one collected batch; :attr:`state` counts its env frames (``step``, also ``frames``). The hooks
+    (:class:`~torchrl_irl.trainers.base.TrainerHooks`) run after each batch: evaluation every
+    ``hooks.eval_interval`` frames (and after the last batch), logging, the checkpoint. Each stage's wall and CPU
+    seconds are in :attr:`timer` and, summed over the run, in ``state.stage_seconds`` / ``stage_cpu_seconds``.
+
+    The constructor takes the loop's parts as keyword arguments (13: the five parts, the loop's options and the
+    hooks), which is why it exceeds ten.
 
     Args:
         collector: yields TED batches from the current policy (:class:`GymVectorCollector` or a TorchRL
@@ -166,22 +180,18 @@ class AdversarialTrainer:
             the discriminator updates.
         value_estimator: e.g. ``torchrl.objectives.value.GAE``, run under ``no_grad`` on the relabelled batch.
         policy_update: :class:`PPOUpdate` or :class:`TRPOUpdate`.
-        state: counters (:class:`AdversarialState`), restored by the caller's checkpointer on resume.
         allow_variable_horizon: accept terminations (see the module note); default ``False`` raises on the first.
-        eval_fn: ``() -> dict`` of evaluation metrics (deterministic policy, env reward), called every
-            ``eval_interval`` frames and after the last batch; its ``"eval/return"`` (and optional
-            ``"eval/normalized_score"``) go into ``state.eval_curve``.
-        eval_interval: frames between evaluations (``None``: only at the end).
-        log_fn: ``(metrics, step) -> None`` called once per batch (TensorBoard).
-        checkpoint_fn: ``(frames) -> None`` called after every batch (a ``RunCheckpointer.save``, which applies its
-            own interval).
-        progress: show a tqdm bar.
         total_frames: for the progress bar.
-        on_batch: optional ``(batch, metrics) -> None`` hook, after the policy update (tests, extra logging).
+        on_batch: optional ``(batch, metrics) -> None`` hook, after the policy update (tests, benchmarks' timings).
         device: the learner's device (``None``: wherever the batches come). Each batch moves there once, as it
             arrives (a no-op for collectors that deliver on it); on the first batch every part of the loop is
             checked to be there (:func:`~torchrl_irl.devices.check_on_device`, naming a part left behind).
+        hooks: evaluation (``eval/return``, optional ``eval/normalized_score``), logging, checkpoints, callbacks,
+            progress bar (:class:`~torchrl_irl.trainers.base.TrainerHooks`).
+        state: counters (:class:`AdversarialState`), restored by the caller's checkpointer on resume.
     """
+
+    unit = "frames"
 
     def __init__(
         self,
@@ -191,125 +201,113 @@ class AdversarialTrainer:
         reward_transform: LearnedReward,
         value_estimator: Callable[[TensorDictBase], TensorDictBase],
         policy_update: PPOUpdate | TRPOUpdate,
-        state: AdversarialState | None = None,
         allow_variable_horizon: bool = False,
-        eval_fn: Callable[[], dict[str, float]] | None = None,
-        eval_interval: int | None = None,
-        log_fn: Callable[[dict[str, float], int], None] | None = None,
-        checkpoint_fn: Callable[[int], None] | None = None,
-        progress: bool = True,
         total_frames: int | None = None,
         on_batch: Callable[[TensorDictBase, dict[str, float]], None] | None = None,
         device: torch.device | str | None = None,
+        hooks: TrainerHooks | None = None,
+        state: AdversarialState | None = None,
     ) -> None:
+        super().__init__(hooks=hooks, state=state if state is not None else AdversarialState())
         self.collector = collector
         self.reward_update = reward_update
         self.reward_transform = reward_transform
         self.value_estimator = value_estimator
         self.policy_update = policy_update
-        self.state = state if state is not None else AdversarialState()
         self.allow_variable_horizon = bool(allow_variable_horizon)
-        self.eval_fn = eval_fn
-        self.eval_interval = eval_interval
-        self.log_fn = log_fn
-        self.checkpoint_fn = checkpoint_fn
-        self.progress = progress
         self.total_frames = total_frames
         self.on_batch = on_batch
         self.device = device
         self._device_checked = False
         self.timer = StageTimer()
+        self._base_wall: dict[str, float] | None = None  # the totals before this train() call (a resume's)
+        self._base_cpu: dict[str, float] = {}
 
-    def _evaluate(self, metrics: dict[str, float]) -> None:
-        if self.eval_fn is None:
-            return
-        # Evaluation never perturbs training randomness: a run evaluated more or less often (or resumed, with
-        # an extra evaluation at the stop) draws the same actions.
-        with self.timer("eval"), torch.random.fork_rng(devices=[]):
-            res = self.eval_fn()
-        metrics.update(res)
-        self.state.eval_curve.append(
-            [self.state.frames, res.get("eval/return", math.nan), res.get("eval/normalized_score", math.nan)]
-        )
+    # -- the protocol ---------------------------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        self._sync_stages()  # the stage totals as they are at this checkpoint
+        return super().state_dict()
 
-    def train(self) -> AdversarialState:
-        """Run the loop until the collector is exhausted; return the state (also updated in place)."""
+    def evaluate(self, metrics: dict[str, float] | None = None) -> dict[str, float]:
+        with self.timer("eval"):
+            return super().evaluate(metrics)
+
+    def train(self) -> TrainResult:
+        """Run the loop until the collector is exhausted; ``state`` is updated in place."""
         st, timer = self.state, self.timer
-        pbar = tqdm(total=self.total_frames, initial=st.frames, desc="adversarial", disable=not self.progress)
-        next_eval = None
-        if self.eval_interval:
-            next_eval = (st.frames // self.eval_interval + 1) * self.eval_interval
-        evaluated_at = None
-        base_wall, base_cpu = dict(st.stage_seconds), dict(st.stage_cpu_seconds)  # restored on resume
+        pbar = tqdm(total=self.total_frames, initial=st.frames, desc="adversarial", disable=not self.hooks.progress)
+        self._base_wall, self._base_cpu = dict(st.stage_seconds), dict(st.stage_cpu_seconds)  # restored on resume
         timer.reset()
-        t_start = time.perf_counter() - st.wall_time_s
         iterator = iter(self.collector)
         push_weights = getattr(self.collector, "update_policy_weights_", None)
-        while True:
+        stop = False
+        while not stop:
             t_iter = time.perf_counter()
             with timer("collect"):
                 batch = next(iterator, None)
             if batch is None:
                 break
-            if self.device is not None:
-                batch = to_device(batch, self.device)
-                if not self._device_checked:
-                    self._check_devices(batch)
-            n = batch.numel()
-            st.frames += n
-            st.batches += 1
-            metrics: dict[str, float] = {}
-            if check_fixed_horizon(
-                batch.get(("next", "terminated")),
-                where=f"agent batch {st.batches}",
-                allow_variable_horizon=self.allow_variable_horizon,
-            ):
-                st.saw_termination = True
-            with timer("discriminator"):
-                metrics.update(self.reward_update(batch))
-            with timer("relabel"):
-                batch = self.reward_transform(batch)
-            with timer("gae"), torch.no_grad():
-                batch = self.value_estimator(batch)
-            with timer("policy"):
-                metrics.update(self.policy_update(batch))
-                if push_weights is not None:  # TorchRL's weight push: the next batch uses these weights
-                    push_weights()
-            t_work = time.perf_counter() - t_iter
-            metrics.update(self._batch_metrics(batch))
-            metrics["perf/env_steps_per_s"] = n / max(t_work, 1e-9)
-            metrics["perf/env_steps_per_cpu_s"] = n / max(sum(timer.last_cpu.get(k, 0.0) for k in STAGES[:5]), 1e-9)
-            for name in STAGES[:5]:
-                metrics[f"perf/{name}_s"] = timer.last.get(name, 0.0)
-            if next_eval is not None and st.frames >= next_eval:
-                next_eval = (st.frames // self.eval_interval + 1) * self.eval_interval
-                self._evaluate(metrics)
-                evaluated_at = st.frames
+            previous = st.frames
+            metrics = self._step(batch, push_weights, t_iter)
+            due = self.next_eval_after(previous)
+            if due is not None and st.frames >= due:
+                self.evaluate(metrics)
             if self.on_batch is not None:
                 self.on_batch(batch, metrics)
             with timer("log_checkpoint"):
-                if self.log_fn is not None:
-                    self.log_fn(metrics, st.frames)
-                st.stage_seconds = {k: base_wall.get(k, 0.0) + timer.totals.get(k, 0.0) for k in STAGES}
-                st.stage_cpu_seconds = {k: base_cpu.get(k, 0.0) + timer.cpu_totals.get(k, 0.0) for k in STAGES}
-                st.wall_time_s = time.perf_counter() - t_start
-                if self.checkpoint_fn is not None:
-                    self.checkpoint_fn(st.frames)
-            pbar.update(n)
+                # previous_step = this step: the evaluation that fell due ran above, timed as its own stage
+                stop = self.end_step(st.frames, metrics)
+            pbar.update(st.frames - previous)
             post = {"D_acc_e": metrics.get("discriminator/expert_accuracy"), "ret": metrics.get("train/episode_return")}
             if "eval/normalized_score" in metrics:
                 post["score"] = metrics["eval/normalized_score"]
             pbar.set_postfix({k: f"{v:.2f}" for k, v in post.items() if v is not None})
-        if self.eval_fn is not None and evaluated_at != st.frames and st.frames > 0:
-            metrics = {}
-            self._evaluate(metrics)
-            if self.log_fn is not None:
-                self.log_fn(metrics, st.frames)
-            st.stage_seconds["eval"] = base_wall.get("eval", 0.0) + timer.totals.get("eval", 0.0)
-            st.stage_cpu_seconds["eval"] = base_cpu.get("eval", 0.0) + timer.cpu_totals.get("eval", 0.0)
-        st.wall_time_s = time.perf_counter() - t_start
         pbar.close()
-        return st
+        result = self.finish()
+        self._sync_stages()
+        return result
+
+    # -- one batch ------------------------------------------------------------------------------------------------
+    def _step(self, batch: TensorDictBase, push_weights: Callable[[], Any] | None, t_iter: float) -> dict[str, float]:
+        st, timer = self.state, self.timer
+        if self.device is not None:
+            batch = to_device(batch, self.device)
+            if not self._device_checked:
+                self._check_devices(batch)
+        n = batch.numel()
+        st.frames += n
+        st.batches += 1
+        metrics: dict[str, float] = {}
+        if check_fixed_horizon(
+            batch.get(("next", "terminated")),
+            where=f"agent batch {st.batches}",
+            allow_variable_horizon=self.allow_variable_horizon,
+        ):
+            st.saw_termination = True
+        with timer("discriminator"):
+            metrics.update(self.reward_update(batch))
+        with timer("relabel"):
+            batch = self.reward_transform(batch)
+        with timer("gae"), torch.no_grad():
+            batch = self.value_estimator(batch)
+        with timer("policy"):
+            metrics.update(self.policy_update(batch))
+            if push_weights is not None:  # TorchRL's weight push: the next batch uses these weights
+                push_weights()
+        t_work = time.perf_counter() - t_iter
+        metrics.update(self._batch_metrics(batch))
+        metrics["perf/env_steps_per_s"] = n / max(t_work, 1e-9)
+        metrics["perf/env_steps_per_cpu_s"] = n / max(sum(timer.last_cpu.get(k, 0.0) for k in STAGES[:5]), 1e-9)
+        for name in STAGES[:5]:
+            metrics[f"perf/{name}_s"] = timer.last.get(name, 0.0)
+        return metrics
+
+    def _sync_stages(self) -> None:
+        if self._base_wall is None:  # not training yet: the restored totals stand
+            return
+        st, t = self.state, self.timer
+        st.stage_seconds = {k: self._base_wall.get(k, 0.0) + t.totals.get(k, 0.0) for k in STAGES}
+        st.stage_cpu_seconds = {k: self._base_cpu.get(k, 0.0) + t.cpu_totals.get(k, 0.0) for k in STAGES}
 
     def _check_devices(self, batch: TensorDictBase) -> None:
         parts = {"batch": batch, "reward_transform": self.reward_transform, "value_estimator": self.value_estimator}
