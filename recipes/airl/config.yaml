@@ -1,86 +1,80 @@
-# AIRL (Fu, Luo & Levine 2018) on the shipped expert demonstrations.
-#   python recipes/airl/train.py                         # Pendulum-v1, TRPO, 123k env steps (< 1 min on 2 cores)
-#   python recipes/airl/train.py policy_optimizer=ppo    # TorchRL ClipPPOLoss
-#   python recipes/airl/train.py env=HalfCheetah-v5 num_demos=25 gamma=0.99 max_kl=0.01 total_frames=3000000 eval_interval=100000
-# Defaults (gamma 0.95, max_kl 0.02, lr 1e-3) are tuned for Pendulum-v1; benchmarks/adversarial.py has MuJoCo settings.
-env: Pendulum-v1
-seed: 0
-device: cpu
-num_threads: 1
-num_demos: 10            # first N shipped episodes
-subsample_every: 1       # keep every k-th transition of each episode (the GAIL paper: 20)
-demo_root: null          # directory of experts (default: assets/experts)
-demo_path: null          # your own demo directory (README "Your own demonstrations"); overrides the shipped demos
-total_frames: 122880
-# collection: auto = lean for gymnasium ids, torchrl for dm_control/... and others;
-#   lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env);
-#   multisync = TorchRL MultiSyncCollector, num_workers processes; ray = TorchRL RayCollector, num_workers Ray actors
-#   (pip install -e ".[ray]"; local on 127.0.0.1 unless ray_address); async = TorchRL MultiAsyncCollector, one worker
-#   collecting during the update (batches one update stale). All but lean restart episodes on resume.
-collector: auto          # auto | lean | torchrl | multisync | ray | async
-num_envs: 8
-num_workers: null         # multisync / ray: worker processes, each steps num_envs // num_workers envs (null: 1)
-ray_address: null         # ray: an existing cluster ("<head-ip>:6379"); null starts a local instance on 127.0.0.1
-frames_per_batch: 2048   # summed over num_envs
-# policy and value networks (observation_norm input: frozen statistics of the demos)
-hidden_sizes: [64, 64]
-activation: tanh         # tanh | relu
-init_log_std: 0.0        # state-independent log-std of the tanh-Gaussian policy
-gamma: 0.95
-gae_lambda: 0.95
-normalize_advantage: true
-loss_critic_type: l2     # l2 | l1 | smooth_l1
-policy_optimizer: trpo   # trpo (torchrl_irl TRPOLoss, as the GAIL paper) | ppo (torchrl ClipPPOLoss)
-# entropy_coeff: AIRL's policy reward f - log π is already entropy-regularised, so this is an extra regulariser
-#   of the step. For PPO a positive value turns on ClipPPOLoss's entropy_bonus (and its TensorDict path instead
-#   of the tensor fast path; H is then a one-sample estimate of the tanh-squashed policy's entropy); for TRPO it is
-#   the surrogate's bonus c_H · H(π) with H the base Gaussian's analytic entropy (TRPOLoss entropy_coeff).
-entropy_coeff: 0.0        # policy entropy bonus, >= 0 (0: off)
-# PPO (ClipPPOLoss arguments + the minibatch loop)
-lr: 3.0e-4
-clip_epsilon: 0.2
-critic_coeff: 0.5
-ppo_epochs: 10
-minibatch_size: 64
-max_grad_norm: 0.5
-ppo_fast_path: true      # same ClipPPOLoss objective on plain tensors (tests/trainers check the equivalence)
-ppo_compile: false       # torch.compile the fast path (one-off compilation; see benchmarks/throughput.py)
-# TRPO (TRPOLoss arguments + the value fit)
-max_kl: 0.02
-damping: 0.1
-cg_iters: 10
-backtrack_iters: 10
-backtrack_coeff: 0.8
-critic_lr: 1.0e-3
-critic_epochs: 5
-critic_minibatch_size: 64
-# reward network and discriminator (AIRLRewardNet + AIRLDiscriminatorLoss arguments)
-state_only: false        # g(s) instead of g(s, a): the disentangled reward that transfers
-g_hidden_sizes: [64, 64]
-h_hidden_sizes: [64, 64]
-discriminator_lr: 3.0e-4
-num_discriminator_updates: 4
-discriminator_batch_size: 512        # per side, drawn uniformly from the agent batch and from the demos
-gradient_penalty_coeff: 0.0
-discriminator_entropy_coeff: 0.0
-action_bound_eps: 1.0e-6             # expert actions on a tanh bound are clamped this close for log pi
-# learned reward (LearnedReward arguments): form airl = f - log pi(a|s) = log D - log(1 - D)
-reward_normalize: standard   # none | standard | scale
-reward_clip: null
-allow_variable_horizon: false  # see torchrl_irl.trainers.adversarial (survival bias under terminations)
-absorbing_state: true          # with allow_variable_horizon: price the steps after a termination (torchrl_irl.rewards.absorbing)
-# evaluation (deterministic policy, true env reward, expert-normalised score)
-eval_interval: 20480
-eval_episodes: 5
-final_eval_episodes: 10
-video: false             # a rendered deterministic episode in TensorBoard (MuJoCo ids; headless: apt-get install libosmesa6)
-video_max_steps: null      # null: 200 steps
-# recipe conventions
-log_dir: runs
-run_name: null
-checkpoint_dir: null
-checkpoint_interval: 20480
-resume: false
-overwrite: false         # resume=false into a run directory holding a run: move it aside (never deleted)
-resume_override: []      # keys allowed to differ from the checkpoint's config on resume (recorded)
-progress: true
+# AIRL (Fu, Luo & Levine 2018, arXiv:1710.11248) on the shipped expert demonstrations, with PPO or TRPO.
+# python recipes/airl/train.py                                  # Pendulum-v1, TRPO
+# python recipes/airl/train.py policy_optimizer=ppo state_only=true
+# python recipes/airl/train.py env=HalfCheetah-v5 num_demos=25 gamma=0.99 max_kl=0.01 total_frames=3000000
+# Generated from the recipe's config dataclass; edit that, then: python -m torchrl_irl.config
+env:  # The task (a gymnasium id or dm_control/<domain>-<task>) and the run's seed.
+  id: Pendulum-v1  # [env] gymnasium id or dm_control/<domain>-<task>
+  seed: 0  # seeds the envs, the networks and every sampler of the run
+data:  # Expert demonstrations: the shipped expert's, or your own (TED memmap).
+  num_demos: 10  # first N episodes of the demo set
+  subsample_every: 1  # keep every k-th transition of each episode (the GAIL paper: 20)
+  demo_root: null  # directory of experts (null: $TORCHRL_IRL_ASSETS, else the shipped ones)
+  demo_path: null  # your own demo directory (docs: your own demonstrations); overrides the root
+collector:  # How the agent's batches are collected (torchrl_irl.collectors.make_collector).
+  kind: auto  # [collector] auto: lean for gymnasium ids, torchrl otherwise | lean: GymVectorCollector (exact resume) | torchrl | multisync: num_workers processes | ray: Ray actors on 127.0.0.1 unless ray_address | async: one stale batch
+  num_envs: 8  # envs stepped side by side (a batch is summed over them)
+  num_workers: null  # multisync / ray: worker processes (null: 1)
+  ray_address: null  # ray: an existing cluster (host:port); null starts one on 127.0.0.1
+  frames_per_batch: 2048  # env steps per batch, summed over num_envs
+  total_frames: 122880  # env steps of the whole run
+policy:  # The tanh-Gaussian (or categorical) policy, its value function, and the advantage estimate (TorchRL GAE).
+  optimizer: trpo  # [policy_optimizer] trpo: torchrl_irl TRPOLoss (as the GAIL paper) | ppo: TorchRL ClipPPOLoss
+  hidden_sizes: [64,64]  # policy and value MLP widths
+  activation: tanh  # hidden activation
+  init_log_std: 0.0  # initial state-independent log-std of the Gaussian
+  gamma: 0.95  # discount
+  gae_lambda: 0.95  # GAE lambda (bootstraps on truncation, not on termination)
+  normalize_advantage: true  # standardise advantages per batch
+  loss_critic_type: l2  # value loss
+  entropy_coeff: 0.0  # policy entropy bonus c_H * H(pi), >= 0 (0: off)
+ppo:  # TorchRL's ClipPPOLoss and its minibatch loop (policy_optimizer=ppo).
+  lr: 0.0003  # Adam step size of actor and critic
+  clip_epsilon: 0.2  # ratio clip
+  critic_coeff: 0.5  # weight of the value loss
+  ppo_epochs: 10  # passes over each batch
+  minibatch_size: 64  # rows per gradient step
+  max_grad_norm: 0.5  # gradient-norm clip (0: off)
+  ppo_fast_path: true  # the same ClipPPOLoss objective on plain tensors (tested equal)
+  ppo_compile: false  # torch.compile the fast path (one-off compilation)
+trpo:  # torchrl_irl's TRPOLoss and the value fit after each step (policy_optimizer=trpo).
+  max_kl: 0.02  # trust-region radius (mean KL)
+  damping: 0.1  # Fisher damping
+  cg_iters: 10  # conjugate-gradient iterations
+  backtrack_iters: 10  # line-search steps
+  backtrack_coeff: 0.8  # line-search shrink factor
+  critic_lr: 0.001  # Adam step size of the value fit
+  critic_epochs: 5  # value-fit passes per batch
+  critic_minibatch_size: 64  # value-fit rows per step
+reward_model:  # The reward network f = g + γh(s') − h(s) (AIRLRewardNet), its loss (AIRLDiscriminatorLoss) and its update.
+  lr: 0.0003  # [discriminator_lr] Adam step size
+  batch_size: 512  # [discriminator_batch_size] per side, drawn uniformly from the agent batch and the demos
+  gradient_penalty_coeff: 0.0  # gradient penalty on interpolates (0: off)
+  entropy_coeff: 0.0  # [discriminator_entropy_coeff] entropy bonus of the discriminator's output
+  num_updates: 4  # [num_discriminator_updates] discriminator steps per collected batch
+  state_only: false  # g(s) instead of g(s, a): the disentangled reward that transfers
+  g_hidden_sizes: [64,64]  # g's MLP widths
+  h_hidden_sizes: [64,64]  # h's (the shaping potential's) MLP widths
+  action_bound_eps: 1e-06  # expert actions on a tanh bound are clamped this close for log pi
+reward:  # The learned reward, with an absorbing state after terminations (torchrl_irl.rewards.absorbing).
+  normalize: standard  # [reward_normalize] running normalisation of the learned reward
+  clip: null  # [reward_clip] clip the (normalised) reward to [-clip, clip] (null: off)
+  allow_variable_horizon: false  # accept terminations (survival bias: see torchrl_irl.trainers.adversarial)
+  absorbing_state: true  # with allow_variable_horizon: price the steps after a termination with a learned absorbing state
+eval:  # Deterministic evaluation on the env's true reward, normalised to the expert, and an optional video.
+  interval: 20480  # [eval_interval] env steps (or updates) between evaluations
+  episodes: 5  # [eval_episodes] episodes per evaluation
+  final_episodes: 10  # [final_eval_episodes] episodes of the final evaluation
+  video: false  # a rendered deterministic episode in TensorBoard (MuJoCo ids; headless: libosmesa6)
+  video_max_steps: 200  # steps of the rendered episode
+run:  # Where the run writes (TensorBoard, checkpoints, summary.json), resume, and the process settings.
+  device: cpu  # the learner's device (cpu, cuda, cuda:1, mps); envs step on the CPU
+  num_threads: 1  # torch threads (1 is fastest for these sizes on this kind of CPU)
+  log_dir: runs  # root of run directories
+  run_name: null  # one path component (null: <algo>_<env>_seed<seed>)
+  checkpoint_dir: null  # null: <run>/checkpoints
+  checkpoint_interval: 20480  # steps between checkpoints
+  resume: false  # continue from the newest intact checkpoint
+  overwrite: false  # resume=false into a directory holding a run: move it aside (never deleted)
+  resume_override: []  # keys allowed to differ from the checkpoint's config (recorded)
+  progress: true  # tqdm progress bar (evaluations are logged either way)

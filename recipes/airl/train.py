@@ -9,39 +9,88 @@ termination only); the policy's reward is the logit f − log π(a|s) (entropy-r
 reward g (for transfer, ``state_only=true``) is saved with the rest in the checkpoint (``reward_network``).
 
 Reads top to bottom: config → demos (validated; their env reward dropped) → one frozen observation normaliser
-from the demos, shared by the agent's env and the demos → actor, critic, AIRL reward network → losses → learned
-reward → checkpointer (restores in place on resume=true) → the adversarial loop
-(:class:`~torchrl_irl.trainers.adversarial.AdversarialTrainer`: collect → discriminator → relabel → GAE →
-policy) → final deterministic evaluation on the env reward → summary.json.
+from the demos, shared by the agent's env and the demos → actor, critic, AIRL reward network → losses, updates →
+learned reward → the trainer (:class:`~torchrl_irl.trainers.adversarial.AdversarialTrainer`: collect →
+discriminator → relabel → GAE → policy), its collector and checkpointer (restores in place on resume=true) →
+final deterministic evaluation on the env reward → summary.json.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
+from torchrl_irl.config import (
+    CollectorConfig,
+    DataConfig,
+    EnvConfig,
+    PolicyConfig,
+    PPOConfig,
+    RunConfig,
+    TRPOConfig,
+    option,
+)
+from torchrl_irl.config.adversarial import AbsorbingRewardConfig, DiscriminatorUpdateConfig, VideoEvalConfig
+
+
+@dataclass
+class AIRLDiscriminatorConfig(DiscriminatorUpdateConfig):
+    """The reward network f = g + γh(s') − h(s) (AIRLRewardNet), its loss (AIRLDiscriminatorLoss) and its update."""
+
+    state_only: bool = option(False, "g(s) instead of g(s, a): the disentangled reward that transfers")
+    g_hidden_sizes: list[int] = option([64, 64], "g's MLP widths")
+    h_hidden_sizes: list[int] = option([64, 64], "h's (the shaping potential's) MLP widths")
+    action_bound_eps: float = option(1.0e-6, "expert actions on a tanh bound are clamped this close for log pi")
+
+
+@dataclass
+class Config:
+    env: EnvConfig = field(default_factory=EnvConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    collector: CollectorConfig = field(default_factory=CollectorConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    trpo: TRPOConfig = field(default_factory=TRPOConfig)
+    reward_model: AIRLDiscriminatorConfig = field(default_factory=AIRLDiscriminatorConfig)
+    reward: AbsorbingRewardConfig = field(default_factory=AbsorbingRewardConfig)  # form airl: f - log pi(a|s)
+    eval: VideoEvalConfig = field(default_factory=VideoEvalConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+
+
 if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
     from torchrl_irl.cli import preflight
 
-    preflight(__file__)
+    preflight(Config, prog="python recipes/airl/train.py")
 
 import logging
-from pathlib import Path
 
 import torch
 
+from torchrl_irl.config import load
 from torchrl_irl.data import load_demo_source, select_episodes, subsample
 from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.envs import NORM_KEY, make_env
+from torchrl_irl.eval import BatchedEvaluator
 from torchrl_irl.objectives.airl import AIRLDiscriminatorLoss
 from torchrl_irl.rewards.artefact import build_reward_network, reward_network_spec
 from torchrl_irl.rewards.transform import LearnedReward
-from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything
+from torchrl_irl.trainers import GeneratorState, RunContext, run_cli, seed_everything
+from torchrl_irl.trainers.adversarial import AdversarialTrainer
 from torchrl_irl.trainers.adversarial_recipe import (
     RewardExport,
-    finish_adversarial,
+    adversarial_summary,
+    checkpoint_adversarial_run,
+    eval_hook,
+    final_evaluation,
+    finish_adversarial_run,
     make_absorbing_state,
-    make_actor_critic,
     prepare_demos,
+)
+from torchrl_irl.trainers.base import TrainerHooks
+from torchrl_irl.trainers.builders import (
+    make_actor_critic,
+    make_gae,
+    make_policy_update,
     reward_model_action_args,
-    run_adversarial,
     set_log_std,
 )
 from torchrl_irl.trainers.updates import DiscriminatorUpdate
@@ -50,112 +99,138 @@ logger = logging.getLogger("recipes.airl")
 
 
 def main(argv: list[str] | None = None) -> dict:
-    # -- config -------------------------------------------------------------------------------------------------
+    # -- config and run directory --------------------------------------------------------------------------------
     argv = list(argv or [])
-    cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
-    device = resolve_device(cfg.device)  # the learner's; the envs step on the CPU
-    torch.set_num_threads(cfg.num_threads)
-    seed_everything(cfg.seed)
+    cfg = load(Config, argv)
+    env_id, seed, d = cfg.env.id, cfg.env.seed, cfg.reward_model
+    device = resolve_device(cfg.run.device)  # the learner's; the envs step on the CPU
+    torch.set_num_threads(cfg.run.num_threads)
+    seed_everything(seed)
     run = RunContext(cfg, "airl")
-    # shipped expert demos, or the user's own (demo_path=; meta None without metadata.json: raw-return scores)
-    all_demos, meta = load_demo_source(cfg.env, demo_path=cfg.demo_path, root=cfg.demo_root)
 
     # -- demonstrations: first N episodes, validated; the expert's env reward is dropped, never read ------------
-    demos = select_episodes(all_demos, cfg.num_demos)
-    # None unless allow_variable_horizon and absorbing_state
-    absorbing = to_device(make_absorbing_state(cfg, demos), device)
-    demos = subsample(demos, cfg.subsample_every, generator=torch.Generator().manual_seed(cfg.seed))
-    probe_env = make_env(cfg.env)
-    demos, obs_norm = prepare_demos(
-        demos, cfg.env, probe_env, batch_size=cfg.discriminator_batch_size, subsampled=cfg.subsample_every > 1
-    )
+    all_demos, meta = load_demo_source(env_id, demo_path=cfg.data.demo_path, root=cfg.data.demo_root)
+    demos = select_episodes(all_demos, cfg.data.num_demos)
+    absorbing = to_device(make_absorbing_state(cfg.reward, env_id, cfg.policy.gamma, demos), device)  # or None
+    demos = subsample(demos, cfg.data.subsample_every, generator=torch.Generator().manual_seed(seed))
+    probe_env = make_env(env_id)
+    subsampled = cfg.data.subsample_every > 1
+    demos, obs_norm = prepare_demos(demos, env_id, probe_env, batch_size=d.batch_size, subsampled=subsampled)
     demos = to_device(demos, device)  # once, validated and normalised on the CPU (obs_norm stays there, as the envs)
 
-    # -- networks: the policy, the value function and the reward network read observation_norm -----------------
+    # -- networks: the policy, the value function and the reward network read observation_norm -------------------
     action_spec = probe_env.action_spec_unbatched
     obs_dim = probe_env.observation_spec["observation"].shape[-1]
-    actor, critic = make_actor_critic(cfg, action_spec, obs_dim, device=device)
-    set_log_std(actor, cfg.init_log_std)
+    actor, critic = make_actor_critic(cfg.policy, action_spec, obs_dim, device=device)
+    set_log_std(actor, cfg.policy.init_log_std)
     action_dim, num_discrete = reward_model_action_args(action_spec)
     reward_spec = reward_network_spec(
         "AIRLRewardNet",
         obs_dim,
         action_dim,
-        discount=cfg.gamma,
-        state_only=cfg.state_only,
+        discount=cfg.policy.gamma,
+        state_only=d.state_only,
         num_discrete_actions=num_discrete,
-        g_hidden_sizes=list(cfg.g_hidden_sizes),
-        h_hidden_sizes=list(cfg.h_hidden_sizes),
+        g_hidden_sizes=list(d.g_hidden_sizes),
+        h_hidden_sizes=list(d.h_hidden_sizes),
         observation_key=NORM_KEY,
     )
     reward_net = to_device(build_reward_network(reward_spec), device)  # built from the spec it is exported with
 
-    # -- the discriminator's loss and update, and the learned reward -------------------------------------------
-    disc_generator = torch.Generator().manual_seed(cfg.seed + 1)
-    policy_generator = torch.Generator().manual_seed(cfg.seed + 2)
+    # -- losses and updates: the discriminator's, the learned reward, the policy's ------------------------------
+    disc_generator = torch.Generator().manual_seed(seed + 1)
+    policy_generator = torch.Generator().manual_seed(seed + 2)
     disc_loss = AIRLDiscriminatorLoss(
         reward_net,
         actor,
-        action_bound_eps=cfg.action_bound_eps,
-        expert_batch_size=cfg.discriminator_batch_size,
-        agent_batch_size=cfg.discriminator_batch_size,
-        gradient_penalty_coeff=cfg.gradient_penalty_coeff,
-        entropy_coeff=cfg.discriminator_entropy_coeff,
+        action_bound_eps=d.action_bound_eps,
+        expert_batch_size=d.batch_size,
+        agent_batch_size=d.batch_size,
+        gradient_penalty_coeff=d.gradient_penalty_coeff,
+        entropy_coeff=d.entropy_coeff,
         generator=disc_generator,
     )
     to_device(disc_loss, device)  # its own buffers beside the networks
-    disc_optim = torch.optim.Adam(disc_loss.parameters(), lr=cfg.discriminator_lr)
+    disc_optim = torch.optim.Adam(disc_loss.parameters(), lr=d.lr)
     disc_update = DiscriminatorUpdate(
-        disc_loss, disc_optim, expert=demos, num_updates=cfg.num_discriminator_updates, absorbing=absorbing
+        disc_loss, disc_optim, expert=demos, num_updates=d.num_updates, absorbing=absorbing
     )
+    r = cfg.reward
     # The policy's reward is the discriminator's logit f − log π(a|s), log π recomputed with the current actor.
-    reward = to_device(
-        LearnedReward(
-            reward_net,
-            form="airl",
-            actor=actor,
-            action_bound_eps=cfg.action_bound_eps,
-            normalize=cfg.reward_normalize,
-            clip=cfg.reward_clip,
-            absorbing=absorbing,
-        ),
-        device,
+    reward = LearnedReward(
+        reward_net,
+        form="airl",
+        actor=actor,
+        action_bound_eps=d.action_bound_eps,
+        normalize=r.normalize,
+        clip=r.clip,
+        absorbing=absorbing,
+    )
+    reward = to_device(reward, device)
+    policy_update, policy_parts = make_policy_update(
+        cfg.policy, cfg.ppo, cfg.trpo, actor, critic, generator=policy_generator
     )
 
-    # -- the shared loop: collect → discriminator → relabel → GAE → policy; then the final evaluation ---------
-    result = run_adversarial(
-        cfg,
-        run,
-        actor=actor,
-        critic=critic,
-        obs_norm=obs_norm,
-        demos=demos,
-        meta=meta,
-        update=disc_update,
-        reward=reward,
-        policy_generator=policy_generator,
-        components={
-            "reward_network": reward_net,
-            "discriminator_optim": disc_optim,
-            "discriminator_update": disc_update,
-            "reward_transform": reward,
-            "discriminator_generator": GeneratorState(disc_generator),
-        },
-        reward_export=RewardExport(
-            reward_spec,
-            f"AIRL reward f = g({'s' if cfg.state_only else 's,a'}) + γh(s') − h(s) on {cfg.env}, trained form 'airl' "
-            f"(f − log π; form 'g' is the transferable part), seed {cfg.seed}",
+    # -- the trainer: collect → discriminator → relabel → GAE → policy; its collector and checkpointer ----------
+    evaluator = BatchedEvaluator(env_id, obs_norm=obs_norm)  # all episodes in lock-step
+    trainer = AdversarialTrainer(
+        None,  # the collector comes with the checkpointer (a lean one is restored with it)
+        reward_update=disc_update,
+        reward_transform=reward,
+        value_estimator=make_gae(cfg.policy, critic),
+        policy_update=policy_update,
+        allow_variable_horizon=r.allow_variable_horizon,
+        total_frames=cfg.collector.total_frames,
+        device=device,
+        hooks=TrainerHooks(
+            evaluate=eval_hook(evaluator, actor, cfg.eval, seed=seed, meta=meta),
+            eval_interval=cfg.eval.interval,
+            log=run.log,
+            progress=cfg.run.progress,
         ),
     )
-    return finish_adversarial(
-        cfg,
-        run,
-        "airl",
-        argv,
-        demos,
-        result,
-        summary={"state_only": cfg.state_only, "absorbing_state": absorbing is not None},
+    description = (
+        f"AIRL reward f = g({'s' if d.state_only else 's,a'}) + γh(s') − h(s) on {env_id}, trained form 'airl' "
+        f"(f − log π; form 'g' is the transferable part), seed {seed}"
     )
+    export = RewardExport(reward_spec, description, run.run_dir, reward, obs_norm, demos, actor, env_id)
+    components = {
+        "actor": actor,
+        "critic": critic,
+        "reward_network": reward_net,
+        "discriminator_optim": disc_optim,
+        "discriminator_update": disc_update,
+        "reward_transform": reward,
+        "discriminator_generator": GeneratorState(disc_generator),
+        "policy_generator": GeneratorState(policy_generator),
+        **policy_parts,
+    }
+    ckpt = checkpoint_adversarial_run(
+        run,
+        trainer,
+        cfg.collector,
+        cfg.env,
+        actor=actor,
+        demos=demos,
+        obs_norm=obs_norm,
+        components=components,
+        interval=cfg.run.checkpoint_interval,
+        export=export,
+    )
+    frames_at_start = trainer.state.frames
+    result = trainer.train()
+    trainer.collector.shutdown()
+    ckpt.save(result.steps, force=True)
+    export(result.steps)
+
+    # -- final deterministic evaluation on the env reward; summary.json -----------------------------------------
+    final = final_evaluation(evaluator, actor, cfg.eval, run, cfg.env, obs_norm=obs_norm, frames=result.steps)
+    summary = adversarial_summary(
+        "airl", cfg, argv, result, trainer, final, meta=meta, demos=demos, frames_at_start=frames_at_start
+    )
+    summary.update(state_only=d.state_only, absorbing_state=absorbing is not None)
+    finish_adversarial_run(run, summary)
+    return summary
 
 
 if __name__ == "__main__":

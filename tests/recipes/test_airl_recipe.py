@@ -60,7 +60,8 @@ def test_airl_absorbing_state_on_a_terminating_env(recipe, tmp_path):
     from torchrl_irl.rewards.absorbing import AbsorbingState
 
     mod = recipe("airl")
-    args = [*AIRL_TINY, "env=Hopper-v5", "allow_variable_horizon=true", "reward_normalize=scale", "gamma=0.99"]
+    pendulum = [a for a in AIRL_TINY if a != "env=Pendulum-v1"]  # a key is given once (typed configs refuse twice)
+    args = [*pendulum, "env=Hopper-v5", "allow_variable_horizon=true", "reward_normalize=scale", "gamma=0.99"]
     straight = tmp_path / "straight"
     summary = mod.main([*args, "total_frames=512", f"log_dir={straight}"])
     assert summary["absorbing_state"] is True and summary["saw_termination"] is True

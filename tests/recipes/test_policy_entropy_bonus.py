@@ -12,11 +12,11 @@ import pytest
 import torch
 
 from tests.recipes._adversarial import TINY, read_component
-from tests.recipes.conftest import ROOT
+from tests.recipes.conftest import load_recipe
+from torchrl_irl.config import load
 from torchrl_irl.data import available_experts
 from torchrl_irl.envs import make_env
-from torchrl_irl.trainers import load_config
-from torchrl_irl.trainers.adversarial_recipe import build_policy_update, make_actor_critic
+from torchrl_irl.trainers.builders import make_actor_critic, make_policy_update
 
 pytestmark = pytest.mark.skipif("Pendulum-v1" not in available_experts(), reason="Pendulum-v1 expert not shipped")
 
@@ -25,13 +25,13 @@ LOG_STD = "module.0.module.1.state_independent_scale"  # the actor's state-indep
 
 
 def _policy_loss(algo: str, overrides: list[str]):
-    cfg = load_config(ROOT / "recipes" / algo / "config.yaml", [*TINY, *overrides])
-    env = make_env(cfg.env)
+    cfg = load(load_recipe(algo).Config, [*TINY, *overrides])
+    env = make_env(cfg.env.id)
     try:
-        actor, critic = make_actor_critic(cfg, env.action_spec, env.observation_spec["observation"].shape[-1])
+        actor, critic = make_actor_critic(cfg.policy, env.action_spec, env.observation_spec["observation"].shape[-1])
     finally:
         env.close()
-    return build_policy_update(cfg.policy_optimizer, actor, critic, cfg, generator=torch.Generator().manual_seed(0))
+    return make_policy_update(cfg.policy, cfg.ppo, cfg.trpo, actor, critic, generator=torch.Generator().manual_seed(0))
 
 
 @pytest.mark.parametrize("algo", ["gail", "airl"])
