@@ -1,55 +1,54 @@
-# TRPO (Schulman et al. 2015) on the env's true reward.
+# TRPO on the env's true reward -- or on a learned one -- as a plain TorchRL loop: collector -> GAE -> TRPO step
+# -> value fit.
 # python recipes/trpo/train.py env=HalfCheetah-v5 total_frames=1000000
-env: HalfCheetah-v5
-dynamics: ""             # changed physics (torchrl_irl.envs.parse_dynamics), e.g. m=2.0 for Pendulum-v1; "" = as registered
-seed: 0
-device: cpu
-num_threads: 1
-total_frames: 1000000
-frames_per_batch: 2048     # per TRPO step, summed over num_envs
-# collection: auto = lean for gymnasium ids, torchrl for dm_control/... and others;
-#   lean = GymVectorCollector (gymnasium ids, exact resume); torchrl = TorchRL Collector (any env);
-#   multisync = TorchRL MultiSyncCollector, num_workers processes; ray = TorchRL RayCollector, num_workers Ray actors
-#   (pip install -e ".[ray]"; local on 127.0.0.1 unless ray_address); async = TorchRL MultiAsyncCollector, one worker
-#   collecting during the update (batches one update stale). All but lean restart episodes on resume.
-collector: auto          # auto | lean | torchrl | multisync | ray | async
-num_envs: 4
-num_workers: null         # multisync / ray: worker processes, each steps num_envs // num_workers envs (null: 1)
-ray_address: null         # ray: an existing cluster ("<head-ip>:6379"); null starts a local instance on 127.0.0.1
-# networks: 64x64 tanh MLPs, tanh-Gaussian policy with a state-independent log-std
-hidden_sizes: [64, 64]
-activation: tanh         # tanh | relu
-init_log_std: -0.5      # as Spinning Up; the tanh-Gaussian starts less noisy
-# reward: the env's (default) or one exported by an IRL run (LearnedReward.from_run; README "A learned reward")
-reward_from: null        # a run directory of recipes/{gail,airl,gcl}/train.py
-reward_form: null        # null: the trained form; AIRL: airl (f - log pi of the new policy) | g (transferable) | f
-# advantages: torchrl.objectives.value.GAE (bootstraps on truncation, not on termination)
-gamma: 0.99
-gae_lambda: 0.97
-# TRPOLoss keyword arguments (same names and defaults as the constructor, except max_kl)
-max_kl: 0.02
-damping: 0.1
-cg_iters: 10
-cg_residual_tol: 1.0e-10
-backtrack_iters: 10
-backtrack_coeff: 0.8
-entropy_coeff: 0.0
-normalize_advantage: true
-loss_critic_type: l2     # l2 | l1 | smooth_l1
-# value function, fitted with Adam after each TRPO step
-critic_lr: 1.0e-3
-critic_epochs: 5
-critic_minibatch_size: 64
-# evaluation (deterministic policy, true env reward)
-eval_interval: 50000
-eval_episodes: 3
-final_eval_episodes: 10
-# recipe conventions
-log_dir: runs
-run_name: null
-checkpoint_dir: null
-checkpoint_interval: 50000
-resume: false
-progress: true
-overwrite: false         # resume=false into a run directory holding a run: move it aside (never deleted)
-resume_override: []      # keys allowed to differ from the checkpoint's config on resume (recorded)
+# python recipes/trpo/train.py env=Pendulum-v1 reward_from=runs/airl_Pendulum-v1_seed0 reward_form=airl         gamma=0.95 gae_lambda=0.95 num_envs=8 frames_per_batch=2048 init_log_std=0 total_frames=122880
+# Generated from the recipe's config dataclass; edit that, then: python -m torchrl_irl.config
+env:  # The task, its physics (as registered, or changed) and the run's seed.
+  id: HalfCheetah-v5  # [env] gymnasium id or dm_control/<domain>-<task>
+  seed: 0  # seeds the envs, the networks and every sampler of the run
+  dynamics: ''  # changed physics (torchrl_irl.envs.parse_dynamics), e.g. m=2.0 or mass:torso=1.5,gear:bfoot=0; '': as registered
+collector:  # How the agent's batches are collected (torchrl_irl.collectors.make_collector).
+  kind: auto  # [collector] auto: lean for gymnasium ids, torchrl otherwise | lean: GymVectorCollector (exact resume) | torchrl | multisync: num_workers processes | ray: Ray actors on 127.0.0.1 unless ray_address | async: one stale batch
+  num_envs: 4  # envs stepped side by side (a batch is summed over them)
+  num_workers: null  # multisync / ray: worker processes (null: 1)
+  ray_address: null  # ray: an existing cluster (host:port); null starts one on 127.0.0.1
+  frames_per_batch: 2048  # env steps per batch, summed over num_envs
+  total_frames: 1000000  # env steps of the whole run
+policy:  # The tanh-Gaussian policy (state-independent log-std), its value function, and GAE.
+  optimizer: trpo  # [policy_optimizer] this recipe's policy step: TRPOLoss
+  hidden_sizes: [64,64]  # policy and value MLP widths
+  activation: tanh  # hidden activation
+  init_log_std: -0.5  # initial state-independent log-std of the Gaussian
+  gamma: 0.99  # discount
+  gae_lambda: 0.97  # GAE lambda (bootstraps on truncation, not on termination)
+  normalize_advantage: true  # standardise advantages per batch
+  loss_critic_type: l2  # value loss
+  entropy_coeff: 0.0  # policy entropy bonus c_H * H(pi), >= 0 (0: off)
+trpo:  # torchrl_irl's TRPOLoss (the constructor's names and defaults, except max_kl) and the value fit.
+  max_kl: 0.02  # trust-region radius (mean KL)
+  damping: 0.1  # Fisher damping
+  cg_iters: 10  # conjugate-gradient iterations
+  backtrack_iters: 10  # line-search steps
+  backtrack_coeff: 0.8  # line-search shrink factor
+  critic_lr: 0.001  # Adam step size of the value fit
+  critic_epochs: 5  # value-fit passes per batch
+  critic_minibatch_size: 64  # value-fit rows per step
+  cg_residual_tol: 1e-10  # conjugate-gradient stop on the residual
+reward:  # A reward exported by an IRL run (LearnedReward.from_run); never the env's reward.
+  reward_from: null  # a run directory of recipes/{gail,airl,dac,gcl}/train.py (or its reward/)
+  reward_form: null  # null: the form it was trained with | AIRL: airl (f - log pi of the new policy), g (transferable), f
+eval:  # Deterministic evaluation on the env's true reward, normalised to the expert (never fed to a learner).
+  interval: 50000  # [eval_interval] env steps (or updates) between evaluations
+  episodes: 3  # [eval_episodes] episodes per evaluation
+  final_episodes: 10  # [final_eval_episodes] episodes of the final evaluation
+run:  # Where the run writes (TensorBoard, checkpoints, summary.json), resume, and the process settings.
+  device: cpu  # the learner's device (cpu, cuda, cuda:1, mps); envs step on the CPU
+  num_threads: 1  # torch threads (1 is fastest for these sizes on this kind of CPU)
+  log_dir: runs  # root of run directories
+  run_name: null  # one path component (null: <algo>_<env>_seed<seed>)
+  checkpoint_dir: null  # null: <run>/checkpoints
+  checkpoint_interval: 50000  # steps between checkpoints
+  resume: false  # continue from the newest intact checkpoint
+  overwrite: false  # resume=false into a directory holding a run: move it aside (never deleted)
+  resume_override: []  # keys allowed to differ from the checkpoint's config (recorded)
+  progress: true  # tqdm progress bar (evaluations are logged either way)

@@ -194,8 +194,8 @@ def make_gae(cfg: PolicyConfig, critic: TensorDictModule) -> GAE:
 
 def make_policy_update(
     cfg: PolicyConfig,
-    ppo: PPOConfig,
-    trpo: TRPOConfig,
+    ppo: PPOConfig | None,
+    trpo: TRPOConfig | None,
     actor: ProbabilisticTensorDictSequential,
     critic: TensorDictModule,
     *,
@@ -203,7 +203,8 @@ def make_policy_update(
     cg_residual_tol: float = 1e-10,
 ) -> tuple[PPOUpdate | TRPOUpdate, dict[str, Any]]:
     """The policy optimiser ``cfg.optimizer`` names (``"ppo"``: ``ppo``; ``"trpo"``: ``trpo``) and its checkpoint
-    components (``policy_loss`` and ``policy_optim`` + ``ppo``, or ``critic_optim`` + ``trpo``).
+    components (``policy_loss`` and ``policy_optim`` + ``ppo``, or ``critic_optim`` + ``trpo``). A recipe with one
+    optimiser passes ``None`` for the other's group.
 
     ``cfg.entropy_coeff`` is the policy entropy bonus (GAIL's λH(π)). For PPO a positive value turns on
     ClipPPOLoss's ``entropy_bonus`` (and so its TensorDict path instead of the tensor fast path), whose H is a
@@ -217,6 +218,12 @@ def make_policy_update(
     if entropy_coeff < 0:
         raise ValueError(f"entropy_coeff: expected >= 0 (a bonus on the policy entropy), got {entropy_coeff}.")
     device = module_device(actor)
+    if cfg.optimizer not in ("ppo", "trpo"):
+        raise ValueError(f"policy_optimizer: expected 'ppo' or 'trpo', got {cfg.optimizer!r}.")
+    if (ppo if cfg.optimizer == "ppo" else trpo) is None:
+        raise ValueError(
+            f"policy_optimizer={cfg.optimizer}: this recipe has no {cfg.optimizer} settings; use the other."
+        )
     if cfg.optimizer == "ppo":
         loss = ClipPPOLoss(
             actor,
@@ -242,31 +249,29 @@ def make_policy_update(
             compile=ppo.ppo_compile,
         )
         return update, {"policy_loss": loss, "policy_optim": optimizer, "ppo": update}
-    if cfg.optimizer == "trpo":
-        loss = TRPOLoss(
-            actor,
-            critic,
-            max_kl=trpo.max_kl,
-            damping=trpo.damping,
-            cg_iters=trpo.cg_iters,
-            cg_residual_tol=cg_residual_tol,
-            backtrack_iters=trpo.backtrack_iters,
-            backtrack_coeff=trpo.backtrack_coeff,
-            entropy_coeff=entropy_coeff,
-            normalize_advantage=cfg.normalize_advantage,
-            loss_critic_type=cfg.loss_critic_type,
-        )
-        to_device(loss, device)
-        optimizer = torch.optim.Adam(critic.parameters(), lr=trpo.critic_lr, fused=True)  # as PPO: one kernel
-        update = TRPOUpdate(
-            loss,
-            optimizer,
-            critic_epochs=trpo.critic_epochs,
-            critic_minibatch_size=trpo.critic_minibatch_size,
-            generator=generator,
-        )
-        return update, {"policy_loss": loss, "critic_optim": optimizer, "trpo": update}
-    raise ValueError(f"policy_optimizer: expected 'ppo' or 'trpo', got {cfg.optimizer!r}.")
+    loss = TRPOLoss(
+        actor,
+        critic,
+        max_kl=trpo.max_kl,
+        damping=trpo.damping,
+        cg_iters=trpo.cg_iters,
+        cg_residual_tol=cg_residual_tol,
+        backtrack_iters=trpo.backtrack_iters,
+        backtrack_coeff=trpo.backtrack_coeff,
+        entropy_coeff=entropy_coeff,
+        normalize_advantage=cfg.normalize_advantage,
+        loss_critic_type=cfg.loss_critic_type,
+    )
+    to_device(loss, device)
+    optimizer = torch.optim.Adam(critic.parameters(), lr=trpo.critic_lr, fused=True)  # as PPO: one kernel
+    update = TRPOUpdate(
+        loss,
+        optimizer,
+        critic_epochs=trpo.critic_epochs,
+        critic_minibatch_size=trpo.critic_minibatch_size,
+        generator=generator,
+    )
+    return update, {"policy_loss": loss, "critic_optim": optimizer, "trpo": update}
 
 
 def reward_model_action_args(action_spec: TensorSpec) -> tuple[int | None, int | None]:
