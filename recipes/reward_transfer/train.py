@@ -8,7 +8,7 @@
 The re-use and transfer experiments of AIRL (Fu, Luo & Levine 2018, arXiv:1710.11248, §7.2): the reward a finished
 GAIL / AIRL / DAC / GCL run exported (``<run dir>/reward/``, :meth:`~torchrl_irl.rewards.transform.LearnedReward.from_run`)
 relabels every batch before GAE, and a policy trained from scratch (TRPO or PPO, the same
-:func:`~torchrl_irl.trainers.adversarial_recipe.build_policy_update` as the IRL recipes) climbs it. The reward is
+:func:`~torchrl_irl.trainers.builders.make_policy_update` as the IRL recipes) climbs it. The reward is
 the artefact's, recomputed on each batch from the raw observations; the env's reward is moved to
 ``("next","env_reward")`` and read only for evaluation and ``train/episode_return``. Without ``reward_from`` the
 recipe refuses to run (``recipes/trpo`` trains on the env reward).
@@ -26,196 +26,214 @@ collector).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from typing import Literal
+
+from torchrl_irl.config import (
+    CollectorConfig,
+    EvalConfig,
+    PolicyConfig,
+    PPOConfig,
+    RunConfig,
+    TRPOConfig,
+    group,
+    option,
+)
+from torchrl_irl.config.transfer import DynamicsEnvConfig, RewardSourceConfig
+
+
+@dataclass
+class TransferRewardConfig(RewardSourceConfig):
+    """The learned reward (required; never the env's) and MaxEnt RL on it."""
+
+    reward_normalize: Literal["artefact", "none", "standard", "scale"] = option(
+        "artefact", "artefact: the mode it was trained with | none | standard | scale"
+    )
+    entropy_alpha: float = option(
+        0.0, "MaxEnt RL: train on r - alpha * log pi(a|s) (0: plain RL; form airl already holds alpha 1)", low=0.0
+    )
+
+
+@dataclass
+class Config:
+    env: DynamicsEnvConfig = field(default_factory=DynamicsEnvConfig)
+    collector: CollectorConfig = group(CollectorConfig, total_frames=368_640)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    trpo: TRPOConfig = field(default_factory=TRPOConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    reward: TransferRewardConfig = field(default_factory=TransferRewardConfig)
+    eval: EvalConfig = group(EvalConfig, interval=40_960)
+    run: RunConfig = group(RunConfig, checkpoint_interval=40_960)
+
+
 if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
     from torchrl_irl.cli import preflight
 
-    preflight(__file__)
+    preflight(Config, prog="python recipes/reward_transfer/train.py")
 
 import logging
-from pathlib import Path
 
 import torch
-from torchrl.objectives.value import GAE
 
+from torchrl_irl.config import load
 from torchrl_irl.data import load_metadata
 from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.envs import dynamics_env_id, make_env
 from torchrl_irl.eval import BatchedEvaluator, normalized_score
-from torchrl_irl.networks import make_actor, make_value
 from torchrl_irl.rewards.transform import LearnedReward
-from torchrl_irl.trainers import GeneratorState, RunContext, load_config, run_cli, seed_everything, write_summary
-from torchrl_irl.trainers.adversarial_recipe import build_collector, build_policy_update, resolve_collector, set_log_std
-from torchrl_irl.trainers.onpolicy import run_onpolicy_loop
+from torchrl_irl.trainers import GeneratorState, RunContext, run_cli, seed_everything, write_summary
+from torchrl_irl.trainers.base import TrainerHooks
+from torchrl_irl.trainers.builders import (
+    make_actor_critic,
+    make_collector,
+    make_gae,
+    make_policy_update,
+    resolve_collector,
+    set_log_std,
+)
+from torchrl_irl.trainers.onpolicy import OnPolicyTrainer
 
 logger = logging.getLogger("recipes.reward_transfer")
 
 ENV_REWARD_KEYS = ("reward", ("next", "reward"), "env_reward", ("next", "env_reward"))
 
 
-def load_transfer_reward(cfg) -> LearnedReward:
-    """The learned reward of ``cfg.reward_from`` as a transform; refuses a missing one or one reading the env reward."""
-    if not cfg.reward_from:
+def load_transfer_reward(cfg: Config) -> LearnedReward:
+    """The learned reward of ``reward_from`` as a transform; refuses a missing one or one reading the env reward."""
+    src, env = cfg.reward, cfg.env.id
+    if not src.reward_from:
         raise ValueError(
             "reward_from: this recipe trains on a learned reward alone and needs the run directory of a finished "
             "GAIL / AIRL / DAC / GCL run (reward_from=runs/airl_Pendulum-v1_seed0), got null. To train on the env's own "
             "reward use recipes/trpo/train.py."
         )
-    normalize = None if cfg.reward_normalize == "artefact" else cfg.reward_normalize
-    learned = LearnedReward.from_run(cfg.reward_from, form=cfg.reward_form, normalize=normalize)
+    normalize = None if src.reward_normalize == "artefact" else src.reward_normalize
+    learned = LearnedReward.from_run(src.reward_from, form=src.reward_form, normalize=normalize)
     reads = {k if isinstance(k, str) else tuple(k) for k in learned._needed}
     if reads & set(ENV_REWARD_KEYS):
         raise ValueError(
-            f"reward_from={cfg.reward_from}: the exported reward reads the env's reward ({sorted(map(str, reads))}); "
+            f"reward_from={src.reward_from}: the exported reward reads the env's reward ({sorted(map(str, reads))}); "
             "a transferred policy must never see it. Export a reward of observations and actions only."
         )
     trained_on = (learned.artefact or {}).get("env_id")
-    if trained_on is not None and trained_on != cfg.env:
+    if trained_on is not None and trained_on != env:
         raise ValueError(
-            f"env: the reward at {cfg.reward_from} was learned on {trained_on!r}, got env={cfg.env}. Pass "
+            f"env: the reward at {src.reward_from} was learned on {trained_on!r}, got env={env}. Pass "
             f"env={trained_on} (and dynamics=... to change its physics)."
         )
-    if cfg.entropy_alpha > 0 and learned.form == "airl":
+    if src.entropy_alpha > 0 and learned.form == "airl":
         raise ValueError(
-            f"entropy_alpha={cfg.entropy_alpha}: form 'airl' (f − log π) already is the soft reward with α = 1; use "
+            f"entropy_alpha={src.entropy_alpha}: form 'airl' (f − log π) already is the soft reward with α = 1; use "
             "entropy_alpha=0 with it, or reward_form=g / f with entropy_alpha > 0."
         )
     return learned
 
 
 def main(argv: list[str]) -> dict:
-    # -- config -------------------------------------------------------------------------------------------------
-    cfg = load_config(Path(__file__).with_name("config.yaml"), argv)
-    device = resolve_device(cfg.device)  # the learner's (policy, critic, GAE, the learned reward); envs: the CPU
-    if cfg.frames_per_batch % cfg.num_envs:
-        raise ValueError(f"frames_per_batch ({cfg.frames_per_batch}) must be a multiple of num_envs ({cfg.num_envs}).")
-    if cfg.entropy_alpha < 0:
-        raise ValueError(f"entropy_alpha: expected >= 0 (MaxEnt RL temperature), got {cfg.entropy_alpha}.")
-    torch.set_num_threads(cfg.num_threads)
-    seed_everything(cfg.seed)
+    # -- config and the learned reward --------------------------------------------------------------------------
+    cfg = load(Config, argv)
+    device = resolve_device(cfg.run.device)  # the learner's (policy, critic, GAE, the learned reward); envs: the CPU
+    c, seed, src = cfg.collector, cfg.env.seed, cfg.reward
+    if c.frames_per_batch % c.num_envs:
+        raise ValueError(f"frames_per_batch ({c.frames_per_batch}) must be a multiple of num_envs ({c.num_envs}).")
+    torch.set_num_threads(cfg.run.num_threads)
+    seed_everything(seed)
     learned = to_device(load_transfer_reward(cfg), device)  # validated on the CPU, then moved once
-    env_id = dynamics_env_id(cfg.env, cfg.dynamics)  # cfg.env itself when dynamics is empty
-    kind = resolve_collector(cfg.collector, env_id)
-    logger.info("training on the reward of %s: %s (form %r)", cfg.reward_from, learned.description, learned.form)
+    env_id = dynamics_env_id(cfg.env.id, cfg.env.dynamics)  # cfg.env.id itself when dynamics is empty
+    kind = resolve_collector(c.kind, env_id)
+    logger.info("training on the reward of %s: %s (form %r)", src.reward_from, learned.description, learned.form)
 
     # -- networks and the policy update ---------------------------------------------------------------------------
     probe_env = make_env(env_id)
     obs_dim = probe_env.observation_spec["observation"].shape[-1]
-    actor = make_actor(
-        probe_env.action_spec_unbatched,
-        obs_dim,
-        hidden_sizes=tuple(cfg.hidden_sizes),
-        activation=cfg.activation,
-        state_dependent_scale=False,
-    )
+    actor, critic = make_actor_critic(cfg.policy, probe_env.action_spec_unbatched, obs_dim, in_key="observation")
     probe_env.close()
-    set_log_std(actor, cfg.init_log_std)
-    actor = to_device(actor, device)
-    critic = to_device(make_value(obs_dim, hidden_sizes=tuple(cfg.hidden_sizes)), device)
-    policy_generator = torch.Generator().manual_seed(cfg.seed + 2)
-    update, update_components = build_policy_update(
-        cfg.policy_optimizer, actor, critic, cfg, generator=policy_generator
-    )
-    gae = to_device(GAE(gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=critic, average_gae=False), device)
-    evaluator = BatchedEvaluator(env_id)  # the true reward of the env the policy lives in
+    set_log_std(actor, cfg.policy.init_log_std)
+    actor, critic = to_device(actor, device), to_device(critic, device)
+    policy_generator = torch.Generator().manual_seed(seed + 2)
+    update, update_parts = make_policy_update(cfg.policy, cfg.ppo, cfg.trpo, actor, critic, generator=policy_generator)
 
-    def collector_for(total: int, seed: int):
-        return build_collector(
-            kind,
-            env_id,
-            actor,
-            obs_norm=None,
-            num_envs=cfg.num_envs,
-            frames_per_batch=cfg.frames_per_batch,
-            total_frames=total,
-            seed=seed,
-            device=device,  # the policy runs there and the batches arrive there
-        )
-
-    # -- run directory, checkpoints (restored in place on resume=true) ------------------------------------------
-    run = RunContext(cfg, "reward_transfer")
-    progress = {"frames": 0, "batches": 0, "wall_time_s": 0.0, "eval_curve": []}
-    lean = kind == "lean"
-    collector = collector_for(cfg.total_frames, cfg.seed) if lean else None
-    components = {
-        "actor": actor,
-        "critic": critic,
-        **update_components,
-        "learned_reward": learned,  # its running normalisation statistics
-        "policy_generator": GeneratorState(policy_generator),
-        "progress": progress,
-    }
-    if lean:
-        components["collector"] = collector
-    ckpt = run.checkpointer(cfg.checkpoint_interval, **components)
-    start_frames, start_wall = progress["frames"], progress["wall_time_s"]
-    if not lean:  # a resumed run restarts its episodes, with new reset seeds (never replays the first ones)
-        collector = collector_for(max(cfg.total_frames - start_frames, 0), cfg.seed + start_frames)
-
-    # -- loop: collect -> relabel with the learned reward -> GAE -> policy step ---------------------------------
+    # -- the reward the policy climbs: the artefact's, optionally soft (MaxEnt RL) -------------------------------
     def relabel(batch):
         batch = learned(batch)  # ("next","reward") := the artefact's reward; the env's moves to ("next","env_reward")
-        if cfg.entropy_alpha > 0:  # MaxEnt RL: the soft reward r − α log π(a|s) of the collecting (= current) policy
+        if src.entropy_alpha > 0:  # MaxEnt RL: the soft reward r − α log π(a|s) of the collecting (= current) policy
             log_prob = batch["action_log_prob"].reshape(batch["next", "reward"].shape)
-            batch["next", "reward"] = batch["next", "reward"] - cfg.entropy_alpha * log_prob
+            batch["next", "reward"] = batch["next", "reward"] - src.entropy_alpha * log_prob
         return batch
 
-    run_onpolicy_loop(
-        collector=collector,
+    # -- the trainer, its collector and checkpoints (restored in place on resume=true) ---------------------------
+    evaluator = BatchedEvaluator(env_id)  # the true reward of the env the policy lives in
+
+    def evaluate() -> dict[str, float]:
+        return {"eval/return": evaluator(actor, num_episodes=cfg.eval.episodes, seed=seed + 10_000).mean_return}
+
+    run = RunContext(cfg, "reward_transfer")
+    trainer = OnPolicyTrainer(
+        None,
         relabel=relabel,
-        gae=gae,
-        update=update,
-        actor=actor,
-        evaluator=evaluator,
-        run=run,
-        ckpt=ckpt,
-        progress=progress,
-        start_wall=start_wall,
-        total_frames=cfg.total_frames,
-        eval_interval=cfg.eval_interval,
-        eval_episodes=cfg.eval_episodes,
-        seed=cfg.seed,
+        value_estimator=make_gae(cfg.policy, critic),
+        policy_update=update,
         device=device,
+        total_frames=c.total_frames,
         desc=f"transfer {env_id}",
-        show_progress=cfg.progress,
+        hooks=TrainerHooks(evaluate=evaluate, eval_interval=cfg.eval.interval, log=run.log, progress=cfg.run.progress),
     )
+    parts = {"actor": actor, "critic": critic, **update_parts, "policy_generator": GeneratorState(policy_generator)}
+    parts["learned_reward"] = learned  # its running normalisation statistics
+    lean = kind == "lean"
+    if lean:  # restored with the checkpoint: its episodes in progress continue bitwise
+        trainer.collector = parts["collector"] = make_collector(
+            c, env_id, actor, obs_norm=None, seed=seed, device=device
+        )
+    ckpt = run.checkpointer(cfg.run.checkpoint_interval, **parts, state=trainer)
+    trainer.hooks.checkpoint = ckpt.save
+    start_frames, start_wall = trainer.state.frames, trainer.state.wall_time_s
+    if not lean:  # a resumed run restarts its episodes, with new reset seeds (never replays the first ones)
+        trainer.collector = make_collector(
+            c, env_id, actor, obs_norm=None, seed=seed, device=device, frames_done=start_frames
+        )
+
+    # -- loop: collect -> relabel with the learned reward -> GAE -> policy step ---------------------------------
+    result = trainer.train()
+    ckpt.save(result.steps, force=True)
 
     # -- final evaluation (true reward) and summary -------------------------------------------------------------
-    res = evaluator(actor, num_episodes=cfg.final_eval_episodes, seed=cfg.seed + 20_000)
+    res = evaluator(actor, num_episodes=cfg.eval.final_episodes, seed=seed + 20_000)
     evaluator.close()
     score, expert = None, None
-    if not cfg.dynamics:  # the shipped expert is a reference for the unchanged env only
+    if not cfg.env.dynamics:  # the shipped expert is a reference for the unchanged env only
         try:
-            meta = load_metadata(cfg.env, scoring=True)
+            meta = load_metadata(cfg.env.id, scoring=True)
         except FileNotFoundError:
             meta = None
         if meta is not None:
             expert = meta["expert_return_mean"]
             score = normalized_score(res.mean_return, expert, meta["random_return_mean"])
-    wall = start_wall + run.elapsed()
+    st, wall = trainer.state, start_wall + run.elapsed()
     summary = {
-        "env": cfg.env,
+        "env": cfg.env.id,
         "env_id": env_id,
-        "dynamics": cfg.dynamics,
+        "dynamics": cfg.env.dynamics,
         "algo": "reward_transfer",
-        "policy_optimizer": cfg.policy_optimizer,
-        "seed": cfg.seed,
+        "policy_optimizer": cfg.policy.optimizer,
+        "seed": seed,
         "collector": kind,
-        "env_steps": progress["frames"],
-        "env_steps_this_session": progress["frames"] - start_frames,
-        "policy_steps": progress["batches"],
+        "env_steps": st.frames,
+        "env_steps_this_session": st.frames - start_frames,
+        "policy_steps": st.batches,
         "final_eval_return": res.mean_return,
         "final_eval_return_std": res.std_return,
-        "final_eval_episodes": cfg.final_eval_episodes,
+        "final_eval_episodes": cfg.eval.final_episodes,
         "normalized_score": score,
         "expert_return": expert,
-        "eval_curve": progress["eval_curve"],
+        "eval_curve": [[step, ret] for step, ret, _ in result.eval_curve],
         "wall_time_s": wall,
-        "env_steps_per_s": progress["frames"] / max(wall, 1e-9),
+        "env_steps_per_s": st.frames / max(wall, 1e-9),
         "command": "python recipes/reward_transfer/train.py " + " ".join(argv),
-        "reward_from": cfg.reward_from,
+        "reward_from": src.reward_from,
         "reward_form": learned.form,
         "reward_description": learned.description,
-        "entropy_alpha": cfg.entropy_alpha,
+        "entropy_alpha": src.entropy_alpha,
     }
     write_summary(run.run_dir, summary)
     run.close()

@@ -74,13 +74,14 @@ def test_trains_on_the_artefacts_reward_never_the_env_reward(recipe, tmp_path, s
     monkeypatch.setattr(PendulumEnv, "step", poisoned)
     train = recipe("reward_transfer")
     seen = []
+    from torchrl_irl.trainers import builders  # the recipe's GAE comes from builders.make_gae
 
-    class SpyGAE(train.GAE):
+    class SpyGAE(builders.GAE):
         def forward(self, tensordict, *args, **kwargs):
             seen.append(tensordict.clone())
             return super().forward(tensordict, *args, **kwargs)
 
-    monkeypatch.setattr(train, "GAE", SpyGAE)
+    monkeypatch.setattr(builders, "GAE", SpyGAE)
     args = [*TINY, "total_frames=800", f"reward_from={source}", "reward_form=g", "reward_normalize=none"]
     summary = train.main([*args, f"log_dir={tmp_path}"])
     assert summary["reward_form"] == "g" and len(seen) == 2
