@@ -139,3 +139,13 @@ def test_gcl_learns_pendulum(recipe, tmp_path):
         ["total_frames=64000", "eval_interval=16000", "final_eval_episodes=10", "progress=false", f"log_dir={tmp_path}"]
     )
     assert summary["normalized_score"] >= 0.6, summary["eval_curve"]
+
+
+@pytest.mark.parametrize("arg", ["sampler=ilqr", "ilqr_conditions=2"])
+def test_ilqr_sampler_is_refused_naming_its_recipe(recipe, tmp_path, arg):
+    """The iLQR sampler moved to recipes/gcl_ilqr: its keys are refused here, naming it, before a run directory."""
+    from torchrl_irl.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"recipes/gcl_ilqr/train\.py"):
+        recipe("gcl").main([*TINY, arg, f"log_dir={tmp_path}"])
+    assert not any(tmp_path.iterdir())

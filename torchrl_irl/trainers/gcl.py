@@ -11,7 +11,9 @@ policy update, evaluation, logging, checkpoints) and passes :class:`GCLCostUpdat
                      ──▶ GAE ──▶ PPO/TRPO step: q_k → q_{k+1} (entropy-regularised RL on −c_θ)
 
 :func:`fit_demo_density` fits the rough demonstration density ``d̂`` of the background mixture (and, with
-``init_policy=bc``, the initial sampler: Algorithm 1, line 1 "from demonstrations").
+``init_policy=bc``, the initial sampler: Algorithm 1, line 1 "from demonstrations"). :func:`make_cost_update`
+builds the cost step from its typed group (:class:`~torchrl_irl.config.gcl.CostConfig`) and
+:func:`cost_reward_recovery` scores the learned cost against the env reward on episodes never trained on.
 """
 
 from __future__ import annotations
@@ -25,8 +27,11 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential
 
+from torchrl_irl.config.gcl import CostConfig
 from torchrl_irl.data.trajectories import TrajectoryAssembler
 from torchrl_irl.devices import to_device
+from torchrl_irl.envs import ObsNormStats
+from torchrl_irl.metrics import collect_random_transitions, reward_fn_from_module, reward_recovery
 from torchrl_irl.objectives.bc import BehaviorCloningLoss
 from torchrl_irl.objectives.gcl import GCLCostLoss
 from torchrl_irl.objectives.gcl_controllers import ControllerBank
@@ -34,7 +39,7 @@ from torchrl_irl.objectives.gcl_samples import SampleBank
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["FitFlag", "GCLCostUpdate", "fit_demo_density"]
+__all__ = ["FitFlag", "GCLCostUpdate", "cost_reward_recovery", "fit_demo_density", "make_cost_update"]
 
 
 class FitFlag:
@@ -230,3 +235,70 @@ class GCLCostUpdate:
                 logs[k].append(v.detach())
         metrics.update({f"cost/{k}": _mean(v) for k, v in logs.items()})
         return metrics
+
+
+def make_cost_update(
+    cfg: CostConfig,
+    cost: torch.nn.Module,
+    bank: SampleBank | ControllerBank,
+    assembler: TrajectoryAssembler | None,
+    *,
+    seed: int,
+    device: torch.device | str | None = None,
+) -> tuple[GCLCostLoss, torch.optim.Optimizer, torch.Generator, GCLCostUpdate]:
+    """GCL's cost step configured by ``cfg``: ``(GCLCostLoss, its Adam, the draws' generator, GCLCostUpdate)``.
+
+    ``assembler`` cuts a policy sampler's batches into trajectories (``None``: the caller adds whole ones, as the
+    iLQR sampler does); ``device`` is where the loss goes (``None``: left where ``cost`` is); the generator is
+    seeded with ``seed + 1``.
+    """
+    loss = GCLCostLoss(
+        cost,
+        append_demos=cfg.append_demos,
+        lcr_weight=cfg.lcr_weight,
+        mono_weight=cfg.mono_weight,
+        mono_offset=cfg.mono_offset,
+    )
+    if device is not None:
+        to_device(loss, device)
+    optimizer = torch.optim.Adam(loss.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    generator = torch.Generator().manual_seed(seed + 1)
+    update = GCLCostUpdate(
+        loss,
+        optimizer,
+        bank,
+        assembler,
+        num_updates=cfg.num_updates,
+        demo_batch_size=cfg.demo_batch_size,
+        sample_batch_size=cfg.sample_batch_size,
+        max_grad_norm=cfg.max_grad_norm,
+        generator=generator,
+    )
+    return loss, optimizer, generator, update
+
+
+def cost_reward_recovery(
+    cost: torch.nn.Module,
+    obs_norm: ObsNormStats,
+    heldout: TensorDictBase | None,
+    *,
+    env_id: str,
+    random_episodes: int,
+    seed: int,
+    horizon: int | None = None,
+) -> dict[str, float]:
+    """Pearson/Spearman of −c_θ vs the env reward on held-out expert and random episodes (never trained on).
+
+    ``horizon`` (variable-horizon runs): episode returns over the same H steps as the cost loss's trajectories,
+    the steps after a termination priced at the learned absorbing cost. Random episodes are seeded from
+    ``seed + 30_000``.
+    """
+    sources = {}
+    if heldout is not None:
+        sources["expert"] = obs_norm.apply(heldout.clone())
+    if random_episodes:
+        sources["random"] = obs_norm.apply(collect_random_transitions(env_id, random_episodes, seed=seed + 30_000))
+    if not sources:
+        return {}
+    absorbing = {} if horizon is None else {"absorbing_reward": -float(cost.absorbing_cost), "horizon": horizon}
+    return reward_recovery(reward_fn_from_module(cost, "cost", transform=lambda c: -c), sources, **absorbing)
