@@ -110,3 +110,20 @@ def score_axes(ax, title: str, *, xlabel: str = "env steps", ylabel: str = "expe
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.legend(fontsize=7)
+
+
+def policy_update(kind: str, actor, critic, hparams: dict, *, generator: torch.Generator):
+    """The recipes' PPO or TRPO update (:func:`torchrl_irl.trainers.builders.make_policy_update`) from a benchmark's
+    flat hyper-parameters: each typed group takes the keys it has, the others keep the recipes' defaults."""
+    import dataclasses
+
+    from torchrl_irl.config import PolicyConfig, PPOConfig, TRPOConfig
+    from torchrl_irl.trainers.builders import make_policy_update
+
+    def typed(cls, **extra):
+        names = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in hparams.items() if k in names}, **extra)
+
+    return make_policy_update(
+        typed(PolicyConfig, optimizer=kind), typed(PPOConfig), typed(TRPOConfig), actor, critic, generator=generator
+    )

@@ -201,11 +201,11 @@ def main() -> None:
                 ppo_loss, torch.optim.Adam(ppo_loss.parameters(), lr=3e-4), num_epochs=10, minibatch_size=64
             ),
             allow_variable_horizon=True,
-            progress=False,
             on_batch=sample,
+            hooks=TrainerHooks(progress=False),
         )
-        state = trainer.train()
-        mark(f"GAIL-PPO, {state.batches} iterations of 2048 frames", t)
+        trainer.train()
+        mark(f"GAIL-PPO, {trainer.state.batches} iterations of 2048 frames", t)
     finally:
         if not args.out:
             shutil.rmtree(work, ignore_errors=True)

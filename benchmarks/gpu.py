@@ -43,7 +43,7 @@ if __name__ == "__main__":  # a missing GPU is reported before the heavy imports
     _DEVICES = [resolve_device(d.strip(), key="--devices") for d in _ARGS.devices.split(",")]
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, commit, machine  # noqa: E402
+from _common import RESULTS, commit, machine, policy_update  # noqa: E402
 from tabular_maxent import HORIZON  # noqa: E402
 from throughput import HPARAMS, _Cfg, _demos  # noqa: E402
 
@@ -54,7 +54,8 @@ from torchrl_irl.rewards.networks import make_discriminator  # noqa: E402
 from torchrl_irl.rewards.transform import LearnedReward  # noqa: E402
 from torchrl_irl.tabular import maxent_gradient, objectworld  # noqa: E402
 from torchrl_irl.trainers.adversarial import STAGES, AdversarialTrainer  # noqa: E402
-from torchrl_irl.trainers.adversarial_recipe import build_collector, build_policy_update  # noqa: E402
+from torchrl_irl.trainers.base import TrainerHooks  # noqa: E402
+from torchrl_irl.trainers.builders import build_collector  # noqa: E402
 from torchrl_irl.trainers.updates import DiscriminatorUpdate  # noqa: E402
 
 
@@ -90,7 +91,7 @@ def gail_ppo(device: torch.device, env_id: str, iterations: int, seed: int = 0) 
         ),
         device,
     )
-    update, _ = build_policy_update("ppo", actor, critic, cfg, generator=torch.Generator().manual_seed(seed + 2))
+    update, _ = policy_update("ppo", actor, critic, cfg, generator=torch.Generator().manual_seed(seed + 2))
     collector = build_collector(
         "lean",
         env_id,
@@ -111,8 +112,8 @@ def gail_ppo(device: torch.device, env_id: str, iterations: int, seed: int = 0) 
         value_estimator=to_device(GAE(gamma=0.99, lmbda=0.95, value_network=critic, average_gae=False), device),
         policy_update=update,
         allow_variable_horizon=True,
-        progress=False,
         device=device,
+        hooks=TrainerHooks(progress=False),
     )
     stages, rows = STAGES[:5], []
 

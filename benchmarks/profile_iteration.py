@@ -34,13 +34,13 @@ from collections import defaultdict
 from collections.abc import Callable
 
 import torch
-from _common import stamp, write_result
+from _common import policy_update, stamp, write_result
 from throughput import HPARAMS, TRPO_HPARAMS, _Cfg
 from torchrl.objectives.value import GAE
 
 from torchrl_irl.envs import NORM_KEY, ObsNormStats, make_env
 from torchrl_irl.networks import make_actor, make_value
-from torchrl_irl.trainers.adversarial_recipe import build_collector, build_policy_update
+from torchrl_irl.trainers.builders import build_collector
 from torchrl_irl.trainers.updates import PPOUpdate
 
 ENV = "HalfCheetah-v5"
@@ -132,7 +132,7 @@ def profile_ppo(cfg, actor, critic, batch, iterations: int) -> dict[str, list[di
     for name, kwargs in variants.items():
         actor.load_state_dict({k: start[k] for k in actor.state_dict()})
         critic.load_state_dict({k: start[k] for k in critic.state_dict()})
-        update, _ = build_policy_update("ppo", actor, critic, cfg, generator=torch.Generator().manual_seed(2))
+        update, _ = policy_update("ppo", actor, critic, cfg, generator=torch.Generator().manual_seed(2))
         update = PPOUpdate(
             update.loss,
             update.optimizer,
@@ -171,7 +171,7 @@ def profile_ppo(cfg, actor, critic, batch, iterations: int) -> dict[str, list[di
 
 
 def profile_trpo(cfg, actor, critic, batch, iterations: int) -> list[dict]:
-    update, _ = build_policy_update("trpo", actor, critic, cfg, generator=torch.Generator().manual_seed(2))
+    update, _ = policy_update("trpo", actor, critic, cfg, generator=torch.Generator().manual_seed(2))
     loss = update.loss
     clock = Clock()
     loss._natural_gradient = clock.wrap("conjugate gradient (Fisher-vector products)", loss._natural_gradient)

@@ -37,7 +37,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 
 import torch
-from _common import raw_gym_steps_per_s, stamp, write_result
+from _common import policy_update, raw_gym_steps_per_s, stamp, write_result
 from tensordict import TensorDict
 from tensordict.nn import InteractionType
 from torchrl.collectors import Collector
@@ -51,7 +51,8 @@ from torchrl_irl.objectives.gail import GAILDiscriminatorLoss
 from torchrl_irl.rewards.networks import make_discriminator
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers.adversarial import STAGES, AdversarialTrainer
-from torchrl_irl.trainers.adversarial_recipe import build_collector, build_policy_update
+from torchrl_irl.trainers.base import TrainerHooks
+from torchrl_irl.trainers.builders import build_collector
 from torchrl_irl.trainers.updates import DiscriminatorUpdate
 
 logger = logging.getLogger("benchmarks.throughput")
@@ -163,7 +164,7 @@ def run_mode(
         agent_batch_size=cfg.discriminator_batch_size,
         generator=torch.Generator().manual_seed(seed + 1),
     )
-    update, _ = build_policy_update(optimizer, actor, critic, cfg, generator=torch.Generator().manual_seed(seed + 2))
+    update, _ = policy_update(optimizer, actor, critic, cfg, generator=torch.Generator().manual_seed(seed + 2))
     total = (iterations + 1) * cfg.frames_per_batch
     kind, _, workers = mode.partition("-")
     if kind == "gymenv":
@@ -192,7 +193,7 @@ def run_mode(
         value_estimator=GAE(gamma=0.99, lmbda=0.95, value_network=critic, average_gae=False),
         policy_update=update,
         allow_variable_horizon=True,
-        progress=False,
+        hooks=TrainerHooks(progress=False),
     )
 
     per_iteration: list[tuple[dict, dict]] = []

@@ -17,7 +17,7 @@ import pytest
 from tests._collector_contract import ENV, OBS_NORM, check_batch, make_test_actor, run_contract, set_weights
 from torchrl_irl import distributed
 from torchrl_irl.distributed import RAY_LOOPBACK_ENV, ray_available
-from torchrl_irl.trainers.adversarial_recipe import build_collector
+from torchrl_irl.trainers.builders import build_collector
 
 ROOT = Path(__file__).resolve().parents[1]
 needs_ray = pytest.mark.skipif(not ray_available(), reason='Ray is not installed (pip install -e ".[ray]")')

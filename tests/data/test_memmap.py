@@ -171,11 +171,12 @@ def test_bc_and_gail_train_from_memmap_demos(big_set, tmp_path):
         reward_transform=LearnedReward(disc, form="gail", normalize="standard"),
         value_estimator=GAE(gamma=0.95, lmbda=0.95, value_network=critic, average_gae=False),
         policy_update=ppo,
-        progress=False,
+        hooks=TrainerHooks(progress=False),
     )
     metrics = []
     trainer.on_batch = lambda batch, m: metrics.append(m)
-    state = trainer.train()
+    state = trainer.state
+    assert trainer.train().steps == 512
     assert state.frames == 512 and len(metrics) == 2
     assert all(math.isfinite(m["discriminator/loss_discriminator"]) for m in metrics)
 

@@ -11,7 +11,7 @@ import pytest
 from tests.recipes._adversarial import TINY, assert_reward_export
 from tests.recipes.test_gcl_recipe import TINY as GCL_TINY
 from torchrl_irl.data import available_experts
-from torchrl_irl.trainers.adversarial_recipe import resolve_collector
+from torchrl_irl.trainers.builders import resolve_collector
 
 ENV = "dm_control/cheetah-run"
 pytestmark = pytest.mark.skipif(ENV not in available_experts(), reason=f"{ENV} expert not shipped")

@@ -1,4 +1,8 @@
-"""The typed recipe schema: types from config.yaml defaults, choices from comments, ranges by key name."""
+"""The untyped recipe schema: types from config.yaml defaults, choices from comments, ranges by key name.
+
+Recipes with a typed ``Config`` (:mod:`torchrl_irl.config`) are checked by ``tests/config``; the GAIL cases here
+read the flat config.yaml GAIL had before it was typed (``fixtures/untyped_gail_config.yaml``).
+"""
 
 from __future__ import annotations
 
@@ -7,11 +11,14 @@ from pathlib import Path
 import pytest
 from omegaconf import OmegaConf
 
+from torchrl_irl.config.render import typed_recipes
 from torchrl_irl.config_schema import ConfigError, ConfigSchema
 from torchrl_irl.trainers import load_config
 
 ROOT = Path(__file__).resolve().parents[2]
-CONFIGS = sorted((ROOT / "recipes").glob("*/config.yaml"))
+TYPED = {p.parent for p in typed_recipes(ROOT / "recipes")}
+CONFIGS = sorted(p for p in (ROOT / "recipes").glob("*/config.yaml") if p.parent not in TYPED)
+UNTYPED_GAIL = Path(__file__).with_name("fixtures") / "untyped_gail_config.yaml"
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.parent.name)
@@ -24,7 +31,7 @@ def test_every_recipe_default_passes_its_schema_and_every_key_is_typed(path):
 
 @pytest.fixture(scope="module")
 def gail() -> ConfigSchema:
-    return ConfigSchema.from_yaml(ROOT / "recipes/gail/config.yaml")
+    return ConfigSchema.from_yaml(UNTYPED_GAIL)
 
 
 @pytest.mark.parametrize(
@@ -90,10 +97,10 @@ def test_choices_come_from_the_comment_only_when_unambiguous():
 
 
 def test_load_config_applies_the_schema_and_keeps_struct(tmp_path):
-    cfg = load_config(ROOT / "recipes/gail/config.yaml", ["lr=1", "seed=2"])
+    cfg = load_config(UNTYPED_GAIL, ["lr=1", "seed=2"])
     assert cfg.lr == 1.0 and isinstance(cfg.lr, float) and cfg.seed == 2
     with pytest.raises(ValueError, match="unknown config key"):
-        load_config(ROOT / "recipes/gail/config.yaml", ["nope=1"])
+        load_config(UNTYPED_GAIL, ["nope=1"])
 
 
 def test_help_lists_type_default_and_comment(gail):
