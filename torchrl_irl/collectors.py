@@ -5,7 +5,7 @@ through the actor's own modules (:class:`~torchrl_irl.modules.TensorActor`): no 
 check per step. It yields the TED batches TorchRL's ``Collector`` would (same keys, ``terminated`` and
 ``truncated`` apart) and checkpoints the interrupted episodes so that a resumed run continues them bitwise. Any
 TorchRL collector can be used in its place (dm-control ids, other envs): see
-:func:`torchrl_irl.trainers.adversarial_recipe.build_collector`.
+:func:`torchrl_irl.trainers.builders.build_collector`.
 """
 
 from __future__ import annotations

@@ -88,8 +88,7 @@ import math
 import torch
 
 from torchrl_irl.config import load
-from torchrl_irl.data import load_demo_source, num_episodes, select_episodes
-from torchrl_irl.data.demos import EPISODE_KEY
+from torchrl_irl.data import load_demo_source
 from torchrl_irl.data.trajectories import TrajectoryAssembler, episodes_to_trajectories
 from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.envs import NORM_KEY, env_horizon, make_env
@@ -117,7 +116,14 @@ from torchrl_irl.trainers.builders import (
     reward_model_action_args,
     set_log_std,
 )
-from torchrl_irl.trainers.gcl import FitFlag, cost_reward_recovery, fit_demo_density, make_cost_update
+from torchrl_irl.trainers.gcl import (
+    FitFlag,
+    cost_reward_recovery,
+    fit_demo_density,
+    make_cost_update,
+    sample_bank_capacity,
+    split_heldout,
+)
 
 logger = logging.getLogger("recipes.gcl")
 
@@ -135,15 +141,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     # -- demonstrations: first N episodes for training, the last heldout_demos for the reward metric only -------
     all_demos, meta = load_demo_source(env_id, demo_path=cfg.data.demo_path, root=cfg.data.demo_root)
-    available, held = num_episodes(all_demos), cfg.data.heldout_demos
-    if cfg.data.num_demos + held > available:
-        raise ValueError(
-            f"num_demos ({cfg.data.num_demos}) + heldout_demos ({held}) exceeds the {available} shipped "
-            f"episodes of {env_id}; held-out episodes must never be trained on. Lower one of them."
-        )
-    demos = select_episodes(all_demos, cfg.data.num_demos)
-    ids = torch.unique(all_demos[EPISODE_KEY])
-    heldout = all_demos[torch.isin(all_demos[EPISODE_KEY], ids[available - held :])] if held else None
+    demos, heldout = split_heldout(all_demos, cfg.data.num_demos, cfg.data.heldout_demos, env_id=env_id)
     probe_env = make_env(env_id)
     demos, obs_norm = prepare_demos(demos, env_id, probe_env, batch_size=c.demo_batch_size)
     demos = to_device(demos, device)  # once, validated and normalised on the CPU (obs_norm stays there, as the envs)
@@ -178,14 +176,13 @@ def main(argv: list[str] | None = None) -> dict:
     # -- D_samp, the cost loss and Algorithm 2 ------------------------------------------------------------------
     traj_keys = list(dict.fromkeys([NORM_KEY, "action", *[k for k in cost.in_keys]]))
     demo_traj, _ = episodes_to_trajectories(demos, horizon, traj_keys, where=f"{env_id} demos")
-    fpb = cfg.collector.frames_per_batch
-    per_batch = max(fpb // horizon, 1) + cfg.collector.num_envs
+    col = cfg.collector
     bank = SampleBank(
         actor,
         to_device(demo_traj, device),
         proposal=w.proposal,
         demo_density=density if w.demo_density == "bc" else None,
-        capacity=max(64, per_batch * math.ceil(cfg.collector.total_frames / fpb)),
+        capacity=sample_bank_capacity(col.frames_per_batch, col.num_envs, col.total_frames, horizon),
     )
     assembler = TrajectoryAssembler(horizon, traj_keys)
     _, cost_optim, cost_generator, cost_update = make_cost_update(c, cost, bank, assembler, seed=seed, device=device)

@@ -217,7 +217,6 @@ def make_policy_update(
     entropy_coeff = float(cfg.entropy_coeff)
     if entropy_coeff < 0:
         raise ValueError(f"entropy_coeff: expected >= 0 (a bonus on the policy entropy), got {entropy_coeff}.")
-    device = module_device(actor)
     if cfg.optimizer not in ("ppo", "trpo"):
         raise ValueError(f"policy_optimizer: expected 'ppo' or 'trpo', got {cfg.optimizer!r}.")
     if (ppo if cfg.optimizer == "ppo" else trpo) is None:
@@ -225,30 +224,48 @@ def make_policy_update(
             f"policy_optimizer={cfg.optimizer}: this recipe has no {cfg.optimizer} settings; use the other."
         )
     if cfg.optimizer == "ppo":
-        loss = ClipPPOLoss(
-            actor,
-            critic,
-            clip_epsilon=ppo.clip_epsilon,
-            entropy_bonus=entropy_coeff > 0,
-            entropy_coeff=entropy_coeff,
-            critic_coeff=ppo.critic_coeff,
-            loss_critic_type=cfg.loss_critic_type,
-            normalize_advantage=cfg.normalize_advantage,
-        )
-        to_device(loss, device)  # the loss's own buffers (clip bounds, coefficients) beside the networks
-        # fused: one kernel for all parameters (the same Adam update, far less per-step overhead on CPU).
-        optimizer = torch.optim.Adam(loss.parameters(), lr=ppo.lr, fused=True)
-        update = PPOUpdate(
-            loss,
-            optimizer,
-            num_epochs=ppo.ppo_epochs,
-            minibatch_size=ppo.minibatch_size,
-            max_grad_norm=ppo.max_grad_norm,
-            generator=generator,
-            fast=ppo.ppo_fast_path,
-            compile=ppo.ppo_compile,
-        )
-        return update, {"policy_loss": loss, "policy_optim": optimizer, "ppo": update}
+        return _ppo_update(cfg, ppo, actor, critic, entropy_coeff, generator)
+    return _trpo_update(cfg, trpo, actor, critic, entropy_coeff, generator, cg_residual_tol)
+
+
+def _ppo_update(
+    cfg: PolicyConfig, ppo: PPOConfig, actor: Any, critic: TensorDictModule, entropy_coeff: float, generator: Any
+) -> tuple[PPOUpdate, dict[str, Any]]:
+    loss = ClipPPOLoss(
+        actor,
+        critic,
+        clip_epsilon=ppo.clip_epsilon,
+        entropy_bonus=entropy_coeff > 0,
+        entropy_coeff=entropy_coeff,
+        critic_coeff=ppo.critic_coeff,
+        loss_critic_type=cfg.loss_critic_type,
+        normalize_advantage=cfg.normalize_advantage,
+    )
+    to_device(loss, module_device(actor))  # the loss's own buffers (clip bounds, coefficients) beside the nets
+    # fused: one kernel for all parameters (the same Adam update, far less per-step overhead on CPU).
+    optimizer = torch.optim.Adam(loss.parameters(), lr=ppo.lr, fused=True)
+    update = PPOUpdate(
+        loss,
+        optimizer,
+        num_epochs=ppo.ppo_epochs,
+        minibatch_size=ppo.minibatch_size,
+        max_grad_norm=ppo.max_grad_norm,
+        generator=generator,
+        fast=ppo.ppo_fast_path,
+        compile=ppo.ppo_compile,
+    )
+    return update, {"policy_loss": loss, "policy_optim": optimizer, "ppo": update}
+
+
+def _trpo_update(
+    cfg: PolicyConfig,
+    trpo: TRPOConfig,
+    actor: Any,
+    critic: TensorDictModule,
+    entropy_coeff: float,
+    generator: Any,
+    cg_residual_tol: float,
+) -> tuple[TRPOUpdate, dict[str, Any]]:
     loss = TRPOLoss(
         actor,
         critic,
@@ -262,7 +279,7 @@ def make_policy_update(
         normalize_advantage=cfg.normalize_advantage,
         loss_critic_type=cfg.loss_critic_type,
     )
-    to_device(loss, device)
+    to_device(loss, module_device(actor))
     optimizer = torch.optim.Adam(critic.parameters(), lr=trpo.critic_lr, fused=True)  # as PPO: one kernel
     update = TRPOUpdate(
         loss,

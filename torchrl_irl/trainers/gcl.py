@@ -28,6 +28,8 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential
 
 from torchrl_irl.config.gcl import CostConfig
+from torchrl_irl.data import num_episodes, select_episodes
+from torchrl_irl.data.demos import EPISODE_KEY
 from torchrl_irl.data.trajectories import TrajectoryAssembler
 from torchrl_irl.devices import to_device
 from torchrl_irl.envs import ObsNormStats
@@ -39,7 +41,15 @@ from torchrl_irl.objectives.gcl_samples import SampleBank
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["FitFlag", "GCLCostUpdate", "cost_reward_recovery", "fit_demo_density", "make_cost_update"]
+__all__ = [
+    "FitFlag",
+    "GCLCostUpdate",
+    "cost_reward_recovery",
+    "fit_demo_density",
+    "make_cost_update",
+    "sample_bank_capacity",
+    "split_heldout",
+]
 
 
 class FitFlag:
@@ -302,3 +312,29 @@ def cost_reward_recovery(
         return {}
     absorbing = {} if horizon is None else {"absorbing_reward": -float(cost.absorbing_cost), "horizon": horizon}
     return reward_recovery(reward_fn_from_module(cost, "cost", transform=lambda c: -c), sources, **absorbing)
+
+
+def split_heldout(
+    demos: TensorDictBase, num_demos: int, heldout_demos: int, *, env_id: str
+) -> tuple[TensorDictBase, TensorDictBase | None]:
+    """The first ``num_demos`` episodes (training) and the last ``heldout_demos`` (the reward metric only, never
+    trained on; ``None`` when 0).
+
+    Raises:
+        ValueError: the two overlap (their sum exceeds the episodes there are).
+    """
+    available = num_episodes(demos)
+    if num_demos + heldout_demos > available:
+        raise ValueError(
+            f"num_demos ({num_demos}) + heldout_demos ({heldout_demos}) exceeds the {available} shipped episodes of "
+            f"{env_id}; held-out episodes must never be trained on. Lower one of them."
+        )
+    ids = torch.unique(demos[EPISODE_KEY])
+    heldout = demos[torch.isin(demos[EPISODE_KEY], ids[available - heldout_demos :])] if heldout_demos else None
+    return select_episodes(demos, num_demos), heldout
+
+
+def sample_bank_capacity(frames_per_batch: int, num_envs: int, total_frames: int, horizon: int) -> int:
+    """Trajectories ``D_samp`` can hold: what every batch of the run can complete (at least 64)."""
+    per_batch = max(frames_per_batch // horizon, 1) + num_envs
+    return max(64, per_batch * math.ceil(total_frames / frames_per_batch))
