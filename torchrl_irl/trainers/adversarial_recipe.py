@@ -41,10 +41,12 @@ from torchrl_irl.rewards.heatmap import colour_image, pendulum_reward_grid, pend
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers.adversarial import AdversarialTrainer, check_fixed_horizon
 from torchrl_irl.trainers.base import TrainResult
-from torchrl_irl.trainers.builders import make_collector, resolve_collector
+from torchrl_irl.trainers.builders import make_collector, resolve_collector, reward_model_action_args
 from torchrl_irl.trainers.common import RunContext, write_summary
 
 logger = logging.getLogger(__name__)
+
+# reward_model_action_args lives in trainers.builders; it stays importable from here (listed in __all__).
 
 __all__ = [
     "RewardExport",
@@ -56,6 +58,7 @@ __all__ = [
     "log_pendulum_heatmaps",
     "make_absorbing_state",
     "prepare_demos",
+    "reward_model_action_args",
     "reward_probe",
 ]
 
