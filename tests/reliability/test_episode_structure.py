@@ -136,7 +136,8 @@ def test_gail_runs_on_the_papers_subsampled_demos(tmp_path, recipe_module):
     so the subsample is not refused for it (it was, on main before this change)."""
     from tests.reliability.conftest import GAIL_TINY
 
+    tiny = [a for a in GAIL_TINY if not a.startswith("discriminator_batch_size=")]  # a key is given once
     summary = recipe_module("gail").main(
-        [*GAIL_TINY, "subsample_every=20", "discriminator_batch_size=16", "total_frames=256", f"log_dir={tmp_path}"]
+        [*tiny, "subsample_every=20", "discriminator_batch_size=16", "total_frames=256", f"log_dir={tmp_path}"]
     )
     assert summary["env_steps"] == 256 and summary["demo_transitions"] == 20

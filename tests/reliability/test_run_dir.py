@@ -15,6 +15,7 @@ import pytest
 
 from tests.recipes._adversarial import assert_same, read_component
 from tests.reliability.conftest import GAIL_TINY
+from torchrl_irl.config.render import typed_recipes
 from torchrl_irl.config_schema import ConfigError
 from torchrl_irl.trainers import GracefulStop, RunDirError
 from torchrl_irl.trainers.rundir import RunDirLock
@@ -76,13 +77,19 @@ def test_fresh_run_into_a_finished_run_refuses_then_overwrite_moves_it_aside(gai
     assert len(list((aside / "checkpoints").glob("checkpoint-*"))) == 2
 
 
+def _with(args: list[str], *changes: str) -> list[str]:
+    """``args`` with each change's key set to the change's value (a typed config takes a key once)."""
+    keys = {c.split("=")[0] for c in changes}
+    return [a for a in args if a.split("=")[0] not in keys] + list(changes)
+
+
 @pytest.mark.parametrize("change", ["seed=1", "max_kl=0.05", "critic_lr=0.01", "env=CartPole-v1"])
 def test_resume_with_result_changing_keys_refuses_listing_them(gail_run, tmp_path, recipe_module, change):
     log_dir, args = gail_run(tmp_path)
     (log_dir / RUN / "config.yaml").write_text("marker\n")
     key = change.split("=")[0]
     with pytest.raises(ConfigError, match=f"other settings that change the result \\({key}: checkpoint"):
-        recipe_module("gail").main([*args, f"run_name={RUN}", change, "total_frames=768", "resume=true"])
+        recipe_module("gail").main(_with(args, f"run_name={RUN}", change, "total_frames=768", "resume=true"))
     assert (log_dir / RUN / "config.yaml").read_text() == "marker\n"  # config.yaml not overwritten
 
 
@@ -99,7 +106,7 @@ def test_resume_override_allows_a_deliberate_change_and_records_it(gail_run, tmp
 def test_budget_keys_may_grow_on_resume(gail_run, tmp_path, recipe_module):
     log_dir, args = gail_run(tmp_path)
     summary = recipe_module("gail").main(
-        [*args, "total_frames=768", "eval_interval=1024", "checkpoint_interval=512", "resume=true"]
+        _with(args, "total_frames=768", "eval_interval=1024", "checkpoint_interval=512", "resume=true")
     )
     assert summary["env_steps"] == 768
 
@@ -176,12 +183,13 @@ def test_cli_help_lists_every_key_with_type_default_and_comment():
         timeout=60,
     )
     assert out.returncode == 0
-    from omegaconf import OmegaConf
+    from tests.recipes.conftest import load_recipe
+    from torchrl_irl.config import schema_of
 
-    for key in OmegaConf.load(ROOT / "recipes/gail/config.yaml"):
+    for key in schema_of(load_recipe("gail").Config).keys:  # a typed recipe: every command-line name
         assert f"  {key} " in out.stdout, key
     assert "policy_optimizer" in out.stdout and "trpo | ppo" in out.stdout
-    assert "# first N shipped episodes" in out.stdout
+    assert "# first N episodes of the demo set" in out.stdout
 
 
 @pytest.mark.parametrize(
@@ -237,7 +245,10 @@ def test_cli_missing_expert_exits_2_and_leaves_no_run_dir(tmp_path):
     assert not (tmp_path / "gail_Ant-v5_seed0").exists()
 
 
-ALL_RECIPES = sorted(p.parent.name for p in (ROOT / "recipes").glob("*/train.py"))
+# typed recipes answer --help from their Config class (tests/config/test_typed_config.py checks them)
+ALL_RECIPES = sorted(
+    p.parent.name for p in (ROOT / "recipes").glob("*/train.py") if p not in typed_recipes(ROOT / "recipes")
+)
 
 
 @pytest.mark.parametrize("name", ALL_RECIPES)
