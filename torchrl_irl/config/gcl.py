@@ -2,7 +2,7 @@
 importance weights of ``D_samp``, and the sampler's reward ``r = −c − α·log π``.
 
 They configure :func:`torchrl_irl.trainers.gcl.make_cost_update` (CostNetwork, GCLCostLoss, GCLCostUpdate),
-:class:`~torchrl_irl.objectives.gcl_samples.SampleBank` with :func:`~torchrl_irl.trainers.gcl.fit_demo_density`,
+``SampleBank`` (D_samp) with :func:`~torchrl_irl.trainers.gcl.fit_demo_density`,
 and :class:`~torchrl_irl.rewards.cost.CostReward`; they live here, beside the other groups, because ``--help`` is
 answered before torch loads. Another GCL sampler (iLQR) can share them.
 """
