@@ -113,7 +113,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as err:
         sys.stderr.write(f"error: {err}\n")
         return EXIT_USAGE
-    run_script(script, argv[1:], prog=f"{PROG} {argv[0]}")  # --help, a bad override or a failed run: the recipe's own SystemExit
+    run_script(
+        script, argv[1:], prog=f"{PROG} {argv[0]}"
+    )  # --help, a bad override or a failed run: the recipe's own SystemExit
     return 0
 
 

@@ -121,7 +121,7 @@ import math
 import torch
 
 from torchrl_irl.config import load
-from torchrl_irl.data import load_demo_source, select_episodes
+from torchrl_irl.data import load_demo_source
 from torchrl_irl.data.trajectories import episodes_to_trajectories
 from torchrl_irl.devices import cpu_only_device
 from torchrl_irl.envs import NORM_KEY, env_horizon, episode_seed, make_env
@@ -130,9 +130,10 @@ from torchrl_irl.networks import make_actor
 from torchrl_irl.objectives.gcl import GCLCostLoss
 from torchrl_irl.rewards.artefact import build_reward_network, reward_network_spec
 from torchrl_irl.trainers import GeneratorState, RunContext, run_cli, seed_everything, write_summary
-from torchrl_irl.trainers.adversarial_recipe import prepare_demos, reward_model_action_args
+from torchrl_irl.trainers.adversarial_recipe import prepare_demos
 from torchrl_irl.trainers.base import TrainerHooks
-from torchrl_irl.trainers.gcl import GCLCostUpdate, fit_demo_density
+from torchrl_irl.trainers.builders import reward_model_action_args
+from torchrl_irl.trainers.gcl import GCLCostUpdate, cost_reward_recovery, fit_demo_density, split_heldout
 from torchrl_irl.trainers.gcl_controllers import STATE_KEY, ControllerBank
 from torchrl_irl.trainers.gcl_ilqr import (
     GCLILQRTrainer,
@@ -140,10 +141,8 @@ from torchrl_irl.trainers.gcl_ilqr import (
     LearnedCost,
     bc_rollout_guess,
     check_ilqr_env,
-    cost_reward_recovery,
     evaluate_actor,
     evaluate_planner,
-    heldout_episodes,
     ilqr_task,
     state_from_observation,
     zeros_guess,
@@ -166,11 +165,9 @@ def main(argv: list[str] | None = None) -> dict:
 
     # -- demonstrations: first N episodes for training, the last heldout_demos for the reward metric only -------
     all_demos, meta = load_demo_source(env_id, demo_path=cfg.data.demo_path, root=cfg.data.demo_root)
-    heldout = heldout_episodes(all_demos, cfg.data.num_demos, cfg.data.heldout_demos, env_id)
+    train_demos, heldout = split_heldout(all_demos, cfg.data.num_demos, cfg.data.heldout_demos, env_id=env_id)
     probe_env = make_env(env_id)
-    demos, obs_norm = prepare_demos(
-        select_episodes(all_demos, cfg.data.num_demos), env_id, probe_env, batch_size=rm.demo_batch_size
-    )
+    demos, obs_norm = prepare_demos(train_demos, env_id, probe_env, batch_size=rm.demo_batch_size)
 
     # -- the cost network (read on observation_norm) and the demo density d̂ (BC) -------------------------------
     action_spec = probe_env.action_spec_unbatched
@@ -253,10 +250,10 @@ def main(argv: list[str] | None = None) -> dict:
     # -- final policy: the iLQR controller planned on the learned cost, run on the env reward; reward recovery --
     returns = plan(LearnedCost(cost, eval_task.observation, obs_norm))
     score = score_from_metadata(float(returns.mean()), meta)
-    random_seed = seed + 30_000
-    recovery = cost_reward_recovery(
-        cost, obs_norm, env_id, heldout, cfg.eval.random_episodes, random_seed, s.allow_variable_horizon, horizon
-    )
+    recovery = cost_reward_recovery(  # random episodes seeded from seed + 30_000
+        cost, obs_norm, heldout, env_id=env_id, random_episodes=cfg.eval.random_episodes, seed=seed,
+        horizon=horizon if s.allow_variable_horizon else None,
+    )  # fmt: skip
     final = {"final/return": float(returns.mean()), "final/normalized_score": score}
     run.log({**final, **{f"reward_recovery/{k}": v for k, v in recovery.items()}}, result.steps)
     st = trainer.state

@@ -1,6 +1,7 @@
 """Training loops, one :class:`~torchrl_irl.trainers.base.Trainer` per algorithm, and what every recipe shares
 (run directory, logging, checkpoints, the command-line exit)."""
 
+from torchrl_irl.trainers.adversarial import AdversarialTrainer
 from torchrl_irl.trainers.base import Trainer, TrainerHooks, TrainerState, TrainResult
 from torchrl_irl.trainers.bc import BCTrainer
 from torchrl_irl.trainers.common import (
@@ -20,8 +21,10 @@ from torchrl_irl.trainers.expert import PPOTrainer, SACStep, SACTrainer
 from torchrl_irl.trainers.gcl_ilqr import GCLILQRTrainer
 from torchrl_irl.trainers.gps import GPSTrainer
 from torchrl_irl.trainers.maxent import TabularIRLTrainer
+from torchrl_irl.trainers.onpolicy import OnPolicyTrainer
 
 __all__ = [
+    "AdversarialTrainer",
     "BCTrainer",
     "DACTrainer",
     "DAggerTrainer",
@@ -29,6 +32,7 @@ __all__ = [
     "GPSTrainer",
     "GeneratorState",
     "GracefulStop",
+    "OnPolicyTrainer",
     "PPOTrainer",
     "RunContext",
     "RunDirError",

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDict
 from tensordict.nn import ProbabilisticTensorDictSequential
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm import tqdm
@@ -44,10 +44,7 @@ from tqdm import tqdm
 from torchrl_irl.control.ilqr import ILQRResult, TrajectoryCost
 from torchrl_irl.control.lg_controller import ConvexifiedILQR, LinearGaussianController, maxent_controller
 from torchrl_irl.control.tasks import ControlTask, make_task
-from torchrl_irl.data import num_episodes
-from torchrl_irl.data.demos import EPISODE_KEY
 from torchrl_irl.envs import NORM_KEY, ObsNormStats
-from torchrl_irl.metrics import collect_random_transitions, reward_fn_from_module, reward_recovery
 from torchrl_irl.rewards.cost import CostNetwork
 from torchrl_irl.trainers.adversarial import check_fixed_horizon
 from torchrl_irl.trainers.base import Trainer, TrainerHooks, TrainerState, TrainResult
@@ -61,60 +58,15 @@ __all__ = [
     "GCLILQRState",
     "GCLILQRTrainer",
     "ILQRSampler",
-    "cost_reward_recovery",
-    "heldout_episodes",
     "LearnedCost",
     "evaluate_actor",
     "evaluate_planner",
     "ilqr_task",
-    "run_gcl_ilqr",
     "state_from_observation",
 ]
 
 #: env ids with a dynamics source for ``sampler=ilqr`` and the state dimensions that are angles.
 ILQR_ENVS = {"Pendulum-v1": (0,), "InvertedPendulum-v5": ()}
-
-
-def heldout_episodes(demos: TensorDictBase, num_demos: int, heldout_demos: int, env_id: str) -> TensorDictBase | None:
-    """The last ``heldout_demos`` episodes of ``demos`` (never trained on: the first ``num_demos`` train), or None.
-
-    Raises:
-        ValueError: the two counts overlap (their sum exceeds the episodes there are).
-    """
-    available = num_episodes(demos)
-    if num_demos + heldout_demos > available:
-        raise ValueError(
-            f"num_demos ({num_demos}) + heldout_demos ({heldout_demos}) exceeds the {available} shipped episodes of "
-            f"{env_id}; held-out episodes must never be trained on. Lower one of them."
-        )
-    if not heldout_demos:
-        return None
-    ids = torch.unique(demos[EPISODE_KEY])
-    return demos[torch.isin(demos[EPISODE_KEY], ids[available - heldout_demos :])]
-
-
-def cost_reward_recovery(
-    cost: CostNetwork,
-    obs_norm: ObsNormStats,
-    env_id: str,
-    heldout: TensorDictBase | None,
-    random_episodes: int,
-    seed: int,
-    allow_variable_horizon: bool,
-    horizon: int,
-) -> dict[str, float]:
-    """Pearson/Spearman of −c_θ vs the env reward on held-out expert and ``random_episodes`` random episodes
-    (collected with ``seed``; never trained on). With ``allow_variable_horizon`` the episode returns run over the
-    same ``horizon`` steps as the cost loss's trajectories (absorbing steps priced by the learned cost)."""
-    sources = {}
-    if heldout is not None:
-        sources["expert"] = obs_norm.apply(heldout.clone())
-    if random_episodes:
-        sources["random"] = obs_norm.apply(collect_random_transitions(env_id, random_episodes, seed=seed))
-    if not sources:
-        return {}
-    absorbing = {"absorbing_reward": -float(cost.absorbing_cost), "horizon": horizon} if allow_variable_horizon else {}
-    return reward_recovery(reward_fn_from_module(cost, "cost", transform=lambda c: -c), sources, **absorbing)
 
 
 def check_ilqr_env(env_id: str) -> None:
@@ -561,27 +513,3 @@ class GCLILQRTrainer(Trainer):
             }
         )
         return metrics, steps
-
-
-def run_gcl_ilqr(
-    sampler: ILQRSampler,
-    bank: ControllerBank,
-    cost_update: GCLCostUpdate,
-    cost: CostNetwork,
-    *,
-    total_frames: int,
-    allow_variable_horizon: bool,
-    log: Callable[[dict[str, float], int], None],
-    progress: bool = True,
-    state: GCLILQRState | None = None,
-    checkpoint: Callable[[int], object] | None = None,
-) -> GCLILQRState:
-    """:class:`GCLILQRTrainer` called the way ``recipes/gcl``'s ``sampler=ilqr`` branch did; that branch moves to
-    ``recipes/gcl_ilqr`` (which uses the trainer), and this function goes with it."""
-    hooks = TrainerHooks(log=log, checkpoint=checkpoint, progress=progress)
-    trainer = GCLILQRTrainer(
-        sampler, bank, cost_update, cost, total_frames=total_frames, allow_variable_horizon=allow_variable_horizon,
-        hooks=hooks, state=state,
-    )  # fmt: skip
-    trainer.train()
-    return trainer.state
