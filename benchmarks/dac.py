@@ -142,7 +142,7 @@ def render(rows: list[dict]) -> str:
             f"- run: `{r['command']}`; continue: `{r['continue_command']}` (commit `{r['commit']}`, {r['machine'].split(',')[0]})"
         )
     loads = ", ".join(f"{r['load_average_1min'][0]:.1f} → {r['load_average_1min'][1]:.1f}" for r in rows)
-    lines += ["", f"Load average (1 min, start → end of the last session): {loads}.", "", "Rendered at " + stamp()]
+    lines += ["", f"Load average (1 min, start → end of the last run): {loads}.", "", "Rendered at " + stamp()]
     return "\n".join(lines) + "\n"
 
 
@@ -212,7 +212,7 @@ def render_comparison(rows: list[dict], threshold: float = 0.9) -> str:
     lines += [
         "",
         "The on-policy rows were evaluated every 100k env steps (their steps to 0.9 are upper bounds at that "
-        "resolution) and ran in earlier sessions on the Intel Xeon 2-core machine; DAC's ran here, evaluated every "
+        "resolution) and ran earlier on the Intel Xeon 2-core machine; DAC's ran here, evaluated every "
         "5k. Env steps compare across machines; wall-clock does so only roughly.",
     ]
     return "\n".join(lines) + "\n"
