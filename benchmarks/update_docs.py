@@ -64,7 +64,9 @@ def headline(text: str, page: Path) -> str:
     lines = text.strip().splitlines()
     rows, rest = [], []
     for line in lines:
-        m = re.match(r"\| `python recipes/(\w+)/train\.py` \| (.*?) \| (.*?) \| (.*?) \| (.*?) \| (.*?) \| (.*?) \|$", line)
+        m = re.match(
+            r"\| `python recipes/(\w+)/train\.py` \| (.*?) \| (.*?) \| (.*?) \| (.*?) \| (.*?) \| (.*?) \|$", line
+        )
         if m:
             recipe, env, measure, _per_seed, mean, wall, _commit = m.groups()
             link = _relative(ROOT / DOC_PAGE[recipe], page)
@@ -73,7 +75,10 @@ def headline(text: str, page: Path) -> str:
             rest.append(line)
     if not rows:
         raise ValueError("benchmarks/results/defaults.md holds no `python recipes/<algo>/train.py` rows")
-    head = ["| algorithm | env | measure (default command) | mean of seeds 0-2 | wall time per run |", "|---|---|---|---|---|"]
+    head = [
+        "| algorithm | env | measure (default command) | mean of seeds 0-2 | wall time per run |",
+        "|---|---|---|---|---|",
+    ]
     return "\n".join([*head, *rows, "", *rest])
 
 

@@ -1,5 +1,6 @@
-"""README's numbers come from benchmarks/: every results block is the rendered file, stamped with its commit, and
-the "default command gives" table was measured with the configs the recipes have now."""
+"""The numbers of README and the documentation pages come from benchmarks/: every results block is the rendered
+file, stamped with its commit, and the "default command gives" table was measured with the configs the recipes
+have now."""
 
 from __future__ import annotations
 
@@ -13,8 +14,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
-README = (ROOT / "README.md").read_text()
-BLOCKS = re.findall(r"<!-- results:([\w.-]+) -->\n(.*?)\n<!-- /results:\1 -->", README, flags=re.S)
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+BLOCK = re.compile(r"<!-- results:([\w.-]+) -->\n(.*?)\n<!-- /results:\1 -->", flags=re.S)
+BLOCKS = [(page, name, body) for page in PAGES for name, body in BLOCK.findall(page.read_text())]
+NAMES = sorted({name for _, name, _ in BLOCKS})
 
 
 def _benchmark_module(name: str):
@@ -28,22 +31,42 @@ def _benchmark_module(name: str):
         sys.path.remove(str(ROOT / "benchmarks"))
 
 
-def test_readme_has_results_blocks():
-    assert len(BLOCKS) >= 10, [name for name, _ in BLOCKS]
+def _where(page: Path) -> str:
+    return page.relative_to(ROOT).as_posix()
 
 
-@pytest.mark.parametrize("name", [name for name, _ in BLOCKS])
-def test_readme_results_block_is_the_rendered_file(name):
-    body = dict(BLOCKS)[name]
+def test_pages_have_results_blocks():
+    assert len(NAMES) >= 30, NAMES
+    readme = [name for page, name, _ in BLOCKS if page == ROOT / "README.md"]
+    assert readme == ["defaults"], f"README's one results block is the headline table, not {readme}"
+
+
+@pytest.mark.parametrize("page,name,body", BLOCKS, ids=[f"{_where(p)}:{n}" for p, n, _ in BLOCKS])
+def test_results_block_is_the_rendered_file(page, name, body):
     src = RESULTS / f"{name}.md"
-    assert src.exists(), f"README block {name!r} has no benchmarks/results/{name}.md behind it"
-    rendered = _benchmark_module("update_readme").render_block(src.read_text())
+    assert src.exists(), f"{_where(page)}: block {name!r} has no benchmarks/results/{name}.md behind it"
+    rendered = _benchmark_module("update_docs").render_block(name, src.read_text(), page)
     assert body.strip() == rendered.strip(), (
-        f"README's {name!r} block differs from benchmarks/results/{name}.md: run python benchmarks/update_readme.py"
+        f"{_where(page)}'s {name!r} block differs from benchmarks/results/{name}.md: run python benchmarks/update_docs.py"
     )
 
 
-@pytest.mark.parametrize("name", [name for name, _ in BLOCKS])
+def test_headline_table_keeps_the_numbers_of_its_file():
+    """README's compact table drops columns, never changes a number: each row's mean and wall time are the file's."""
+    src = (RESULTS / "defaults.md").read_text()
+    readme = dict((n, b) for p, n, b in BLOCKS if p == ROOT / "README.md")["defaults"]
+    rows = re.findall(
+        r"^\| `python recipes/(\w+)/train\.py` \| (.*?) \| .*? \| .*? \| (.*?) \| (.*?) \|", src, flags=re.M
+    )
+    assert len(rows) >= 10
+    for recipe, env, mean, wall in rows:
+        assert re.search(
+            rf"\]\(docs/algorithms/\w[\w-]*\.md\) \| {re.escape(env)} \| .*? \| {re.escape(mean)} \| {re.escape(wall)} \|",
+            readme,
+        ), recipe
+
+
+@pytest.mark.parametrize("name", NAMES)
 def test_results_name_their_commit_and_machine(name):
     text = (RESULTS / f"{name}.md").read_text()
     assert re.search(r"commit `[0-9a-f]{7}", text), f"{name}.md names no commit (benchmarks/_common.stamp())"
