@@ -7,9 +7,9 @@ Each run is the recipe's own default command in a subprocess (only ``seed=``, ``
 has it, ``progress=false`` are added: none of them changes the result). The headline number of each recipe
 (expert-normalised score, success rate, EVD, return) is read from its ``summary.json`` and written, with the
 run's commit, machine, wall time, command and the recipe's config as it was, to
-``benchmarks/results/defaults_raw.json``; ``defaults.md`` is the README table. ``tests/test_benchmark_claims.py``
+``benchmarks/results/defaults_raw.json``; ``defaults.md`` is the table of docs/getting-started.md (and README's headline table). ``tests/test_benchmark_claims.py``
 fails when a recipe's ``config.yaml`` no longer matches the config its row was measured with (rerun this
-benchmark for that recipe), so the README's "default command gives" numbers cannot drift from the defaults.
+benchmark for that recipe), so the "default command gives" numbers cannot drift from the defaults.
 """
 
 from __future__ import annotations

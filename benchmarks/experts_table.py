@@ -1,4 +1,4 @@
-"""Table of the shipped experts, read from their metadata (what README shows).
+"""Table of the shipped experts, read from their metadata (docs/algorithms/experts.md shows it).
 
 python benchmarks/experts_table.py      # writes benchmarks/results/experts.md
 """

@@ -121,7 +121,7 @@ def _uptime() -> str:
 
 
 def render_samplers(raw: dict) -> str:
-    """The README table of the sampler comparison, from its raw JSON (``gcl_samplers_raw.json``)."""
+    """The docs table of the sampler comparison (docs/algorithms/gcl.md), from its raw JSON (``gcl_samplers_raw.json``)."""
     rows = []
     for env in dict.fromkeys(r["env"] for r in raw["runs"]):
         for sampler in SAMPLERS:

@@ -92,7 +92,7 @@ def test_page_renders_navigation_and_content(page, content, tmp_path):
 
     dom = _chromium("--dump-dom", url, profile=tmp_path / "profile-dom").stdout
     assert 'class="sidebar-tree"' in dom, f"{page}: no navigation sidebar in the rendered DOM"
-    assert dom.count("<a class=\"reference internal\"") >= 20, f"{page}: too few navigation links"
+    assert dom.count('<a class="reference internal"') >= 20, f"{page}: too few navigation links"
     assert "<article" in dom and 'role="main"' in dom, f"{page}: no main content"
     for text in content:
         assert text in dom, f"{page}: {text!r} not rendered"

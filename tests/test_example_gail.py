@@ -1,4 +1,4 @@
-"""The README example (examples/gail_ppo_loop.py) runs end to end on a tiny budget."""
+"""The compose page's GAIL example (examples/gail_ppo_loop.py, included in docs/howto/compose.md) runs end to end on a tiny budget."""
 
 from __future__ import annotations
 

@@ -11,7 +11,7 @@ from torchrl_irl.envs import make_env
 from torchrl_irl.eval import BatchedEvaluator
 from torchrl_irl.networks import make_actor
 
-# README's "floor" column, written here (not read from the exporter's metadata, which a regressed export rewrites).
+# The floor column of docs/algorithms/experts.md, written here (not read from the exporter's metadata, which a regressed export rewrites).
 REQUIRED = {
     "Pendulum-v1": -200,
     "CartPole-v1": 500,
@@ -105,7 +105,7 @@ def test_shipped_metadata_and_demos(env_id):
     demos = load_expert_demos(env_id)
     validate_demos(demos, env=make_env(env_id))
     assert int(torch.unique(demos["episode"]).numel()) == meta["demo_episodes"] >= 25
-    if env_id in REQUIRED:  # the exporter's own claim (README's table); the floor test above measures it
+    if env_id in REQUIRED:  # the exporter's own claim (the experts table); the floor test above measures it
         assert meta["expert_return_mean"] >= REQUIRED[env_id], f"{env_id} expert's metadata below its floor"
 
 

@@ -1,4 +1,4 @@
-"""Seeded learning check behind the README's reward re-use claim (slow: about 3 minutes on 2 idle cores).
+"""Seeded learning check behind the reward re-use claim of docs/algorithms/reward-transfer.md (slow: about 3 minutes on 2 idle cores).
 
 AIRL's state-only reward g(s) (recipe defaults, seed 0) trains a fresh TRPO policy to the expert on Pendulum-v1 under
 MaxEnt RL (entropy_alpha=0.3), and on this seed plain RL on the same reward (entropy_alpha=0) does not (it spins the

@@ -106,7 +106,7 @@ def test_help_lists_type_default_and_comment(gail):
 
 
 def test_gps_dual_lr_zero_is_the_documented_penalty_only_run():
-    """README and config document ``dual_lr=0`` (no dual step); it must pass the schema, a negative step not."""
+    """docs/algorithms/gps.md and config document ``dual_lr=0`` (no dual step); it must pass the schema, a negative step not."""
     gps = ConfigSchema.from_yaml(ROOT / "recipes/gps/config.yaml")
     assert gps.parse_overrides(["dual_lr=0"])["dual_lr"] == 0.0
     with pytest.raises(ConfigError, match="dual_lr"):
