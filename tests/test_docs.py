@@ -23,22 +23,23 @@ INCLUDED = {"examples/gail_ppo_loop.py": "tests/test_example_gail.py"}
 NEEDS_PENDULUM = pytest.mark.skipif("Pendulum-v1" not in available_experts(), reason="Pendulum-v1 expert not shipped")
 
 
-def _blocks() -> list[tuple[Path, str | None, str, str]]:
+def _blocks(pages: list[Path]) -> list[tuple[Path, str | None, str, str]]:
     """(page, tag, language, source) of every fenced block of every page."""
     out = []
-    for page in PAGES:
+    for page in pages:
         for m in FENCE.finditer(page.read_text()):
             out.append((page, m.group(1), m.group(2), m.group(3)))
     return out
 
 
-BLOCKS = _blocks()
+BLOCKS = _blocks(PAGES)
 PYTHON = [(p, tag, src) for p, tag, lang, src in BLOCKS if lang == "python"]
-SHELL = [(p, src) for p, _, lang, src in BLOCKS if lang in ("bash", "sh", "console")]
+# README's shell commands are checked too (its one python block runs in tests/test_readme.py)
+SHELL = [(p, src) for p, _, lang, src in _blocks([*PAGES, ROOT / "README.md"]) if lang in ("bash", "sh", "console")]
 
 
 def _id(page: Path) -> str:
-    return page.relative_to(DOCS).as_posix()
+    return page.relative_to(ROOT).as_posix()
 
 
 def _block(tag: str, lang: str = "python") -> tuple[Path, str]:
