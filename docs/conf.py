@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-os.environ.setdefault("TORCHRL_IRL_ASSETS", str(ROOT / "assets" / "experts"))
 
 import torchrl_irl  # noqa: E402
 
