@@ -43,7 +43,12 @@ napoleon_numpy_docstring = False
 html_theme = "furo"
 html_title = f"torchrl_irl {release}"
 html_static_path: list[str] = []
-suppress_warnings = ["myst.header"]  # results blocks open with "###" under a page title (benchmarks/update_docs.py)
+suppress_warnings = [
+    "myst.header",  # results blocks open with "###" under a page title (benchmarks/update_docs.py)
+    # a name re-exported by two public packages (ConfigError: torchrl_irl.config and torchrl_irl.config_schema) is
+    # documented under both, so an unqualified "Raises: ConfigError" has two equal targets; Sphinx links the first
+    "ref.python",
+]
 
 
 # Two library docstrings that docutils cannot parse as they stand. The right fix is in the docstrings themselves;

@@ -4,6 +4,7 @@ schema, a benchmark's script and flags), and each included file is one a test ru
 
 from __future__ import annotations
 
+import functools
 import re
 import shlex
 from pathlib import Path
@@ -101,6 +102,13 @@ def _commands(source: str) -> list[list[str]]:
     return out
 
 
+@functools.cache
+def _recipe_module(algo: str):
+    from tests.recipes.conftest import load_recipe
+
+    return load_recipe(algo)
+
+
 def _check_recipe(algo: str, args: list[str]) -> None:
     from torchrl_irl.cli import preflight
 
@@ -108,7 +116,9 @@ def _check_recipe(algo: str, args: list[str]) -> None:
     assert recipe.exists(), f"no recipe {algo!r} (recipes/{algo}/train.py)"
     if "--help" in args or "-h" in args:
         return
-    preflight(str(recipe), [*args, "--debug"])  # raises the ConfigError naming a bad key or value
+    # a recipe with a typed config is checked against its Config class, one without against its config.yaml
+    typed = "\nclass Config" in recipe.read_text()
+    preflight(_recipe_module(algo).Config if typed else str(recipe), [*args, "--debug"])  # raises the ConfigError
 
 
 def _check_command(words: list[str]) -> None:
