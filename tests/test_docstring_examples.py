@@ -24,7 +24,7 @@ MODULES = sorted(
 KNOWN_FAILURES = {
     "torchrl_irl.control.lg_controller": "LinearGaussianController example: log_prob on float32 trajectories raises "
     "'expected scalar type Float but found Double'",
-    "torchrl_irl.objectives.gcl_controllers": "ControllerBank example: register_controller raises the same dtype "
+    "torchrl_irl.trainers.gcl_controllers": "ControllerBank example: register_controller raises the same dtype "
     "error (LinearGaussianController.log_prob), then background_log_q an IndexError",
     "torchrl_irl.config.core": "Schema example: the dataclasses defined in the example are not found when the "
     "annotations are resolved (NameError: name 'Optim' is not defined)",
