@@ -116,7 +116,7 @@ def test_help_lists_type_default_and_comment(gail):
 
 
 def test_gps_dual_lr_zero_is_the_documented_penalty_only_run():
-    """README and config document ``dual_lr=0`` (no dual step); it must pass the schema, a negative step not."""
+    """docs/algorithms/gps.md and config document ``dual_lr=0`` (no dual step); it must pass the schema, a negative step not."""
     from tests.recipes.conftest import load_recipe
     from torchrl_irl.config import ConfigError as TypedConfigError
     from torchrl_irl.config import schema_of
