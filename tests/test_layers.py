@@ -208,3 +208,40 @@ def test_the_library_reads_no_recipe_config(module):
         f"{module} reads a recipe config (`cfg`) at lines {lines}: take the built part or the typed group it needs "
         "(e.g. make_collector(cfg.collector, ...)) and leave reading the config to the recipe."
     )
+
+
+def _body_lines(node: ast.FunctionDef) -> int:
+    body = node.body
+    if body and isinstance(body[0], ast.Expr) and isinstance(getattr(body[0], "value", None), ast.Constant):
+        body = body[1:]
+    return 0 if not body else body[-1].end_lineno - body[0].lineno + 1
+
+
+def _long_or_wide(path: Path) -> list[str]:
+    """Functions over 80 lines of code or 10 parameters whose docstring (a constructor's: its class's) says no
+    "Why"."""
+    tree = ast.parse(path.read_text())
+    parents = {child: node for node in ast.walk(tree) for child in ast.iter_child_nodes(node)}
+    out = []
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            continue
+        a = node.args
+        is_method = bool(a.args) and a.args[0].arg in ("self", "cls")
+        params = len(a.posonlyargs) + len(a.args) + len(a.kwonlyargs) - int(is_method)
+        lines = _body_lines(node)
+        if lines <= 80 and params <= 10:
+            continue
+        owner = parents.get(node) if node.name == "__init__" else node
+        if "Why" not in (ast.get_docstring(owner if isinstance(owner, ast.ClassDef) else node) or ""):
+            out.append(f"{node.name} (line {node.lineno}: {lines} lines, {params} parameters)")
+    return out
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_long_functions_and_wide_signatures_say_why(module):
+    found = _long_or_wide(_path(module))
+    assert not found, (
+        f"{module}: {found} are over ~80 lines or ~10 parameters; split them, or say at the top of the docstring "
+        "why (a line starting 'Why').",
+    )

@@ -190,6 +190,8 @@ def make_torchrl_collector(
 ) -> Any:
     """A TorchRL collector for ``kind`` in ``("torchrl", "multisync", "ray", "async")`` yielding ``[num_envs, T]``.
 
+    Why 11 parameters: it forwards the typed settings of one choice to the builder that uses them, by keyword.
+
     Args:
         kind: ``"torchrl"`` (``Collector``, in-process), ``"multisync"`` (``MultiSyncCollector``, ``num_workers``
             processes), ``"ray"`` (``RayCollector``, ``num_workers`` Ray actors) or ``"async"``

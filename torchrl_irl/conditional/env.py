@@ -42,6 +42,8 @@ GOALS: tuple[tuple[float, float], ...] = ((-1.5, 1.5), (0.0, 2.0), (1.5, 1.5))
 class PointMassNavEnv(EnvBase):
     r"""2-D point mass that must reach the goal named by its command (a TorchRL env, natively batched).
 
+    Why 12 parameters: a network's options are its constructor's keyword arguments, as TorchRL's modules take theirs.
+
     State ``(p, v) ∈ R² × R²``; action ``a ∈ [−1, 1]²`` (a force). With ``dt = 0.1``::
 
         v' = v + dt · (max_accel · a − damping · v)

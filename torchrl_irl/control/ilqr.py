@@ -110,6 +110,8 @@ class ILQRResult:
 class ILQR:
     """Batched iLQR on a :class:`Dynamics` and a :class:`TrajectoryCost` (see the module docstring).
 
+    Why 11 parameters: a network's options are its constructor's keyword arguments, as TorchRL's modules take theirs.
+
     Args:
         dynamics: the model to optimise through (its ``step`` is the forward pass, its ``linearize`` the
             backward pass's ``F_x, F_u``).

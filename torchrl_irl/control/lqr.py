@@ -97,6 +97,8 @@ def lqr_backward(
 ) -> LQRGains:
     """Backward Riccati pass of the time-varying LQR problem in the module docstring, batched over ``B``.
 
+    Why it is long: one algorithm written as one sequence of steps; split, its order would be harder to check against the paper.
+
     Args:
         F_x, F_u: dynamics Jacobians ``(B, T, n, n)``, ``(B, T, n, m)``.
         l_x, l_u, l_xx, l_uu, l_ux: running-cost expansion ``(B, T, ·)``.

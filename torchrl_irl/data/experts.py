@@ -382,6 +382,8 @@ def export_expert(
 ) -> dict[str, Any]:
     """Evaluate ``actor``, collect demos, and write weights + demos + metadata for ``env_id``.
 
+    Why 11 parameters: it forwards the typed settings of one choice to the builder that uses them, by keyword.
+
     Written to ``<export_dir>/<env-id>/``, by default under the user's :func:`assets_dir` (read before the shipped
     experts). An installed package's own folder is refused: it belongs to the installation.
 

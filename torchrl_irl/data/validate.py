@@ -123,6 +123,8 @@ def validate_demos(
 ) -> TensorDictBase:
     """Check a TED demonstration set and return it (cast or clamped where that is safe).
 
+    Why it is long: one check per bad input, in the order the data is read, each with its own message and fix.
+
     The input is never modified: a lossless dtype cast (warned once per key and dtype) or an action clamp
     (warned) is made on a shallow copy, which is returned -- use the return value.
 

@@ -22,6 +22,8 @@ __all__ = ["AIRLDiscriminatorLoss"]
 class AIRLDiscriminatorLoss(AdversarialDiscriminatorLoss):
     r"""AIRL's discriminator loss: a logistic classifier whose logit is ``f(s, a, s') − log π(a|s)``.
 
+    Why 13 parameters: TorchRL's convention for a loss, every option a keyword argument of the constructor (configs mirror them).
+
     Fu, Luo & Levine (2018), "Learning Robust Rewards with Adversarial Inverse Reinforcement Learning",
     arXiv:1710.11248. The discriminator has the structure of the optimal GAN discriminator (Finn, Christiano
     et al., 2016, arXiv:1611.03852)::

@@ -97,6 +97,8 @@ def _prefixed(prefix: NestedKey, key: NestedKey) -> tuple[str, ...]:
 class AdversarialDiscriminatorLoss(LossModule):
     """Shared body of the GAIL and AIRL discriminator losses (not public: subclass one of those).
 
+    Why 11 parameters: TorchRL's convention for a loss, every option a keyword argument of the constructor (configs mirror them).
+
     A subclass provides the network (``_network_name``), the keys its logit needs (``_input_keys``), the logit
     itself (``_logits``) and the output the gradient penalty differentiates (``_penalised_output``).
     """

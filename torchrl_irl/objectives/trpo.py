@@ -107,6 +107,8 @@ __all__ = [
 class TRPOLoss(LossModule):
     """TRPO (Schulman et al. 2015, arXiv:1502.05477): a KL-constrained natural-gradient policy step.
 
+    Why 13 parameters: TorchRL's convention for a loss, every option a keyword argument of the constructor (configs mirror them).
+
     Unlike PPO, the policy is not trained by backpropagating a loss into an optimiser: :meth:`policy_step`
     changes the actor's parameters in place (conjugate gradient on Fisher-vector products, then a backtracking
     line search). The value function is fitted separately by the caller's optimiser on ``loss_critic``.

@@ -320,6 +320,8 @@ def export_reward(
 ) -> Path:
     """Write a trained :class:`~torchrl_irl.rewards.transform.LearnedReward` as an artefact, atomically.
 
+    Why it is long: one algorithm written as one sequence of steps; split, its order would be harder to check against the paper.
+
     Args:
         directory: where to write (``<run dir>/reward``); an existing artefact is replaced only once the new
             one is complete.

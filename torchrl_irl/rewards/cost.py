@@ -46,6 +46,8 @@ def _key(key: NestedKey) -> NestedKey:
 class CostNetwork(TensorDictModuleBase):
     r"""The per-step cost ``c_θ(x_t, u_t)`` of Guided Cost Learning, as a TensorDict module.
 
+    Why 12 parameters: a network's options are its constructor's keyword arguments, as TorchRL's modules take theirs.
+
     Finn, Levine & Abbeel (2016), arXiv:1603.00448. Two heads:
 
     * ``head="mlp"``: ``c = MLP([x, u])`` (or ``MLP(x)`` for ``inputs="state"``), unconstrained;

@@ -181,6 +181,8 @@ def make_discriminator(
 class AIRLRewardNet(TensorDictModuleBase):
     r"""AIRL's shaped reward ``f(s, a, s') = g(s[, a]) + γ·(1 − terminated)·h(s') − h(s)``.
 
+    Why 16 parameters: a network's options are its constructor's keyword arguments, as TorchRL's modules take theirs.
+
     Fu, Luo & Levine (2018), "Learning Robust Rewards with Adversarial Inverse Reinforcement Learning",
     arXiv:1710.11248. ``g`` is the reward approximator, ``h`` a potential-based shaping term
     (Ng, Harada & Russell, 1999) that absorbs the dynamics-dependent part of the advantage; with a state-only

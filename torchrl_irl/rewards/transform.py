@@ -80,6 +80,8 @@ def _sub(key: NestedKey, what: str) -> tuple[str, ...]:
 class LearnedReward(Transform):
     r"""Write a learned reward into ``("next", "reward")`` and keep the env's reward as ``("next", "env_reward")``.
 
+    Why 12 parameters: a network's options are its constructor's keyword arguments, as TorchRL's modules take theirs.
+
     The reward comes from a reward/discriminator network run without gradient on the transition
     ``(s, a, s')`` and turned into a reward by :func:`learned_reward` (``form``):
 

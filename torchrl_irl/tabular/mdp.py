@@ -94,6 +94,8 @@ def _default_atol(dtype: torch.dtype) -> float:
 class FiniteMDP:
     """A finite MDP with a known model: ``S`` states, ``A`` actions, features, ``p0``, horizon and discount.
 
+    Why 12 parameters: a network's options are its constructor's keyword arguments, as TorchRL's modules take theirs.
+
     Args:
         transitions: ``p(s'|s,a)`` as a dense ``(S, A, S)`` tensor, a torch sparse COO ``(S, A, S)`` tensor, or
             a sparse COO / CSR ``(S*A, S)`` matrix (row ``s*A + a``). Leave it ``None`` and pass

@@ -160,6 +160,8 @@ class AdversarialState(TrainerState):
 class AdversarialTrainer(Trainer):
     """GAIL / AIRL / GCL training: collect → reward model → relabel → GAE → policy, with logs, evals and checkpoints.
 
+    Why 11 parameters: a trainer is built from its parts, each passed by keyword so the recipe shows what the loop uses.
+
     A step is one collected batch; :attr:`state` counts its env frames (``step``, also ``frames``). The hooks
     (:class:`~torchrl_irl.trainers.base.TrainerHooks`) run after each batch: evaluation every
     ``hooks.eval_interval`` frames (and after the last batch), logging, the checkpoint. Each stage's wall and CPU

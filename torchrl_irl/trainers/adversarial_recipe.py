@@ -178,6 +178,8 @@ def checkpoint_adversarial_run(
 ) -> Any:
     """Give ``trainer`` its collector and checkpoint hook; restore everything in place on ``resume=true``.
 
+    Why 11 parameters: it forwards the typed settings of one choice to the builder that uses them, by keyword.
+
     (Eleven parameters: the parts a resumable run is wired from, each used once; grouping them would only move
     the list into a container.)
 

@@ -339,6 +339,8 @@ class WrittenOutSAC:
     ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """SACLoss's ``loss_actor + loss_qvalue + loss_alpha`` and its gradient, written into the ``.grad`` buffer.
 
+        Why it is long: one algorithm written as one sequence of steps; split, its order would be harder to check against the paper.
+
         ``actor_weight`` ([B], summing to one) weights the per-row actor and temperature losses (``None``: the mean,
         SACLoss's ``reduction="mean"``); the critic loss is always the mean over rows of the sum over critics.
         Call under ``torch.no_grad()``. Returns ``(total, diagnostics)`` (SACLoss's keys, reduced).

@@ -91,6 +91,8 @@ def _resolve_select_metric(select_metric: str, metrics: dict[str, float]) -> str
 class BCTrainer(Trainer):
     """Behavioural cloning: minibatch SGD on demonstrations with best-on-validation selection.
 
+    Why 12 parameters: a trainer is built from its parts, each passed by keyword so the recipe shows what the loop uses.
+
     Every ``val_interval`` steps the validation metrics are computed; the actor with the lowest ``select_metric``
     is copied into ``best_actor`` (with no validation set, the last actor is kept). ``select_metric="auto"``
     selects on the deterministic action's squared error for continuous actions and on ``loss_bc``

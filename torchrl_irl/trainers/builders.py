@@ -81,6 +81,8 @@ def build_collector(
 ) -> GymVectorCollector | Any:
     """The one collector choice (:mod:`torchrl_irl.distributed` has the table); 11 parameters: the collector's own.
 
+    Why 11 parameters: it forwards the typed settings of one choice to the builder that uses them, by keyword.
+
     ``kind="lean"``: a :class:`GymVectorCollector` (gymnasium ids; exact resume); ``"torchrl"``: TorchRL's
     ``Collector`` over ``make_env`` (a ``SerialEnv`` when ``num_envs > 1``; any env id); ``"multisync"``: TorchRL's
     ``MultiSyncCollector`` with ``num_workers`` processes; ``"ray"``: TorchRL's ``RayCollector`` with ``num_workers``

@@ -217,6 +217,8 @@ class StopAtScore:
 class DACTrainer(Trainer):
     """Collect → replay → (discriminator step on replay vs demos → SAC step on a freshly priced replay batch)×k.
 
+    Why 15 parameters: a trainer is built from its parts, each passed by keyword so the recipe shows what the loop uses.
+
     The constructor takes its parts and settings as keyword arguments (14 of them: the parts are distinct objects
     and the settings distinct numbers; grouping them would only hide what the loop uses).
 

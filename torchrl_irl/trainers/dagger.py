@@ -148,6 +148,8 @@ def _resolve_point_label_loss(loss: BehaviorCloningLoss, dataset: AggregatedData
 class DAggerTrainer(Trainer):
     """DAgger from ``state.round + 1`` to ``num_rounds`` (round 0 = BC on the dataset's initial demos).
 
+    Why 14 parameters: a trainer is built from its parts, each passed by keyword so the recipe shows what the loop uses.
+
     Each round ``i >= 1``: ``mixture.beta = schedule(i)``, ``rollouts(mixture, i)`` (labelled by the expert),
     ``dataset.add(...)``, ``fit(num_steps_per_round, i)``; then the new policy goes to ``archive`` under ``i``,
     ``validate(actor)`` scores it (its ``selection_key``, higher is better; ties go to the later round, trained on

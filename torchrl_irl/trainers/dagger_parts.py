@@ -154,6 +154,8 @@ def validate_policy(
 ) -> dict[str, float]:
     """Roll ``policy`` (deterministic) for ``num_episodes`` episodes and measure it against the expert.
 
+    Why 12 parameters: it forwards the typed settings of one choice to the builder that uses them, by keyword.
+
     Returns ``return`` (mean env return), ``return_std``, ``episode_length``, ``normalized_score`` (when the
     expert and random returns are given), ``agreement`` (fraction of the policy's *own* states where it acts as
     the expert would, the quantity DAgger's guarantee is about) and ``action_mse`` (continuous actions).

@@ -108,6 +108,8 @@ class GuidedPolicySearch:
     :class:`GPSTrainer` runs the loop. The constructor takes 18 keyword settings: each is a distinct knob of one of
     the three steps or of the sampled dynamics, and grouping them would only hide which step reads which.
 
+    Why 20 parameters: a trainer is built from its parts, each passed by keyword so the recipe shows what the loop uses.
+
     Args:
         task: dynamics, cost and observation map.
         loss: the policy loss (its actor is the policy being trained).
