@@ -138,3 +138,11 @@ def test_help_answers_before_torch_loads():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert "num_steps" in out.stdout
+
+
+def test_resume_override_names_keys_of_the_recipe():
+    assert load(_Cfg, ["resume_override=[total_frames,model.lr]"]).run.resume_override == ["total_frames", "model.lr"]
+    with pytest.raises(ConfigError, match=r"\['nosuchkey'\] are not keys of this recipe"):
+        load(_Cfg, ["resume_override=[nosuchkey]"])
+    with pytest.raises(ConfigError, match="did you mean total_frames"):
+        load(_Cfg, ["resume_override=[total_frame]"])

@@ -382,8 +382,24 @@ class Schema:
 
         instance = self.config_cls()  # defaults, with the recipe's group(...) defaults
         flat = {**self.flatten(instance), **values}
-        self._assign(instance, {path: self.coerce(self.paths[path], value) for path, value in flat.items()})
+        flat = {path: self.coerce(self.paths[path], value) for path, value in flat.items()}
+        self._check_key_lists(flat)
+        self._assign(instance, flat)
         return instance
+
+    def _check_key_lists(self, flat: Mapping[str, Any]) -> None:
+        """``resume_override`` names keys of this config (an unknown one would be accepted silently)."""
+        for path, value in flat.items():
+            if path.rsplit(".", 1)[-1] != "resume_override":
+                continue
+            unknown = [k for k in value if k not in self.keys and k not in self.paths]
+            if unknown:
+                close = {k: difflib.get_close_matches(k, list(self.keys), n=1) for k in unknown}
+                hint = "; ".join(f"{k}: did you mean {c[0]}?" for k, c in close.items() if c)
+                raise ConfigError(
+                    f"resume_override: {unknown} are not keys of this recipe{'; ' + hint if hint else ''}. "
+                    "Fix: name keys as --help lists them."
+                )
 
     def _assign(self, instance: Any, flat: Mapping[str, Any]) -> None:
         for path, value in flat.items():

@@ -139,6 +139,16 @@ def make_collector(
     episodes).
     """
     lean = resolve_collector(cfg.kind, env_id) == "lean"
+    batches = -(-cfg.total_frames // cfg.frames_per_batch)
+    if batches * cfg.frames_per_batch != cfg.total_frames:  # the rule: whole batches, rounded up, said once
+        logger.warning(
+            "total_frames=%d is not a whole number of batches of frames_per_batch=%d: the run collects %d batches "
+            "(%d frames). Pass a multiple of frames_per_batch to avoid the rounding.",
+            cfg.total_frames,
+            cfg.frames_per_batch,
+            batches,
+            batches * cfg.frames_per_batch,
+        )
     return build_collector(
         cfg.kind,
         env_id,
