@@ -234,16 +234,17 @@ def test_cli_debug_shows_the_traceback(tmp_path):
 
 
 def test_cli_missing_expert_exits_2_and_leaves_no_run_dir(tmp_path):
+    log_dir = tmp_path / "runs"  # created by the run: removed again, as nothing was saved
     out = subprocess.run(
-        [sys.executable, str(ROOT / "recipes/gail/train.py"), "env=Ant-v5", f"log_dir={tmp_path}", "progress=false"],
+        [sys.executable, str(ROOT / "recipes/gail/train.py"), "env=Ant-v5", f"log_dir={log_dir}", "progress=false"],
         capture_output=True,
         text=True,
         env={**os.environ, "PYTHONPATH": str(ROOT)},
         timeout=180,
     )
     assert out.returncode == 2, out.stderr[-2000:]
-    assert "no shipped expert" in out.stderr and "Traceback" not in out.stderr
-    assert not (tmp_path / "gail_Ant-v5_seed0").exists()
+    assert "no expert" in out.stderr and "Traceback" not in out.stderr
+    assert not log_dir.exists()
 
 
 # typed recipes answer --help from their Config class (tests/config/test_typed_config.py checks them)

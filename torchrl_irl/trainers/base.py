@@ -21,6 +21,7 @@ BC, rounds for DAgger, iterations for GPS and MaxEnt), named by :attr:`Trainer.u
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -28,6 +29,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import torch
+
+logger = logging.getLogger(__name__)
 
 __all__ = ["TrainResult", "Trainer", "TrainerHooks", "TrainerState"]
 
@@ -130,7 +133,10 @@ class Trainer:
         with torch.random.fork_rng(devices=[]):
             res = dict(self.hooks.evaluate())
         st = self.state
-        st.eval_curve.append([int(st.step), _number(res.get("eval/return")), _number(res.get("eval/normalized_score"))])
+        ret, score = _number(res.get("eval/return")), _number(res.get("eval/normalized_score"))
+        st.eval_curve.append([int(st.step), ret, score])
+        shown = "" if math.isnan(score) else f", normalised score {score:.3f}"
+        logger.info("%s %d: evaluation return %.1f%s", self.unit, st.step, ret, shown)  # with or without a bar
         self._evaluated_at = st.step
         if metrics is not None:
             metrics.update(res)

@@ -236,6 +236,7 @@ class RunContext:
             _resolve_dir(checkpoint_dir, "checkpoint_dir") if checkpoint_dir else self.run_dir / "checkpoints"
         )
         self._created = not self.run_dir.exists()
+        self._created_log_dir = not self.log_dir.exists()  # removed too after a failed start, if left empty
         self._locks: list[RunDirLock] = []
         self._resume_path: Path | None = None
         self._checkpointer = None
@@ -394,6 +395,8 @@ class RunContext:
                     self.logger.experiment.close()
                 shutil.rmtree(self.run_dir, ignore_errors=True)
                 self._created = False
+                if self._created_log_dir and self.log_dir.is_dir() and not any(self.log_dir.iterdir()):
+                    self.log_dir.rmdir()  # a failed first run leaves no empty runs/ behind
 
     # -- signals --------------------------------------------------------------------------------------------------
     def _install_signal_handlers(self) -> None:
