@@ -25,7 +25,11 @@ SMOKE: dict[str, list[str]] = {
     "gail": [*ADVERSARIAL, "num_discriminator_updates=1", "discriminator_batch_size=64"],
     "airl": [*ADVERSARIAL, "num_discriminator_updates=1", "discriminator_batch_size=64", "g_hidden_sizes=[16]"],
     "gcl": [
-        *[a for a in ADVERSARIAL if not a.startswith(("frames_per_batch", "total_frames", "eval_int", "checkpoint_"))],
+        *[
+            a
+            for a in ADVERSARIAL
+            if not a.startswith(("frames_per_batch", "total_frames", "eval_int", "checkpoint_", "num_demos"))
+        ],
         "num_demos=3",
         "frames_per_batch=400",
         "total_frames=400",
@@ -46,12 +50,24 @@ SMOKE: dict[str, list[str]] = {
     "expert": ["env=Pendulum-v1", "total_frames=200", "init_random_frames=100", "frames_per_batch=100", "export=false"],
 }
 SMOKE["bc"] += ["final_eval_episodes=1", "hidden_sizes=[16,16]"]
-SMOKE["dagger"] += ["num_steps_initial=40", "num_steps_per_round=20", "val_episodes=4", "final_eval_episodes=4"]
+SMOKE["dagger"] += ["num_steps_initial=40", "num_steps_per_round=20", "eval_episodes=4", "final_eval_episodes=4"]
 SMOKE["trpo"] += ["hidden_sizes=[16,16]", "critic_epochs=1", "eval_episodes=1", "final_eval_episodes=1"]
 SMOKE["expert"] += ["batch_size=32", "eval_interval=100000", "eval_episodes=1", "hidden_sizes=[16,16]"]
 SMOKE["dac"] = ["env=Pendulum-v1", "num_demos=2", "total_frames=200", "init_random_frames=100", "frames_per_batch=50"]
 SMOKE["dac"] += ["hidden_sizes=[16,16]", "batch_size=32", "discriminator_batch_size=32", "buffer_size=200"]
 SMOKE["dac"] += ["eval_interval=200", "eval_episodes=1", "final_eval_episodes=1", "progress=false"]
+SMOKE["gps"] = ["num_conditions=3", "first_ilqr_iterations=5", "ilqr_iterations=2", "policy_epochs=2"]
+SMOKE["gps"] += [
+    "hidden_sizes=[16,16]",
+    "eval_episodes=2",
+    "eval_ilqr_iterations=5",
+    "num_iterations=1",
+    "progress=false",
+]
+SMOKE["gcl_ilqr"] = ["num_demos=3", "heldout_demos=2", "random_episodes=1", "demo_batch_size=3", "sample_batch_size=4"]
+SMOKE["gcl_ilqr"] += ["num_cost_updates=2", "demo_density_steps=50", "cost_hidden_sizes=[16,16]", "ilqr_conditions=2"]
+SMOKE["gcl_ilqr"] += ["ilqr_samples_per_condition=2", "ilqr_iterations=2", "final_eval_episodes=1", "progress=false"]
+SMOKE["gcl_ilqr"] += ["total_frames=800"]
 # a fresh policy on the reward the airl smoke run above exported ({tmp}: this run's temporary directory)
 SMOKE["reward_transfer"] = [a for a in SMOKE["trpo"] if not a.startswith("total")]
 SMOKE["reward_transfer"] += ["total_frames=400", "progress=false", "reward_from={tmp}/airl/airl_Pendulum-v1_seed0"]
