@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ast
 import importlib
+import re
 from pathlib import Path
 
 import pytest
@@ -186,15 +187,40 @@ def test_the_private_name_check_catches_what_it_forbids(tmp_path):
 READS_WHOLE_CONFIG = {"torchrl_irl.trainers.common"}
 
 
+def _typed_group(annotation: ast.expr | None) -> bool:
+    """``cfg: CollectorConfig``: a typed group (a part's settings), not a recipe's config."""
+    name = ast.unparse(annotation) if annotation is not None else ""
+    return bool(re.fullmatch(r"[\w.]*[A-Z]\w*Config", name)) and name.rsplit(".", 1)[-1] != "Config"
+
+
 def _config_reads(path: Path) -> list[int]:
-    """Lines where a module names a recipe config (``cfg``/``config`` parameters or variables indexed for keys)."""
+    """Lines where a module names a recipe config: a ``cfg`` that is not a typed group parameter of its function."""
+    tree = ast.parse(path.read_text())
+    allowed: set[int] = set()  # ids of Name nodes inside functions whose cfg is a typed group
     lines = []
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.arg) and node.arg == "cfg":
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            params = [*node.args.posonlyargs, *node.args.args, *node.args.kwonlyargs]
+            typed = [a for a in params if a.arg == "cfg" and _typed_group(a.annotation)]
+            if typed:
+                allowed.update(id(n) for n in ast.walk(node) if isinstance(n, ast.Name) and n.id == "cfg")
+                allowed.update(id(a) for a in typed)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.arg) and node.arg == "cfg" and id(node) not in allowed:
             lines.append(node.lineno)
-        elif isinstance(node, ast.Name) and node.id == "cfg":
+        elif isinstance(node, ast.Name) and node.id == "cfg" and id(node) not in allowed:
             lines.append(node.lineno)
     return sorted(set(lines))
+
+
+def test_the_config_read_check_tells_a_typed_group_from_a_recipe_config(tmp_path):
+    path = tmp_path / "fake.py"
+    path.write_text("def f(cfg: CollectorConfig):\n    return cfg.total_frames\n")
+    assert _config_reads(path) == []
+    path.write_text("def f(cfg):\n    return cfg.total_frames\n")
+    assert _config_reads(path) == [1, 2]
+    path.write_text("def f(cfg: Config):\n    return cfg.run.seed\n")
+    assert _config_reads(path) == [1, 2]
 
 
 @pytest.mark.parametrize("module", [m for m in MODULES if not m.startswith("torchrl_irl.config")])

@@ -214,8 +214,10 @@ def main(argv: list[str] | None = None) -> dict:
     # -- final deterministic evaluation on the env reward; summary.json -----------------------------------------
     final = final_evaluation(evaluator, actor, cfg.eval, run, cfg.env, obs_norm=obs_norm, frames=result.steps)
     summary = adversarial_summary(
-        "gail", cfg, argv, result, trainer, final, meta=meta, demos=demos, frames_at_start=frames_at_start
-    )
+        "gail", argv, result, trainer, final, env=cfg.env, data=cfg.data, collector=cfg.collector,
+        policy=cfg.policy, eval=cfg.eval, allow_variable_horizon=cfg.reward.allow_variable_horizon, meta=meta,
+        demos=demos, frames_at_start=frames_at_start,
+    )  # fmt: skip
     summary["absorbing_state"] = absorbing is not None
     finish_adversarial_run(run, summary)
     return summary

@@ -268,8 +268,10 @@ def main(argv: list[str] | None = None) -> dict:
         horizon=horizon if r.allow_variable_horizon else None,
     )
     summary = adversarial_summary(
-        "gcl", cfg, argv, result, trainer, final, meta=meta, demos=demos, frames_at_start=frames_at_start
-    )
+        "gcl", argv, result, trainer, final, env=cfg.env, data=cfg.data, collector=cfg.collector,
+        policy=cfg.policy, eval=cfg.eval, allow_variable_horizon=cfg.reward.allow_variable_horizon, meta=meta,
+        demos=demos, frames_at_start=frames_at_start,
+    )  # fmt: skip
     summary.update(horizon=horizon, lcr_weight=c.lcr_weight, mono_weight=c.mono_weight, proposal=w.proposal)
     summary.update(demo_density=w.demo_density, entropy_weight=r.entropy_weight, sample_trajectories=len(bank))
     summary.update(sampling_policies=bank.num_policies, reward_correlation=recovery)

@@ -94,7 +94,7 @@ def test_expert_exports_where_the_recipes_look(recipe, tmp_path, monkeypatch):
     summary = recipe("expert").main(["env=Pendulum-v1", f"log_dir={tmp_path}", *TINY, "total_frames=300"])
     assert summary["export_root"] == str(root.resolve()) and (root / "Pendulum-v1" / "metadata.json").exists()
     assert not (tmp_path / "assets").exists()
-    gail_args = [*ADV_TINY, "num_demos=2", "discriminator_hidden_sizes=[16]", "total_frames=256", f"log_dir={tmp_path}"]
+    gail_args = [*ADV_TINY, "discriminator_hidden_sizes=[16]", "total_frames=256", f"log_dir={tmp_path}"]  # 2 demos
     meta_file = root / "Pendulum-v1" / "metadata.json"
     meta = json.loads(meta_file.read_text())
 

@@ -21,7 +21,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 
-from torchrl_irl.config import CollectorConfig, EnvConfig, EvalConfig
+from torchrl_irl.config import CollectorConfig, DataConfig, EnvConfig, EvalConfig, PolicyConfig
 from torchrl_irl.config.adversarial import AbsorbingRewardConfig, VideoEvalConfig
 from torchrl_irl.data import STEP_KEY, validate_demos
 from torchrl_irl.data.validate import time_limit
@@ -261,36 +261,41 @@ def final_evaluation(
 
 def adversarial_summary(
     algo: str,
-    cfg: Any,
     argv: Sequence[str],
     result: TrainResult,
     trainer: AdversarialTrainer,
     final: EvalResult,
     *,
+    env: EnvConfig,
+    data: DataConfig,
+    collector: CollectorConfig,
+    policy: PolicyConfig,
+    eval: EvalConfig,  # noqa: A002 - the group's name in every recipe
+    allow_variable_horizon: bool,
     meta: dict | None,
     demos: TensorDictBase,
     frames_at_start: int,
 ) -> dict[str, Any]:
     """The summary.json fields GAIL, AIRL and GCL share (the recipe adds its own).
 
-    ``cfg`` is the recipe's typed config; only the groups every adversarial recipe has are read (``env``,
-    ``data``, ``collector``, ``policy``, ``reward``, ``eval``), never a raw key.
+    Why 15 parameters: the run's outcome (result, trainer, final evaluation) beside the typed groups whose
+    settings the summary records, each by keyword so the recipe shows which of its groups are written.
     """
     st = trainer.state
     score = score_from_metadata(final.mean_return, meta)
     out = {
         "algo": algo,
-        "env": cfg.env.id,
-        "seed": cfg.env.seed,
-        "policy_optimizer": cfg.policy.optimizer,
-        "num_demos": cfg.data.num_demos,
+        "env": env.id,
+        "seed": env.seed,
+        "policy_optimizer": policy.optimizer,
+        "num_demos": data.num_demos,
         "demo_transitions": int(demos.shape[0]),
         "env_steps": st.frames,
         "env_steps_this_session": st.frames - frames_at_start,
         "batches": st.batches,
         "final_eval_return": final.mean_return,
         "final_eval_return_std": final.std_return,
-        "final_eval_episodes": cfg.eval.final_episodes,
+        "final_eval_episodes": eval.final_episodes,
         "normalized_score": score,
         "expert_return_mean": meta["expert_return_mean"] if meta is not None else None,
         "random_return_mean": meta["random_return_mean"] if meta is not None else None,
@@ -300,10 +305,10 @@ def adversarial_summary(
         "stage_seconds": st.stage_seconds,
         "stage_cpu_seconds": st.stage_cpu_seconds,
         "saw_termination": st.saw_termination,
-        "allow_variable_horizon": cfg.reward.allow_variable_horizon,
+        "allow_variable_horizon": allow_variable_horizon,
         "command": f"python recipes/{algo}/train.py " + " ".join(argv),
-        "demo_path": cfg.data.demo_path,
-        "collector": resolve_collector(cfg.collector.kind, cfg.env.id),
+        "demo_path": data.demo_path,
+        "collector": resolve_collector(collector.kind, env.id),
     }
     if score is None:
         out["score_note"] = RAW_RETURN_NOTE
