@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
-from tensordict.nn import NormalParamExtractor, TensorDictModule
+from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
 from tensordict.nn.distributions import AddStateIndependentNormalScale
 from torch import nn
 from torchrl.data import Categorical, OneHot, TensorSpec
@@ -20,9 +20,11 @@ from torchrl.modules.distributions import MaskedCategorical  # noqa: F401  (re-e
 __all__ = [
     "is_discrete",
     "make_actor",
+    "make_discrete_qvalue",
     "make_qvalue",
     "make_value",
     "probabilistic_actor",
+    "soft_q_policy",
 ]
 
 
@@ -110,3 +112,43 @@ def make_value(obs_dim: int, *, hidden_sizes: Sequence[int] = (64, 64), in_key: 
     """V(s), writing ``state_value``."""
     net = MLP(in_features=obs_dim, out_features=1, num_cells=list(hidden_sizes), activation_class=nn.Tanh)
     return ValueOperator(net, in_keys=[in_key])
+
+
+def make_discrete_qvalue(
+    num_actions: int,
+    obs_dim: int,
+    *,
+    hidden_sizes: Sequence[int] = (256, 256),
+    in_key: str = "observation",
+) -> TensorDictModule:
+    """``Q(s, ·)`` for discrete actions: one value per action, written under ``action_value`` (``[*, num_actions]``)."""
+    if num_actions < 2:
+        raise ValueError(f"num_actions: expected >= 2 discrete actions, got {num_actions}.")
+    net = MLP(in_features=obs_dim, out_features=num_actions, num_cells=list(hidden_sizes))
+    return TensorDictModule(net, in_keys=[in_key], out_keys=["action_value"])
+
+
+class _Temperature(nn.Module):
+    """``logits = Q / α`` (a fixed temperature, not trained)."""
+
+    def __init__(self, alpha: float) -> None:
+        super().__init__()
+        if not alpha > 0:
+            raise ValueError(f"alpha: the soft-Q temperature must be > 0, got {alpha}.")
+        self.alpha = float(alpha)
+
+    def forward(self, q: torch.Tensor) -> torch.Tensor:
+        return q / self.alpha
+
+
+def soft_q_policy(qvalue: TensorDictModule, action_spec: TensorSpec, *, alpha: float) -> ProbabilisticActor:
+    """The soft-optimal policy of a discrete Q-function, ``π(a|s) = softmax(Q(s, ·) / α)``, as a TorchRL actor.
+
+    Shares ``qvalue``'s parameters (it is a view, not a copy); its deterministic action (evaluation) is
+    ``argmax_a Q(s, a)``. Writes ``action`` (one-hot for a ``OneHot`` spec, else an index) and
+    ``action_log_prob``.
+    """
+    if not is_discrete(action_spec):
+        raise ValueError(f"soft_q_policy: expected a discrete action spec, got {type(action_spec).__name__}.")
+    logits = TensorDictModule(_Temperature(alpha), in_keys=list(qvalue.out_keys), out_keys=["logits"])
+    return probabilistic_actor(TensorDictSequential(qvalue, logits), action_spec)

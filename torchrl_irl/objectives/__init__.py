@@ -5,6 +5,7 @@ from torchrl_irl.objectives.bc import BehaviorCloningLoss
 from torchrl_irl.objectives.gail import GAILDiscriminatorLoss, sample_uniform
 from torchrl_irl.objectives.gcl import GCLCostLoss
 from torchrl_irl.objectives.gps import GPSPolicyLoss
+from torchrl_irl.objectives.iq_learn import IQLearnLoss
 from torchrl_irl.objectives.trpo import TRPOLoss, conjugate_gradient, fisher_vector_product
 
 __all__ = [
@@ -13,6 +14,7 @@ __all__ = [
     "GCLCostLoss",
     "GPSPolicyLoss",
     "GAILDiscriminatorLoss",
+    "IQLearnLoss",
     "TRPOLoss",
     "conjugate_gradient",
     "fisher_vector_product",
