@@ -1,0 +1,1 @@
+"""The iq_learn recipe: ``train.py`` (read it top to bottom) and its ``config.yaml``."""

@@ -1,0 +1,225 @@
+"""IQ-Learn (inverse soft-Q learning, Garg et al. 2021, arXiv:2106.12142) from the shipped expert demonstrations.
+
+    python recipes/iq_learn/train.py env=CartPole-v1 num_demos=1                  # offline: demos only
+    python recipes/iq_learn/train.py env=Pendulum-v1 online=true value_loss=value regularizer=all
+
+Discrete actions (CartPole) learn a soft-Q function whose policy is ``softmax(Q/α)``; continuous ones (Pendulum)
+add a SAC-style actor trained against the IQ critic. Offline (``online=false``) trains on the demonstrations alone
+(``value_loss=value_expert``); online adds an agent replay filled by TorchRL's ``Collector`` (``value_loss=value``,
+``regularizer=all``, the paper's online setting). Reads top to bottom: config → demos → networks → loss → collector
+and replay (online) → trainer → final evaluation on the env's reward → summary.json.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from torchrl_irl.config import DataConfig, EnvConfig, EvalConfig, RunConfig, group, option
+
+
+@dataclass
+class IQConfig:
+    """The IQ-Learn objective (torchrl_irl.objectives.IQLearnLoss) and its optimiser."""
+
+    online: bool = option(False, "false: demonstrations only | true: plus an agent replay (TorchRL Collector)")
+    num_steps: int = option(3000, "offline: gradient steps; online: env frames of the whole run")
+    batch_size: int = option(256, "expert rows per gradient step (online: as many agent rows)")
+    gamma: float = option(0.99, "discount")
+    alpha: float = option(0.01, "entropy temperature (soft-Q policy softmax(Q/alpha); SAC-style actor)")
+    value_loss: Literal["value", "value_expert", "v0"] = option(
+        "value_expert", "value: expert + agent states (online) | value_expert, v0: expert states only (offline)"
+    )
+    regularizer: Literal["expert", "all", "none"] = option("expert", "rows of the chi2 term (all: expert + agent)")
+    regularizer_alpha: float = option(0.5, "chi2 weight: the term is r_Q^2 / (4 regularizer_alpha)")
+    use_target_network: bool = option(True, "V(s') from a soft-updated target Q-network")
+    tau: float = option(0.005, "target update rate")
+    critic_lr: float = option(3.0e-4, "Adam step size of the Q-network")
+    actor_lr: float = option(3.0e-5, "Adam step size of the SAC-style actor (continuous actions)")
+    hidden_sizes: list[int] = option([64, 64], "Q-network and actor MLP widths")
+    log_interval: int = option(100, "offline: gradient steps between logs (checkpoints fall on these)")
+
+
+@dataclass
+class OnlineConfig:
+    """The agent's side (online=true only): TorchRL Collector and replay."""
+
+    frames_per_batch: int = option(200, "env steps per collected batch")
+    init_random_frames: int = option(1000, "frames collected before the first gradient step")
+    utd_ratio: float = option(1.0, "gradient steps per collected frame")
+    buffer_size: int = option(100000, "agent replay capacity")
+
+
+@dataclass
+class Config:
+    env: EnvConfig = group(EnvConfig, id="CartPole-v1")
+    data: DataConfig = group(DataConfig, num_demos=1)
+    iq: IQConfig = field(default_factory=IQConfig)
+    agent: OnlineConfig = field(default_factory=OnlineConfig)
+    eval: EvalConfig = group(EvalConfig, interval=1000)
+    run: RunConfig = group(RunConfig, checkpoint_interval=1000)
+
+
+if __name__ == "__main__":  # --help and bad overrides are answered before the heavy imports below
+    from torchrl_irl.cli import preflight
+
+    preflight(Config, prog="python recipes/iq_learn/train.py")
+
+import logging
+
+import torch
+from tensordict.nn import InteractionType
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, ReplayBuffer
+from torchrl.objectives import SoftUpdate
+
+from torchrl_irl.config import load
+from torchrl_irl.data import load_demo_source, select_episodes, subsample, validate_demos
+from torchrl_irl.data.validate import time_limit
+from torchrl_irl.devices import resolve_device, to_device
+from torchrl_irl.envs import make_env
+from torchrl_irl.eval import RAW_RETURN_NOTE, BatchedEvaluator, score_from_metadata
+from torchrl_irl.networks import is_discrete, make_actor, make_discrete_qvalue, make_qvalue, soft_q_policy
+from torchrl_irl.objectives import IQLearnLoss
+from torchrl_irl.trainers import GeneratorState, RunContext, run_cli, seed_everything, write_summary
+from torchrl_irl.trainers.base import TrainerHooks
+from torchrl_irl.trainers.iq_learn import IQLearnTrainer, IQLearnUpdate
+
+logger = logging.getLogger("recipes.iq_learn")
+
+
+def main(argv: list[str] | None = None) -> dict:
+    # -- config and run directory --------------------------------------------------------------------------------
+    cfg = load(Config, argv or [])
+    device = resolve_device(cfg.run.device)  # the learner's; the envs step on the CPU
+    torch.set_num_threads(cfg.run.num_threads)
+    seed_everything(cfg.env.seed)
+    run = RunContext(cfg, "iq_learn")
+    c = cfg.iq
+
+    # -- demonstrations: first N episodes, validated against the env; their reward is dropped -------------------
+    all_demos, meta = load_demo_source(cfg.env.id, demo_path=cfg.data.demo_path, root=cfg.data.demo_root)
+    gen = torch.Generator().manual_seed(cfg.env.seed)
+    demos = subsample(select_episodes(all_demos, cfg.data.num_demos), cfg.data.subsample_every, generator=gen)
+    probe_env = make_env(cfg.env.id)
+    demos = validate_demos(
+        demos,
+        env=probe_env,
+        source=f"{cfg.env.id} demos",
+        batch_size=c.batch_size,
+        max_episode_steps=time_limit(cfg.env.id),
+    )
+    demos = to_device(demos.exclude(("next", "reward")), device)
+
+    # -- networks: a soft-Q function (discrete) or a Q-function and a SAC-style actor (continuous) ---------------
+    action_spec = probe_env.action_spec
+    obs_dim = probe_env.observation_spec["observation"].shape[-1]
+    hidden = tuple(c.hidden_sizes)
+    if is_discrete(action_spec):
+        qvalue = make_discrete_qvalue(int(action_spec.space.n), obs_dim, hidden_sizes=hidden)
+        actor = None
+        policy = to_device(soft_q_policy(qvalue, action_spec, alpha=c.alpha), device)  # shares qvalue's weights
+    else:
+        qvalue = make_qvalue(action_spec, obs_dim, hidden_sizes=hidden)
+        actor = policy = to_device(make_actor(action_spec, obs_dim, hidden_sizes=hidden), device)
+    qvalue = to_device(qvalue, device)
+
+    # -- the IQ-Learn loss, its optimiser (one parameter group per network) and target update -------------------
+    loss = IQLearnLoss(
+        qvalue,
+        actor,
+        gamma=c.gamma,
+        alpha=c.alpha,
+        value_loss=c.value_loss,
+        regularizer=c.regularizer,
+        regularizer_alpha=c.regularizer_alpha,
+        use_target_network=c.use_target_network,
+    )
+    loss = to_device(loss, device)
+    groups = [{"params": list(loss.qvalue_network_params.values(True, True)), "lr": c.critic_lr}]
+    if actor is not None:
+        groups.append({"params": list(loss.actor_network_params.values(True, True)), "lr": c.actor_lr})
+    optim = torch.optim.Adam(groups)
+    target = SoftUpdate(loss, tau=c.tau) if c.use_target_network else None
+    update = IQLearnUpdate(loss, optim, target)
+
+    # -- online only: the agent replay and TorchRL's Collector (built for the frames left after a resume) -------
+    replay = make_collector = None
+    if c.online:
+        replay = ReplayBuffer(storage=LazyTensorStorage(cfg.agent.buffer_size), batch_size=c.batch_size)
+
+        def make_collector(remaining: int) -> Collector:
+            return Collector(
+                make_env(cfg.env.id, seed=cfg.env.seed),
+                policy,
+                frames_per_batch=cfg.agent.frames_per_batch,
+                total_frames=remaining,
+                exploration_type=InteractionType.RANDOM,
+                auto_register_policy_transforms=False,
+                **({} if device.type == "cpu" else {"policy_device": device, "env_device": "cpu"}),
+            )
+
+    # -- evaluation, checkpoints, the trainer ------------------------------------------------------------------
+    evaluator = BatchedEvaluator(cfg.env.id)  # all episodes in lock-step, deterministic (argmax Q / tanh(mean))
+
+    def evaluate() -> dict[str, float]:
+        res = evaluator(policy, num_episodes=cfg.eval.episodes, seed=cfg.env.seed + 1000)
+        return {"eval/return": res.mean_return, "eval/normalized_score": score_from_metadata(res.mean_return, meta)}
+
+    trainer = IQLearnTrainer(
+        update,
+        demos,
+        num_steps=c.num_steps,
+        batch_size=c.batch_size,
+        generator=gen,
+        log_interval=c.log_interval,
+        make_collector=make_collector,
+        agent_replay=replay,
+        init_random_frames=cfg.agent.init_random_frames,
+        utd_ratio=cfg.agent.utd_ratio,
+        hooks=TrainerHooks(evaluate=evaluate, eval_interval=cfg.eval.interval, log=run.log, progress=cfg.run.progress),
+    )
+    parts = {"loss": loss, "optim": optim, "state": trainer, "sampler": GeneratorState(gen)}
+    ckpt = run.checkpointer(cfg.run.checkpoint_interval, **parts, **({"replay": replay} if replay is not None else {}))
+    trainer.hooks.checkpoint = ckpt.save
+    result = trainer.train()
+    ckpt.save(result.steps, force=True)
+
+    # -- the final policy on the env's true reward; summary.json ------------------------------------------------
+    res = evaluator(policy, num_episodes=cfg.eval.final_episodes, seed=cfg.env.seed + 2000)
+    evaluator.close()
+    score = score_from_metadata(res.mean_return, meta)
+    run.log({"final/return": res.mean_return, "final/normalized_score": score}, result.steps)
+    summary = {
+        "algo": "iq_learn",
+        "env": cfg.env.id,
+        "seed": cfg.env.seed,
+        "online": c.online,
+        "num_demos": cfg.data.num_demos,
+        "demo_transitions": int(demos.shape[0]),
+        "steps": result.steps,
+        "gradient_steps": result.extras["gradient_steps"],
+        "skipped_steps": result.extras["skipped_steps"],
+        "final_return_mean": res.mean_return,
+        "final_return_std": res.std_return,
+        "normalized_score": score,
+        "expert_return_mean": meta["expert_return_mean"] if meta is not None else None,
+        "random_return_mean": meta["random_return_mean"] if meta is not None else None,
+        "env_steps": result.steps if c.online else 0,  # offline IQ-Learn never steps the env while learning
+        "eval_curve": result.eval_curve,
+        "wall_time_s": run.elapsed(),
+        "demo_path": cfg.data.demo_path,
+    }
+    if score is None:
+        summary["score_note"] = RAW_RETURN_NOTE
+    write_summary(run.run_dir, summary)
+    run.close()
+    shown = "n/a (raw return)" if score is None else f"{score:.3f}"
+    logger.info(
+        "IQ-Learn %s: return %.1f ± %.1f, normalised score %s", cfg.env.id, res.mean_return, res.std_return, shown
+    )
+    return summary
+
+
+if __name__ == "__main__":
+    run_cli(main)
