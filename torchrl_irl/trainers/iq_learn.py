@@ -23,6 +23,11 @@ __all__ = ["IQLearnTrainer", "IQLearnUpdate"]
 CRITIC_TERMS = ("loss_softq", "loss_value", "loss_chi2")
 
 
+def _reward_keys(td: TensorDictBase) -> list:
+    """Every key whose leaf name ends in ``reward`` (``("next", "reward")``, ``episode_reward``, ...)."""
+    return [k for k in td.keys(True, True) if (k if isinstance(k, str) else k[-1]).endswith("reward")]
+
+
 class IQLearnUpdate:
     """One gradient step of IQ-Learn: critic terms (+ SAC-style actor loss), one optimiser, a soft target update.
 
@@ -186,8 +191,8 @@ class IQLearnTrainer(Trainer):
             for batch in collector:
                 last, n = st.step, batch.numel()
                 flat = batch.reshape(-1)
-                # the env reward never enters the replay: IQ-Learn's reward is the one its Q-function implies
-                self.agent_replay.extend(flat.exclude(("next", "reward"), ("next", "episode_reward")))
+                # the env reward (and its running sum) never enters the replay: IQ-Learn's reward is its Q-function's
+                self.agent_replay.extend(flat.exclude(*_reward_keys(flat)))
                 st.step += n
                 pbar.update(n)
                 metrics: dict[str, float] = {}
