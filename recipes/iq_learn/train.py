@@ -79,11 +79,16 @@ from torchrl_irl.data.validate import time_limit
 from torchrl_irl.devices import resolve_device, to_device
 from torchrl_irl.envs import make_env
 from torchrl_irl.eval import RAW_RETURN_NOTE, BatchedEvaluator, score_from_metadata
-from torchrl_irl.networks import is_discrete, make_actor, make_discrete_qvalue, make_qvalue, soft_q_policy
 from torchrl_irl.objectives import IQLearnLoss
 from torchrl_irl.trainers import GeneratorState, RunContext, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.base import TrainerHooks
-from torchrl_irl.trainers.iq_learn import IQLearnTrainer, IQLearnUpdate
+from torchrl_irl.trainers.iq_learn import (
+    IQLearnTrainer,
+    IQLearnUpdate,
+    export_iq_reward,
+    iq_learn_networks,
+    iq_optimizer,
+)
 
 logger = logging.getLogger("recipes.iq_learn")
 
@@ -102,32 +107,20 @@ def main(argv: list[str] | None = None) -> dict:
     gen = torch.Generator().manual_seed(cfg.env.seed)
     demos = subsample(select_episodes(all_demos, cfg.data.num_demos), cfg.data.subsample_every, generator=gen)
     probe_env = make_env(cfg.env.id)
-    demos = validate_demos(
-        demos,
-        env=probe_env,
-        source=f"{cfg.env.id} demos",
-        batch_size=c.batch_size,
-        max_episode_steps=time_limit(cfg.env.id),
-    )
+    check = {"env": probe_env, "max_episode_steps": time_limit(cfg.env.id), "batch_size": c.batch_size}
+    demos = validate_demos(demos, source=f"{cfg.env.id} demos", **check)
     demos = to_device(demos.exclude(("next", "reward")), device)
 
     # -- networks: a soft-Q function (discrete) or a Q-function and a SAC-style actor (continuous) ---------------
-    action_spec = probe_env.action_spec
     obs_dim = probe_env.observation_spec["observation"].shape[-1]
-    hidden = tuple(c.hidden_sizes)
-    if is_discrete(action_spec):
-        qvalue = make_discrete_qvalue(int(action_spec.space.n), obs_dim, hidden_sizes=hidden)
-        actor = None
-        policy = to_device(soft_q_policy(qvalue, action_spec, alpha=c.alpha), device)  # shares qvalue's weights
-    else:
-        qvalue = make_qvalue(action_spec, obs_dim, hidden_sizes=hidden)
-        actor = policy = to_device(make_actor(action_spec, obs_dim, hidden_sizes=hidden), device)
-    qvalue = to_device(qvalue, device)
+    nets = iq_learn_networks(probe_env.action_spec, obs_dim, hidden_sizes=c.hidden_sizes, gamma=c.gamma, alpha=c.alpha)
+    qvalue, policy = to_device(nets.qvalue, device), to_device(nets.policy, device)  # in place: nets holds them
+    # policy: discrete: softmax(Q/alpha) over the Q-network's own weights (no copy); continuous: the SAC-style actor
 
     # -- the IQ-Learn loss, its optimiser (one parameter group per network) and target update -------------------
     loss = IQLearnLoss(
         qvalue,
-        actor,
+        nets.actor,
         gamma=c.gamma,
         alpha=c.alpha,
         value_loss=c.value_loss,
@@ -136,10 +129,7 @@ def main(argv: list[str] | None = None) -> dict:
         use_target_network=c.use_target_network,
     )
     loss = to_device(loss, device)
-    groups = [{"params": list(loss.qvalue_network_params.values(True, True)), "lr": c.critic_lr}]
-    if actor is not None:
-        groups.append({"params": list(loss.actor_network_params.values(True, True)), "lr": c.actor_lr})
-    optim = torch.optim.Adam(groups)
+    optim = iq_optimizer(loss, critic_lr=c.critic_lr, actor_lr=c.actor_lr)
     target = SoftUpdate(loss, tau=c.tau) if c.use_target_network else None
     update = IQLearnUpdate(loss, optim, target)
 
@@ -184,6 +174,7 @@ def main(argv: list[str] | None = None) -> dict:
     trainer.hooks.checkpoint = ckpt.save
     result = trainer.train()
     ckpt.save(result.steps, force=True)
+    reward_dir = export_iq_reward(run.run_dir, nets, demos, env_id=cfg.env.id, steps=result.steps, seed=cfg.env.seed)
 
     # -- the final policy on the env's true reward; summary.json ------------------------------------------------
     res = evaluator(policy, num_episodes=cfg.eval.final_episodes, seed=cfg.env.seed + 2000)
@@ -209,6 +200,7 @@ def main(argv: list[str] | None = None) -> dict:
         "eval_curve": result.eval_curve,
         "wall_time_s": run.elapsed(),
         "demo_path": cfg.data.demo_path,
+        "reward_dir": None if reward_dir is None else str(reward_dir),
     }
     if score is None:
         summary["score_note"] = RAW_RETURN_NOTE

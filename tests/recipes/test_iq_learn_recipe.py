@@ -44,6 +44,12 @@ def test_offline_recipe_smoke_logs_checkpoints_and_summary(recipe, tmp_path):
     scalars = read_scalars(run_dir)
     assert {"train/loss_softq", "train/loss_value", "train/loss_chi2", "eval/return", "final/return"} <= set(scalars)
     assert tb_event_files(run_dir)
+    # the recovered reward r_Q = Q(s, a) - γ(1 - terminated)·V(s'), exported and loaded back as a transform
+    from torchrl_irl.rewards import LearnedReward
+
+    assert saved["reward_dir"] == str(run_dir / "reward")
+    reward = LearnedReward.from_run(run_dir)
+    assert "IQ-Learn" in reward.description
 
 
 def test_offline_resume_equals_uninterrupted(recipe, tmp_path):

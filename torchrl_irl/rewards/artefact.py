@@ -70,6 +70,7 @@ from torchrl_irl.integrity import (
 from torchrl_irl.rewards.absorbing import AbsorbingState
 from torchrl_irl.rewards.cost import CostNetwork, CostReward
 from torchrl_irl.rewards.networks import LOGITS_KEY, AIRLRewardNet, make_discriminator
+from torchrl_irl.rewards.soft_q import SoftQReward
 
 logger = logging.getLogger(__name__)
 
@@ -247,6 +248,7 @@ BUILDERS: dict[str, Callable[..., TensorDictModuleBase]] = {
     "CostNetwork": CostNetwork,
     "CostReward": _cost_reward,
     "StateRewardTable": StateRewardTable,
+    "SoftQReward": SoftQReward,
 }
 
 

@@ -3,24 +3,113 @@
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import ReplayBuffer
+from tensordict.nn import TensorDictModuleBase
+from torchrl.data import ReplayBuffer, TensorSpec
 from torchrl.objectives import SoftUpdate
 from tqdm import tqdm
 
 from torchrl_irl.data.validate import check_batch_size
+from torchrl_irl.networks import is_discrete, make_actor, make_qvalue, soft_q_policy
 from torchrl_irl.objectives.iq_learn import IQLearnLoss
+from torchrl_irl.rewards.artefact import REWARD_DIR, build_reward_network, export_reward, reward_network_spec
+from torchrl_irl.rewards.soft_q import IQ_REWARD_KEY
+from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers.base import Trainer, TrainerHooks, TrainerState, TrainResult
 from torchrl_irl.trainers.updates import NonFiniteGuard
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["IQLearnTrainer", "IQLearnUpdate"]
+__all__ = [
+    "IQLearnNetworks",
+    "IQLearnTrainer",
+    "IQLearnUpdate",
+    "export_iq_reward",
+    "iq_learn_networks",
+    "iq_optimizer",
+]
 
 CRITIC_TERMS = ("loss_softq", "loss_value", "loss_chi2")
+
+
+@dataclass
+class IQLearnNetworks:
+    """The networks of one IQ-Learn run (:func:`iq_learn_networks`).
+
+    Attributes:
+        qvalue: ``Q(s, ·)`` (discrete, ``action_value``) or ``Q(s, a)`` (continuous, ``state_action_value``).
+        actor: the SAC-style actor (continuous), else ``None``.
+        policy: what acts and is evaluated: ``softmax(Q/α)`` over ``qvalue``'s weights (discrete) or ``actor``.
+        reward: discrete: the :class:`~torchrl_irl.rewards.soft_q.SoftQReward` holding ``qvalue`` (exportable);
+            continuous: ``None`` (its ``V(s')`` needs the actor, see :func:`export_iq_reward`).
+        reward_spec: the JSON spec ``reward`` was built from (``None`` with it).
+    """
+
+    qvalue: TensorDictModuleBase
+    actor: TensorDictModuleBase | None
+    policy: TensorDictModuleBase
+    reward: TensorDictModuleBase | None
+    reward_spec: dict | None
+
+
+def iq_learn_networks(
+    action_spec: TensorSpec, obs_dim: int, *, hidden_sizes: Sequence[int], gamma: float, alpha: float
+) -> IQLearnNetworks:
+    """IQ-Learn's networks for an env's action spec: a soft-Q function (discrete) or a Q-function and actor."""
+    hidden = list(hidden_sizes)
+    if is_discrete(action_spec):
+        spec = reward_network_spec(
+            "SoftQReward", int(action_spec.space.n), obs_dim, gamma=gamma, alpha=alpha, hidden_sizes=hidden
+        )
+        reward = build_reward_network(spec)  # the Q-network lives inside the exportable reward: nothing copied
+        policy = soft_q_policy(reward.qvalue, action_spec, alpha=alpha)
+        return IQLearnNetworks(reward.qvalue, None, policy, reward, spec)
+    actor = make_actor(action_spec, obs_dim, hidden_sizes=hidden)
+    return IQLearnNetworks(make_qvalue(action_spec, obs_dim, hidden_sizes=hidden), actor, actor, None, None)
+
+
+def iq_optimizer(loss: IQLearnLoss, *, critic_lr: float, actor_lr: float) -> torch.optim.Adam:
+    """Adam with one parameter group per network: the Q-network at ``critic_lr``, the actor at ``actor_lr``."""
+    groups = [{"params": list(loss.qvalue_network_params.values(True, True)), "lr": critic_lr}]
+    if not loss.discrete:
+        groups.append({"params": list(loss.actor_network_params.values(True, True)), "lr": actor_lr})
+    return torch.optim.Adam(groups)
+
+
+def export_iq_reward(
+    run_dir: str | Path, nets: IQLearnNetworks, demos: TensorDictBase, *, env_id: str, steps: int, seed: int
+) -> Path | None:
+    """Write the recovered reward ``r_Q = Q(s, a) − γ (1 − terminated) V(s')`` to ``<run_dir>/reward/``.
+
+    Discrete actions only: ``V(s') = α logsumexp Q(s', ·)/α`` is a function of the Q-network alone
+    (:class:`~torchrl_irl.rewards.soft_q.SoftQReward`), loaded back with ``LearnedReward.from_run`` (form ``"f"``).
+    Continuous actions return ``None`` and log why: ``V(s') = E_π[Q(s', a') − α log π(a'|s')]`` needs the actor
+    and a sampled (or analytic) expectation, which the artefact format has no builder for yet.
+    """
+    if nets.reward is None:
+        logger.info(
+            "IQ-Learn: the recovered reward of a continuous-action run is not exported: its V(s') needs the actor, "
+            "which the reward artefact format cannot hold yet (discrete runs export <run>/reward/)."
+        )
+        return None
+    probe_idx = torch.linspace(0, demos.shape[0] - 1, min(64, demos.shape[0])).long()
+    probe = demos[probe_idx].select("observation", "action", ("next", "observation"), ("next", "terminated"))
+    reward = LearnedReward(nets.reward, form="f", in_key=IQ_REWARD_KEY, normalize="none")
+    described = f"IQ-Learn recovered reward Q(s,a) - γ(1-terminated)·α·logsumexp Q(s',·)/α on {env_id}, seed {seed}"
+    return export_reward(
+        Path(run_dir) / REWARD_DIR,
+        reward,
+        network_spec=nets.reward_spec,
+        description=described,
+        probe=probe.cpu(),
+        env_id=env_id,
+        frames=steps,
+    )
 
 
 def _reward_keys(td: TensorDictBase) -> list:
