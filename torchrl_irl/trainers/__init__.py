@@ -20,6 +20,7 @@ from torchrl_irl.trainers.exits import run_cli
 from torchrl_irl.trainers.expert import PPOTrainer, SACStep, SACTrainer
 from torchrl_irl.trainers.gcl_ilqr import GCLILQRTrainer
 from torchrl_irl.trainers.gps import GPSTrainer
+from torchrl_irl.trainers.iq_learn import IQLearnTrainer
 from torchrl_irl.trainers.maxent import TabularIRLTrainer
 from torchrl_irl.trainers.onpolicy import OnPolicyTrainer
 
@@ -32,6 +33,7 @@ __all__ = [
     "GPSTrainer",
     "GeneratorState",
     "GracefulStop",
+    "IQLearnTrainer",
     "OnPolicyTrainer",
     "PPOTrainer",
     "RunContext",
