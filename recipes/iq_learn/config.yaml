@@ -1,6 +1,6 @@
 # IQ-Learn (inverse soft-Q learning, Garg et al. 2021, arXiv:2106.12142) from the shipped expert demonstrations.
 # python recipes/iq_learn/train.py env=CartPole-v1 num_demos=1                  # offline: demos only
-# python recipes/iq_learn/train.py env=Pendulum-v1 online=true value_loss=value regularizer=all
+# python recipes/iq_learn/train.py env=Pendulum-v1 num_demos=10 online=true value_loss=value regularizer=all         alpha=0.05 num_steps=5000                                                    # online: 5000 env frames
 # Generated from the recipe's config dataclass; edit that, then: python -m torchrl_irl.config
 env:  # The task (a gymnasium id or dm_control/<domain>-<task>) and the run's seed.
   id: CartPole-v1  # [env] gymnasium id or dm_control/<domain>-<task>
@@ -22,7 +22,7 @@ iq:  # The IQ-Learn objective (torchrl_irl.objectives.IQLearnLoss) and its optim
   use_target_network: true  # V(s') from a soft-updated target Q-network
   tau: 0.005  # target update rate
   critic_lr: 0.0003  # Adam step size of the Q-network
-  actor_lr: 3e-05  # Adam step size of the SAC-style actor (continuous actions)
+  actor_lr: 0.0003  # Adam step size of the SAC-style actor (continuous actions)
   hidden_sizes: [64,64]  # Q-network and actor MLP widths
   log_interval: 100  # offline: gradient steps between logs (checkpoints fall on these)
 agent:  # The agent's side (online=true only): TorchRL Collector and replay.

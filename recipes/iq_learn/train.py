@@ -1,7 +1,8 @@
 """IQ-Learn (inverse soft-Q learning, Garg et al. 2021, arXiv:2106.12142) from the shipped expert demonstrations.
 
     python recipes/iq_learn/train.py env=CartPole-v1 num_demos=1                  # offline: demos only
-    python recipes/iq_learn/train.py env=Pendulum-v1 online=true value_loss=value regularizer=all
+    python recipes/iq_learn/train.py env=Pendulum-v1 num_demos=10 online=true value_loss=value regularizer=all \
+        alpha=0.05 num_steps=5000                                                    # online: 5000 env frames
 
 Discrete actions (CartPole) learn a soft-Q function whose policy is ``softmax(Q/α)``; continuous ones (Pendulum)
 add a SAC-style actor trained against the IQ critic. Offline (``online=false``) trains on the demonstrations alone
@@ -35,7 +36,7 @@ class IQConfig:
     use_target_network: bool = option(True, "V(s') from a soft-updated target Q-network")
     tau: float = option(0.005, "target update rate")
     critic_lr: float = option(3.0e-4, "Adam step size of the Q-network")
-    actor_lr: float = option(3.0e-5, "Adam step size of the SAC-style actor (continuous actions)")
+    actor_lr: float = option(3.0e-4, "Adam step size of the SAC-style actor (continuous actions)")
     hidden_sizes: list[int] = option([64, 64], "Q-network and actor MLP widths")
     log_interval: int = option(100, "offline: gradient steps between logs (checkpoints fall on these)")
 
