@@ -1,6 +1,6 @@
 # IQ-Learn (inverse soft-Q learning, Garg et al. 2021, arXiv:2106.12142) from the shipped expert demonstrations.
-# python recipes/iq_learn/train.py env=CartPole-v1 num_demos=1                  # offline: demos only
-# python recipes/iq_learn/train.py env=Pendulum-v1 num_demos=10 online=true value_loss=value regularizer=all         alpha=0.05 num_steps=5000                                                    # online: 5000 env frames
+# python recipes/iq_learn/train.py env=CartPole-v1 num_demos=1  # offline, 3000 gradient steps
+# python recipes/iq_learn/train.py env=Pendulum-v1 num_demos=10 online=true value_loss=value regularizer=all alpha=0.05 num_steps=5000
 # Generated from the recipe's config dataclass; edit that, then: python -m torchrl_irl.config
 env:  # The task (a gymnasium id or dm_control/<domain>-<task>) and the run's seed.
   id: CartPole-v1  # [env] gymnasium id or dm_control/<domain>-<task>
