@@ -33,3 +33,31 @@ def test_offline_iq_learn_cartpole_reaches_expert_from_one_demo(tmp_path, seed):
     )
     assert summary["env_steps"] == 0 and summary["gradient_steps"] == 300
     assert summary["normalized_score"] >= 0.9, summary
+
+
+@pytest.mark.slow
+@pytest.mark.skipif("Pendulum-v1" not in available_experts(), reason="Pendulum-v1 expert not shipped")
+def test_online_iq_learn_pendulum_learns_from_ten_demos(tmp_path):
+    """Online IQ-Learn (SAC-style actor, 1:1 expert/agent batches), 10 Pendulum demos, 5000 env frames.
+
+    Measured with these exact settings, seed 0: MEASURED. Slow: minutes on a loaded core.
+    """
+    summary = load_recipe("iq_learn").main(
+        [
+            "env=Pendulum-v1",
+            "seed=0",
+            "num_demos=10",
+            "online=true",
+            "value_loss=value",
+            "regularizer=all",
+            "alpha=0.05",
+            "num_steps=5000",
+            "eval_interval=100000",
+            "final_eval_episodes=10",
+            "checkpoint_interval=100000",
+            "progress=false",
+            f"log_dir={tmp_path}",
+        ]
+    )
+    assert summary["env_steps"] == 5000
+    assert summary["normalized_score"] >= THRESHOLD, summary

@@ -175,6 +175,11 @@ class IQLearnTrainer(Trainer):
     The hooks (:class:`~torchrl_irl.trainers.base.TrainerHooks`) run every ``log_interval`` gradient steps offline
     and after every collected batch online; evaluation is due at multiples of ``hooks.eval_interval`` steps.
 
+    Resume: offline, ``k`` steps + checkpoint + resume + ``k`` steps equals ``2k`` uninterrupted steps bit for bit
+    (networks, target, optimiser, sampler and RNG are checkpointed; ``tests/recipes/test_iq_learn_recipe.py``).
+    Online, the replay, counters and RNG are restored, but TorchRL's ``Collector`` starts a fresh episode in a
+    freshly seeded env, so a resumed online run continues correctly without equalling the uninterrupted one.
+
     Args:
         update: :class:`IQLearnUpdate`.
         expert: the demonstrations (validated, normalised as the networks read them; their reward never read).
