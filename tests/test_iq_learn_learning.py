@@ -37,10 +37,13 @@ def test_offline_iq_learn_cartpole_reaches_expert_from_one_demo(tmp_path, seed):
 
 @pytest.mark.slow
 @pytest.mark.skipif("Pendulum-v1" not in available_experts(), reason="Pendulum-v1 expert not shipped")
-def test_online_iq_learn_pendulum_learns_from_ten_demos(tmp_path):
-    """Online IQ-Learn (SAC-style actor, 1:1 expert/agent batches), 10 Pendulum demos, 5000 env frames.
+def test_online_iq_learn_pendulum_reaches_expert_from_ten_demos(tmp_path):
+    """Online IQ-Learn (SAC-style actor, 1:1 expert/agent batches), 10 Pendulum demos, 15000 env frames:
+    >= 0.9 expert-normalised on 10 final episodes.
 
-    Measured with these exact settings, seed 0: MEASURED. Slow: minutes on a loaded core.
+    Measured with these exact settings, seed 0: 1.04 (return -122; expert -167, random -1205), about 13 minutes
+    on two heavily shared cores. At 5000 frames the same run scores 1.00 / 0.34 / 0.49 on seeds 0 / 1 / 2: the
+    budget here is the one measured to get there, not a margin.
     """
     summary = load_recipe("iq_learn").main(
         [
@@ -51,13 +54,12 @@ def test_online_iq_learn_pendulum_learns_from_ten_demos(tmp_path):
             "value_loss=value",
             "regularizer=all",
             "alpha=0.05",
-            "num_steps=5000",
-            "eval_interval=100000",
-            "final_eval_episodes=10",
+            "num_steps=15000",
+            "eval_interval=2500",
             "checkpoint_interval=100000",
             "progress=false",
             f"log_dir={tmp_path}",
         ]
     )
-    assert summary["env_steps"] == 5000
-    assert summary["normalized_score"] >= THRESHOLD, summary
+    assert summary["env_steps"] == 15000
+    assert summary["normalized_score"] >= 0.9, summary
