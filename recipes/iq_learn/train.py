@@ -7,7 +7,12 @@ Discrete actions (CartPole) learn a soft-Q function whose policy is ``softmax(Q/
 add a SAC-style actor trained against the IQ critic. Offline (``online=false``) trains on the demonstrations alone
 (``value_loss=value_expert``); online adds an agent replay filled by TorchRL's ``Collector`` (``value_loss=value``,
 ``regularizer=all``, the paper's online setting). Reads top to bottom: config → demos → networks → loss → collector
-and replay (online) → trainer → final evaluation on the env's reward → summary.json.
+and replay (online) → trainer → final evaluation on the env's reward → summary.json. Discrete runs export the
+recovered reward ``Q(s,a) − γ(1 − terminated)V(s')`` to ``<run>/reward/`` (``LearnedReward.from_run``).
+
+Measured (tests/test_iq_learn_learning.py): offline CartPole, 1 demo, 300 gradient steps: 1.0 on seeds 0/1/2;
+online Pendulum, 10 demos, 15000 frames: 1.04 (seed 0). Offline Pendulum (10 demos, 3000-5000 gradient steps)
+stays below random (−0.25 to −0.40): offline continuous control is not solved here.
 """
 
 from __future__ import annotations
