@@ -37,18 +37,19 @@ def test_offline_iq_learn_cartpole_reaches_expert_from_one_demo(tmp_path, seed):
 
 @pytest.mark.slow
 @pytest.mark.skipif("Pendulum-v1" not in available_experts(), reason="Pendulum-v1 expert not shipped")
-def test_online_iq_learn_pendulum_reaches_expert_from_ten_demos(tmp_path):
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_online_iq_learn_pendulum_reaches_expert_from_ten_demos(tmp_path, seed):
     """Online IQ-Learn (SAC-style actor, 1:1 expert/agent batches), 10 Pendulum demos, 15000 env frames:
     >= 0.9 expert-normalised on 10 final episodes.
 
-    Measured with these exact settings, seed 0: 1.04 (return -122; expert -167, random -1205), about 13 minutes
-    on two heavily shared cores. At 5000 frames the same run scores 1.00 / 0.34 / 0.49 on seeds 0 / 1 / 2: the
-    budget here is the one measured to get there, not a margin.
+    Measured with these exact settings, seeds 0 / 1 / 2: 1.04 / 0.99 / 0.96 (returns -122 / -179 / -206; expert
+    -167, random -1205), 4.5 to 13 minutes each on two shared cores. At 5000 frames the same runs score
+    1.00 / 0.34 / 0.49: the budget here is the one measured to get there.
     """
     summary = load_recipe("iq_learn").main(
         [
             "env=Pendulum-v1",
-            "seed=0",
+            f"seed={seed}",
             "num_demos=10",
             "online=true",
             "value_loss=value",
