@@ -192,7 +192,8 @@ class IQLearnTrainer(Trainer):
         make_collector, agent_replay, init_random_frames, utd_ratio: online only (see above).
         hooks, state: see :class:`~torchrl_irl.trainers.base.Trainer`.
 
-    The constructor takes its parts as keyword arguments (11 of them): the offline and online loops share it.
+    Why 12 constructor parameters: the trainer takes its parts as keyword arguments, and the offline and online
+    loops share one constructor (four of them are the online loop's collector, replay, warm-up and update ratio).
     """
 
     def __init__(
