@@ -48,6 +48,7 @@ NON_RESULT_KEYS = frozenset(
     {
         "num_threads",
         "progress",
+        "video_max_steps",  # the length of the rendered TensorBoard episode (video=true only); training never reads it
         "log_dir",
         "run_name",
         "checkpoint_dir",
@@ -65,6 +66,7 @@ RAW = RESULTS / "defaults_raw.json"
 #: recipe -> {(key, value): keys unread while key == value}; the pair itself is dropped too (the run as measured
 #: before the key existed). Only for keys added after a row was measured.
 UNREAD_UNDER: dict[str, dict[tuple[str, object], tuple[str, ...]]] = {
+    "trpo": {("policy_optimizer", "trpo"): ()},  # the shared policy group's choice; TRPO's recipe accepts only trpo
     "dac": {
         ("discriminator", "gail"): ("state_only", "g_hidden_sizes", "h_hidden_sizes", "action_bound_eps"),
         ("stop_at_score", None): ("stop_patience",),

@@ -11,7 +11,7 @@ Every refusal is a :class:`ConfigError` naming the key, the value, what was expe
 
 Example:
     >>> from torchrl_irl.config_schema import ConfigSchema
-    >>> schema = ConfigSchema.from_yaml("recipes/gail/config.yaml")
+    >>> schema = ConfigSchema.from_yaml("tests/reliability/fixtures/untyped_gail_config.yaml")
     >>> schema.parse_overrides(["seed=3", "hidden_sizes=[8,8]"])
     {'seed': 3, 'hidden_sizes': [8, 8]}
 """
