@@ -32,7 +32,13 @@ from torchrl_irl.tabular.solvers import state_action_visitation, uniform_policy,
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["ApprenticeshipResult", "ProjectionApprenticeship", "apprenticeship_learning"]
+__all__ = [
+    "ApprenticeshipResult",
+    "ProjectionApprenticeship",
+    "apprenticeship_learning",
+    "check_expert_feature_expectations",
+    "initial_policy",
+]
 
 
 @dataclass
@@ -60,6 +66,25 @@ class ApprenticeshipResult:
     converged: bool
 
 
+def check_expert_feature_expectations(mdp: FiniteMDP, mu_expert: Tensor, epsilon: float) -> Tensor:
+    """``mu_E`` checked (shape ``(feature_dim,)``, ``epsilon >= 0``) and put on the MDP's device and dtype."""
+    if not isinstance(mu_expert, Tensor) or tuple(mu_expert.shape) != (mdp.feature_dim,):
+        shape = tuple(getattr(mu_expert, "shape", ()))
+        raise ValueError(
+            f"expert_feature_expectations: expected shape (feature_dim,) = ({mdp.feature_dim},), got {shape}. "
+            "Fix: demos.feature_expectations(mdp)."
+        )
+    if epsilon < 0:
+        raise ValueError(f"epsilon: expected >= 0, got {epsilon}.")
+    return mu_expert.to(device=mdp.device, dtype=mdp.dtype)
+
+
+def initial_policy(mdp: FiniteMDP) -> Tensor:
+    """``pi^(0)``: the uniform policy (time-indexed ``(T, S, A)`` on a finite horizon)."""
+    pi0 = uniform_policy(mdp)
+    return pi0 if mdp.horizon is None else pi0.expand(mdp.horizon, -1, -1).contiguous()
+
+
 class ProjectionApprenticeship:
     """Abbeel & Ng (2004) projection method, one :meth:`step` per iteration (checkpointable).
 
@@ -83,22 +108,10 @@ class ProjectionApprenticeship:
     """
 
     def __init__(self, mdp: FiniteMDP, expert_feature_expectations: Tensor, *, epsilon: float = 1e-3) -> None:
-        if not isinstance(expert_feature_expectations, Tensor) or tuple(expert_feature_expectations.shape) != (
-            mdp.feature_dim,
-        ):
-            shape = tuple(getattr(expert_feature_expectations, "shape", ()))
-            raise ValueError(
-                f"expert_feature_expectations: expected shape (feature_dim,) = ({mdp.feature_dim},), got {shape}. "
-                "Fix: demos.feature_expectations(mdp)."
-            )
-        if epsilon < 0:
-            raise ValueError(f"epsilon: expected >= 0, got {epsilon}.")
         self.mdp = mdp
-        self.mu_expert = expert_feature_expectations.to(device=mdp.device, dtype=mdp.dtype)  # on the MDP's device
+        self.mu_expert = check_expert_feature_expectations(mdp, expert_feature_expectations, epsilon)
         self.epsilon = float(epsilon)
-        pi0 = uniform_policy(mdp)
-        if mdp.horizon is not None:
-            pi0 = pi0.expand(mdp.horizon, -1, -1).contiguous()
+        pi0 = initial_policy(mdp)
         self.policies: list[Tensor] = [pi0]
         self.feature_expectations: list[Tensor] = [self._mu(pi0)]
         self.mu_bar = self.feature_expectations[0].clone()

@@ -30,10 +30,10 @@ import torch
 from torch import Tensor
 from tqdm.auto import tqdm
 
-from torchrl_irl.tabular.apprenticeship import ApprenticeshipResult
+from torchrl_irl.tabular.apprenticeship import ApprenticeshipResult, check_expert_feature_expectations, initial_policy
 from torchrl_irl.tabular.demos import Demonstrations
 from torchrl_irl.tabular.mdp import FiniteMDP
-from torchrl_irl.tabular.solvers import state_action_visitation, uniform_policy, value_iteration
+from torchrl_irl.tabular.solvers import state_action_visitation, value_iteration
 
 logger = logging.getLogger(__name__)
 
@@ -156,23 +156,11 @@ class MaxMarginApprenticeship:
     """
 
     def __init__(self, mdp: FiniteMDP, expert_feature_expectations: Tensor, *, epsilon: float = 1e-3) -> None:
-        mu_e = expert_feature_expectations
-        if not isinstance(mu_e, Tensor) or tuple(mu_e.shape) != (mdp.feature_dim,):
-            shape = tuple(getattr(mu_e, "shape", ()))
-            raise ValueError(
-                f"expert_feature_expectations: expected shape (feature_dim,) = ({mdp.feature_dim},), got {shape}. "
-                "Fix: demos.feature_expectations(mdp)."
-            )
-        if epsilon < 0:
-            raise ValueError(f"epsilon: expected >= 0, got {epsilon}.")
         self.mdp = mdp
-        self.mu_expert = mu_e.to(device=mdp.device, dtype=mdp.dtype)
+        self.mu_expert = check_expert_feature_expectations(mdp, expert_feature_expectations, epsilon)
         self.epsilon = float(epsilon)
-        pi0 = uniform_policy(mdp)
-        if mdp.horizon is not None:
-            pi0 = pi0.expand(mdp.horizon, -1, -1).contiguous()
-        self.policies: list[Tensor] = [pi0]
-        self.feature_expectations: list[Tensor] = [self._mu(pi0)]
+        self.policies: list[Tensor] = [initial_policy(mdp)]
+        self.feature_expectations: list[Tensor] = [self._mu(self.policies[0])]
         self.margins: list[float] = []
         self.gaps: list[float] = []  # ||mu_E - mu^(i)|| of each new policy
         self.weights: list[Tensor] = []
