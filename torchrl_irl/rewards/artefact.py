@@ -650,7 +650,7 @@ def _load_state(file: Path) -> Any:
     try:
         return torch.load(file, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError:
-        # torch's message suggests weights_only=False, i.e. running the payload: deliberately not passed on
+        # torch's message suggests turning weights_only off, i.e. running the payload: deliberately not passed on
         raise IntegrityError(
             f"{file}: refused: it holds pickled objects other than tensors and plain containers (unpickling them "
             f"could run code; nothing in it was run). {_FIX}"
