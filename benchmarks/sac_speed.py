@@ -42,7 +42,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 SB3_VERSION = "2.9.2"
 OBS, ACT, HIDDEN, BATCH = 17, 6, (256, 256), 256
-IMPLS = ("sb3", "sacloss", "fast")
+IMPLS = ("sb3", "sacloss", "fast", "fast-relu")
+RATIOS = ("fast/sb3", "fast-relu/sb3", "fast/sacloss", "sacloss/sb3")
 logger = logging.getLogger("benchmarks.sac_speed")
 
 
@@ -146,14 +147,14 @@ def worker_sb3(env_id: str, updates: int, learning_starts: int, seed: int) -> di
     }
 
 
-def worker_torchrl(env_id: str, updates: int, learning_starts: int, seed: int, fast: bool) -> dict:
+def worker_torchrl(
+    env_id: str, updates: int, learning_starts: int, seed: int, fast: bool, critic_activation: str = "tanh"
+) -> dict:
     """The expert recipe's SAC loop (recipes/expert/train.py, algo=sac), stepped by SACLoss or by WrittenOutSAC."""
     import warnings
 
     import torch
     import torchrl
-    from tensordict.nn import InteractionType
-    from torchrl.collectors import Collector
     from torchrl.data import LazyTensorStorage, ReplayBuffer
     from torchrl.objectives import SACLoss, SoftUpdate
 
@@ -161,6 +162,7 @@ def worker_torchrl(env_id: str, updates: int, learning_starts: int, seed: int, f
     from torchrl_irl.networks import make_actor, make_qvalue
     from torchrl_irl.trainers import seed_everything
     from torchrl_irl.trainers.backprop_sac import WrittenOutSAC
+    from torchrl_irl.trainers.expert import make_rollout_collector
 
     warnings.filterwarnings("ignore")
     torch.set_num_threads(1)
@@ -168,7 +170,7 @@ def worker_torchrl(env_id: str, updates: int, learning_starts: int, seed: int, f
     env = make_env(env_id, seed=seed)
     obs_dim = env.observation_spec["observation"].shape[-1]
     actor = make_actor(env.action_spec, obs_dim, hidden_sizes=HIDDEN)
-    qvalue = make_qvalue(env.action_spec, obs_dim, hidden_sizes=HIDDEN)
+    qvalue = make_qvalue(env.action_spec, obs_dim, hidden_sizes=HIDDEN, activation=critic_activation)
     with torch.no_grad():
         td = env.reset()
         actor(td)
@@ -183,14 +185,13 @@ def worker_torchrl(env_id: str, updates: int, learning_starts: int, seed: int, f
     # and the next batch of frames collected with the updated policy, i.e. `updates` updates and env steps
     frames_per_batch = updates
     warmup = -(-learning_starts // frames_per_batch) * frames_per_batch
-    collector = Collector(
+    collector = make_rollout_collector(  # the recipe's collector, as recipes/expert/train.py builds it for SAC
         env,
         actor,
         frames_per_batch=frames_per_batch,
         total_frames=warmup + frames_per_batch,
         init_random_frames=learning_starts,
-        exploration_type=InteractionType.RANDOM,
-        auto_register_policy_transforms=False,
+        actions_only=True,
     )
     batches = iter(collector)
     frames = 0
@@ -216,13 +217,13 @@ def worker_torchrl(env_id: str, updates: int, learning_starts: int, seed: int, f
     cpu, wall = time.process_time() - start[0], time.perf_counter() - start[1]
     collector.shutdown()
     return {
-        "impl": "fast" if fast else "sacloss",
+        "impl": ("fast" if fast else "sacloss") + ("-relu" if critic_activation == "relu" else ""),
         "updates": done,
         "frames_per_batch": frames_per_batch,
         "cpu_s": cpu,
         "wall_s": wall,
         "versions": {"torchrl": torchrl.__version__, "torch": torch.__version__},
-        "networks": "actor ReLU 256x256, critics tanh 256x256 (make_actor / make_qvalue, as recipes/expert)",
+        "networks": f"actor ReLU 256x256, critics {critic_activation} 256x256 (make_actor / make_qvalue)",
     }
 
 
@@ -280,7 +281,8 @@ def worker_step_only(impl: str, env_id: str, updates: int, learning_starts: int,
     env = make_env(env_id, seed=seed)
     obs_dim = env.observation_spec["observation"].shape[-1]
     actor = make_actor(env.action_spec, obs_dim, hidden_sizes=HIDDEN)
-    qvalue = make_qvalue(env.action_spec, obs_dim, hidden_sizes=HIDDEN)
+    critic_activation = "relu" if impl.endswith("-relu") else "tanh"
+    qvalue = make_qvalue(env.action_spec, obs_dim, hidden_sizes=HIDDEN, activation=critic_activation)
     buffer = ReplayBuffer(storage=LazyTensorStorage(learning_starts), batch_size=BATCH)
     rollout = env.rollout(learning_starts, RandomPolicy(env.action_spec), break_when_any_done=False)
     buffer.extend(rollout.reshape(-1))
@@ -291,7 +293,7 @@ def worker_step_only(impl: str, env_id: str, updates: int, learning_starts: int,
     loss.make_value_estimator(gamma=0.99)
     target = SoftUpdate(loss, tau=0.005)
     optim = torch.optim.Adam(loss.parameters(), lr=3e-4)
-    step = WrittenOutSAC(loss, optim, target) if impl == "fast" else None
+    step = WrittenOutSAC(loss, optim, target) if impl.startswith("fast") else None
 
     def update() -> None:
         if step is not None:
@@ -352,15 +354,12 @@ def summarise(runs: list[dict], matmuls: list[dict], flops: int) -> dict:
     by_rep: dict[int, dict[str, float]] = {}
     for r in runs:
         by_rep.setdefault(r["repeat"], {})[r["impl"]] = r["updates_per_cpu_s"]
-    ratios = {
-        "fast/sb3": [v["fast"] / v["sb3"] for v in by_rep.values()],
-        "fast/sacloss": [v["fast"] / v["sacloss"] for v in by_rep.values()],
-        "sacloss/sb3": [v["sacloss"] / v["sb3"] for v in by_rep.values()],
-    }
+    ratios = {k: [v[k.split("/")[0]] / v[k.split("/")[1]] for v in by_rep.values()] for k in RATIOS}
     gflops = [m["gflops"] for m in matmuls]
-    fractions = [
-        by_rep[m["repeat"]]["fast"] * flops / 1e9 / m["gflops"] for m in matmuls if "fast" in by_rep[m["repeat"]]
-    ]
+
+    def fractions(impl: str) -> list[float]:
+        return [by_rep[m["repeat"]][impl] * flops / 1e9 / m["gflops"] for m in matmuls if impl in by_rep[m["repeat"]]]
+
     return {
         "median_updates_per_cpu_s": {k: statistics.median(v) for k, v in rate.items()},
         "best_updates_per_cpu_s": {k: max(v) for k, v in rate.items()},
@@ -369,8 +368,10 @@ def summarise(runs: list[dict], matmuls: list[dict], flops: int) -> dict:
         "matmul_gflops": gflops,
         "flops_per_update": flops,
         "matmul_limit_updates_per_cpu_s": [g * 1e9 / flops for g in gflops],
-        "fast_fraction_of_matmul_limit": fractions,
-        "median_fast_fraction_of_matmul_limit": statistics.median(fractions),
+        "fast_fraction_of_matmul_limit": fractions("fast"),
+        "median_fast_fraction_of_matmul_limit": statistics.median(fractions("fast")),
+        "fast_relu_fraction_of_matmul_limit": fractions("fast-relu"),
+        "median_fast_relu_fraction_of_matmul_limit": statistics.median(fractions("fast-relu")),
     }
 
 
@@ -380,14 +381,15 @@ def render(raw: dict) -> str:
     names = {
         "sb3": f"Stable-Baselines3 {raw['sb3_version']} SAC",
         "sacloss": "TorchRL SACLoss + Adam + SoftUpdate (recipes/expert, sac_fast_path=false)",
-        "fast": "WrittenOutSAC (recipes/expert, sac_fast_path=true)",
+        "fast": "WrittenOutSAC (recipes/expert, sac_fast_path=true; tanh critics, the recipe's default)",
+        "fast-relu": "WrittenOutSAC with ReLU critics (`make_qvalue(activation='relu')`: SB3's networks)",
     }
     lines = [
         "### SAC updates per CPU-second: Stable-Baselines3 vs TorchRL SACLoss vs the written-out step",
         "",
         f"{raw['env']} shapes (observation {OBS}, action {ACT}), 256×256 MLPs, batch {BATCH}, one update per env step "
         f"after {raw['learning_starts']} random steps, one thread; {raw['updates']} timed updates per run (with their "
-        f"env steps and policy calls), {raw['repeats']} repeats, each run a fresh process, the three interleaved in "
+        f"env steps and policy calls), {raw['repeats']} repeats, each run a fresh process, the four interleaved in "
         "rotating order. CPU seconds are the process's own; the machine is shared, so the per-repeat ratios (runs "
         "minutes apart) are what count.",
         "",
@@ -403,20 +405,22 @@ def render(raw: dict) -> str:
         "",
         "| ratio (median of per-repeat ratios) | value | per repeat |",
         "|---|---|---|",
-        *(
-            f"| {k} | **{ratios[k]:.2f}×** | {', '.join(f'{x:.2f}' for x in per[k])} |"
-            for k in ("fast/sb3", "fast/sacloss", "sacloss/sb3")
-        ),
+        *(f"| {k} | **{ratios[k]:.2f}×** | {', '.join(f'{x:.2f}' for x in per[k])} |" for k in RATIOS),
         "",
         f"Matmul limit: a 256³ fp32 matmul ran at {', '.join(f'{g:.0f}' for g in s['matmul_gflops'])} GFLOP/s on one "
         f"thread (one measurement per repeat); one update is {s['flops_per_update'] / 1e9:.3f} GFLOP of matmuls "
         "(counted from the shapes), so the limit is "
         f"{', '.join(f'{x:.0f}' for x in s['matmul_limit_updates_per_cpu_s'])} updates per CPU-s and the written-out "
-        f"step reaches **{s['median_fast_fraction_of_matmul_limit']:.0%}** of it (median; per repeat "
-        f"{', '.join(f'{x:.0%}' for x in s['fast_fraction_of_matmul_limit'])}).",
+        f"step reaches **{s['median_fast_fraction_of_matmul_limit']:.0%}** of it with tanh critics, "
+        f"**{s['median_fast_relu_fraction_of_matmul_limit']:.0%}** with ReLU critics (medians; per repeat "
+        f"{', '.join(f'{x:.0%}' for x in s['fast_fraction_of_matmul_limit'])} and "
+        f"{', '.join(f'{x:.0%}' for x in s['fast_relu_fraction_of_matmul_limit'])}).",
         "",
         "Networks: SB3's actor and critics are ReLU (its SAC defaults); the recipe's actor is ReLU and its critics "
-        "tanh (`make_qvalue`, TorchRL's `MLP` default): the same shapes and matmuls, tanh costs more elementwise.",
+        "tanh (`make_qvalue`, TorchRL's `MLP` default): the same shapes and matmuls, tanh costs more elementwise. "
+        "`fast-relu` is the written-out step at SB3's networks (ReLU critics both sides). The TorchRL loop is the "
+        "recipe's: `make_rollout_collector(..., actions_only=True)` (the policy sampled on plain tensors, writing "
+        "only the action).",
         "",
         "Load (`uptime`) before each run: "
         + "; ".join(
@@ -438,7 +442,7 @@ def render_step(step: dict, names: dict[str, str]) -> list[str]:
     lines = [
         "#### The updates alone",
         "",
-        f"The same three, {step['updates']} updates back to back after {step['learning_starts']} random env steps "
+        f"The same four, {step['updates']} updates back to back after {step['learning_starts']} random env steps "
         "filled the replay (no env steps or policy calls in the timed window; SB3: `model.train(gradient_steps=N)`), "
         f"{step['repeats']} repeats, fresh processes, rotating order.",
         "",
@@ -452,14 +456,13 @@ def render_step(step: dict, names: dict[str, str]) -> list[str]:
         "",
         "| ratio (median of per-repeat ratios) | value | per repeat |",
         "|---|---|---|",
-        *(
-            f"| {k} | **{ratios[k]:.2f}×** | {', '.join(f'{x:.2f}' for x in per[k])} |"
-            for k in ("fast/sb3", "fast/sacloss", "sacloss/sb3")
-        ),
+        *(f"| {k} | **{ratios[k]:.2f}×** | {', '.join(f'{x:.2f}' for x in per[k])} |" for k in RATIOS),
         "",
         f"Matmul: {', '.join(f'{g:.0f}' for g in s['matmul_gflops'])} GFLOP/s; the written-out step reaches "
-        f"**{s['median_fast_fraction_of_matmul_limit']:.0%}** of the matmul limit (per repeat "
-        f"{', '.join(f'{x:.0%}' for x in s['fast_fraction_of_matmul_limit'])}).",
+        f"**{s['median_fast_fraction_of_matmul_limit']:.0%}** of the matmul limit with tanh critics, "
+        f"**{s['median_fast_relu_fraction_of_matmul_limit']:.0%}** with ReLU critics (per repeat "
+        f"{', '.join(f'{x:.0%}' for x in s['fast_fraction_of_matmul_limit'])} and "
+        f"{', '.join(f'{x:.0%}' for x in s['fast_relu_fraction_of_matmul_limit'])}).",
         "",
         "Load (`uptime`) before each run: "
         + "; ".join(
@@ -499,7 +502,15 @@ def main() -> None:
         elif kind == "sb3":
             res = worker_sb3(rest[0], int(rest[1]), int(rest[2]), int(rest[3]))
         else:
-            res = worker_torchrl(rest[0], int(rest[1]), int(rest[2]), int(rest[3]), fast=kind == "fast")
+            critic = "relu" if kind.endswith("-relu") else "tanh"
+            res = worker_torchrl(
+                rest[0],
+                int(rest[1]),
+                int(rest[2]),
+                int(rest[3]),
+                fast=kind.startswith("fast"),
+                critic_activation=critic,
+            )
         print(json.dumps(res))  # noqa: T201 - the worker's one line for the driver
         return
     from _common import RESULTS, commit, machine, stamp, write_result
@@ -512,7 +523,7 @@ def main() -> None:
     common = [args.env, str(args.updates), str(args.learning_starts), str(args.seed)]
     suffix = "-step" if args.mode == "step" else ""
     for rep in range(args.repeats):
-        order = list(IMPLS[rep % 3 :] + IMPLS[: rep % 3])
+        order = list(IMPLS[rep % len(IMPLS) :] + IMPLS[: rep % len(IMPLS)])
         for impl in order:
             before = uptime()
             res = run_worker(sb3_python if impl == "sb3" else sys.executable, [impl + suffix, *common])

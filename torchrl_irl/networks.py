@@ -102,9 +102,21 @@ def make_qvalue(
     *,
     hidden_sizes: Sequence[int] = (256, 256),
     in_key: str = "observation",
+    activation: str = "tanh",
 ) -> ValueOperator:
-    """Q(s, a) for continuous actions, writing ``state_action_value``."""
-    net = MLP(in_features=obs_dim + _action_dim(action_spec), out_features=1, num_cells=list(hidden_sizes))
+    """Q(s, a) for continuous actions, writing ``state_action_value``.
+
+    ``activation``: the hidden layers' (``"tanh"``, TorchRL's ``MLP`` default and the recipes'; ``"relu"``, as
+    Stable-Baselines3's SAC critics)."""
+    if activation not in ("tanh", "relu"):
+        raise ValueError(f"make_qvalue: activation must be 'tanh' or 'relu', got {activation!r}.")
+    act = {"relu": nn.ReLU, "tanh": nn.Tanh}[activation]
+    net = MLP(
+        in_features=obs_dim + _action_dim(action_spec),
+        out_features=1,
+        num_cells=list(hidden_sizes),
+        activation_class=act,
+    )
     return ValueOperator(net, in_keys=[in_key, "action"])
 
 

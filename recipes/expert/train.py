@@ -105,7 +105,8 @@ def main(argv: list[str] | None = None) -> dict:
         loss = to_device(loss, device)
         optim = torch.optim.Adam(loss.parameters(), lr=s.lr)
         buffer = ReplayBuffer(storage=LazyTensorStorage(s.buffer_size, device=device), batch_size=s.batch_size)
-        collect = partial(collector, frames_per_batch=cfg.collector.frames_per_batch)
+        # the replay keeps only what SACLoss reads: the policy writes the action alone (same draws, a sixth the cost)
+        collect = partial(collector, frames_per_batch=cfg.collector.frames_per_batch, actions_only=True)
         sac_step = SACStep(loss, optim, SoftUpdate(loss, tau=s.tau), fast_path=s.sac_fast_path)
         trainer = SACTrainer(
             collect, buffer, sac_step, total_frames=total,

@@ -19,13 +19,25 @@ OBS, ACT = 17, 6  # HalfCheetah's shapes
 HIDDEN = (32, 32)
 
 
-def _sac(bound: float = 1.0, *, seed: int = 0, dac: bool = False, activation: str = "relu", lr: float = 1e-3):
+def _sac(
+    bound: float = 1.0,
+    *,
+    seed: int = 0,
+    dac: bool = False,
+    activation: str = "relu",
+    critic_activation: str = "tanh",
+    hidden: tuple[int, ...] = HIDDEN,
+    lr: float = 1e-3,
+):
     """SACLoss as the expert recipe builds it (reduction="none" and DAC's absorbing critic for ``dac``)."""
     torch.manual_seed(seed)
     spec = Bounded(-bound, bound, shape=(ACT,))
     in_key = "observation_norm" if dac else "observation"
-    actor = make_actor(spec, OBS, hidden_sizes=HIDDEN, activation=activation, in_key=in_key)
-    qvalue = make_dac_qvalue(OBS, ACT, hidden_sizes=HIDDEN) if dac else make_qvalue(spec, OBS, hidden_sizes=HIDDEN)
+    actor = make_actor(spec, OBS, hidden_sizes=hidden, activation=activation, in_key=in_key)
+    if dac:
+        qvalue = make_dac_qvalue(OBS, ACT, hidden_sizes=hidden)
+    else:
+        qvalue = make_qvalue(spec, OBS, hidden_sizes=hidden, activation=critic_activation)
     kwargs = {"reduction": "none", "scalar_output_mode": "exclude"} if dac else {}
     loss = SACLoss(actor, qvalue, num_qvalue_nets=2, loss_function="l2", action_spec=spec, **kwargs)
     loss.make_value_estimator(gamma=0.99)
@@ -91,8 +103,8 @@ def _states(loss, optim) -> dict:
 TOL = 1e-5  # float32: other matmul groupings and gradient formulas (measured: <= 5e-7 after ten updates)
 
 
-def _run_both(bound: float, steps: int, *, activation: str = "relu", swap_flags: bool = False, skip_soft=False):
-    ref, fast = _sac(bound, activation=activation), _sac(bound, activation=activation)
+def _run_both(bound: float, steps: int, *, swap_flags: bool = False, skip_soft=False, **kwargs):
+    ref, fast = _sac(bound, **kwargs), _sac(bound, **kwargs)
     step = WrittenOutSAC(*fast)
     assert step._adam is not None  # the fused kernel, as the recipes run it
     for i in range(steps):
@@ -107,12 +119,23 @@ def _run_both(bound: float, steps: int, *, activation: str = "relu", swap_flags:
     return ref, fast
 
 
-@pytest.mark.parametrize("bound,activation", [(1.0, "relu"), (2.0, "relu"), (1.0, "tanh")])
-def test_whole_updates_equal_sacloss_adam_softupdate(bound, activation):
+@pytest.mark.parametrize(
+    "bound,activation,critic_activation,hidden",
+    [
+        (1.0, "relu", "tanh", HIDDEN),
+        (2.0, "relu", "tanh", HIDDEN),
+        (1.0, "tanh", "tanh", HIDDEN),
+        (1.0, "relu", "relu", HIDDEN),
+        (1.0, "relu", "tanh", (80, 72)),  # layers wide enough for the other weight-gradient form
+    ],
+)
+def test_whole_updates_equal_sacloss_adam_softupdate(bound, activation, critic_activation, hidden):
     """Ten updates from the same seed and batches: parameters, temperature, target critics, Adam moments and step
-    counts of the written-out step equal TorchRL's SACLoss + Adam + SoftUpdate (the 2.0 bound: the affine map)."""
-    ref, fast = _run_both(bound, 10, activation=activation)
-    start = _sac(bound, activation=activation)[0].state_dict()
+    counts of the written-out step equal TorchRL's SACLoss + Adam + SoftUpdate (the 2.0 bound: the affine map;
+    tanh and ReLU critics; the first layers' narrow and the hidden layers' wide weight-gradient products)."""
+    kwargs = {"activation": activation, "critic_activation": critic_activation, "hidden": hidden}
+    ref, fast = _run_both(bound, 10, **kwargs)
+    start = _sac(bound, **kwargs)[0].state_dict()
     moved = _max_diff(start, fast[0].state_dict())
     assert moved > 1e-3  # the parameters did move
     for key in ("log_alpha", "target_qvalue_network_params.module.0.weight"):

@@ -80,6 +80,20 @@ def _act(h: torch.Tensor, kind: str) -> torch.Tensor:
     return torch.sigmoid_(h.mul_(2.0)).mul_(2.0).sub_(1.0)
 
 
+def _weight_grad(dz: torch.Tensor, h_in: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+    """``dzᵀ h_in`` into ``out`` (``[..., out, in]``; batched over critics for 3-d inputs). A narrow input (the
+    first layers: observation and action, 17-23 columns) as ``(h_inᵀ dz)ᵀ``, twice as fast at these shapes."""
+    mm = torch.bmm if dz.dim() == 3 else torch.mm
+    if h_in.shape[-1] >= 64:
+        return mm(dz.transpose(-1, -2), h_in, out=out)
+    return out.copy_(mm(h_in.transpose(-1, -2), dz).transpose(-1, -2))
+
+
+def _tanh_from_doubled_(h2: torch.Tensor) -> torch.Tensor:
+    """``tanh z`` in place from ``h2 = 2z`` (:func:`_act`'s ``2·sigmoid(2z) − 1`` without its doubling pass)."""
+    return torch.sigmoid_(h2).mul_(2.0).sub_(1.0)
+
+
 def _act_backward_(grad: torch.Tensor, out: torch.Tensor, kind: str) -> torch.Tensor:
     """``∂L/∂z`` from ``∂L/∂h`` (``grad``, overwritten) and the activation's output ``h``."""
     if kind == "relu":
@@ -329,10 +343,42 @@ class WrittenOutSAC:
             inputs.append(h)
             w = params[2 * i]
             out = self._buf(name, i, (k, x.shape[0], w.shape[1]), x) if i < last else None
-            h = torch.baddbmm(params[2 * i + 1].unsqueeze(1), h, w.transpose(1, 2), out=out)
-            if i < last:
-                h = _act(h, self.q_act)
+            if i < last and self.q_act == "tanh":  # 2z straight from the matmul (exact: a power of two)
+                h = torch.baddbmm(params[2 * i + 1].unsqueeze(1), h, w.transpose(1, 2), beta=2.0, alpha=2.0, out=out)
+                h = _tanh_from_doubled_(h)
+            else:
+                h = torch.baddbmm(params[2 * i + 1].unsqueeze(1), h, w.transpose(1, 2), out=out)
+                if i < last:
+                    h = _act(h, self.q_act)
         return h, inputs
+
+    def _q_action_grad(
+        self, q_inputs: list[torch.Tensor], argmin: torch.Tensor, w: torch.Tensor, b: int, action_dim: int
+    ) -> torch.Tensor:
+        """``∂/∂ã Σ_r −w_r min_k Q_k(s_r, ã_r)`` ([B, action_dim]): row ``r`` back-propagated through critic
+        ``argmin_r`` only, the rows grouped by critic (one matmul per layer and critic on its own rows: half the
+        work of both critics on all rows, whose other half is zeros)."""
+        qp, act = self.q_params, self.q_act
+        order = torch.argsort(argmin, stable=True)
+        counts = torch.bincount(argmin, minlength=qp[0].shape[0]).tolist()
+        rows_all = order + b  # the actor rows' places in the critics' [K, 2B, ...] activations
+        neg_w = w.neg()[order].unsqueeze(-1)
+        d_sorted_t = w.new_empty((action_dim, b))
+        start = 0
+        for j, n in enumerate(counts):
+            if n == 0:
+                continue
+            rows = rows_all[start : start + n]
+            dz = neg_w[start : start + n]  # [n, 1]: ∂/∂Q_j of the rows whose min is critic j
+            for i in range(len(qp) // 2 - 1, 0, -1):
+                weight = qp[2 * i][j]  # [out, in]
+                h = q_inputs[i][j].index_select(0, rows)
+                dh = dz * weight if weight.shape[0] == 1 else dz @ weight
+                dz = _act_backward_(dh, h, act)
+            # (W_aᵀ dzᵀ)ᵀ: a matmul with 6 output columns is three times slower than its transpose
+            torch.mm(qp[0][j][:, -action_dim:].t(), dz.t(), out=d_sorted_t[:, start : start + n])
+            start += n
+        return w.new_empty((b, action_dim)).index_copy_(0, order, d_sorted_t.t())
 
     def compute(
         self, data: dict[str, torch.Tensor], actor_weight: torch.Tensor | None = None
@@ -355,14 +401,15 @@ class WrittenOutSAC:
         last = len(p) // 2 - 1
         for i in range(last + 1):
             actor_inputs.append(h)
-            out = self._buf("actor", i, (h.shape[0], p[2 * i].shape[0]), h) if i < last else None
-            h = torch.addmm(p[2 * i + 1], h, p[2 * i].t(), out=out)
             if i < last:
-                h = _act(h, self.actor_act)
+                out = self._buf("actor", i, (h.shape[0], p[2 * i].shape[0]), h)
+                h = _act(torch.addmm(p[2 * i + 1], h, p[2 * i].t(), out=out), self.actor_act)
+            else:  # the head (2·action units) as (W hᵀ)ᵀ: a matmul with 12 output columns is twice as slow
+                h = torch.addmm(p[2 * i + 1].unsqueeze(1), p[2 * i], h.t()).t()
         loc, raw = h.chunk(2, -1)
         sig = torch.sigmoid(raw + self.scale_bias)
         scale = F.softplus(raw + self.scale_bias) + self.scale_min  # ≥ scale_lb: the extractor's clamp is a no-op
-        eps = torch.empty_like(loc)
+        eps = loc.new_empty(loc.shape)  # row-major, as SACLoss fills it (loc is a transposed view)
         eps[b:].normal_()  # SACLoss draws the next-state actions (the target) first
         eps[:b].normal_()
         x = loc + eps * scale
@@ -395,18 +442,14 @@ class WrittenOutSAC:
         w = actor_weight if actor_weight is not None else obs.new_full((b,), 1.0 / b)
         loss_actor = ((alpha * lp_cur - min_q) * w).sum()
         loss_alpha = (-self.log_alpha * (lp_cur + self.target_entropy) * w).sum()
-        # -- critic backward: weight gradients from the critic rows, action gradient of the actor rows -----------
-        k = q.shape[0]
-        d_q = torch.empty_like(q)
-        torch.mul(diff, 2.0 / b, out=d_q[:, :b])
-        d_q[:, b:] = (argmin.unsqueeze(0) == torch.arange(k, device=q.device).unsqueeze(1)) * -w
-        dz = d_q.unsqueeze(-1)  # [K, 2B, 1]
+        # -- critic backward: the weight gradients from the critic rows ----------------------------------------
         gq, qp = self.grad_q, self.q_params
         n_layers = len(qp) // 2
+        dz = torch.mul(diff, 2.0 / b).unsqueeze(-1)  # [K, B, 1]
         for i in range(n_layers - 1, -1, -1):
-            h_in = q_inputs[i]
-            torch.bmm(dz[:, :b].transpose(1, 2), h_in[:, :b], out=gq[2 * i])
-            torch.sum(dz[:, :b], 1, out=gq[2 * i + 1])
+            h_in = q_inputs[i][:, :b]
+            _weight_grad(dz, h_in, gq[2 * i])
+            torch.sum(dz, 1, out=gq[2 * i + 1])
             if i > 0:  # the output layer (one unit) as a broadcast product: bmm with an inner size of 1 is slow
                 dh = self._buf("q_grad", i, h_in.shape, h_in)
                 if qp[2 * i].shape[1] == 1:
@@ -414,8 +457,8 @@ class WrittenOutSAC:
                 else:
                     torch.bmm(dz, qp[2 * i], out=dh)
                 dz = _act_backward_(dh, h_in, self.q_act)
-        # ∂/∂ã of the actor rows: Σ_k dz_k W1_k[:, obs:] (the chosen critic's only: the others' rows are zero)
-        d_action = torch.bmm(dz[:, b:], qp[0][:, :, -action_new.shape[-1] :]).sum(0)
+        # -- ... and ∂/∂ã of the actor rows, each through the critic its min chose (the others' gradient is zero) --
+        d_action = self._q_action_grad(q_inputs, argmin, w, b, action_new.shape[-1])
         if real_pi is not None:
             d_action = d_action * real_pi
         # -- actor backward -------------------------------------------------------------------------------------
@@ -429,7 +472,7 @@ class WrittenOutSAC:
         dz = d_out
         for i in range(last, -1, -1):
             h_in = actor_inputs[i][:b]
-            torch.mm(dz.t(), h_in, out=ga[2 * i])
+            _weight_grad(dz, h_in, ga[2 * i])
             torch.sum(dz, 0, out=ga[2 * i + 1])
             if i > 0:
                 dh = torch.mm(dz, p[2 * i], out=self._buf("actor_grad", i, h_in.shape, h_in))

@@ -28,7 +28,7 @@ from typing import Any
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import InteractionType
+from tensordict.nn import InteractionType, TensorDictModule
 from torchrl.collectors import Collector
 from torchrl.data import ReplayBuffer
 from torchrl.envs import EnvBase
@@ -36,6 +36,7 @@ from torchrl.objectives import ClipPPOLoss, SACLoss, SoftUpdate
 from torchrl.objectives.value import ValueEstimatorBase
 from tqdm import tqdm
 
+from torchrl_irl.modules import TensorActor
 from torchrl_irl.trainers.backprop_sac import WrittenOutSAC
 from torchrl_irl.trainers.base import Trainer, TrainerHooks, TrainResult
 
@@ -107,13 +108,22 @@ def make_rollout_collector(
     total_frames: int,
     init_random_frames: int | None = None,
     device: torch.device | str = "cpu",
+    actions_only: bool = False,
 ) -> Collector:
     """TorchRL's ``Collector`` sampling ``policy`` (random exploration) in ``env`` for ``total_frames`` frames.
 
     Off the CPU the policy acts and the batches are stored on ``device``; the env steps on the CPU.
+
+    ``actions_only`` (for learners that read only the actions from the batches, as SAC's replay does): on the CPU, a
+    :func:`~torchrl_irl.networks.make_actor` actor is sampled on plain tensors
+    (:meth:`~torchrl_irl.modules.TensorActor.sample`: bitwise the actor's own random actions for the same generator
+    state) and writes only ``action``, not ``loc``/``scale``/``action_log_prob``: a sixth of the per-step cost of
+    the ``ProbabilisticActor`` call. Other policies and devices are used as given.
     """
     device = torch.device(device)
     placement = {} if device.type == "cpu" else {"policy_device": device, "env_device": "cpu", "storing_device": device}
+    if actions_only and device.type == "cpu":
+        policy = _actions_only(policy)
     return Collector(
         env,
         policy,
@@ -124,6 +134,28 @@ def make_rollout_collector(
         auto_register_policy_transforms=False,
         **placement,
     )
+
+
+class _SampledAction(torch.nn.Module):
+    """``observation -> action`` of a :class:`~torchrl_irl.modules.TensorActor` (random exploration)."""
+
+    def __init__(self, actor: TensorActor) -> None:
+        super().__init__()
+        self._actor = actor  # not a module: the parameters stay the actor's own (no copy to keep in sync)
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        return self._actor.sample(observation)[0]
+
+
+def _actions_only(policy: Callable) -> Callable:
+    """``policy`` as a ``TensorDictModule`` writing only ``action`` (sampled on plain tensors), or unchanged (with a
+    log line) where :class:`~torchrl_irl.modules.TensorActor` does not cover it."""
+    try:
+        actor = TensorActor(policy)
+    except TypeError as err:
+        logger.info("actions_only: the collector calls the policy itself (%s).", err)
+        return policy
+    return TensorDictModule(_SampledAction(actor), in_keys=[actor.in_key], out_keys=["action"])
 
 
 class SACStep:
