@@ -161,8 +161,7 @@ def worker_torchrl(
     from torchrl_irl.envs import make_env
     from torchrl_irl.networks import make_actor, make_qvalue
     from torchrl_irl.trainers import seed_everything
-    from torchrl_irl.trainers.backprop_sac import WrittenOutSAC
-    from torchrl_irl.trainers.expert import make_rollout_collector
+    from torchrl_irl.trainers.expert import SACStep, make_rollout_collector
 
     warnings.filterwarnings("ignore")
     torch.set_num_threads(1)
@@ -180,7 +179,7 @@ def worker_torchrl(
     target = SoftUpdate(loss, tau=0.005)
     optim = torch.optim.Adam(loss.parameters(), lr=3e-4)
     buffer = ReplayBuffer(storage=LazyTensorStorage(learning_starts + updates + 10), batch_size=BATCH)
-    step = WrittenOutSAC(loss, optim, target) if fast else None
+    sac_step = SACStep(loss, optim, target, fast_path=fast)  # the recipe's step: WrittenOutSAC or SACLoss
     # the recipe's rhythm (frames_per_batch frames, then as many updates): the timed window is one batch of updates
     # and the next batch of frames collected with the updated policy, i.e. `updates` updates and env steps
     frames_per_batch = updates
@@ -202,20 +201,14 @@ def worker_torchrl(
     start = (time.process_time(), time.perf_counter())
     done = 0
     for _ in range(updates):
-        if step is not None:
-            step.step(buffer.sample())
-        else:
-            out = loss(buffer.sample())
-            total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
-            optim.zero_grad(set_to_none=True)
-            total.backward()
-            optim.step()
-            target.step()
+        sac_step.sample_step(buffer)  # SACTrainer.update's line
         done += 1
     batch = next(batches)  # the env steps of these updates, with the policy
     assert batch.numel() == updates
     cpu, wall = time.process_time() - start[0], time.perf_counter() - start[1]
     collector.shutdown()
+    if fast and sac_step._fast is None:
+        raise RuntimeError("the written-out SAC step is off (see the log); nothing to measure")
     return {
         "impl": ("fast" if fast else "sacloss") + ("-relu" if critic_activation == "relu" else ""),
         "updates": done,
@@ -275,7 +268,7 @@ def worker_step_only(impl: str, env_id: str, updates: int, learning_starts: int,
     from torchrl_irl.envs import make_env
     from torchrl_irl.networks import make_actor, make_qvalue
     from torchrl_irl.trainers import seed_everything
-    from torchrl_irl.trainers.backprop_sac import WrittenOutSAC
+    from torchrl_irl.trainers.expert import SACStep
 
     seed_everything(seed)
     env = make_env(env_id, seed=seed)
@@ -293,18 +286,10 @@ def worker_step_only(impl: str, env_id: str, updates: int, learning_starts: int,
     loss.make_value_estimator(gamma=0.99)
     target = SoftUpdate(loss, tau=0.005)
     optim = torch.optim.Adam(loss.parameters(), lr=3e-4)
-    step = WrittenOutSAC(loss, optim, target) if impl.startswith("fast") else None
+    sac_step = SACStep(loss, optim, target, fast_path=impl.startswith("fast"))
 
     def update() -> None:
-        if step is not None:
-            step.step(buffer.sample())
-            return
-        out = loss(buffer.sample())
-        total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
-        optim.zero_grad(set_to_none=True)
-        total.backward()
-        optim.step()
-        target.step()
+        sac_step.sample_step(buffer)  # SACTrainer.update's line
 
     for _ in range(5):  # warm-up
         update()

@@ -196,3 +196,54 @@ def test_prioritised_replay_weights_are_refused():
     batch["priority_weight"] = torch.ones(8)
     with pytest.raises(ValueError, match="priority_weight"):
         step.step(batch)
+
+
+@pytest.mark.parametrize("critic_activation", ["tanh", "relu"])
+@pytest.mark.parametrize("chosen", ["mixed", "all-first", "all-second"])
+def test_actor_rows_action_gradient_through_the_chosen_critic(critic_activation, chosen):
+    """``_q_action_grad`` (each actor row back-propagated through the critic its min chose, rows grouped by critic)
+    equals autograd's ``∂/∂a Σ_r −w_r Q_{k_r}(s_r, a_r)``, also when one critic is chosen by no row."""
+    loss, optim, target = _sac(critic_activation=critic_activation, hidden=(24, 20))
+    step = WrittenOutSAC(loss, optim, target)
+    b = 16
+    g = torch.Generator().manual_seed(0)
+    obs, action = torch.randn(b, OBS, generator=g), torch.rand(b, ACT, generator=g) * 2 - 1
+    w = torch.rand(b, generator=g)
+    argmin = {"mixed": torch.randint(0, 2, (b,), generator=g), "all-first": torch.zeros(b, dtype=torch.long)}.get(
+        chosen, torch.ones(b, dtype=torch.long)
+    )
+    with torch.no_grad():
+        x = torch.cat([obs, obs], 0), torch.cat([action, action], 0)
+        _, q_inputs = step._q_forward(torch.cat(x, -1), step.q_params, "q")
+        got = step._q_action_grad(q_inputs, argmin, w, b, ACT)
+    a = action.clone().requires_grad_(True)
+    params = [p.detach() for p in step.q_params]
+    h = torch.cat([obs, a], -1).unsqueeze(0).expand(2, b, OBS + ACT)
+    for i in range(len(params) // 2):
+        h = torch.baddbmm(params[2 * i + 1].unsqueeze(1), h, params[2 * i].transpose(1, 2))
+        if i < len(params) // 2 - 1:
+            h = h.relu() if critic_activation == "relu" else h.tanh()
+    q = h.squeeze(-1)  # [2, b]
+    (-(w * q.gather(0, argmin.unsqueeze(0)).squeeze(0)).sum()).backward()
+    torch.testing.assert_close(got, a.grad, rtol=1e-5, atol=1e-6)
+
+
+def test_replay_tensors_are_the_sampled_batch_tensors():
+    """Read straight from the storage, the rows and tensors are those of ``batch_tensors(replay.sample())`` with the
+    same generator state; a replay with a transform is left to ``sample()`` (``None``)."""
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+
+    step = WrittenOutSAC(*_sac())
+    replay = ReplayBuffer(storage=LazyTensorStorage(100), batch_size=32)
+    replay.extend(_batch(70, seed=3))
+    for seed in range(3):
+        torch.manual_seed(seed)
+        want = step.batch_tensors(replay.sample())
+        torch.manual_seed(seed)
+        got = step.replay_tensors(replay)
+        assert got.keys() == want.keys()
+        for key in want:
+            assert torch.equal(got[key], want[key]), key
+    transformed = ReplayBuffer(storage=LazyTensorStorage(100), batch_size=32, transform=lambda td: td)
+    transformed.extend(_batch(10, seed=4))
+    assert step.replay_tensors(transformed) is None

@@ -503,10 +503,55 @@ class WrittenOutSAC:
 
     def step(self, batch: TensorDictBase, max_grad_norm: float | None = None) -> dict[str, torch.Tensor]:
         """One full update on a replay batch (``SACLoss(reduction="mean")``'s); returns the detached diagnostics."""
+        return self.step_tensors(self.batch_tensors(batch), max_grad_norm)
+
+    def step_tensors(
+        self, data: dict[str, torch.Tensor], max_grad_norm: float | None = None
+    ) -> dict[str, torch.Tensor]:
+        """:meth:`step` on :meth:`batch_tensors`' (or :meth:`replay_tensors`') tensors."""
         with torch.no_grad():
-            _, diag = self.compute(self.batch_tensors(batch))
+            _, diag = self.compute(data)
             self.apply(max_grad_norm)
         return diag
+
+    def replay_tensors(self, replay: object) -> dict[str, torch.Tensor] | None:
+        """``batch_tensors(replay.sample())`` read straight from the storage's tensors, or ``None`` where the replay
+        is not the plain kind this covers (then sample it as usual).
+
+        For a ``ReplayBuffer`` with a ``RandomSampler`` over a filled ``TensorStorage`` (``LazyTensorStorage``) and
+        no transform: the same index draw as the sampler's (``storage._rand_given_ndim``, the same generator calls,
+        so the same rows), then one index per tensor the step reads instead of the TensorDict batch of every key
+        (tested equal).
+        """
+        from torchrl.data import ReplayBuffer, TensorStorage
+        from torchrl.data.replay_buffers.samplers import RandomSampler
+
+        storage = getattr(replay, "_storage", None)
+        plain = (
+            type(replay) is ReplayBuffer
+            and type(replay._sampler) is RandomSampler
+            and isinstance(storage, TensorStorage)
+            and getattr(storage, "initialized", False)
+            and storage.ndim == 1
+            and isinstance(replay._batch_size, int)
+            and not (replay._transform is not None and len(replay._transform))
+            and getattr(replay, "_sample_unit", None) is None
+            and not getattr(replay._writer, "tracks_generations", False)
+            and not getattr(replay, "_prefetch", None)
+            and len(storage) > 0
+        )
+        if not plain:
+            return None
+        td = storage._storage
+        keys = {"obs": self.actor_in, "action": self.action_key}
+        keys |= {"next_obs": ("next", self.actor_in), "reward": ("next", self.reward_key)}
+        keys["terminated"] = ("next", self.terminated_key)
+        if self.q_obs_key != self.actor_in:
+            keys |= {"q_obs": self.q_obs_key, "next_q_obs": ("next", self.q_obs_key)}
+        if self.loss.use_prioritized_weights and self.priority_weight_key in td.keys():
+            return None  # batch_tensors refuses it, with its message
+        index = storage._rand_given_ndim(replay._batch_size)
+        return {name: td.get(key)[index] for name, key in keys.items()}
 
     def refresh(self) -> None:
         """After ``optimizer.load_state_dict`` (also noticed by :meth:`apply`): re-read the group and state."""

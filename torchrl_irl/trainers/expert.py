@@ -194,6 +194,17 @@ class SACStep:
                 logger.info("sac_fast_path: the written-out SAC step is off (%s); stepping SACLoss.", reason)
         return self._fast
 
+    def sample_step(self, replay: ReplayBuffer) -> dict[str, torch.Tensor]:
+        """One step on a batch sampled from ``replay``: ``self(replay.sample())``, where the written-out step reads the
+        sampled rows straight from the storage's tensors
+        (:meth:`~torchrl_irl.trainers.backprop_sac.WrittenOutSAC.replay_tensors`: the same rows, no TensorDict)."""
+        fast = self._written_out()
+        data = fast.replay_tensors(replay) if fast is not None else None
+        if data is None:
+            return self(replay.sample())
+        out = fast.step_tensors(data)
+        return {k: out[k] for k in SAC_METRICS}
+
     def __call__(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
         """One step on ``batch``; returns the loss's ``loss_actor``, ``loss_qvalue``, ``alpha``, ``entropy``."""
         fast = self._written_out()
@@ -303,7 +314,8 @@ class SACTrainer(_FramesTrainer):
         make_collector: ``make_collector(total_frames=..., init_random_frames=...)`` builds the collector for the
             frames still to go (e.g. :func:`make_rollout_collector` with the env and actor bound).
         replay_buffer: stores every collected frame; samples the SAC minibatches.
-        sac_step: ``sac_step(batch) -> {loss_actor, loss_qvalue, alpha, entropy}`` (a :class:`SACStep`).
+        sac_step: ``sac_step(batch) -> {loss_actor, loss_qvalue, alpha, entropy}`` (a :class:`SACStep`, whose
+            ``sample_step(replay)`` is used where it has one).
 
     Keyword Args:
         total_frames: env frames of the whole run.
@@ -341,8 +353,9 @@ class SACTrainer(_FramesTrainer):
         if self.progress["frames"] < self.init_random_frames:
             return {}
         out: dict[str, torch.Tensor] = {}
+        sample_step = getattr(self.sac_step, "sample_step", None)  # SACStep: samples the replay itself
         for _ in range(int(batch.numel() * self.utd_ratio)):
-            out = self.sac_step(self.replay_buffer.sample())
+            out = sample_step(self.replay_buffer) if sample_step else self.sac_step(self.replay_buffer.sample())
             self.progress["updates"] += 1
         return {k: v.item() for k, v in out.items()}
 
