@@ -3,20 +3,32 @@
 A SAC update at the MuJoCo shapes (256×256 MLPs, batch 256) is about 0.58 GFLOP in some thirty matmuls; around them
 TorchRL's ``SACLoss`` + ``Adam`` + ``SoftUpdate`` adds TensorDict bookkeeping, ``vmap`` over the twin critics, the
 autograd graph and the optimiser's per-parameter Python (``benchmarks/sac_speed.py`` measures both paths beside
-Stable-Baselines3's SAC; ``benchmarks/results/sac_speed.md``).
+Stable-Baselines3's SAC, with the recipe's tanh critics and with ReLU critics as SB3's;
+``benchmarks/results/sac_speed.md``).
 :class:`WrittenOutSAC` computes the same objective as ``SACLoss.forward`` (torchrl 0.15: SAC v2, two or more Q-nets,
 an ``"l2"`` critic loss, learned temperature with ``target_entropy="auto"``, TD(0) target reading
 ``("next", "terminated")``) and its gradient by hand:
 
-* the actor runs once on ``[observation; next observation]`` (one matmul per layer for both);
+* the actor runs once on ``[observation; next observation]`` (one matmul per layer for both; its 2·action-unit head
+  as ``(W hᵀ)ᵀ``, twice as fast as a matmul with 12 output columns);
 * the twin critics use the loss's own stacked parameters (``[num_qvalue_nets, out, in]``) with ``torch.baddbmm``,
   on ``[(s, a); (s, ã)]`` together (the critic rows and the actor-loss rows), and the target critics on
-  ``(s', a')``;
+  ``(s', a')``; a tanh layer is ``2·sigmoid(2z) − 1`` with the doubling done by the matmul (``alpha=beta=2``);
 * the backward pass writes every gradient into one flat buffer (:class:`~torchrl_irl.trainers.backprop.FlatGrads`):
-  the critic's weight gradients from the critic rows only (the actor loss reads detached Q-parameters), the
-  action gradient of the actor rows through the critics, then the reparameterised TanhNormal and the actor MLP;
+  the critic's weight gradients from the critic rows only (the actor loss reads detached Q-parameters), then the
+  action gradient of the actor rows, each row back-propagated through the one critic its ``min`` chose (the rows
+  grouped by critic, one matmul per layer and critic: the other critics' share is exactly zero, so this is half
+  the work of running them all), then the reparameterised TanhNormal and the actor MLP; the first layers' weight
+  gradients (17-23 input columns) as ``(h_inᵀ dz)ᵀ``, the faster orientation at those shapes;
 * the step is the optimiser's fused Adam kernel (:class:`~torchrl_irl.trainers.backprop.FusedAdamStep`) and the
-  soft update one ``torch._foreach_lerp_``.
+  soft update one ``torch._foreach_lerp_``;
+* :meth:`WrittenOutSAC.replay_tensors` reads a plain uniform replay's sampled rows straight from its storage tensors
+  (the sampler's own index draw), so the expert recipe's step builds no TensorDict batch
+  (:meth:`~torchrl_irl.trainers.expert.SACStep.sample_step`).
+
+Measured and left out (``benchmarks/results/sac_speed.md`` has the step against Stable-Baselines3): one fused
+first-layer matmul for both critics (the same time as the batched one), ``torch.compile`` of the tanh (about 90 s to
+compile here and slower than the sigmoid form), ``torch.tanh`` (about 3.5× the sigmoid form's time at 256 units).
 
 The random draws are SACLoss's, in its order (the next-state actions first, then the current-state ones), so with
 the same generator state both paths sample the same actions; ``tests/trainers/test_backprop_sac.py`` checks whole
