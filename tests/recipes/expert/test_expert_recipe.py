@@ -133,9 +133,9 @@ def test_expert_checkpoint_from_the_sacloss_step_resumes_on_the_fast_step(recipe
         return SoftUpdate(loss, tau=tau)
 
     class Recorded(WrittenOutSAC):
-        def step(self, batch, max_grad_norm=None):
+        def step_tensors(self, data, max_grad_norm=None):  # step() and SACStep.sample_step() both end here
             fast_steps.append(1)
-            return super().step(batch, max_grad_norm)
+            return super().step_tensors(data, max_grad_norm)
 
     monkeypatch.setattr(mod, "SoftUpdate", soft_update)
     monkeypatch.setattr(expert_trainers, "WrittenOutSAC", Recorded)
