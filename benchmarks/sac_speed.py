@@ -4,7 +4,7 @@ written-out step (:class:`~torchrl_irl.trainers.backprop_sac.WrittenOutSAC`), si
     python benchmarks/sac_speed.py --repeats 3 --updates 1000
 
 HalfCheetah-v5 shapes (observation 17, action 6), 256×256 MLPs, batch 256, one update per env step after
-``learning_starts`` random steps, one thread. Each run is a fresh process; the three implementations alternate in
+``learning_starts`` random steps, one thread. Each run is a fresh process; the four implementations alternate in
 rotating order within each repeat, and ``uptime`` is recorded before and after every run: the CPU is shared, and
 only what ran in the same window is compared (the per-repeat ratios are the headline). The timed span starts at the
 first update and ends after the last, so it holds ``--updates`` updates and as many env steps and policy calls.
@@ -15,11 +15,13 @@ first update and ends after the last, so it holds ``--updates`` updates and as m
   this interpreter's site-packages (the same torch build, gymnasium and MuJoCo on both sides: only the SAC code
   differs, and no CUDA-enabled torch is downloaded), with ``stable-baselines3`` installed into it without
   dependencies.
-* **SACLoss** and **fast**: the expert recipe's loop (``recipes/expert/train.py``: TorchRL ``Collector`` with
-  ``--updates`` frames per batch (the recipe's default is 1000), ``LazyTensorStorage`` replay,
-  ``SACLoss(num_qvalue_nets=2, loss_function="l2")`` + ``Adam`` + ``SoftUpdate``), stepped by ``SACLoss`` or by
-  ``WrittenOutSAC`` (``sac_fast_path``). Its critics are
-  ``make_qvalue``'s (TorchRL's ``MLP`` default, tanh), its actor ReLU; SB3's are all ReLU. Same shapes, same FLOPs.
+* **SACLoss**, **fast** and **fast-relu**: the expert recipe's loop (``recipes/expert/train.py``: TorchRL
+  ``Collector`` from ``make_rollout_collector(..., actions_only=True)`` with ``--updates`` frames per batch (the
+  recipe's default is 1000), ``LazyTensorStorage`` replay, ``SACLoss(num_qvalue_nets=2, loss_function="l2")`` +
+  ``Adam`` + ``SoftUpdate``, each update ``SACStep.sample_step(replay)`` as ``SACTrainer`` calls it), stepped by
+  ``SACLoss`` or by ``WrittenOutSAC`` (``sac_fast_path``). Its critics are ``make_qvalue``'s (TorchRL's ``MLP``
+  default, tanh), its actor ReLU; SB3's are all ReLU. Same shapes, same FLOPs. **fast-relu** is the written-out
+  step with ``make_qvalue(activation="relu")`` critics: SB3's networks exactly.
 
 The matmul limit: a 256×256×256 fp32 matmul on one thread (GFLOP/s by process time), measured in each repeat; the
 FLOPs of one update are counted from the shapes (:func:`flops_per_update`). Writes
