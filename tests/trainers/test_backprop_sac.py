@@ -19,13 +19,25 @@ OBS, ACT = 17, 6  # HalfCheetah's shapes
 HIDDEN = (32, 32)
 
 
-def _sac(bound: float = 1.0, *, seed: int = 0, dac: bool = False, activation: str = "relu", lr: float = 1e-3):
+def _sac(
+    bound: float = 1.0,
+    *,
+    seed: int = 0,
+    dac: bool = False,
+    activation: str = "relu",
+    critic_activation: str = "tanh",
+    hidden: tuple[int, ...] = HIDDEN,
+    lr: float = 1e-3,
+):
     """SACLoss as the expert recipe builds it (reduction="none" and DAC's absorbing critic for ``dac``)."""
     torch.manual_seed(seed)
     spec = Bounded(-bound, bound, shape=(ACT,))
     in_key = "observation_norm" if dac else "observation"
-    actor = make_actor(spec, OBS, hidden_sizes=HIDDEN, activation=activation, in_key=in_key)
-    qvalue = make_dac_qvalue(OBS, ACT, hidden_sizes=HIDDEN) if dac else make_qvalue(spec, OBS, hidden_sizes=HIDDEN)
+    actor = make_actor(spec, OBS, hidden_sizes=hidden, activation=activation, in_key=in_key)
+    if dac:
+        qvalue = make_dac_qvalue(OBS, ACT, hidden_sizes=hidden)
+    else:
+        qvalue = make_qvalue(spec, OBS, hidden_sizes=hidden, activation=critic_activation)
     kwargs = {"reduction": "none", "scalar_output_mode": "exclude"} if dac else {}
     loss = SACLoss(actor, qvalue, num_qvalue_nets=2, loss_function="l2", action_spec=spec, **kwargs)
     loss.make_value_estimator(gamma=0.99)
@@ -91,8 +103,8 @@ def _states(loss, optim) -> dict:
 TOL = 1e-5  # float32: other matmul groupings and gradient formulas (measured: <= 5e-7 after ten updates)
 
 
-def _run_both(bound: float, steps: int, *, activation: str = "relu", swap_flags: bool = False, skip_soft=False):
-    ref, fast = _sac(bound, activation=activation), _sac(bound, activation=activation)
+def _run_both(bound: float, steps: int, *, swap_flags: bool = False, skip_soft=False, **kwargs):
+    ref, fast = _sac(bound, **kwargs), _sac(bound, **kwargs)
     step = WrittenOutSAC(*fast)
     assert step._adam is not None  # the fused kernel, as the recipes run it
     for i in range(steps):
@@ -107,12 +119,23 @@ def _run_both(bound: float, steps: int, *, activation: str = "relu", swap_flags:
     return ref, fast
 
 
-@pytest.mark.parametrize("bound,activation", [(1.0, "relu"), (2.0, "relu"), (1.0, "tanh")])
-def test_whole_updates_equal_sacloss_adam_softupdate(bound, activation):
+@pytest.mark.parametrize(
+    "bound,activation,critic_activation,hidden",
+    [
+        (1.0, "relu", "tanh", HIDDEN),
+        (2.0, "relu", "tanh", HIDDEN),
+        (1.0, "tanh", "tanh", HIDDEN),
+        (1.0, "relu", "relu", HIDDEN),
+        (1.0, "relu", "tanh", (80, 72)),  # layers wide enough for the other weight-gradient form
+    ],
+)
+def test_whole_updates_equal_sacloss_adam_softupdate(bound, activation, critic_activation, hidden):
     """Ten updates from the same seed and batches: parameters, temperature, target critics, Adam moments and step
-    counts of the written-out step equal TorchRL's SACLoss + Adam + SoftUpdate (the 2.0 bound: the affine map)."""
-    ref, fast = _run_both(bound, 10, activation=activation)
-    start = _sac(bound, activation=activation)[0].state_dict()
+    counts of the written-out step equal TorchRL's SACLoss + Adam + SoftUpdate (the 2.0 bound: the affine map;
+    tanh and ReLU critics; the first layers' narrow and the hidden layers' wide weight-gradient products)."""
+    kwargs = {"activation": activation, "critic_activation": critic_activation, "hidden": hidden}
+    ref, fast = _run_both(bound, 10, **kwargs)
+    start = _sac(bound, **kwargs)[0].state_dict()
     moved = _max_diff(start, fast[0].state_dict())
     assert moved > 1e-3  # the parameters did move
     for key in ("log_alpha", "target_qvalue_network_params.module.0.weight"):
@@ -173,3 +196,54 @@ def test_prioritised_replay_weights_are_refused():
     batch["priority_weight"] = torch.ones(8)
     with pytest.raises(ValueError, match="priority_weight"):
         step.step(batch)
+
+
+@pytest.mark.parametrize("critic_activation", ["tanh", "relu"])
+@pytest.mark.parametrize("chosen", ["mixed", "all-first", "all-second"])
+def test_actor_rows_action_gradient_through_the_chosen_critic(critic_activation, chosen):
+    """``_q_action_grad`` (each actor row back-propagated through the critic its min chose, rows grouped by critic)
+    equals autograd's ``∂/∂a Σ_r −w_r Q_{k_r}(s_r, a_r)``, also when one critic is chosen by no row."""
+    loss, optim, target = _sac(critic_activation=critic_activation, hidden=(24, 20))
+    step = WrittenOutSAC(loss, optim, target)
+    b = 16
+    g = torch.Generator().manual_seed(0)
+    obs, action = torch.randn(b, OBS, generator=g), torch.rand(b, ACT, generator=g) * 2 - 1
+    w = torch.rand(b, generator=g)
+    argmin = {"mixed": torch.randint(0, 2, (b,), generator=g), "all-first": torch.zeros(b, dtype=torch.long)}.get(
+        chosen, torch.ones(b, dtype=torch.long)
+    )
+    with torch.no_grad():
+        x = torch.cat([obs, obs], 0), torch.cat([action, action], 0)
+        _, q_inputs = step._q_forward(torch.cat(x, -1), step.q_params, "q")
+        got = step._q_action_grad(q_inputs, argmin, w, b, ACT)
+    a = action.clone().requires_grad_(True)
+    params = [p.detach() for p in step.q_params]
+    h = torch.cat([obs, a], -1).unsqueeze(0).expand(2, b, OBS + ACT)
+    for i in range(len(params) // 2):
+        h = torch.baddbmm(params[2 * i + 1].unsqueeze(1), h, params[2 * i].transpose(1, 2))
+        if i < len(params) // 2 - 1:
+            h = h.relu() if critic_activation == "relu" else h.tanh()
+    q = h.squeeze(-1)  # [2, b]
+    (-(w * q.gather(0, argmin.unsqueeze(0)).squeeze(0)).sum()).backward()
+    torch.testing.assert_close(got, a.grad, rtol=1e-5, atol=1e-6)
+
+
+def test_replay_tensors_are_the_sampled_batch_tensors():
+    """Read straight from the storage, the rows and tensors are those of ``batch_tensors(replay.sample())`` with the
+    same generator state; a replay with a transform is left to ``sample()`` (``None``)."""
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+
+    step = WrittenOutSAC(*_sac())
+    replay = ReplayBuffer(storage=LazyTensorStorage(100), batch_size=32)
+    replay.extend(_batch(70, seed=3))
+    for seed in range(3):
+        torch.manual_seed(seed)
+        want = step.batch_tensors(replay.sample())
+        torch.manual_seed(seed)
+        got = step.replay_tensors(replay)
+        assert got.keys() == want.keys()
+        for key in want:
+            assert torch.equal(got[key], want[key]), key
+    transformed = ReplayBuffer(storage=LazyTensorStorage(100), batch_size=32, transform=lambda td: td)
+    transformed.extend(_batch(10, seed=4))
+    assert step.replay_tensors(transformed) is None

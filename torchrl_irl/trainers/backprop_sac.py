@@ -3,20 +3,32 @@
 A SAC update at the MuJoCo shapes (256×256 MLPs, batch 256) is about 0.58 GFLOP in some thirty matmuls; around them
 TorchRL's ``SACLoss`` + ``Adam`` + ``SoftUpdate`` adds TensorDict bookkeeping, ``vmap`` over the twin critics, the
 autograd graph and the optimiser's per-parameter Python (``benchmarks/sac_speed.py`` measures both paths beside
-Stable-Baselines3's SAC; ``benchmarks/results/sac_speed.md``).
+Stable-Baselines3's SAC, with the recipe's tanh critics and with ReLU critics as SB3's;
+``benchmarks/results/sac_speed.md``).
 :class:`WrittenOutSAC` computes the same objective as ``SACLoss.forward`` (torchrl 0.15: SAC v2, two or more Q-nets,
 an ``"l2"`` critic loss, learned temperature with ``target_entropy="auto"``, TD(0) target reading
 ``("next", "terminated")``) and its gradient by hand:
 
-* the actor runs once on ``[observation; next observation]`` (one matmul per layer for both);
+* the actor runs once on ``[observation; next observation]`` (one matmul per layer for both; its 2·action-unit head
+  as ``(W hᵀ)ᵀ``, twice as fast as a matmul with 12 output columns);
 * the twin critics use the loss's own stacked parameters (``[num_qvalue_nets, out, in]``) with ``torch.baddbmm``,
   on ``[(s, a); (s, ã)]`` together (the critic rows and the actor-loss rows), and the target critics on
-  ``(s', a')``;
+  ``(s', a')``; a tanh layer is ``2·sigmoid(2z) − 1`` with the doubling done by the matmul (``alpha=beta=2``);
 * the backward pass writes every gradient into one flat buffer (:class:`~torchrl_irl.trainers.backprop.FlatGrads`):
-  the critic's weight gradients from the critic rows only (the actor loss reads detached Q-parameters), the
-  action gradient of the actor rows through the critics, then the reparameterised TanhNormal and the actor MLP;
+  the critic's weight gradients from the critic rows only (the actor loss reads detached Q-parameters), then the
+  action gradient of the actor rows, each row back-propagated through the one critic its ``min`` chose (the rows
+  grouped by critic, one matmul per layer and critic: the other critics' share is exactly zero, so this is half
+  the work of running them all), then the reparameterised TanhNormal and the actor MLP; the first layers' weight
+  gradients (17-23 input columns) as ``(h_inᵀ dz)ᵀ``, the faster orientation at those shapes;
 * the step is the optimiser's fused Adam kernel (:class:`~torchrl_irl.trainers.backprop.FusedAdamStep`) and the
-  soft update one ``torch._foreach_lerp_``.
+  soft update one ``torch._foreach_lerp_``;
+* :meth:`WrittenOutSAC.replay_tensors` reads a plain uniform replay's sampled rows straight from its storage tensors
+  (the sampler's own index draw), so the expert recipe's step builds no TensorDict batch
+  (:meth:`~torchrl_irl.trainers.expert.SACStep.sample_step`).
+
+Measured and left out (``benchmarks/results/sac_speed.md`` has the step against Stable-Baselines3): one fused
+first-layer matmul for both critics (the same time as the batched one), ``torch.compile`` of the tanh (about 90 s to
+compile here and slower than the sigmoid form), ``torch.tanh`` (about 3.5× the sigmoid form's time at 256 units).
 
 The random draws are SACLoss's, in its order (the next-state actions first, then the current-state ones), so with
 the same generator state both paths sample the same actions; ``tests/trainers/test_backprop_sac.py`` checks whole
@@ -78,6 +90,20 @@ def _act(h: torch.Tensor, kind: str) -> torch.Tensor:
     if kind == "relu":
         return h.relu_()
     return torch.sigmoid_(h.mul_(2.0)).mul_(2.0).sub_(1.0)
+
+
+def _weight_grad(dz: torch.Tensor, h_in: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+    """``dzᵀ h_in`` into ``out`` (``[..., out, in]``; batched over critics for 3-d inputs). A narrow input (the
+    first layers: observation and action, 17-23 columns) as ``(h_inᵀ dz)ᵀ``, twice as fast at these shapes."""
+    mm = torch.bmm if dz.dim() == 3 else torch.mm
+    if h_in.shape[-1] >= 64:
+        return mm(dz.transpose(-1, -2), h_in, out=out)
+    return out.copy_(mm(h_in.transpose(-1, -2), dz).transpose(-1, -2))
+
+
+def _tanh_from_doubled_(h2: torch.Tensor) -> torch.Tensor:
+    """``tanh z`` in place from ``h2 = 2z`` (:func:`_act`'s ``2·sigmoid(2z) − 1`` without its doubling pass)."""
+    return torch.sigmoid_(h2).mul_(2.0).sub_(1.0)
 
 
 def _act_backward_(grad: torch.Tensor, out: torch.Tensor, kind: str) -> torch.Tensor:
@@ -329,10 +355,42 @@ class WrittenOutSAC:
             inputs.append(h)
             w = params[2 * i]
             out = self._buf(name, i, (k, x.shape[0], w.shape[1]), x) if i < last else None
-            h = torch.baddbmm(params[2 * i + 1].unsqueeze(1), h, w.transpose(1, 2), out=out)
-            if i < last:
-                h = _act(h, self.q_act)
+            if i < last and self.q_act == "tanh":  # 2z straight from the matmul (exact: a power of two)
+                h = torch.baddbmm(params[2 * i + 1].unsqueeze(1), h, w.transpose(1, 2), beta=2.0, alpha=2.0, out=out)
+                h = _tanh_from_doubled_(h)
+            else:
+                h = torch.baddbmm(params[2 * i + 1].unsqueeze(1), h, w.transpose(1, 2), out=out)
+                if i < last:
+                    h = _act(h, self.q_act)
         return h, inputs
+
+    def _q_action_grad(
+        self, q_inputs: list[torch.Tensor], argmin: torch.Tensor, w: torch.Tensor, b: int, action_dim: int
+    ) -> torch.Tensor:
+        """``∂/∂ã Σ_r −w_r min_k Q_k(s_r, ã_r)`` ([B, action_dim]): row ``r`` back-propagated through critic
+        ``argmin_r`` only, the rows grouped by critic (one matmul per layer and critic on its own rows: half the
+        work of both critics on all rows, whose other half is zeros)."""
+        qp, act = self.q_params, self.q_act
+        order = torch.argsort(argmin, stable=True)
+        counts = torch.bincount(argmin, minlength=qp[0].shape[0]).tolist()
+        rows_all = order + b  # the actor rows' places in the critics' [K, 2B, ...] activations
+        neg_w = w.neg()[order].unsqueeze(-1)
+        d_sorted_t = w.new_empty((action_dim, b))
+        start = 0
+        for j, n in enumerate(counts):
+            if n == 0:
+                continue
+            rows = rows_all[start : start + n]
+            dz = neg_w[start : start + n]  # [n, 1]: ∂/∂Q_j of the rows whose min is critic j
+            for i in range(len(qp) // 2 - 1, 0, -1):
+                weight = qp[2 * i][j]  # [out, in]
+                h = q_inputs[i][j].index_select(0, rows)
+                dh = dz * weight if weight.shape[0] == 1 else dz @ weight
+                dz = _act_backward_(dh, h, act)
+            # (W_aᵀ dzᵀ)ᵀ: a matmul with 6 output columns is three times slower than its transpose
+            torch.mm(qp[0][j][:, -action_dim:].t(), dz.t(), out=d_sorted_t[:, start : start + n])
+            start += n
+        return w.new_empty((b, action_dim)).index_copy_(0, order, d_sorted_t.t())
 
     def compute(
         self, data: dict[str, torch.Tensor], actor_weight: torch.Tensor | None = None
@@ -355,14 +413,15 @@ class WrittenOutSAC:
         last = len(p) // 2 - 1
         for i in range(last + 1):
             actor_inputs.append(h)
-            out = self._buf("actor", i, (h.shape[0], p[2 * i].shape[0]), h) if i < last else None
-            h = torch.addmm(p[2 * i + 1], h, p[2 * i].t(), out=out)
             if i < last:
-                h = _act(h, self.actor_act)
+                out = self._buf("actor", i, (h.shape[0], p[2 * i].shape[0]), h)
+                h = _act(torch.addmm(p[2 * i + 1], h, p[2 * i].t(), out=out), self.actor_act)
+            else:  # the head (2·action units) as (W hᵀ)ᵀ: a matmul with 12 output columns is twice as slow
+                h = torch.addmm(p[2 * i + 1].unsqueeze(1), p[2 * i], h.t()).t()
         loc, raw = h.chunk(2, -1)
         sig = torch.sigmoid(raw + self.scale_bias)
         scale = F.softplus(raw + self.scale_bias) + self.scale_min  # ≥ scale_lb: the extractor's clamp is a no-op
-        eps = torch.empty_like(loc)
+        eps = loc.new_empty(loc.shape)  # row-major, as SACLoss fills it (loc is a transposed view)
         eps[b:].normal_()  # SACLoss draws the next-state actions (the target) first
         eps[:b].normal_()
         x = loc + eps * scale
@@ -395,18 +454,14 @@ class WrittenOutSAC:
         w = actor_weight if actor_weight is not None else obs.new_full((b,), 1.0 / b)
         loss_actor = ((alpha * lp_cur - min_q) * w).sum()
         loss_alpha = (-self.log_alpha * (lp_cur + self.target_entropy) * w).sum()
-        # -- critic backward: weight gradients from the critic rows, action gradient of the actor rows -----------
-        k = q.shape[0]
-        d_q = torch.empty_like(q)
-        torch.mul(diff, 2.0 / b, out=d_q[:, :b])
-        d_q[:, b:] = (argmin.unsqueeze(0) == torch.arange(k, device=q.device).unsqueeze(1)) * -w
-        dz = d_q.unsqueeze(-1)  # [K, 2B, 1]
+        # -- critic backward: the weight gradients from the critic rows ----------------------------------------
         gq, qp = self.grad_q, self.q_params
         n_layers = len(qp) // 2
+        dz = torch.mul(diff, 2.0 / b).unsqueeze(-1)  # [K, B, 1]
         for i in range(n_layers - 1, -1, -1):
-            h_in = q_inputs[i]
-            torch.bmm(dz[:, :b].transpose(1, 2), h_in[:, :b], out=gq[2 * i])
-            torch.sum(dz[:, :b], 1, out=gq[2 * i + 1])
+            h_in = q_inputs[i][:, :b]
+            _weight_grad(dz, h_in, gq[2 * i])
+            torch.sum(dz, 1, out=gq[2 * i + 1])
             if i > 0:  # the output layer (one unit) as a broadcast product: bmm with an inner size of 1 is slow
                 dh = self._buf("q_grad", i, h_in.shape, h_in)
                 if qp[2 * i].shape[1] == 1:
@@ -414,8 +469,8 @@ class WrittenOutSAC:
                 else:
                     torch.bmm(dz, qp[2 * i], out=dh)
                 dz = _act_backward_(dh, h_in, self.q_act)
-        # ∂/∂ã of the actor rows: Σ_k dz_k W1_k[:, obs:] (the chosen critic's only: the others' rows are zero)
-        d_action = torch.bmm(dz[:, b:], qp[0][:, :, -action_new.shape[-1] :]).sum(0)
+        # -- ... and ∂/∂ã of the actor rows, each through the critic its min chose (the others' gradient is zero) --
+        d_action = self._q_action_grad(q_inputs, argmin, w, b, action_new.shape[-1])
         if real_pi is not None:
             d_action = d_action * real_pi
         # -- actor backward -------------------------------------------------------------------------------------
@@ -429,7 +484,7 @@ class WrittenOutSAC:
         dz = d_out
         for i in range(last, -1, -1):
             h_in = actor_inputs[i][:b]
-            torch.mm(dz.t(), h_in, out=ga[2 * i])
+            _weight_grad(dz, h_in, ga[2 * i])
             torch.sum(dz, 0, out=ga[2 * i + 1])
             if i > 0:
                 dh = torch.mm(dz, p[2 * i], out=self._buf("actor_grad", i, h_in.shape, h_in))
@@ -460,10 +515,55 @@ class WrittenOutSAC:
 
     def step(self, batch: TensorDictBase, max_grad_norm: float | None = None) -> dict[str, torch.Tensor]:
         """One full update on a replay batch (``SACLoss(reduction="mean")``'s); returns the detached diagnostics."""
+        return self.step_tensors(self.batch_tensors(batch), max_grad_norm)
+
+    def step_tensors(
+        self, data: dict[str, torch.Tensor], max_grad_norm: float | None = None
+    ) -> dict[str, torch.Tensor]:
+        """:meth:`step` on :meth:`batch_tensors`' (or :meth:`replay_tensors`') tensors."""
         with torch.no_grad():
-            _, diag = self.compute(self.batch_tensors(batch))
+            _, diag = self.compute(data)
             self.apply(max_grad_norm)
         return diag
+
+    def replay_tensors(self, replay: object) -> dict[str, torch.Tensor] | None:
+        """``batch_tensors(replay.sample())`` read straight from the storage's tensors, or ``None`` where the replay
+        is not the plain kind this covers (then sample it as usual).
+
+        For a ``ReplayBuffer`` with a ``RandomSampler`` over a filled ``TensorStorage`` (``LazyTensorStorage``) and
+        no transform: the same index draw as the sampler's (``storage._rand_given_ndim``, the same generator calls,
+        so the same rows), then one index per tensor the step reads instead of the TensorDict batch of every key
+        (tested equal).
+        """
+        from torchrl.data import ReplayBuffer, TensorStorage
+        from torchrl.data.replay_buffers.samplers import RandomSampler
+
+        storage = getattr(replay, "_storage", None)
+        plain = (
+            type(replay) is ReplayBuffer
+            and type(replay._sampler) is RandomSampler
+            and isinstance(storage, TensorStorage)
+            and getattr(storage, "initialized", False)
+            and storage.ndim == 1
+            and isinstance(replay._batch_size, int)
+            and not (replay._transform is not None and len(replay._transform))
+            and getattr(replay, "_sample_unit", None) is None
+            and not getattr(replay._writer, "tracks_generations", False)
+            and not getattr(replay, "_prefetch", None)
+            and len(storage) > 0
+        )
+        if not plain:
+            return None
+        td = storage._storage
+        keys = {"obs": self.actor_in, "action": self.action_key}
+        keys |= {"next_obs": ("next", self.actor_in), "reward": ("next", self.reward_key)}
+        keys["terminated"] = ("next", self.terminated_key)
+        if self.q_obs_key != self.actor_in:
+            keys |= {"q_obs": self.q_obs_key, "next_q_obs": ("next", self.q_obs_key)}
+        if self.loss.use_prioritized_weights and self.priority_weight_key in td.keys():
+            return None  # batch_tensors refuses it, with its message
+        index = storage._rand_given_ndim(replay._batch_size)
+        return {name: td.get(key)[index] for name, key in keys.items()}
 
     def refresh(self) -> None:
         """After ``optimizer.load_state_dict`` (also noticed by :meth:`apply`): re-read the group and state."""

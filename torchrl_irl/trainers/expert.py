@@ -28,7 +28,7 @@ from typing import Any
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import InteractionType
+from tensordict.nn import InteractionType, TensorDictModule
 from torchrl.collectors import Collector
 from torchrl.data import ReplayBuffer
 from torchrl.envs import EnvBase
@@ -36,6 +36,7 @@ from torchrl.objectives import ClipPPOLoss, SACLoss, SoftUpdate
 from torchrl.objectives.value import ValueEstimatorBase
 from tqdm import tqdm
 
+from torchrl_irl.modules import TensorActor
 from torchrl_irl.trainers.backprop_sac import WrittenOutSAC
 from torchrl_irl.trainers.base import Trainer, TrainerHooks, TrainResult
 
@@ -107,13 +108,22 @@ def make_rollout_collector(
     total_frames: int,
     init_random_frames: int | None = None,
     device: torch.device | str = "cpu",
+    actions_only: bool = False,
 ) -> Collector:
     """TorchRL's ``Collector`` sampling ``policy`` (random exploration) in ``env`` for ``total_frames`` frames.
 
     Off the CPU the policy acts and the batches are stored on ``device``; the env steps on the CPU.
+
+    ``actions_only`` (for learners that read only the actions from the batches, as SAC's replay does): on the CPU, a
+    :func:`~torchrl_irl.networks.make_actor` actor is sampled on plain tensors
+    (:meth:`~torchrl_irl.modules.TensorActor.sample`: bitwise the actor's own random actions for the same generator
+    state) and writes only ``action``, not ``loc``/``scale``/``action_log_prob``: a sixth of the per-step cost of
+    the ``ProbabilisticActor`` call. Other policies and devices are used as given.
     """
     device = torch.device(device)
     placement = {} if device.type == "cpu" else {"policy_device": device, "env_device": "cpu", "storing_device": device}
+    if actions_only and device.type == "cpu":
+        policy = _actions_only(policy)
     return Collector(
         env,
         policy,
@@ -124,6 +134,28 @@ def make_rollout_collector(
         auto_register_policy_transforms=False,
         **placement,
     )
+
+
+class _SampledAction(torch.nn.Module):
+    """``observation -> action`` of a :class:`~torchrl_irl.modules.TensorActor` (random exploration)."""
+
+    def __init__(self, actor: TensorActor) -> None:
+        super().__init__()
+        self._actor = actor  # not a module: the parameters stay the actor's own (no copy to keep in sync)
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        return self._actor.sample(observation)[0]
+
+
+def _actions_only(policy: Callable) -> Callable:
+    """``policy`` as a ``TensorDictModule`` writing only ``action`` (sampled on plain tensors), or unchanged (with a
+    log line) where :class:`~torchrl_irl.modules.TensorActor` does not cover it."""
+    try:
+        actor = TensorActor(policy)
+    except TypeError as err:
+        logger.info("actions_only: the collector calls the policy itself (%s).", err)
+        return policy
+    return TensorDictModule(_SampledAction(actor), in_keys=[actor.in_key], out_keys=["action"])
 
 
 class SACStep:
@@ -161,6 +193,17 @@ class SACStep:
             else:
                 logger.info("sac_fast_path: the written-out SAC step is off (%s); stepping SACLoss.", reason)
         return self._fast
+
+    def sample_step(self, replay: ReplayBuffer) -> dict[str, torch.Tensor]:
+        """One step on a batch sampled from ``replay``: ``self(replay.sample())``, where the written-out step reads the
+        sampled rows straight from the storage's tensors
+        (:meth:`~torchrl_irl.trainers.backprop_sac.WrittenOutSAC.replay_tensors`: the same rows, no TensorDict)."""
+        fast = self._written_out()
+        data = fast.replay_tensors(replay) if fast is not None else None
+        if data is None:
+            return self(replay.sample())
+        out = fast.step_tensors(data)
+        return {k: out[k] for k in SAC_METRICS}
 
     def __call__(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
         """One step on ``batch``; returns the loss's ``loss_actor``, ``loss_qvalue``, ``alpha``, ``entropy``."""
@@ -271,7 +314,8 @@ class SACTrainer(_FramesTrainer):
         make_collector: ``make_collector(total_frames=..., init_random_frames=...)`` builds the collector for the
             frames still to go (e.g. :func:`make_rollout_collector` with the env and actor bound).
         replay_buffer: stores every collected frame; samples the SAC minibatches.
-        sac_step: ``sac_step(batch) -> {loss_actor, loss_qvalue, alpha, entropy}`` (a :class:`SACStep`).
+        sac_step: ``sac_step(batch) -> {loss_actor, loss_qvalue, alpha, entropy}`` (a :class:`SACStep`, whose
+            ``sample_step(replay)`` is used where it has one).
 
     Keyword Args:
         total_frames: env frames of the whole run.
@@ -309,8 +353,9 @@ class SACTrainer(_FramesTrainer):
         if self.progress["frames"] < self.init_random_frames:
             return {}
         out: dict[str, torch.Tensor] = {}
+        sample_step = getattr(self.sac_step, "sample_step", None)  # SACStep: samples the replay itself
         for _ in range(int(batch.numel() * self.utd_ratio)):
-            out = self.sac_step(self.replay_buffer.sample())
+            out = sample_step(self.replay_buffer) if sample_step else self.sac_step(self.replay_buffer.sample())
             self.progress["updates"] += 1
         return {k: v.item() for k, v in out.items()}
 
