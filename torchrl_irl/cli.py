@@ -23,7 +23,7 @@ import sys
 from collections.abc import Sequence
 
 from torchrl_irl.config import ConfigError, schema_of
-from torchrl_irl.config.env_defaults import apply_env_defaults
+from torchrl_irl.config.env_defaults import apply_env_defaults, check_env_override
 from torchrl_irl.physics import DM_CONTROL_PREFIX
 
 __all__ = ["EXIT_USAGE", "check_env_id", "fail", "preflight"]
@@ -106,7 +106,9 @@ def preflight(config: type, argv: Sequence[str] | None = None, *, prog: str | No
         sys.stdout.write(schema.help(INVOKED_AS or prog or "python train.py", doc))
         raise SystemExit(0)
     try:
-        overrides = schema.parse([a for a in argv if a != "--debug"])
+        argv = [a for a in argv if a != "--debug"]
+        check_env_override(schema, argv)  # an env the recipe is not written for: by id, no env made
+        overrides = schema.parse(argv)
         default_env = schema.paths["env.id"].default if "env.id" in schema.paths else None
         if "env.id" in overrides and _is_registered(default_env):
             check_env_id(overrides["env.id"])

@@ -11,7 +11,8 @@ data:  # Expert demonstrations: the shipped expert's, or your own (TED memmap).
   subsample_every: 1  # keep every k-th transition of each episode (the GAIL paper: 20)
   demo_root: null  # directory of experts (null: $TORCHRL_IRL_ASSETS, else the shipped ones)
   demo_path: null  # your own demo directory (docs: your own demonstrations); overrides the root
-collector:  # The lean gymnasium collector; uniform random actions for the first init_random_frames frames.
+collector:  # The collector (lean for gymnasium ids, TorchRL's for dm-control); uniform random actions at first.
+  kind: auto  # [collector] auto: lean for gymnasium ids, torchrl otherwise | lean: GymVectorCollector | torchrl
   num_envs: 1  # envs stepped side by side (a batch is summed over them)
   frames_per_batch: 50  # frames collected between update rounds (summed over num_envs)
   total_frames: 6000  # env steps of the whole run

@@ -6,7 +6,8 @@
 
 Reads top to bottom: config → demos (validated; their env reward dropped; one frozen observation normaliser) → the
 demos as replay rows (absorbing entries after terminations) → the balanced replay (every batch half demos labelled
-1, half agent rows labelled 0) → SAC (continuous) or soft Q-learning (discrete) on it → lean collector →
+1, half agent rows labelled 0) → SAC (continuous) or soft Q-learning (discrete) on it → the collector (lean for
+gymnasium ids, TorchRL's for dm-control) →
 :class:`~torchrl_irl.trainers.sqil.SQILTrainer` (collect → replay → update) → final deterministic evaluation on
 the env reward → summary.json. SQIL learns no reward model: nothing is exported to ``<run dir>/reward``.
 """
@@ -21,8 +22,13 @@ from torchrl_irl.config import DataConfig, EnvConfig, EvalConfig, RunConfig, gro
 
 @dataclass
 class CollectionConfig:
-    """The lean gymnasium collector; uniform random actions for the first init_random_frames frames."""
+    """The collector (lean for gymnasium ids, TorchRL's for dm-control); uniform random actions at first."""
 
+    kind: Literal["auto", "lean", "torchrl"] = option(
+        "auto",
+        "auto: lean for gymnasium ids, torchrl otherwise | lean: GymVectorCollector | torchrl",
+        alias="collector",
+    )
     num_envs: int = option(1, "envs stepped side by side (a batch is summed over them)")
     frames_per_batch: int = option(50, "frames collected between update rounds (summed over num_envs)")
     total_frames: int = option(6000, "env steps of the whole run")
@@ -68,16 +74,16 @@ import logging
 
 import torch
 
-from torchrl_irl.collectors import GymVectorCollector
 from torchrl_irl.config import load
 from torchrl_irl.data import load_demo_source, select_episodes, subsample
 from torchrl_irl.devices import resolve_device, to_device
-from torchrl_irl.envs import ObsNormStats, make_env, parse_env_id
+from torchrl_irl.envs import ObsNormStats, make_env
 from torchrl_irl.eval import BatchedEvaluator, score_from_metadata
 from torchrl_irl.networks import is_discrete
 from torchrl_irl.trainers import RunContext, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.adversarial_recipe import prepare_demos
 from torchrl_irl.trainers.base import TrainerHooks
+from torchrl_irl.trainers.builders import build_offpolicy_collector, resolve_collector
 from torchrl_irl.trainers.dac import check_same_obs_norm
 from torchrl_irl.trainers.dac_data import dac_transitions, uniform_random_actor
 from torchrl_irl.trainers.offpolicy import make_sac_learner, make_soft_q_learner
@@ -97,8 +103,6 @@ def main(argv: list[str] | None = None) -> dict:
     run = RunContext(cfg, "sqil")
 
     # -- demonstrations: first N episodes, validated, env reward dropped; as replay rows with absorbing entries --
-    if parse_env_id(env_id)[0] != "gym":
-        raise ValueError(f"sqil: env={env_id!r} is not a gymnasium id; this recipe collects with the lean collector.")
     all_demos, meta = load_demo_source(env_id, demo_path=cfg.data.demo_path, root=cfg.data.demo_root)
     demos = select_episodes(all_demos, cfg.data.num_demos)
     demos = subsample(demos, cfg.data.subsample_every, generator=torch.Generator().manual_seed(seed))
@@ -125,8 +129,8 @@ def main(argv: list[str] | None = None) -> dict:
         warmup = uniform_random_actor(action_spec)
 
     # -- collector, evaluation, the trainer and its checkpoints (agent replay included: a bitwise resume) -------
-    collector = GymVectorCollector(
-        env_id, actor, num_envs=c.num_envs, frames_per_batch=c.frames_per_batch, total_frames=c.total_frames,
+    collector = build_offpolicy_collector(
+        c.kind, env_id, actor, num_envs=c.num_envs, frames_per_batch=c.frames_per_batch, total_frames=c.total_frames,
         obs_norm=obs_norm, seed=seed, device=device,
     )  # fmt: skip
     evaluator = BatchedEvaluator(env_id, obs_norm=obs_norm)
@@ -171,6 +175,7 @@ def main(argv: list[str] | None = None) -> dict:
         "env": env_id,
         "seed": seed,
         "learner": "soft_q" if discrete else "sac",
+        "collector": resolve_collector(c.kind, env_id),
         "num_demos": cfg.data.num_demos,
         "demo_transitions": int(demos.shape[0]),
         "env_steps": result.steps,

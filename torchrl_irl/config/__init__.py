@@ -9,7 +9,7 @@ from functools import cache
 from typing import Any
 
 from torchrl_irl.config.core import RENAMED, ConfigError, KeySpec, Schema, group, option, to_dict
-from torchrl_irl.config.env_defaults import apply_env_defaults, derived_keys
+from torchrl_irl.config.env_defaults import apply_env_defaults, check_env_override, derived_keys
 from torchrl_irl.config.groups import (
     CollectorConfig,
     DataConfig,
@@ -57,7 +57,9 @@ def load(config_cls: type, argv: list[str] | tuple[str, ...] = ()) -> Any:
     (:func:`~torchrl_irl.config.env_defaults.apply_env_defaults`), and what the recipe cannot do on the env is
     refused (:class:`ConfigError`)."""
     schema = schema_of(config_cls)
-    overrides = schema.parse([a for a in argv if a != "--debug"])
+    argv = [a for a in argv if a != "--debug"]
+    check_env_override(schema, argv)  # an env the recipe is not written for: named before the keys are parsed
+    overrides = schema.parse(argv)
     cfg = schema.from_flat(overrides)
     apply_env_defaults(schema, cfg, set(overrides))
     return cfg

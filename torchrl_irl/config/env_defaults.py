@@ -33,7 +33,7 @@ from __future__ import annotations
 import logging
 import math
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -48,10 +48,16 @@ __all__ = [
     "RECIPE_RULES",
     "REFERENCE",
     "RULES",
+    "ENVS_ONLY",
+    "LIMITS",
     "EnvProfile",
+    "EnvsOnly",
+    "Limit",
     "Rule",
     "apply_env_defaults",
     "budget_factor",
+    "check_env_id_support",
+    "check_env_override",
     "check_env_support",
     "derived_keys",
     "profile_env",
@@ -262,10 +268,100 @@ RECIPE_RULES: dict[str, dict[str, str]] = {
         "checkpoint_interval": "budget",
         "collector": "collector",
     },
+    "sqil": {"collector": "collector"},
+    # gcl_ilqr's allow_variable_horizon completes a terminated trajectory with absorbing steps of learned cost
+    "gcl_ilqr": {"allow_variable_horizon": "absorbing"},
 }
 
-#: What a recipe cannot do, checked in the pre-check: recipe -> requirements.
-CONTINUOUS_ONLY = {"dac": "recipes/gail, recipes/airl or recipes/iq_learn (discrete actions)"}
+# -- what a recipe cannot do on an env -------------------------------------------------------------------------
+#: Envs with a differentiable model and a task cost for ``recipes/gps`` (= ``torchrl_irl.control.tasks.TASKS``,
+#: which imports torch; ``tests/recipes/test_families.py`` keeps the two equal).
+GPS_ENVS = ("Pendulum-v1", "InvertedPendulum-v5", "Reacher-v5")
+#: Envs with a dynamics source for ``recipes/gcl_ilqr``'s iLQR sampler (= ``torchrl_irl.trainers.gcl_ilqr.ILQR_ENVS``).
+ILQR_ENVS = ("Pendulum-v1", "InvertedPendulum-v5")
+#: ``recipes/maxent``'s tabular worlds (= the choices of ``GridWorldConfig.id``).
+TABULAR_WORLDS = ("objectworld", "gridworld", "binaryworld")
+#: The library's command-conditioned task (= ``torchrl_irl.conditional.env.POINT_MASS_ENV_ID``).
+POINT_MASS = "PointMassNav-v0"
+
+
+@dataclass(frozen=True)
+class EnvsOnly:
+    """A recipe that runs on the listed env ids only: refused by id, before any env is made."""
+
+    env_ids: tuple[str, ...]
+    why: str  # completes "<recipe> ..."
+    fix: str
+
+
+@dataclass(frozen=True)
+class Limit:
+    """Something a recipe cannot do on an env: ``found(profile, config values by name)`` says what of the env it is
+    (``None``: not on this env); ``short`` is the support table's cell, ``why`` completes "<recipe> ...", ``fix``
+    names the alternative."""
+
+    short: str
+    why: str
+    fix: str
+    found: Callable[[EnvProfile, Mapping[str, Any]], str | None]
+
+
+def _discrete_actions(profile: EnvProfile, values: Mapping[str, Any]) -> str | None:
+    return f"{profile.num_actions} discrete actions" if profile.discrete else None
+
+
+def _unpriced_terminations(profile: EnvProfile, values: Mapping[str, Any]) -> str | None:
+    if profile.terminates and values.get("allow_variable_horizon") is False:
+        return f"can terminate, {profile.termination_evidence}"
+    return None
+
+
+_DISCRETE = Limit(
+    "discrete actions",
+    "needs continuous actions (SAC)",
+    "use recipes/gail, recipes/airl, recipes/sqil or recipes/iq_learn (discrete actions)",
+    _discrete_actions,
+)
+_TERMINATIONS = Limit(
+    "terminations",
+    "has no absorbing state: on an env that terminates, the sign of its learned reward biases episode length "
+    "(survival or dying)",
+    "use recipes/gail or recipes/airl (absorbing state by default), or pass allow_variable_horizon=true for the "
+    "biased variant",
+    _unpriced_terminations,
+)
+
+#: Recipe -> the env ids it is written for (refused by id, no env made).
+ENVS_ONLY: dict[str, EnvsOnly] = {
+    "gps": EnvsOnly(
+        GPS_ENVS,
+        "optimises trajectories through a differentiable model and the task's cost, written for "
+        + ", ".join(GPS_ENVS)
+        + " only",
+        "use recipes/expert (SAC or PPO on the env's reward) for a policy on this env",
+    ),
+    "gcl_ilqr": EnvsOnly(
+        ILQR_ENVS,
+        "plans with iLQR through a dynamics source, written for " + " and ".join(ILQR_ENVS) + " only",
+        "use recipes/gcl (the policy-gradient sampler) on this env",
+    ),
+    "maxent": EnvsOnly(
+        TABULAR_WORLDS,
+        "is tabular: exact dynamics of a grid world (" + ", ".join(TABULAR_WORLDS) + ")",
+        "use recipes/gail, recipes/airl or recipes/iq_learn for a gymnasium or dm-control env",
+    ),
+    "conditional": EnvsOnly(
+        (POINT_MASS,),
+        f"imitates a command-conditioned expert on its own task {POINT_MASS} (a command per episode)",
+        "use recipes/bc or recipes/dagger for plain imitation on this env",
+    ),
+}
+#: Recipe -> what it cannot do on an env's profile (checked once the env is profiled, before torch loads).
+LIMITS: dict[str, tuple[Limit, ...]] = {
+    "dac": (_DISCRETE,),
+    "density": (_TERMINATIONS,),
+    "preference": (_TERMINATIONS,),
+}
 
 
 def recipe_name(config_cls: type) -> str | None:
@@ -294,21 +390,51 @@ def _shown(value: Any) -> str:
     return "null" if value is None else str(value).lower() if isinstance(value, bool) else str(value)
 
 
+def check_env_id_support(config_cls: type, env_id: str) -> None:
+    """Refuse an env id a recipe is not written for (:data:`ENVS_ONLY`), with the alternative named; no env is made.
+
+    Raises:
+        ConfigError: ``env_id`` is not one of the recipe's envs.
+    """
+    name = recipe_name(config_cls) or ""
+    only = ENVS_ONLY.get(name)
+    if only is not None and env_id not in only.env_ids:
+        raise ConfigError(f"env={env_id}: {name} {only.why}. Fix: {only.fix}.")
+
+
+def check_env_override(schema: Any, argv: Sequence[str]) -> None:
+    """:func:`check_env_id_support` on a command line's raw ``env=`` value, before the overrides are parsed (a
+    recipe whose env key takes fixed choices, ``recipes/maxent``'s worlds, is then refused with the alternative
+    named rather than with its list of choices).
+
+    Raises:
+        ConfigError: the env is not one of the recipe's.
+    """
+    spec = schema.paths.get("env.id")
+    if spec is None:
+        return
+    for arg in argv:
+        key, sep, raw = arg.partition("=")
+        if sep and key.strip() in (spec.name, spec.path) and raw.strip():
+            check_env_id_support(schema.config_cls, raw.strip())
+
+
 def check_env_support(config_cls: type, values: Mapping[str, Any], profile: EnvProfile | None) -> None:
     """Refuse, with the alternative named, what the recipe cannot do on this env (run before training).
 
     Raises:
-        ConfigError: discrete actions for a continuous-only recipe; ``collector=lean`` on a non-gymnasium env; a
-            terminating env without the absorbing state and without ``allow_variable_horizon=true``.
+        ConfigError: what :data:`LIMITS` lists for
+            the recipe (discrete actions for DAC, terminations for a recipe without an absorbing state);
+            ``collector=lean`` on a non-gymnasium env; a terminating env without the absorbing state and without
+            ``allow_variable_horizon=true``.
     """
     if profile is None:
         return
     name = recipe_name(config_cls) or ""
-    if name in CONTINUOUS_ONLY and profile.discrete:
-        raise ConfigError(
-            f"env={profile.env_id}: {name} needs continuous actions (SAC), this env has {profile.num_actions} "
-            f"discrete actions. Fix: use {CONTINUOUS_ONLY[name]}."
-        )
+    for limit in LIMITS.get(name, ()):
+        found = limit.found(profile, values)
+        if found is not None:
+            raise ConfigError(f"env={profile.env_id}: {name} {limit.why} (this env: {found}). Fix: {limit.fix}.")
     if values.get("collector") == "lean" and profile.family == "dm_control":
         raise ConfigError(
             f"collector=lean: the lean collector steps gymnasium envs only, got env={profile.env_id}. "
@@ -333,11 +459,16 @@ def apply_env_defaults(schema: Any, cfg: Any, explicit: set[str]) -> list[str]:
     """
     rules = derived_keys(schema.config_cls)
     values = _values(schema, cfg)
-    if not rules or "env.id" not in schema.paths:
+    if "env.id" not in schema.paths:
         return []
-    profile = profile_env(str(values[schema.paths["env.id"].name]))
+    env_id = str(values[schema.paths["env.id"].name])
+    check_env_id_support(schema.config_cls, env_id)  # by id: before any env is made
+    checked = LIMITS.get(recipe_name(schema.config_cls) or "") or {"collector", "absorbing_state"} & set(values)
+    if not rules and not checked:
+        return []
+    profile = profile_env(env_id)
     declared = schema.by_name(schema.config_cls())
-    base = profile_env(str(declared[schema.paths["env.id"].name]))
+    base = profile_env(str(declared[schema.paths["env.id"].name])) if rules else None
     lines = []
     if profile is not None and base is not None:
         logger.info("env profile: %s", profile.describe())

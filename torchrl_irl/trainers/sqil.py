@@ -249,8 +249,9 @@ class SQILTrainer(Trainer):
     """Collect → agent replay → (one balanced, labelled batch → SAC or soft-Q step) × k.
 
     Args:
-        collector: a :class:`~torchrl_irl.collectors.GymVectorCollector` (its ``actor`` is switched between
-            ``warmup_actor`` and ``actor`` by the trainer); its ``total_frames`` is the budget.
+        collector: a :class:`~torchrl_irl.collectors.GymVectorCollector` or, on any env (dm-control included), a
+            :class:`~torchrl_irl.distributed.SwitchingCollector` (its ``actor`` is switched between ``warmup_actor``
+            and ``actor`` by the trainer); its ``total_frames`` is the budget.
 
     Keyword Args:
         replay: :func:`make_sqil_replay` (the collected rows go to its online side).
