@@ -154,10 +154,14 @@ def main() -> int:
                 cells[f"{c['recipe']}|{c['env']}"] = c
                 shown = f"{c['recipe']:16s} {c['env']:24s} {c['outcome']} ({c['wall_s']} s) {c['line'][:120]}"
                 print(shown, flush=True)  # noqa: T201
-    header = f"Rendered by `python benchmarks/env_families.py` at {stamp()}; load: {os.getloadavg()[0]:.1f}."
+                _write(cells)  # after each cell: a stopped run keeps what it measured
+    return 0
+
+
+def _write(cells: dict[str, dict]) -> None:
+    header = f"Rendered by `python benchmarks/env_families.py` at {stamp()}; load average {os.getloadavg()[0]:.1f}."
     write_result(RAW.name, json.dumps({"header": header, "cells": dict(sorted(cells.items()))}, indent=1) + "\n")
     write_result("env_families.md", render(cells, header))
-    return 0
 
 
 if __name__ == "__main__":
