@@ -126,3 +126,10 @@ def test_precheck_refuses_before_torch_loads():
     assert out.stdout.split() == ["2", "False"], out.stdout + out.stderr
     assert "dac needs continuous actions" in out.stderr
     assert time.perf_counter() - t0 < 20
+
+
+def test_gcl_ilqr_completes_terminations_with_absorbing_steps_by_default():
+    cls = _config("gcl_ilqr")
+    assert load(cls, ["env=InvertedPendulum-v5"]).sampler.allow_variable_horizon is True
+    assert load(cls, []).sampler.allow_variable_horizon is False  # Pendulum-v1 never terminates
+    assert load(cls, ["env=InvertedPendulum-v5", "allow_variable_horizon=false"]).sampler.allow_variable_horizon is False

@@ -82,3 +82,17 @@ def test_dac_on_dm_control_through_the_collector_choice(recipe, tmp_path, caplog
     assert summary["final_eval_return"] >= 0  # dm-control rewards are in [0, 1] per step
     resumed = recipe("dac").main([*args, "total_frames=400", "resume=true", f"log_dir={tmp_path}"])
     assert resumed["env_steps"] == 400 and resumed["env_steps_this_session"] == 100
+
+
+def test_sqil_on_dm_control_through_the_collector_choice(recipe, tmp_path, caplog):
+    """SQIL on a dm-control task: collector=auto is TorchRL's Collector, switched from the warm-up actor to SAC's."""
+    import logging
+
+    from tests.recipes.sqil.test_sqil_recipe import TINY as SQIL_TINY
+
+    with caplog.at_level(logging.INFO):
+        summary = recipe("sqil").main([f"env={ENV}", *SQIL_TINY, "total_frames=200", f"log_dir={tmp_path}"])
+    assert "collector=auto: dm_control: auto collects with TorchRL's Collector" in caplog.text
+    assert summary["env"] == ENV and summary["collector"] == "torchrl" and summary["env_steps"] == 200
+    assert summary["learner"] == "sac" and summary["updates"] == 50  # (200 - 100) * 0.5
+    assert summary["final_eval_return"] >= 0  # dm-control rewards are in [0, 1] per step

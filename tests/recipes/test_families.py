@@ -103,3 +103,13 @@ def test_env_tables_match_the_library():
     maxent = schema_of(recipe_config_class(ROOT / "recipes" / "maxent" / "train.py"))
     assert TABULAR_WORLDS == maxent.paths["env.id"].choices
     assert set(ENVS_ONLY) == {"gps", "gcl_ilqr", "maxent", "conditional"}
+
+
+def test_the_docs_table_is_the_precheck_of_today():
+    """benchmarks/results/env_families_raw.json (docs/howto/own-env.md's table): its refusals are REFUSED's, and
+    every other measured cell ran."""
+    raw = json.loads((ROOT / "benchmarks" / "results" / "env_families_raw.json").read_text())["cells"]
+    refused = {(c["recipe"], c["env"]) for c in raw.values() if c["outcome"] == "refused in the pre-check"}
+    assert refused == {pair for pair in REFUSED if pair[1] in FAMILIES}, "rerun: python benchmarks/env_families.py"
+    other = {k: c["outcome"] for k, c in raw.items() if (c["recipe"], c["env"]) not in REFUSED}
+    assert set(other.values()) <= {"runs"}, other
