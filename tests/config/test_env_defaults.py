@@ -132,4 +132,5 @@ def test_gcl_ilqr_completes_terminations_with_absorbing_steps_by_default():
     cls = _config("gcl_ilqr")
     assert load(cls, ["env=InvertedPendulum-v5"]).sampler.allow_variable_horizon is True
     assert load(cls, []).sampler.allow_variable_horizon is False  # Pendulum-v1 never terminates
-    assert load(cls, ["env=InvertedPendulum-v5", "allow_variable_horizon=false"]).sampler.allow_variable_horizon is False
+    kept = load(cls, ["env=InvertedPendulum-v5", "allow_variable_horizon=false"])
+    assert kept.sampler.allow_variable_horizon is False
