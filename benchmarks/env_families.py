@@ -17,6 +17,7 @@ import argparse
 import importlib.util
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -34,16 +35,18 @@ FAMILIES = {
 }
 RAW = RESULTS / "env_families_raw.json"
 TIMEOUT_S = 900
+REFUSED = "refused in the pre-check"
 
-# The recipe file run as __main__; on exit it says whether torch had been imported (a pre-check refusal has not).
+# The recipe file run as __main__; on exit it says whether torch had been imported (a pre-check refusal has not)
+# and the CPU seconds the process had used (the machine's load left out).
 _WRAPPER = """
-import runpy, sys
+import runpy, sys, time
 script = sys.argv[1]
 sys.argv = [script, *sys.argv[2:]]
 try:
     runpy.run_path(script, run_name="__main__")
 except SystemExit as e:
-    sys.stderr.write(f"\\n@@torch_loaded={'torch' in sys.modules}\\n")
+    sys.stderr.write(f"\\n@@torch_loaded={'torch' in sys.modules} @@cpu_s={time.process_time():.2f}\\n")
     raise
 """
 
@@ -90,11 +93,13 @@ def run_cell(recipe: str, env: str, smoke: dict[str, list[str]], runs: Path) -> 
     if proc.returncode == 0 and done:
         outcome = "runs"
     elif proc.returncode == 2 and errors:
-        outcome = "refused late" if "@@torch_loaded=True" in err else "refused in the pre-check"
+        outcome = "refused late" if "@@torch_loaded=True" in err else REFUSED
     else:
         outcome = "fails"
     line = errors[-1][len("error: ") :] if errors else (lines[-1] if lines else "")
+    cpu = re.search(r"@@cpu_s=([\d.]+)", err)
     return {"recipe": recipe, "env": env, "outcome": outcome, "returncode": proc.returncode, "wall_s": round(wall, 1),
+            "cpu_s": float(cpu.group(1)) if cpu else None,
             "line": line if outcome != "runs" else "", "command": " ".join(["python", f"recipes/{recipe}/train.py",
             *cmd[4:]])}  # fmt: skip
 
@@ -102,8 +107,8 @@ def run_cell(recipe: str, env: str, smoke: dict[str, list[str]], runs: Path) -> 
 def _cell(c: dict) -> str:
     if c["outcome"] == "runs":
         return f"runs ({c['wall_s']:.0f} s)"
-    if c["outcome"] == "refused in the pre-check":
-        return f"refused in the pre-check ({c['wall_s']:.1f} s)"
+    if c["outcome"] == REFUSED:
+        return f"refused in the pre-check ({c['cpu_s']:.1f} CPU s)" if c.get("cpu_s") is not None else REFUSED
     return f"**{c['outcome']}**"
 
 
@@ -123,8 +128,8 @@ def render(cells: dict[str, dict], header: str) -> str:
     text = [
         "Each cell: the recipe's tiny command (`.ci/core_smoke.py`) with only `env=` changed, started as "
         "`python recipes/<recipe>/train.py`; *runs*: exit 0 with a summary.json (wall time of the whole tiny run); "
-        "*refused in the pre-check*: one line and exit 2 before torch is imported (wall time of the whole command, "
-        "Python's start included).",
+        "*refused in the pre-check*: one line and exit 2 before torch is imported (the CPU seconds of the whole "
+        "command, Python's start included).",
         "",
         *rows,
         "",
@@ -142,12 +147,15 @@ def main() -> int:
     parser.add_argument("--recipes", nargs="+", default=sorted(p.parent.name for p in ROOT.glob("recipes/*/train.py")))
     parser.add_argument("--envs", nargs="+", default=list(FAMILIES), choices=list(FAMILIES))
     parser.add_argument("--jobs", type=int, default=1, help="cells run side by side")
+    parser.add_argument("--refused-only", action="store_true", help="re-measure the cells refused in the pre-check")
     args = parser.parse_args()
     smoke = _smoke()
     cells = json.loads(RAW.read_text())["cells"] if RAW.exists() else {}
     # reward_transfer's source is an AIRL run on the same env: those cells run first
     first = [("airl", e) for e in args.envs] if "reward_transfer" in args.recipes else []
     rest = [(r, e) for r in args.recipes for e in args.envs if (r, e) not in first]
+    if args.refused_only:
+        first, rest = [], [(r, e) for r, e in rest if cells.get(f"{r}|{e}", {}).get("outcome") == REFUSED]
     with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(args.jobs) as pool:
         for todo in (first, rest):
             for c in pool.map(lambda pair: run_cell(*pair, smoke, Path(tmp)), todo):
