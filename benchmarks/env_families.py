@@ -63,11 +63,14 @@ def _slug(env: str) -> str:
 
 
 def tiny_args(recipe: str, env: str, smoke: dict[str, list[str]], runs: Path) -> list[str]:
-    """The recipe's CI smoke command with ``env=`` changed; GCL's batches hold whole 1000-step episodes there."""
+    """The recipe's CI smoke command with ``env=`` changed; GCL's batches hold whole 1000-step episodes there, DAgger
+    steps one env."""
     args = [a for a in smoke[recipe] if not a.startswith("env=")]
     args = [
         a.replace("{tmp}/airl/airl_Pendulum-v1_seed0", str(runs / "airl" / f"airl_{_slug(env)}_seed0")) for a in args
     ]
+    if recipe == "dagger":  # its smoke steps 4 point-mass envs side by side; a gymnasium or dm-control env takes 1
+        args = [a for a in args if not a.startswith("num_envs=")]
     if recipe == "gcl" and env in ("InvertedPendulum-v5", "dm_control/cheetah-run"):
         keep = ("frames_per_batch", "total_frames", "eval_interval", "checkpoint_", "heldout", "random_episodes")
         args = [a for a in args if not a.startswith(keep)]

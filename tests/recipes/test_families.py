@@ -113,3 +113,10 @@ def test_the_docs_table_is_the_precheck_of_today():
     assert refused == {pair for pair in REFUSED if pair[1] in FAMILIES}, "rerun: python benchmarks/env_families.py"
     other = {k: c["outcome"] for k, c in raw.items() if (c["recipe"], c["env"]) not in REFUSED}
     assert set(other.values()) <= {"runs"}, other
+
+
+def test_dagger_vectorised_collection_off_its_task_is_refused_in_the_precheck():
+    cls = recipe_config_class(ROOT / "recipes" / "dagger" / "train.py")
+    with pytest.raises(ConfigError, match=r"env=CartPole-v1: dagger steps several envs .*num_envs=4.*Fix: num_envs=1"):
+        load(cls, ["env=CartPole-v1", "num_envs=4"])
+    assert load(cls, ["env=PointMassNav-v0", "num_envs=4"]).collector.num_envs == 4

@@ -316,6 +316,13 @@ def _unpriced_terminations(profile: EnvProfile, values: Mapping[str, Any]) -> st
     return None
 
 
+def _vectorised_off_point_mass(profile: EnvProfile, values: Mapping[str, Any]) -> str | None:
+    num_envs = values.get("num_envs")
+    if isinstance(num_envs, int) and num_envs > 1 and profile.env_id != POINT_MASS:
+        return f"num_envs={num_envs}"
+    return None
+
+
 _DISCRETE = Limit(
     "discrete actions",
     "needs continuous actions (SAC)",
@@ -329,6 +336,13 @@ _TERMINATIONS = Limit(
     "use recipes/gail or recipes/airl (absorbing state by default), or pass allow_variable_horizon=true for the "
     "biased variant",
     _unpriced_terminations,
+)
+
+_VECTORISED = Limit(
+    "num_envs > 1",
+    f"steps several envs side by side (num_envs > 1) on {POINT_MASS} only",
+    "num_envs=1 (collector=multisync num_workers=N collects in parallel processes)",
+    _vectorised_off_point_mass,
 )
 
 #: Recipe -> the env ids it is written for (refused by id, no env made).
@@ -359,6 +373,7 @@ ENVS_ONLY: dict[str, EnvsOnly] = {
 #: Recipe -> what it cannot do on an env's profile (checked once the env is profiled, before torch loads).
 LIMITS: dict[str, tuple[Limit, ...]] = {
     "dac": (_DISCRETE,),
+    "dagger": (_VECTORISED,),
     "density": (_TERMINATIONS,),
     "preference": (_TERMINATIONS,),
 }
