@@ -64,13 +64,15 @@ def _slug(env: str) -> str:
 
 def tiny_args(recipe: str, env: str, smoke: dict[str, list[str]], runs: Path) -> list[str]:
     """The recipe's CI smoke command with ``env=`` changed; GCL's batches hold whole 1000-step episodes there, DAgger
-    steps one env."""
+    steps one env, GCL-iLQR plans 100 steps on InvertedPendulum (its own example)."""
     args = [a for a in smoke[recipe] if not a.startswith("env=")]
     args = [
         a.replace("{tmp}/airl/airl_Pendulum-v1_seed0", str(runs / "airl" / f"airl_{_slug(env)}_seed0")) for a in args
     ]
     if recipe == "dagger":  # its smoke steps 4 point-mass envs side by side; a gymnasium or dm-control env takes 1
         args = [a for a in args if not a.startswith("num_envs=")]
+    if recipe == "gcl_ilqr" and env == "InvertedPendulum-v5":  # its own example's horizon (iLQR over 1000 steps: slow)
+        args.append("horizon=100")
     if recipe == "gcl" and env in ("InvertedPendulum-v5", "dm_control/cheetah-run"):
         keep = ("frames_per_batch", "total_frames", "eval_interval", "checkpoint_", "heldout", "random_episodes")
         args = [a for a in args if not a.startswith(keep)]
@@ -84,11 +86,13 @@ def run_cell(recipe: str, env: str, smoke: dict[str, list[str]], runs: Path) -> 
     cmd += tiny_args(recipe, env, smoke, runs)
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    timed_out = False
     try:
         out, err = proc.communicate(timeout=TIMEOUT_S)
     except subprocess.TimeoutExpired:
         proc.kill()
         out, err = proc.communicate()
+        timed_out = True
     wall = time.perf_counter() - t0
     lines = [x for x in (out + err).splitlines() if x.strip() and not x.startswith("@@")]
     errors = [x for x in lines if x.startswith("error: ")]
@@ -97,6 +101,8 @@ def run_cell(recipe: str, env: str, smoke: dict[str, list[str]], runs: Path) -> 
         outcome = "runs"
     elif proc.returncode == 2 and errors:
         outcome = "refused late" if "@@torch_loaded=True" in err else REFUSED
+    elif timed_out and not errors:
+        outcome = f"no error in {TIMEOUT_S} s (stopped there)"
     else:
         outcome = "fails"
     line = errors[-1][len("error: ") :] if errors else (lines[-1] if lines else "")
@@ -129,7 +135,8 @@ def render(cells: dict[str, dict], header: str) -> str:
                 notes.append(f"- `{r}` on `{e}`: {c['line']}")
         rows.append(f"| `{r}` | " + " | ".join(row) + " |")
     text = [
-        "Each cell: the recipe's tiny command (`.ci/core_smoke.py`) with only `env=` changed, started as "
+        "Each cell: the recipe's tiny command (`.ci/core_smoke.py`) with only `env=` changed (DAgger on one env, "
+        "GCL's batches of whole 1000-step episodes, GCL-iLQR's `horizon=100` on InvertedPendulum), started as "
         "`python recipes/<recipe>/train.py`; *runs*: exit 0 with a summary.json (wall time of the whole tiny run); "
         "*refused in the pre-check*: one line and exit 2 before torch is imported (the CPU seconds of the whole "
         "command, Python's start included).",
