@@ -19,7 +19,8 @@ collector that can step the env. This module decides those from an :class:`EnvPr
 :func:`apply_env_defaults` (called by :func:`torchrl_irl.config.load`) sets the derived values and logs one line
 per key saying what it chose and why; :func:`check_env_support` refuses what a recipe cannot do on the env (with
 the alternative named) and runs in the recipes' fast pre-check (:func:`torchrl_irl.cli.preflight`) as well as in
-``load``. ``--help`` shows each derived key's rule.
+``load``: the env ids a recipe is written for (:data:`ENVS_ONLY`, checked by id before any env is made) and what it
+cannot do on an env's profile (:data:`LIMITS`). ``--help`` shows each derived key's rule.
 
 Example:
     >>> from torchrl_irl.config.env_defaults import profile_env, budget_factor
