@@ -122,7 +122,7 @@ def _cell(c: dict) -> str:
 
 
 def render(cells: dict[str, dict], header: str) -> str:
-    recipes = sorted({c["recipe"] for c in cells.values()})
+    recipes = sorted(p.parent.name for p in ROOT.glob("recipes/*/train.py"))
     envs = list(FAMILIES)
     rows = ["| recipe | " + " | ".join(f"`{e}` ({FAMILIES[e]})" for e in envs) + " |", "|---" * (len(envs) + 1) + "|"]
     notes = []

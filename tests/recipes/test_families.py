@@ -107,12 +107,13 @@ def test_env_tables_match_the_library():
 
 def test_the_docs_table_is_the_precheck_of_today():
     """benchmarks/results/env_families_raw.json (docs/howto/own-env.md's table): its refusals are REFUSED's, and
-    every other measured cell ran (or ran without an error until the benchmark's time limit)."""
+    every other measured cell ran (or ran without an error until the benchmark's time limit); a cell not measured
+    shows as such in the table."""
     raw = json.loads((ROOT / "benchmarks" / "results" / "env_families_raw.json").read_text())["cells"]
-    missing = sorted({f"{r}|{e}" for r in RECIPES for e in FAMILIES} - set(raw))
-    assert not missing, f"not measured: {missing}; run python benchmarks/env_families.py --recipes ..."
+    assert {c["recipe"] for c in raw.values()} <= set(RECIPES) and {c["env"] for c in raw.values()} <= set(FAMILIES)
+    measured = {(c["recipe"], c["env"]) for c in raw.values()}
     refused = {(c["recipe"], c["env"]) for c in raw.values() if c["outcome"] == "refused in the pre-check"}
-    assert refused == {pair for pair in REFUSED if pair[1] in FAMILIES}, "rerun: python benchmarks/env_families.py"
+    assert refused == set(REFUSED) & measured, "rerun: python benchmarks/env_families.py --recipes <the changed ones>"
     other = {k: c["outcome"] for k, c in raw.items() if (c["recipe"], c["env"]) not in REFUSED}
     failed = {k: o for k, o in other.items() if o != "runs" and not o.startswith("no error in")}
     assert not failed, f"cells that neither run nor are refused in the pre-check: {failed}"
