@@ -131,7 +131,7 @@ def render(cells: dict[str, dict], header: str) -> str:
         for e in envs:
             c = cells.get(f"{r}|{e}")
             row.append("not measured" if c is None else _cell(c))
-            if c is not None and c["outcome"] != "runs":
+            if c is not None and c["outcome"] != "runs" and not c["outcome"].startswith("no error"):
                 notes.append(f"- `{r}` on `{e}`: {c['line']}")
         rows.append(f"| `{r}` | " + " | ".join(row) + " |")
     text = [
@@ -142,6 +142,9 @@ def render(cells: dict[str, dict], header: str) -> str:
         "command, Python's start included).",
         "",
         *rows,
+        "",
+        f"*no error in {TIMEOUT_S} s*: the tiny run was still going, past the pre-check and its setup, when the "
+        "benchmark stopped it (the machine's load average is in the last line).",
         "",
         "What each refusal says (the one line a user sees):",
         "",
@@ -157,10 +160,14 @@ def main() -> int:
     parser.add_argument("--recipes", nargs="+", default=sorted(p.parent.name for p in ROOT.glob("recipes/*/train.py")))
     parser.add_argument("--envs", nargs="+", default=list(FAMILIES), choices=list(FAMILIES))
     parser.add_argument("--jobs", type=int, default=1, help="cells run side by side")
+    parser.add_argument("--render-only", action="store_true", help="re-render the table from the raw file")
     parser.add_argument("--refused-only", action="store_true", help="re-measure the cells refused in the pre-check")
     args = parser.parse_args()
     smoke = _smoke()
     cells = json.loads(RAW.read_text())["cells"] if RAW.exists() else {}
+    if args.render_only:
+        write_result("env_families.md", render(cells, json.loads(RAW.read_text())["header"]))
+        return 0
     # reward_transfer's source is an AIRL run on the same env: those cells run first
     first = [("airl", e) for e in args.envs] if "reward_transfer" in args.recipes else []
     rest = [(r, e) for r in args.recipes for e in args.envs if (r, e) not in first]
