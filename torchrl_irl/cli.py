@@ -10,9 +10,10 @@ Each ``recipes/<algo>/train.py`` starts with::
 with the recipe's typed ``Config`` (:mod:`torchrl_irl.config`) defined above it; this imports only OmegaConf and YAML (and gymnasium's registry for an ``env=`` override), so ``--help`` and a
 bad override (``total_frames=abc``, ``resume=maybe``, an env id gymnasium does not know) get their answer in
 about a second rather than after torch and TorchRL load. The env is profiled there too (gymnasium or dm-control
-alone, :mod:`torchrl_irl.config.env_defaults`): what the recipe cannot do on it (discrete actions for DAC, the lean
-collector on dm-control, a terminating env without the absorbing state nor ``allow_variable_horizon=true``) is
-refused before the heavy imports, with the alternative named. Errors print one line and exit 2; ``--debug`` shows
+alone, :mod:`torchrl_irl.config.env_defaults`): what the recipe cannot do on it (an env it is not written for, by
+id: GPS, GCL-iLQR, MaxEnt, conditional; discrete actions for DAC; the lean collector on dm-control; a terminating
+env without the absorbing state nor ``allow_variable_horizon=true``) is refused before the heavy imports, with the
+alternative named. Errors print one line and exit 2; ``--debug`` shows
 the traceback instead. :func:`torchrl_irl.trainers.exits.run_cli` does the same for errors found later.
 """
 
@@ -23,7 +24,7 @@ import sys
 from collections.abc import Sequence
 
 from torchrl_irl.config import ConfigError, schema_of
-from torchrl_irl.config.env_defaults import apply_env_defaults
+from torchrl_irl.config.env_defaults import apply_env_defaults, check_env_override
 from torchrl_irl.physics import DM_CONTROL_PREFIX
 
 __all__ = ["EXIT_USAGE", "check_env_id", "fail", "preflight"]
@@ -106,7 +107,9 @@ def preflight(config: type, argv: Sequence[str] | None = None, *, prog: str | No
         sys.stdout.write(schema.help(INVOKED_AS or prog or "python train.py", doc))
         raise SystemExit(0)
     try:
-        overrides = schema.parse([a for a in argv if a != "--debug"])
+        argv = [a for a in argv if a != "--debug"]
+        check_env_override(schema, argv)  # an env the recipe is not written for: by id, no env made
+        overrides = schema.parse(argv)
         default_env = schema.paths["env.id"].default if "env.id" in schema.paths else None
         if "env.id" in overrides and _is_registered(default_env):
             check_env_id(overrides["env.id"])
