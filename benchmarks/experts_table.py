@@ -36,6 +36,8 @@ FLOORS = {
     "Hopper-v5": 3000,
     "dm_control/cheetah-run": 400,
     "InvertedPendulum-v5": 950,
+    "Walker2d-v5": 4000,
+    "Ant-v5": 3000,
 }
 
 
