@@ -1,12 +1,20 @@
-"""The density-based reward beside GAIL: both recipes' default commands (Pendulum-v1, TRPO, 10 demos), seed by seed.
+"""The density-based reward beside GAIL, seed by seed: Pendulum-v1 (both recipes' default commands) or HalfCheetah-v5
+(1M env steps, the adversarial benchmark's HalfCheetah overrides, 25 demos).
 
-    python benchmarks/density.py --seeds 0 1 2
+    python benchmarks/density.py --seeds 0 1 2                                  # Pendulum-v1 -> density.md
+    python benchmarks/density.py --env HalfCheetah-v5 --seeds 0 1 2 --root DIR  # -> DIR/density_halfcheetah.md
 
 Per seed both recipes run in this invocation, interleaved (GAIL first on even seeds), each in a fresh process with
-``uptime`` before it, only ``seed=`` (and a temporary ``log_dir``) changed: the same demos, policy optimiser,
-budget and evaluation (10 deterministic episodes on the env reward, expert-normalised). The density run's chosen
-bandwidth and its held-out log-likelihoods are kept. Writes ``benchmarks/results/density_raw.json`` and
-``density.md``.
+``uptime`` before it, only ``seed=`` changed between seeds: the same demos, policy optimiser, budget and evaluation
+(deterministic episodes on the env reward, expert-normalised). The overrides of each env are in :data:`ENVS`, in
+the open: on HalfCheetah-v5 they are the adversarial benchmark's (``benchmarks/adversarial.py``, ``PER_ENV``) and
+its budget, so the GAIL row is the same command as there and the density row differs from it only in the reward.
+The density run's chosen bandwidth and its held-out log-likelihoods are kept.
+
+Each algo × seed is one cell under the results root (``--root``, else ``$TORCHRL_IRL_BENCH_ROOT``, else
+``benchmarks/results``; ``benchmarks/_common.py``: ``Cells``): a rerun of the same command skips the finished cells
+and resumes a stopped one from its newest checkpoint. Writes ``<root>/<name>_raw.json`` and ``<root>/<name>.md``
+(``density`` for Pendulum-v1, ``density_halfcheetah`` for HalfCheetah-v5).
 """
 
 from __future__ import annotations
@@ -16,49 +24,95 @@ import json
 import resource
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
-from _common import RESULTS, ROOT, commit, machine, mean_std, stamp, write_result
+from _common import (
+    ROOT,
+    Cells,
+    add_root_argument,
+    cell_id,
+    commit,
+    machine,
+    mean_std,
+    results_root,
+    stamp,
+    write_result,
+)
 
 FIELDS = ("final_eval_return", "normalized_score", "env_steps", "wall_time_s", "command", "eval_curve")
+
+#: env -> the results stem, the overrides both recipes get, the ones only GAIL gets, and the table's description.
+ENVS: dict[str, dict] = {
+    "Pendulum-v1": {
+        "name": "density",
+        "common": [],
+        "gail": [],
+        "intro": "Both recipes' default commands: 10 shipped demos, TRPO policy steps, 122880 env steps, the same policy "
+        "and evaluation (10 deterministic episodes on the env reward; 0 random, 1 the shipped expert); only `seed=` "
+        "changed.",
+    },
+    "HalfCheetah-v5": {
+        "name": "density_halfcheetah",
+        # benchmarks/adversarial.py's HalfCheetah-v5 cells: PER_ENV overrides, 25 demos, 1M env steps, eval every 100k
+        "common": ["env=HalfCheetah-v5", "num_demos=25", "policy_optimizer=trpo", "gamma=0.99", "gae_lambda=0.95",
+                   "lr=3e-4", "max_kl=0.01", "total_frames=1000000", "eval_interval=100000"],  # fmt: skip
+        "gail": ["discriminator_batch_size=1024"],
+        "intro": "Both recipes with the overrides of the adversarial benchmark's HalfCheetah-v5 cells (benchmarks/"
+        "adversarial.py: `num_demos=25 policy_optimizer=trpo gamma=0.99 gae_lambda=0.95 lr=3e-4 max_kl=0.01 "
+        "total_frames=1000000 eval_interval=100000`, GAIL also `discriminator_batch_size=1024`): 25 shipped demos "
+        "(25 000 transitions), TRPO policy steps, 1001472 env steps (whole batches of 2048), the same policy and "
+        "evaluation (10 deterministic episodes on the env reward; 0 random, 1 the shipped expert); only `seed=` "
+        "changed.",
+    },
+}
 
 
 def uptime() -> str:
     return subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
 
 
-def run(algo: str, seed: int, extra: list[str]) -> dict:
-    with tempfile.TemporaryDirectory() as logs:
-        cmd = [sys.executable, str(ROOT / "recipes" / algo / "train.py"), f"seed={seed}", "progress=false",
-               f"log_dir={logs}", *extra]  # fmt: skip
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        proc = subprocess.run(cmd, capture_output=True, text=True, check=False, cwd=ROOT)
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        if proc.returncode != 0:
-            raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-3000:]}")
-        summary = json.loads((Path(logs) / f"{algo}_Pendulum-v1_seed{seed}" / "summary.json").read_text())
+def run(algo: str, seed: int, extra: list[str], cells: Cells, cell: str) -> dict:
+    cmd = [sys.executable, str(ROOT / "recipes" / algo / "train.py"), f"seed={seed}", "progress=false", *extra,
+           *cells.recipe_args(cell)]  # fmt: skip
+    before_load = uptime()
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False, cwd=ROOT)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-3000:]}")
+    summary = json.loads((cells.run_dir(cell) / "summary.json").read_text())
     out = {k: summary[k] for k in FIELDS}
-    out.update(algo=algo, seed=seed, cpu_s=(after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
+    # CPU seconds of this attempt's process (a resumed cell: of its last attempt only; cell.attempts says how many)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    out.update(algo=algo, seed=seed, cpu_s=cpu, uptime_before=before_load, uptime_after=uptime())
     if "bandwidth_selection" in summary:
         out["bandwidth_selection"] = summary["bandwidth_selection"]
     return out
 
 
+def _load(text: str) -> str:
+    return text.split("load average:")[-1].strip()
+
+
 def render(raw: dict) -> str:
+    env = raw.get("env", "Pendulum-v1")
+    title = "default commands" if env == "Pendulum-v1" else f"{raw['runs'][0]['env_steps']} env steps per run"
+    runs_of = {algo: [r for r in raw["runs"] if r["algo"] == algo] for algo in ("density", "gail")}
+    held = runs_of["density"][0]["bandwidth_selection"] if runs_of["density"] else None
     lines = [
-        "### Density-based reward beside GAIL (Pendulum-v1, default commands)",
+        f"### Density-based reward beside GAIL ({env}, {title})",
         "",
-        "Both recipes' default commands: 10 shipped demos, TRPO policy steps, 122880 env steps, the same policy and "
-        "evaluation (10 deterministic episodes on the env reward; 0 random, 1 the shipped expert); only `seed=` "
-        "changed. The density reward is log p_E(s, a), a Gaussian kernel density of the demos' standardised (s, a), "
-        "its bandwidth chosen by the log-likelihood of 2 held-out demo episodes.",
+        ENVS[env]["intro"] + " The density reward is log p_E(s, a), a Gaussian kernel density of the demos' "
+        "standardised (s, a), its bandwidth chosen by the log-likelihood of "
+        + (f"{held['heldout_episodes']} held-out demo episodes." if held and "heldout_episodes" in held else "2 held-out demo episodes."),
         "",
         "| reward | normalised score (mean ± std over seeds) | per seed | CPU s per run | wall s per run | bandwidth chosen |",
         "|---|---|---|---|---|---|",
     ]
     for algo, name in (("density", "density log p_E(s, a)"), ("gail", "GAIL −log(1 − D)")):
-        runs = [r for r in raw["runs"] if r["algo"] == algo]
+        runs = runs_of[algo]
+        if not runs:
+            continue
         scores = [r["normalized_score"] for r in runs]
         bw = ", ".join(f"{r['bandwidth_selection']['bandwidth']:g}" for r in runs) if algo == "density" else "—"
         lines.append(
@@ -75,14 +129,30 @@ def render(raw: dict) -> str:
             )
             for algo in ("density", "gail")
             for curves in [[r["eval_curve"] for r in raw["runs"] if r["algo"] == algo]]
+            if curves
         )
         + ".",
         "",
+    ]
+    if env != "Pendulum-v1" and held is not None:
+        lines += [
+            "Held-out log-likelihood per bandwidth (seed "
+            f"{runs_of['density'][0]['seed']}): "
+            + ", ".join(f"{b:g}: {ll:.1f}" for b, ll in zip(held["candidates"], held["heldout_log_likelihood"]))
+            + ".",
+            "",
+        ]
+    resumed = [r for r in raw["runs"] if r.get("cell", {}).get("attempts", 1) > 1]
+    if resumed:
+        lines += [
+            "Resumed from a checkpoint (CPU s: the last attempt only): "
+            + ", ".join(f"seed {r['seed']} {r['algo']} ({r['cell']['attempts']} attempts)" for r in resumed)
+            + ".",
+            "",
+        ]
+    lines += [
         "Load (`uptime`) before each run: "
-        + "; ".join(
-            f"seed {r['seed']} {r['algo']}: {r['uptime_before'].split('load average:')[-1].strip()}"
-            for r in raw["runs"]
-        )
+        + "; ".join(f"seed {r['seed']} {r['algo']}: {_load(r['uptime_before'])}" for r in raw["runs"])
         + ".",
         f"{raw['stamp']}.",
         f"Command: `{raw['command']}`",
@@ -93,18 +163,27 @@ def render(raw: dict) -> str:
 
 def main() -> None:
     p = argparse.ArgumentParser()
+    p.add_argument("--env", default="Pendulum-v1", choices=sorted(ENVS))
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--render-only", action="store_true", help="re-render density.md from the raw JSON")
+    p.add_argument("--render-only", action="store_true", help="re-render <name>.md from <root>/<name>_raw.json")
+    add_root_argument(p)
     args = p.parse_args()
+    spec, root = ENVS[args.env], results_root(args.root)
+    name = spec["name"]
     if args.render_only:
-        write_result("density.md", render(json.loads((RESULTS / "density_raw.json").read_text())))
+        write_result(f"{name}.md", render(json.loads((root / f"{name}_raw.json").read_text())), root)
         return
+    cells = Cells(name, root)
     runs = []
     for i, seed in enumerate(args.seeds):
         for algo in ("gail", "density") if i % 2 == 0 else ("density", "gail"):
-            before = uptime()
-            res = run(algo, seed, [])
-            res["uptime_before"] = before
+            cell = cell_id(algo, args.env, f"seed{seed}")
+            extra = spec["common"] + (spec["gail"] if algo == "gail" else [])
+
+            def fn(_: Path, algo=algo, seed=seed, extra=extra, cell=cell) -> dict:
+                return run(algo, seed, extra, cells, cell)
+
+            res = cells.run(cell, fn, key={"algo": algo, "env": args.env, "seed": seed})
             print(f"seed {seed} {algo}: score {res['normalized_score']:.3f}, {res['cpu_s']:.0f} CPU s", flush=True)  # noqa: T201
             runs.append(res)
     raw = {
@@ -112,13 +191,15 @@ def main() -> None:
         "machine": machine(),
         "stamp": stamp(),
         "command": "python benchmarks/density.py " + " ".join(sys.argv[1:]),
+        "env": args.env,
+        "overrides": {"common": spec["common"], "gail": spec["gail"]},
+        "cells": cells.report(),
         "runs": runs,
     }
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "density_raw.json").write_text(json.dumps(raw, indent=2) + "\n")
+    write_result(f"{name}_raw.json", json.dumps(raw, indent=2) + "\n", root)
     text = render(raw)
     print(text)  # noqa: T201 - benchmarks report on stdout
-    write_result("density.md", text)
+    write_result(f"{name}.md", text, root)
 
 
 if __name__ == "__main__":

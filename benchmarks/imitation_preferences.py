@@ -1,16 +1,24 @@
-"""HumanCompatibleAI ``imitation`` 1.0.1's preference comparisons on Pendulum-v1: the baseline of preferences.py.
+"""HumanCompatibleAI ``imitation`` 1.0.1's preference comparisons on Pendulum-v1 or HalfCheetah: the baseline of
+preferences.py.
 
-Runs in its OWN virtual environment (imitation pins gymnasium 0.29 and stable-baselines3 2.2)::
+Runs in its OWN virtual environment (imitation pins gymnasium 0.29 and stable-baselines3 2.2; HalfCheetah needs
+MuJoCo there too, the same version as the library's venv, and imageio, which gymnasium 0.29's MuJoCo envs import)::
 
     python3 -m venv /work/venv-imitation
-    /work/venv-imitation/bin/pip install "imitation==1.0.1"
+    /work/venv-imitation/bin/pip install "imitation==1.0.1" "mujoco==4.2.0" imageio
     /work/venv-imitation/bin/python benchmarks/imitation_preferences.py --seed 0 --total-timesteps 61440
+    /work/venv-imitation/bin/python benchmarks/imitation_preferences.py --env HalfCheetah-v4 --gamma 0.99 ...
+
+gymnasium 0.29 has HalfCheetah-v4, not v5 (v5 changed arguments and info names, not the model, reward or
+observation): ``--rollout-check`` prints a seeded rollout, which benchmarks/preferences.py compares step for step
+with HalfCheetah-v5's in the library's venv before it runs anything.
 
 imitation's own parts, with the settings of ``recipes/preference`` where both have one:
 
 * agent: ``stable_baselines3.PPO("MlpPolicy")`` on a ``DummyVecEnv`` of 8 envs, ``n_steps=256`` (2048 frames per
   round), ``batch_size=64``, ``n_epochs=10``, ``learning_rate=3e-4``, ``clip_range=0.2``, ``vf_coef=0.5``,
-  ``ent_coef=0``, ``max_grad_norm=0.5``, ``gamma=0.95``, ``gae_lambda=0.95``, 64×64 tanh networks;
+  ``ent_coef=0``, ``max_grad_norm=0.5``, ``gamma=0.95`` (``--gamma``), ``gae_lambda=0.95``, 64×64 tanh
+  networks;
 * reward: ``BasicRewardNet`` r̂(s, a) 64×64 ReLU inside ``NormalizedRewardNet(RunningNorm)`` (the recipe's running
   ``standard`` normalisation), ``BasicRewardTrainer`` (AdamW 1e-3, batches of 32, 3 epochs, ``CrossEntropyRewardLoss``);
 * queries: ``RandomFragmenter``, ``SyntheticGatherer(temperature=1)``, fragments of 50 steps,
@@ -51,6 +59,26 @@ class StepCounter(gym.Wrapper):
         return self.env.step(action)
 
 
+def rollout_check(env_id: str, steps: int = 1000) -> dict:
+    """One rollout of ``env_id`` from a fixed state with seeded uniform actions: observations, rewards, flags.
+
+    benchmarks/preferences.py runs it here and in the library's venv, on the env each side trains on (gymnasium 0.29
+    has HalfCheetah-v4, the library's gymnasium HalfCheetah-v5), and records whether the two agree step for step.
+    Needs gymnasium and numpy only.
+    """
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    u = env.unwrapped
+    u.set_state(np.linspace(-0.1, 0.1, u.model.nq), np.linspace(0.1, -0.1, u.model.nv))
+    rng = np.random.default_rng(0)
+    rows = []
+    for _ in range(steps):
+        obs, r, term, trunc, _ = env.step(rng.uniform(env.action_space.low, env.action_space.high))
+        rows.append([*np.asarray(obs, dtype=np.float64).tolist(), float(r), float(term), float(trunc)])
+    return {"env": env_id, "gymnasium": gym.__version__, "dt": float(u.dt), "horizon": env.spec.max_episode_steps,
+            "rows": rows}  # fmt: skip
+
+
 def main() -> None:
     import imitation
     import stable_baselines3
@@ -68,7 +96,12 @@ def main() -> None:
     p.add_argument("--total-comparisons", type=int, default=400)
     p.add_argument("--fragment-length", type=int, default=50)
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--gamma", type=float, default=0.95, help="PPO discount (the recipe's gamma)")
+    p.add_argument("--rollout-check", action="store_true", help="print one seeded random-action rollout and exit")
     args = p.parse_args()
+    if args.rollout_check:
+        print(json.dumps(rollout_check(args.env)))  # noqa: T201 - the driver reads this line
+        return
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
@@ -90,7 +123,7 @@ def main() -> None:
         vf_coef=0.5,
         ent_coef=0.0,
         max_grad_norm=0.5,
-        gamma=0.95,
+        gamma=args.gamma,
         gae_lambda=0.95,
         policy_kwargs={"net_arch": {"pi": [64, 64], "vf": [64, 64]}, "activation_fn": torch.nn.Tanh},
         seed=args.seed,
