@@ -54,8 +54,17 @@ ENVS: dict[str, dict] = {
     "HalfCheetah-v5": {
         "name": "density_halfcheetah",
         # benchmarks/adversarial.py's HalfCheetah-v5 cells: PER_ENV overrides, 25 demos, 1M env steps, eval every 100k
-        "common": ["env=HalfCheetah-v5", "num_demos=25", "policy_optimizer=trpo", "gamma=0.99", "gae_lambda=0.95",
-                   "lr=3e-4", "max_kl=0.01", "total_frames=1000000", "eval_interval=100000"],  # fmt: skip
+        "common": [
+            "env=HalfCheetah-v5",
+            "num_demos=25",
+            "policy_optimizer=trpo",
+            "gamma=0.99",
+            "gae_lambda=0.95",
+            "lr=3e-4",
+            "max_kl=0.01",
+            "total_frames=1000000",
+            "eval_interval=100000",
+        ],  # fmt: skip
         "gail": ["discriminator_batch_size=1024"],
         "intro": "Both recipes with the overrides of the adversarial benchmark's HalfCheetah-v5 cells (benchmarks/"
         "adversarial.py: `num_demos=25 policy_optimizer=trpo gamma=0.99 gae_lambda=0.95 lr=3e-4 max_kl=0.01 "
@@ -104,7 +113,11 @@ def render(raw: dict) -> str:
         "",
         ENVS[env]["intro"] + " The density reward is log p_E(s, a), a Gaussian kernel density of the demos' "
         "standardised (s, a), its bandwidth chosen by the log-likelihood of "
-        + (f"{held['heldout_episodes']} held-out demo episodes." if held and "heldout_episodes" in held else "2 held-out demo episodes."),
+        + (
+            f"{held['heldout_episodes']} held-out demo episodes."
+            if held and "heldout_episodes" in held
+            else "2 held-out demo episodes."
+        ),
         "",
         "| reward | normalised score (mean ± std over seeds) | per seed | CPU s per run | wall s per run | bandwidth chosen |",
         "|---|---|---|---|---|---|",
@@ -138,7 +151,9 @@ def render(raw: dict) -> str:
         lines += [
             "Held-out log-likelihood per bandwidth (seed "
             f"{runs_of['density'][0]['seed']}): "
-            + ", ".join(f"{b:g}: {ll:.1f}" for b, ll in zip(held["candidates"], held["heldout_log_likelihood"]))
+            + ", ".join(
+                f"{b:g}: {ll:.1f}" for b, ll in zip(held["candidates"], held["heldout_log_likelihood"], strict=True)
+            )
             + ".",
             "",
         ]

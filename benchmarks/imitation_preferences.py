@@ -80,15 +80,6 @@ def rollout_check(env_id: str, steps: int = 1000) -> dict:
 
 
 def main() -> None:
-    import imitation
-    import stable_baselines3
-    from imitation.algorithms import preference_comparisons as pc
-    from imitation.data.wrappers import RolloutInfoWrapper
-    from imitation.rewards.reward_nets import BasicRewardNet, NormalizedRewardNet
-    from imitation.util.networks import RunningNorm
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
     p = argparse.ArgumentParser()
     p.add_argument("--env", default="Pendulum-v1")
     p.add_argument("--seed", type=int, default=0)
@@ -102,6 +93,15 @@ def main() -> None:
     if args.rollout_check:
         print(json.dumps(rollout_check(args.env)))  # noqa: T201 - the driver reads this line
         return
+    import imitation  # here: --rollout-check runs in the library's venv too
+    import stable_baselines3
+    from imitation.algorithms import preference_comparisons as pc
+    from imitation.data.wrappers import RolloutInfoWrapper
+    from imitation.rewards.reward_nets import BasicRewardNet, NormalizedRewardNet
+    from imitation.util.networks import RunningNorm
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
