@@ -66,9 +66,12 @@ ENVS: dict[str, dict] = {
             "eval_interval=100000",
         ],  # fmt: skip
         "gail": ["discriminator_batch_size=1024"],
+        # speed only: the kernel sums in chunks of 128 query rows instead of 4096 (the same numbers, bit for bit, on
+        # a 2048 x 25 000 x 23 check; ~30% less CPU on this machine's cache)
+        "density": ["chunk_size=128"],
         "intro": "Both recipes with the overrides of the adversarial benchmark's HalfCheetah-v5 cells (benchmarks/"
         "adversarial.py: `num_demos=25 policy_optimizer=trpo gamma=0.99 gae_lambda=0.95 lr=3e-4 max_kl=0.01 "
-        "total_frames=1000000 eval_interval=100000`, GAIL also `discriminator_batch_size=1024`): 25 shipped demos "
+        "total_frames=1000000 eval_interval=100000`, GAIL also `discriminator_batch_size=1024`, density also `chunk_size=128`, a speed knob): 25 shipped demos "
         "(25 000 transitions), TRPO policy steps, 1001472 env steps (whole batches of 2048), the same policy and "
         "evaluation (10 deterministic episodes on the env reward; 0 random, 1 the shipped expert); only `seed=` "
         "changed.",
@@ -180,37 +183,52 @@ def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--env", default="Pendulum-v1", choices=sorted(ENVS))
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--render-only", action="store_true", help="re-render <name>.md from <root>/<name>_raw.json")
+    p.add_argument("--algos", nargs="+", default=["gail", "density"], choices=["gail", "density"],
+                   help="run these recipes only (invocations on other cells may run beside it)")  # fmt: skip
+    p.add_argument(
+        "--render-only",
+        action="store_true",
+        help="re-render <name>.md: from the finished cells under the root (HalfCheetah-v5), or <name>_raw.json",
+    )
     add_root_argument(p)
     args = p.parse_args()
     spec, root = ENVS[args.env], results_root(args.root)
     name = spec["name"]
-    if args.render_only:
+    cells = Cells(name, root)
+    if args.render_only and not cells.rows():
         write_result(f"{name}.md", render(json.loads((root / f"{name}_raw.json").read_text())), root)
         return
-    cells = Cells(name, root)
-    runs = []
-    for i, seed in enumerate(args.seeds):
+    command = "python benchmarks/density.py " + " ".join(sys.argv[1:])
+    for i, seed in enumerate([] if args.render_only else args.seeds):
         for algo in ("gail", "density") if i % 2 == 0 else ("density", "gail"):
+            if algo not in args.algos:
+                continue
             cell = cell_id(algo, args.env, f"seed{seed}")
-            extra = spec["common"] + (spec["gail"] if algo == "gail" else [])
+            extra = spec["common"] + spec.get(algo, [])
 
             def fn(_: Path, algo=algo, seed=seed, extra=extra, cell=cell) -> dict:
-                return run(algo, seed, extra, cells, cell)
+                return {**run(algo, seed, extra, cells, cell), "bench_command": command}
 
             res = cells.run(cell, fn, key={"algo": algo, "env": args.env, "seed": seed})
             print(f"seed {seed} {algo}: score {res['normalized_score']:.3f}, {res['cpu_s']:.0f} CPU s", flush=True)  # noqa: T201
-            runs.append(res)
+    # the table holds every finished cell of this env under the root, whichever invocation ran it
+    runs = sorted(
+        (r for r in cells.rows() if r["cell"]["key"]["env"] == args.env),
+        key=lambda r: (r["seed"], r["cell"]["finished_at"]),
+    )
+    commands = sorted({r.get("bench_command", command) for r in runs})
     raw = {
         "commit": commit(),
         "machine": machine(),
         "stamp": stamp(),
-        "command": "python benchmarks/density.py " + " ".join(sys.argv[1:]),
+        "command": "`; `".join(commands) if commands else command,
         "env": args.env,
-        "overrides": {"common": spec["common"], "gail": spec["gail"]},
+        "overrides": {"common": spec["common"], "gail": spec.get("gail", []), "density": spec.get("density", [])},
         "cells": cells.report(),
         "runs": runs,
     }
+    if not runs:
+        return
     write_result(f"{name}_raw.json", json.dumps(raw, indent=2) + "\n", root)
     text = render(raw)
     print(text)  # noqa: T201 - benchmarks report on stdout
