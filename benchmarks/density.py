@@ -66,15 +66,18 @@ ENVS: dict[str, dict] = {
             "eval_interval=100000",
         ],  # fmt: skip
         "gail": ["discriminator_batch_size=1024"],
-        # speed only: the kernel sums in chunks of 128 query rows instead of 4096 (the same numbers, bit for bit, on
-        # a 2048 x 25 000 x 23 check; ~30% less CPU on this machine's cache)
-        "density": ["chunk_size=128"],
+        # CPU: a batch costs 2048 x N kernel evaluations; every 5th demo transition (N = 5000 of the 25 episodes'
+        # 25 000) makes a 1M-step run ~320 CPU s instead of ~730 on this machine. chunk_size: speed only (128 query
+        # rows per chunk instead of 4096, the same numbers bit for bit on a 2048 x 25 000 x 23 check, ~30% faster).
+        "density": ["subsample_every=5", "chunk_size=128"],
         "intro": "Both recipes with the overrides of the adversarial benchmark's HalfCheetah-v5 cells (benchmarks/"
         "adversarial.py: `num_demos=25 policy_optimizer=trpo gamma=0.99 gae_lambda=0.95 lr=3e-4 max_kl=0.01 "
-        "total_frames=1000000 eval_interval=100000`, GAIL also `discriminator_batch_size=1024`, density also `chunk_size=128`, a speed knob): 25 shipped demos "
-        "(25 000 transitions), TRPO policy steps, 1001472 env steps (whole batches of 2048), the same policy and "
+        "total_frames=1000000 eval_interval=100000`; GAIL also `discriminator_batch_size=1024`, as there): the 25 "
+        "shipped demo episodes, TRPO policy steps, 1001472 env steps (whole batches of 2048), the same policy and "
         "evaluation (10 deterministic episodes on the env reward; 0 random, 1 the shipped expert); only `seed=` "
-        "changed.",
+        "changed. The density run also has `subsample_every=5 chunk_size=128`, for CPU: its kernel sums cost the "
+        "number of demo points per query, and every 5th transition of the 25 episodes keeps 5000 of their 25 000 "
+        "(GAIL's discriminator reads all of them); the chunk size changes no number.",
     },
 }
 
