@@ -105,6 +105,14 @@ def run(algo: str, seed: int, extra: list[str], cells: Cells, cell: str) -> dict
     return out
 
 
+def _cpu(runs: list[dict]) -> str:
+    """Mean ± std CPU s of the runs made in one attempt (a resumed cell's process CPU covers its last attempt)."""
+    whole = [r["cpu_s"] for r in runs if r.get("cell", {}).get("attempts", 1) == 1]
+    if not whole:
+        return "— (resumed)"
+    return mean_std(whole) + (f" ({len(whole)} of {len(runs)} runs)" if len(whole) < len(runs) else "")
+
+
 def _load(text: str) -> str:
     return text.split("load average:")[-1].strip()
 
@@ -136,7 +144,7 @@ def render(raw: dict) -> str:
         bw = ", ".join(f"{r['bandwidth_selection']['bandwidth']:g}" for r in runs) if algo == "density" else "—"
         lines.append(
             f"| {name} | {mean_std(scores)} | {', '.join(f'{s:.2f}' for s in scores)} | "
-            f"{mean_std([r['cpu_s'] for r in runs])} | {mean_std([r['wall_time_s'] for r in runs])} | {bw} |"
+            f"{_cpu(runs)} | {mean_std([r['wall_time_s'] for r in runs])} | {bw} |"
         )
     lines += [
         "",
@@ -166,7 +174,7 @@ def render(raw: dict) -> str:
     resumed = [r for r in raw["runs"] if r.get("cell", {}).get("attempts", 1) > 1]
     if resumed:
         lines += [
-            "Resumed from a checkpoint (CPU s: the last attempt only): "
+            "Resumed from a checkpoint (left out of the CPU s column: its process CPU covers the last attempt only): "
             + ", ".join(f"seed {r['seed']} {r['algo']} ({r['cell']['attempts']} attempts)" for r in resumed)
             + ".",
             "",
