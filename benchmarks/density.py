@@ -67,8 +67,8 @@ ENVS: dict[str, dict] = {
         ],  # fmt: skip
         "gail": ["discriminator_batch_size=1024"],
         # CPU: a batch costs 2048 x N kernel evaluations; every 5th demo transition (N = 5000 of the 25 episodes'
-        # 25 000) makes a 1M-step run ~320 CPU s instead of ~730 on this machine. chunk_size: speed only (128 query
-        # rows per chunk instead of 4096, the same numbers bit for bit on a 2048 x 25 000 x 23 check, ~30% faster).
+        # 25 000) and chunks of 128 query rows make it 0.16 CPU s instead of 1.5 (benchmarks/density_kernel_cost.py;
+        # the chunk size changes no number there), i.e. ~80 instead of ~730 CPU s over the 489 batches of a run.
         "density": ["subsample_every=5", "chunk_size=128"],
         "intro": "Both recipes with the overrides of the adversarial benchmark's HalfCheetah-v5 cells (benchmarks/"
         "adversarial.py: `num_demos=25 policy_optimizer=trpo gamma=0.99 gae_lambda=0.95 lr=3e-4 max_kl=0.01 "
