@@ -125,7 +125,13 @@ def render(raw: dict) -> str:
     lines = [
         f"### Density-based reward beside GAIL ({env}, {title})",
         "",
-        ENVS[env]["intro"] + " The density reward is log p_E(s, a), a Gaussian kernel density of the demos' "
+        ENVS[env]["intro"]
+        + (
+            f" Budget here: `total_frames={raw['total_frames']}` instead ({raw['runs'][0]['env_steps']} env steps)."
+            if raw.get("total_frames")
+            else ""
+        )
+        + " The density reward is log p_E(s, a), a Gaussian kernel density of the demos' "
         "standardised (s, a), its bandwidth chosen by the log-likelihood of "
         + (
             f"{held['heldout_episodes']} held-out demo episodes."
@@ -194,6 +200,12 @@ def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--env", default="Pendulum-v1", choices=sorted(ENVS))
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument(
+        "--total-frames",
+        type=int,
+        default=None,
+        help="a budget other than the env's (HalfCheetah-v5: 1000000): its own cells and <name>_<k>k.md",
+    )
     p.add_argument("--algos", nargs="+", default=["gail", "density"], choices=["gail", "density"],
                    help="run these recipes only (invocations on other cells may run beside it)")  # fmt: skip
     p.add_argument(
@@ -204,8 +216,9 @@ def main() -> None:
     add_root_argument(p)
     args = p.parse_args()
     spec, root = ENVS[args.env], results_root(args.root)
-    name = spec["name"]
-    cells = Cells(name, root)
+    name = spec["name"] + (f"_{args.total_frames // 1000}k" if args.total_frames else "")
+    cells = Cells(spec["name"], root)  # one cell directory per env; a budget's cells carry it in their id and key
+    budget = [f"total_frames={args.total_frames}"] if args.total_frames else []
     if args.render_only and not cells.rows():
         write_result(f"{name}.md", render(json.loads((root / f"{name}_raw.json").read_text())), root)
         return
@@ -214,17 +227,24 @@ def main() -> None:
         for algo in ("gail", "density") if i % 2 == 0 else ("density", "gail"):
             if algo not in args.algos:
                 continue
-            cell = cell_id(algo, args.env, f"seed{seed}")
-            extra = spec["common"] + spec.get(algo, [])
+            frames = [f"{args.total_frames}frames"] if args.total_frames else []
+            cell = cell_id(algo, args.env, *frames, f"seed{seed}")
+            extra = spec["common"] + spec.get(algo, []) + budget  # the last total_frames= wins
 
             def fn(_: Path, algo=algo, seed=seed, extra=extra, cell=cell) -> dict:
                 return {**run(algo, seed, extra, cells, cell), "bench_command": command}
 
-            res = cells.run(cell, fn, key={"algo": algo, "env": args.env, "seed": seed})
+            res = cells.run(
+                cell, fn, key={"algo": algo, "env": args.env, "seed": seed, "total_frames": args.total_frames}
+            )
             print(f"seed {seed} {algo}: score {res['normalized_score']:.3f}, {res['cpu_s']:.0f} CPU s", flush=True)  # noqa: T201
     # the table holds every finished cell of this env under the root, whichever invocation ran it
     runs = sorted(
-        (r for r in cells.rows() if r["cell"]["key"]["env"] == args.env),
+        (
+            r
+            for r in cells.rows()
+            if r["cell"]["key"]["env"] == args.env and r["cell"]["key"].get("total_frames") == args.total_frames
+        ),
         key=lambda r: (r["seed"], r["cell"]["finished_at"]),
     )
     commands = sorted({r.get("bench_command", command) for r in runs})
@@ -234,7 +254,12 @@ def main() -> None:
         "stamp": stamp(),
         "command": "`; `".join(commands) if commands else command,
         "env": args.env,
-        "overrides": {"common": spec["common"], "gail": spec.get("gail", []), "density": spec.get("density", [])},
+        "total_frames": args.total_frames,
+        "overrides": {
+            "common": spec["common"] + budget,
+            "gail": spec.get("gail", []),
+            "density": spec.get("density", []),
+        },
         "cells": cells.report(),
         "runs": runs,
     }
