@@ -229,7 +229,8 @@ def main() -> None:
                 continue
             frames = [f"{args.total_frames}frames"] if args.total_frames else []
             cell = cell_id(algo, args.env, *frames, f"seed{seed}")
-            extra = spec["common"] + spec.get(algo, []) + budget  # the last total_frames= wins
+            common = [o for o in spec["common"] if not (budget and o.startswith("total_frames="))] + budget
+            extra = common + spec.get(algo, [])
 
             def fn(_: Path, algo=algo, seed=seed, extra=extra, cell=cell) -> dict:
                 return {**run(algo, seed, extra, cells, cell), "bench_command": command}
@@ -256,7 +257,7 @@ def main() -> None:
         "env": args.env,
         "total_frames": args.total_frames,
         "overrides": {
-            "common": spec["common"] + budget,
+            "common": [o for o in spec["common"] if not (budget and o.startswith("total_frames="))] + budget,
             "gail": spec.get("gail", []),
             "density": spec.get("density", []),
         },
