@@ -200,6 +200,8 @@ def main() -> None:
     p.add_argument("--env", default="Pendulum-v1", choices=sorted(ENVS))
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds run by both implementations")
     p.add_argument("--ours-seeds", type=int, nargs="*", default=[], help="more seeds of torchrl_irl alone, run last")
+    p.add_argument("--impls", nargs="+", default=["imitation", "torchrl_irl"], choices=["imitation", "torchrl_irl"],
+                   help="run these implementations only (invocations on other cells may run beside it)")  # fmt: skip
     p.add_argument("--total-frames", type=int, default=61440)
     p.add_argument("--total-comparisons", type=int, default=400)
     p.add_argument("--imitation-python", default="/work/venv-imitation/bin/python")
@@ -223,6 +225,8 @@ def main() -> None:
     plan += [(seed, "torchrl_irl") for seed in args.ours_seeds if seed not in args.seeds]
     runs = []
     for seed, impl in plan:
+        if impl not in args.impls:
+            continue
         cell = cell_id(impl, args.env, f"{args.total_frames}frames", f"{args.total_comparisons}queries", f"seed{seed}")
 
         def fn(_: Path, seed=seed, impl=impl, cell=cell) -> dict:
@@ -239,6 +243,8 @@ def main() -> None:
         res = cells.run(cell, fn, key={"impl": impl, "env": args.env, "seed": seed})
         print(f"seed {seed} {impl}: score {res['normalized_score']:.3f}, {res['process_cpu_s']:.0f} CPU s", flush=True)  # noqa: T201
         runs.append(res)
+    if not any(r["impl"] == "imitation" for r in runs):
+        return  # the table needs both sides: the invocation that runs imitation's cells writes it
     raw = {
         "commit": commit(),
         "machine": machine(),
