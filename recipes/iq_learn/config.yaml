@@ -20,6 +20,7 @@ iq:  # The IQ-Learn objective (torchrl_irl.objectives.IQLearnLoss) and its optim
   regularizer: expert  # rows of the chi2 term (all: expert + agent)
   regularizer_alpha: 0.5  # chi2 weight: the term is r_Q^2 / (4 regularizer_alpha)
   use_target_network: true  # V(s') from a soft-updated target Q-network
+  bc_coef: 0.0  # continuous: weight of -log pi(a_E|s) on expert rows in the actor loss (0: none)
   tau: 0.005  # target update rate
   critic_lr: 0.0003  # Adam step size of the Q-network
   actor_lr: 0.0003  # Adam step size of the SAC-style actor (continuous actions)

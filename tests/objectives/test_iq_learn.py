@@ -239,6 +239,42 @@ def test_continuous_critic_and_actor_terms_touch_only_their_network():
     assert any(g is not None and g.abs().sum() > 0 for g in grads[len(critic) :])
 
 
+def test_bc_term_is_the_expert_nll_on_expert_rows_and_reaches_only_the_actor():
+    """``bc_coef`` adds ``-bc_coef · E_expert[log π(a_E|s)]`` (expert actions clamped off the tanh bounds, counted),
+    on the expert rows only, to the actor's side; the critic's terms and the SAC actor loss are unchanged."""
+    td = _input(discrete=False)
+    td["expert", "action"][:2] = torch.tensor([[2.0], [-2.0]])  # on the bounds: clamped, log π finite
+    plain = IQLearnLoss(_critic(), _actor(), gamma=GAMMA, alpha=ALPHA, value_loss="value", use_target_network=False)
+    loss = IQLearnLoss(
+        _critic(), _actor(), gamma=GAMMA, alpha=ALPHA, value_loss="value", use_target_network=False, bc_coef=3.0
+    )
+    torch.manual_seed(5)
+    a = plain(td)
+    torch.manual_seed(5)
+    out = loss(td)
+    assert "loss_bc" not in a.keys()
+    for key in (*CRITIC_KEYS, "loss_actor"):
+        torch.testing.assert_close(out[key], a[key])
+    with loss.actor_network_params.to_module(loss.actor_network):
+        dist = loss.actor_network.get_dist(td["expert"].select("observation").copy())
+    margin = 1e-6 * 4.0
+    expert_action = td["expert", "action"].clamp(-2.0 + margin, 2.0 - margin)
+    expected = -3.0 * dist.log_prob(expert_action).mean()
+    assert torch.isfinite(out["loss_bc"])
+    torch.testing.assert_close(out["loss_bc"], expected)
+    torch.testing.assert_close(out["clamped_fraction"], torch.tensor(2 / N_EXPERT))
+    critic = list(loss.qvalue_network_params.values(True, True))
+    actor = list(loss.actor_network_params.values(True, True))
+    grads = torch.autograd.grad(out["loss_bc"], critic + actor, allow_unused=True)
+    assert all(g is None or g.abs().sum() == 0 for g in grads[: len(critic)]), "the BC term reached the critic"
+    assert any(g is not None and g.abs().sum() > 0 for g in grads[len(critic) :])
+    per_row = IQLearnLoss(
+        _critic(), _actor(), gamma=GAMMA, alpha=ALPHA, value_loss="value", bc_coef=3.0, reduction="none"
+    )(td)["loss_bc"]
+    assert per_row.shape == (N_EXPERT + N_AGENT,) and (per_row[N_EXPERT:] == 0).all()
+    torch.testing.assert_close(per_row.mean(), expected)
+
+
 def test_bad_options_and_missing_keys_raise():
     with pytest.raises(ValueError, match="value_loss"):
         IQLearnLoss(_qnet(), value_loss="values")
@@ -248,6 +284,10 @@ def test_bad_options_and_missing_keys_raise():
         IQLearnLoss(_qnet(), alpha=0.0)
     with pytest.raises(ValueError, match="gamma"):
         IQLearnLoss(_qnet(), gamma=1.0)
+    with pytest.raises(ValueError, match="bc_coef"):
+        IQLearnLoss(_qnet(), bc_coef=1.0)  # discrete soft-Q: no actor to clone into
+    with pytest.raises(ValueError, match="bc_coef"):
+        IQLearnLoss(_critic(), _actor(), bc_coef=-1.0)
     det = TensorDictModule(nn.Linear(OBS, 1), in_keys=["observation"], out_keys=["action"])
     with pytest.raises(TypeError, match="deterministic"):
         IQLearnLoss(_critic(), det)

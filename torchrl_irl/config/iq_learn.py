@@ -31,6 +31,7 @@ class IQConfig:
     regularizer: Literal["expert", "all", "none"] = option("expert", "rows of the chi2 term (all: expert + agent)")
     regularizer_alpha: float = option(0.5, "chi2 weight: the term is r_Q^2 / (4 regularizer_alpha)")
     use_target_network: bool = option(True, "V(s') from a soft-updated target Q-network")
+    bc_coef: float = option(0.0, "continuous: weight of -log pi(a_E|s) on expert rows in the actor loss (0: none)")
     tau: float = option(0.005, "target update rate")
     critic_lr: float = option(3.0e-4, "Adam step size of the Q-network")
     actor_lr: float = option(3.0e-4, "Adam step size of the SAC-style actor (continuous actions)")

@@ -11,7 +11,7 @@ from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
-from torchrl_irl.modules import check_stochastic_actor
+from torchrl_irl.modules import check_stochastic_actor, clamp_to_bounds
 from torchrl_irl.torchrl_compat import reduce_loss
 
 __all__ = ["IQLearnLoss"]
@@ -139,6 +139,8 @@ class IQLearnLoss(LossModule):
         regularizer: Literal["expert", "all", "none"] = "expert",
         regularizer_alpha: float = 0.5,
         use_target_network: bool = True,
+        bc_coef: float = 0.0,
+        action_bound_eps: float = 1e-6,
         reduction: Literal["none", "mean", "sum"] = "mean",
     ) -> None:
         super().__init__()
@@ -156,6 +158,11 @@ class IQLearnLoss(LossModule):
             )
         if reduction not in ("none", "mean", "sum"):
             raise ValueError(f"reduction: expected 'none', 'mean' or 'sum', got {reduction!r}.")
+        if bc_coef < 0.0 or (bc_coef > 0.0 and actor_network is None):
+            raise ValueError(
+                f"bc_coef: expected >= 0, and 0 without an actor (discrete soft-Q has no actor to clone into), got "
+                f"{bc_coef} with actor_network={'set' if actor_network is not None else None}."
+            )
         if actor_network is not None:
             check_stochastic_actor(actor_network, who="IQLearnLoss")
         self.gamma = float(gamma)
@@ -164,6 +171,8 @@ class IQLearnLoss(LossModule):
         self.regularizer = regularizer
         self.regularizer_alpha = float(regularizer_alpha)
         self.use_target_network = bool(use_target_network)
+        self.bc_coef = float(bc_coef)
+        self.action_bound_eps = float(action_bound_eps)
         self.reduction = reduction
         self.discrete = actor_network is None
         self.convert_to_functional(qvalue_network, "qvalue_network", create_target_params=self.use_target_network)
@@ -228,6 +237,14 @@ class IQLearnLoss(LossModule):
             dist = self.actor_network.get_dist(obs.copy())
         action = dist.rsample()
         return action, dist.log_prob(action).reshape(-1)
+
+    def _expert_log_prob(self, obs: TensorDictBase, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Continuous: ``log π(a_E|s)`` ``[N_expert]`` of the expert's actions (clamped off the tanh bounds), with
+        the actor's graph, and the mask of the clamped rows."""
+        with self.actor_network_params.to_module(self.actor_network):
+            dist = self.actor_network.get_dist(obs.copy())
+        action, clamped = clamp_to_bounds(dist, actions[: obs.shape[0]].detach(), obs.batch_size, self.action_bound_eps)
+        return dist.log_prob(action).reshape(-1), clamped
 
     def _soft_value_continuous(self, obs: TensorDictBase, params: TensorDictParams) -> torch.Tensor:
         with torch.no_grad():  # the actor is a constant in the critic's terms
@@ -333,6 +350,13 @@ class IQLearnLoss(LossModule):
             q_pi = self._q_sa(obs, action, self.qvalue_network_params.detach())
             out["loss_actor"] = reduce_loss(self.alpha * log_prob - q_pi, self.reduction)
             out["entropy"] = -log_prob.detach().mean()
+            if self.bc_coef > 0.0:
+                expert_log_prob, clamped = self._expert_log_prob(obs[:n_expert], rows.get(self.tensor_keys.action))
+                bc = torch.zeros_like(loss_softq)
+                bc[:n_expert] = -self.bc_coef * expert_log_prob
+                out["loss_bc"] = reduce_loss(expert_weight * bc, self.reduction)
+                out["expert_log_prob"] = expert_log_prob.detach().mean()
+                out["clamped_fraction"] = clamped.float().mean()
         r, q = reward.detach(), q.detach()
         out["expert_reward"], out["expert_q"] = r[:n_expert].mean(), q[:n_expert].mean()
         if agent is not None:  # offline: no agent diagnostics at all (never a NaN placeholder)

@@ -35,6 +35,7 @@ __all__ = [
 ]
 
 CRITIC_TERMS = ("loss_softq", "loss_value", "loss_chi2")
+ACTOR_TERMS = ("loss_actor", "loss_bc")  # continuous only; loss_bc only with bc_coef > 0
 
 
 @dataclass
@@ -119,8 +120,8 @@ def _reward_keys(td: TensorDictBase) -> list:
 class IQLearnUpdate:
     """One gradient step of IQ-Learn: critic terms (+ SAC-style actor loss), one optimiser, a soft target update.
 
-    ``total = loss_softq + loss_value + loss_chi2 (+ loss_actor)``: the critic terms reach the Q-network only and
-    the actor loss the actor only (:class:`~torchrl_irl.objectives.IQLearnLoss`), so one optimiser with a
+    ``total = loss_softq + loss_value + loss_chi2 (+ loss_actor + loss_bc)``: the critic terms reach the Q-network
+    only and the actor's terms the actor only (:class:`~torchrl_irl.objectives.IQLearnLoss`), so one optimiser with a
     parameter group per network applies each network's own step size. A non-finite total skips the step, counts it
     and leaves the parameters unchanged (:class:`~torchrl_irl.trainers.updates.NonFiniteGuard`).
 
@@ -143,7 +144,7 @@ class IQLearnUpdate:
     def step(self, batch: TensorDictBase) -> dict[str, float]:
         out = self.loss(batch)
         critic = sum(out[k] for k in CRITIC_TERMS)
-        total = critic + out["loss_actor"] if "loss_actor" in out.keys() else critic
+        total = critic + sum(out[k] for k in ACTOR_TERMS if k in out.keys())
         if self.guard.ok(total):
             self.optimizer.zero_grad(set_to_none=True)
             total.backward()
