@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> dict:
         regularizer=c.regularizer,
         regularizer_alpha=c.regularizer_alpha,
         use_target_network=c.use_target_network,
-        bc_coef=c.bc_coef if nets.actor is not None else 0.0,
+        bc_coef=c.bc_coef,  # refused for discrete actions (no actor to clone into)
     )
     loss = to_device(loss, device)
     optim = iq_optimizer(loss, critic_lr=c.critic_lr, actor_lr=c.actor_lr)

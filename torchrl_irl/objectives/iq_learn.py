@@ -69,6 +69,10 @@ class IQLearnLoss(LossModule):
         regularizer: rows of the χ² term: ``"expert"``, ``"all"`` (expert and agent) or ``"none"``.
         regularizer_alpha: the χ² weight: the term is ``1/(4·regularizer_alpha)·E[r_Q²]``.
         use_target_network: ``V(s')`` from a target copy of the Q-network (no gradient).
+        bc_coef: continuous actions only: adds ``loss_bc = −bc_coef · E_expert[log π(a_E|s)]`` to the actor's side
+            (a behavioural-cloning term on the expert rows, as TD3+BC adds one to an offline actor; 0: none).
+        action_bound_eps: expert actions on the tanh bounds are clamped to within ``action_bound_eps·(high − low)``
+            of them for ``loss_bc`` (``log π`` is infinite on the bound) and counted (``clamped_fraction``).
         reduction: ``"none"``: per-row contributions over the concatenated ``[expert, agent]`` rows, scaled so
             that their mean is the objective (an expert-only term is ``N / N_expert`` on expert rows and 0 on agent
             rows); ``"mean"``: the objective; ``"sum"``: ``N ×`` the objective.
@@ -79,8 +83,10 @@ class IQLearnLoss(LossModule):
     The input is not modified.
 
     Returns a TensorDict with ``loss_softq``, ``loss_value``, ``loss_chi2`` (the critic's objective is their sum),
-    ``loss_actor`` (continuous only) and detached diagnostics: ``expert_reward`` / ``agent_reward`` (mean ``r_Q``),
-    ``expert_q``, ``agent_q`` (the agent's only when an agent group is given), ``v0`` (mean ``V`` over expert states), ``entropy`` (continuous: ``−E log π``).
+    ``loss_actor`` (continuous only), ``loss_bc`` (``bc_coef > 0`` only) and detached diagnostics:
+    ``expert_reward`` / ``agent_reward`` (mean ``r_Q``), ``expert_q``, ``agent_q`` (the agent's only when an agent
+    group is given), ``v0`` (mean ``V`` over expert states), ``entropy`` (continuous: ``−E log π``),
+    ``expert_log_prob`` and ``clamped_fraction`` (``bc_coef > 0``).
 
     Examples:
         >>> import torch
