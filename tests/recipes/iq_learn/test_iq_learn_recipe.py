@@ -52,6 +52,16 @@ def test_offline_recipe_smoke_logs_checkpoints_and_summary(recipe, tmp_path):
     assert "IQ-Learn" in reward.description
 
 
+def test_bc_term_logs_on_continuous_actions_and_is_refused_for_discrete(recipe, tmp_path):
+    """``bc_coef`` reaches the continuous actor's loss (``train/loss_bc`` logged); CartPole's soft-Q policy has no
+    actor to clone into, and the run is refused naming the key rather than the term silently dropped."""
+    recipe("iq_learn").main(["env=Pendulum-v1", *TINY, "num_steps=40", "bc_coef=1.0", f"log_dir={tmp_path}"])
+    scalars = read_scalars(tmp_path / "iq_learn_Pendulum-v1_seed0")
+    assert {"train/loss_bc", "train/expert_log_prob", "train/clamped_fraction", "train/loss_actor"} <= set(scalars)
+    with pytest.raises(ValueError, match="bc_coef"):
+        recipe("iq_learn").main(["env=CartPole-v1", *TINY, "num_steps=40", "bc_coef=1.0", f"log_dir={tmp_path}/d"])
+
+
 def test_offline_resume_equals_uninterrupted(recipe, tmp_path):
     """Pendulum (actor, critic and target network): 40 steps + resume + 40 steps == 80 steps, bit for bit."""
     mod = recipe("iq_learn")
