@@ -80,7 +80,25 @@ COMMANDS: dict[tuple[str, str], tuple[str, list[str]]] = {
     ),
 }
 #: why a row below 0.9 misses, as measured (rendered under the table; the numbers themselves come from the cells)
-CAUSES: dict[tuple[str, str], str] = {}
+CAUSES: dict[tuple[str, str], str] = {
+    ("Pendulum-v1", "iq-offline"): (
+        "one demonstration (200 states) does not cover Pendulum's state space. On those states the actor reproduces "
+        "the expert's actions (mean error 0.06 of a range of 4, `benchmarks/iq_learn_offline_diag.py`), so the "
+        "Q-function is not exploited off the expert's actions there; on the states of demonstrations it never saw "
+        "the error is 0.20 and the swing-up fails. No lever tried (value_loss=v0, no target network, alpha=0.001, "
+        "a BC term bc_coef=0.1-100, 256x256 networks) reached BC (docs/algorithms/iq_learn.md, offline continuous "
+        "control)"
+    ),
+    ("Pendulum-v1", "iq-online"): (
+        "the budget: 6000 env frames from one demonstration, the evaluation curve still rising at the end (the "
+        "10-demonstration check of tests/recipes/iq_learn reaches 0.96-1.04 at 15000 frames)"
+    ),
+    ("CartPole-v1", "iq-online"): (
+        "not diagnosed: the evaluations during training rise and fall back (eval_curve in the raw rows); the online "
+        "settings (alpha=0.01, batch_size=256 per side, utd_ratio=1, 64x64 soft-Q network) are the offline ones, "
+        "not tuned for the online variant"
+    ),
+}
 
 
 def _cell(env: str, method: str, seed: int) -> str:

@@ -12,8 +12,10 @@ recovered reward ``Q(s,a) − γ(1 − terminated)V(s')`` to ``<run>/reward/`` (
 actions: ``V`` from the Q-network and the actor on fixed draws, torchrl_irl.rewards.soft_q.SoftQActorReward).
 
 Measured (tests/recipes/iq_learn/test_iq_learn_learning.py): offline CartPole, 1 demo, 300 gradient steps: 1.0 on
-seeds 0/1/2; online Pendulum, 10 demos, 15000 frames: 1.04/0.99/0.96. Offline Pendulum (10 demos, 3000-5000
-gradient steps) stays below random (−0.25 to −0.40): offline continuous control is not solved here.
+seeds 0/1/2; online Pendulum, 10 demos, 15000 frames: 1.04/0.99/0.96. Offline Pendulum from 1 demo stays near
+random (0.08 at 3000 gradient steps, seed 0) with every lever tried (value_loss=v0, no target network, alpha=0.001,
+bc_coef 0.1-100, wider networks), below BC from the same demo: docs/algorithms/iq_learn.md, "Offline continuous
+control"; benchmarks/iq_learn.py has the one-demo table (online and offline, Pendulum and CartPole, beside BC).
 """
 
 from __future__ import annotations
