@@ -62,10 +62,21 @@ COMMANDS: dict[tuple[str, str], tuple[str, list[str]]] = {
         ["env=CartPole-v1", "num_demos=1", "num_steps=300", "eval_interval=100", *_QUIET],
     ),
     ("CartPole-v1", "iq-online"): (
-        "seed-dependent and not diagnosed further: seed 2 reaches 1.0 from 6000 frames on, seed 1 only at the last "
-        "evaluation, seed 0 rises to 0.2 and falls back (eval_curve in the raw rows). The online settings "
-        "(alpha=0.01, batch_size=256 per side, utd_ratio=1, 64x64 soft-Q network) are the offline ones, not tuned "
-        "for the online variant"
+        "iq_learn",
+        [
+            "env=CartPole-v1",
+            "num_demos=1",
+            "online=true",
+            "value_loss=value",
+            "regularizer=all",
+            "num_steps=10000",
+            "eval_interval=2000",
+            *_QUIET,
+        ],
+    ),
+    ("CartPole-v1", "bc"): (
+        "bc",
+        ["env=CartPole-v1", "num_demos=1", "num_steps=5000", "eval_interval=1000000", *_QUIET],
     ),
 }
 #: why a row below 0.9 misses, as measured (rendered under the table; the numbers themselves come from the cells)
@@ -83,9 +94,10 @@ CAUSES: dict[tuple[str, str], str] = {
         "10-demonstration check of tests/recipes/iq_learn reaches 0.96-1.04 at 15000 frames)"
     ),
     ("CartPole-v1", "iq-online"): (
-        "not diagnosed: the evaluations during training rise and fall back (eval_curve in the raw rows); the online "
-        "settings (alpha=0.01, batch_size=256 per side, utd_ratio=1, 64x64 soft-Q network) are the offline ones, "
-        "not tuned for the online variant"
+        "seed-dependent and not diagnosed further: seed 2 reaches 1.0 from 6000 frames on, seed 1 only at the last "
+        "evaluation, seed 0 rises to 0.2 and falls back (eval_curve in the raw rows). The online settings "
+        "(alpha=0.01, batch_size=256 per side, utd_ratio=1, 64x64 soft-Q network) are the offline ones, not tuned "
+        "for the online variant"
     ),
 }
 
