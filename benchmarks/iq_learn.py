@@ -90,8 +90,9 @@ CAUSES: dict[tuple[str, str], str] = {
         "control)"
     ),
     ("Pendulum-v1", "iq-online"): (
-        "the budget: 6000 env frames from one demonstration, the evaluation curve still rising at the end (the "
-        "10-demonstration check of tests/recipes/iq_learn reaches 0.96-1.04 at 15000 frames)"
+        "the budget, as far as measured: 6000 env frames from one demonstration; the evaluations still rise on "
+        "seeds 0 and 1 (0.18 to 0.43, 0.12 to 0.38 from 4000 to 6000 frames) and are flat on seed 2 (0.34, 0.35). "
+        "The 10-demonstration check of tests/recipes/iq_learn reaches 0.96-1.04 at 15000 frames"
     ),
     ("CartPole-v1", "iq-online"): (
         "seed-dependent and not diagnosed further: seed 2 reaches 1.0 from 6000 frames on, seed 1 only at the last "
