@@ -362,6 +362,15 @@ def render(rows: list[dict], envs: list[str] = SUITE_ENVS) -> str:
                 f"| {env} | {recipe} | {r['seed']} | {score} | {ret} | {budget} | {_fmt_min(_wall(r))} | "
                 f"{_fmt_min(r['cpu_time_s'])} | {load} | `{commit}` |"
             )
+    experts_seen: dict[str, set[str]] = {}
+    for r in rows:
+        if r["status"] == "finished" and r.get("expert_return_mean") is not None:
+            note = f" ({r['expert_note']})" if r.get("expert_note") else ""
+            experts_seen.setdefault(r["env"], set()).add(f"{r['expert_return_mean']:.1f}{note}")
+    if experts_seen:
+        lines += ["", "Expert returns the scores are normalised to: " + "; ".join(
+            f"{env}: {', '.join(sorted(v))}" for env, v in sorted(experts_seen.items(), key=lambda kv: order.index(kv[0]))
+        ) + "."]  # fmt: skip
     machines = sorted({r["machine"] for r in rows if "machine" in r})
     lines += [
         "",
