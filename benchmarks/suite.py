@@ -72,7 +72,11 @@ BUDGET_KEYS = {
     "gcl": ("total_frames", "frames_per_batch", "num_demos"),
 }
 #: (recipe, env, seed) -> the cause of a miss, a refusal or a failure, as seen in that cell's log. Facts only.
-CAUSES: dict[tuple[str, str, int], str] = {}
+CAUSES: dict[tuple[str, str, int], str] = {
+    ("dac", "CartPole-v1", 0): "by design: DAC's learner is SAC (continuous actions); the fast pre-check refuses the "
+    "2 discrete actions before torch loads (0.35 s CPU) and names GAIL, AIRL or IQ-Learn. DAC >= 0.9 on CartPole "
+    "needs a discrete-action DAC, which the library does not have",
+}
 #: env -> what the BC column says beside DAgger's where BC fails for compounding error (seen in the logs).
 BC_NOTES: dict[str, str] = {}
 
