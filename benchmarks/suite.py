@@ -375,10 +375,13 @@ def render(rows: list[dict], envs: list[str] = SUITE_ENVS) -> str:
                 f"{_fmt_min(r['cpu_time_s'])} | {load} | `{commit}` |"
             )
     experts_seen: dict[str, set[str]] = {}
+    notes: dict[str, str] = {}
     for r in rows:
         if r["status"] == "finished" and r.get("expert_return_mean") is not None:
-            note = f" ({r['expert_note']})" if r.get("expert_note") else ""
-            experts_seen.setdefault(r["env"], set()).add(f"{r['expert_return_mean']:.1f}{note}")
+            experts_seen.setdefault(r["env"], set()).add(f"{r['expert_return_mean']:.1f}")
+            if r.get("expert_note"):
+                notes[r["env"]] = f" ({r['expert_note']})"
+    experts_seen = {env: {", ".join(sorted(v)) + notes.get(env, "")} for env, v in experts_seen.items()}
     if experts_seen:
         lines += ["", "Expert returns the scores are normalised to: " + "; ".join(
             f"{env}: {', '.join(sorted(v))}" for env, v in sorted(experts_seen.items(), key=lambda kv: order.index(kv[0]))
