@@ -55,6 +55,9 @@ class IQLearnLoss(LossModule):
     Gradients: the critic terms reach the Q-network only (the actor's sample is detached there); ``loss_actor``
     reaches the actor only (the Q-parameters are detached there). One optimiser over both, or one each, is fine.
 
+    Why the constructor takes eleven parameters: each is one of the paper's (or the authors' code's) switches,
+    keyword-only, the way TorchRL's own losses take theirs (``SACLoss`` has more).
+
     Args:
         qvalue_network: discrete: reads observation keys and writes all actions' values under ``action_value``
             (shape ``[*, num_actions]``, :func:`torchrl_irl.networks.make_discrete_qvalue`); continuous: reads

@@ -80,5 +80,8 @@ def test_conditional_recipe_resume_equals_uninterrupted(tmp_path):
 
 
 def test_conditional_recipe_rejects_other_envs(tmp_path):
-    with pytest.raises(ValueError, match="env: this recipe runs the command-conditioned task"):
+    with pytest.raises(
+        ValueError,
+        match=r"env=Pendulum-v1: conditional imitates .* PointMassNav-v0.*Fix: use recipes/bc or recipes/dagger",
+    ):
         load_recipe("conditional").main(["env=Pendulum-v1", f"log_dir={tmp_path}"])

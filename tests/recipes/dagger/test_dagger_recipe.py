@@ -162,7 +162,7 @@ def test_dagger_recipe_smoke_on_a_shipped_expert(tmp_path):
     [
         (["num_demo=3"], "unknown config key"),
         (["total_frames=100", "frames_per_round=30"], "not a multiple of frames_per_round"),
-        (["env=Pendulum-v1", "num_envs=4"], "num_envs: vectorised collection"),
+        (["env=Pendulum-v1", "num_envs=4"], r"dagger steps several envs .* on PointMassNav-v0 only.*Fix: num_envs=1"),
         (["beta_schedule=constant"], "needs beta"),
         (["beta_schedule=exponential", "beta_p=0.5", "beta=0.2"], "does not read"),
         (["selection=loss"], "selection: expected"),

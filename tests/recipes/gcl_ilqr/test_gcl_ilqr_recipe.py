@@ -39,7 +39,9 @@ TINY = [
 
 def test_ilqr_sampler_on_an_env_without_dynamics_fails_clearly(recipe, tmp_path):
     train = recipe("gcl_ilqr")
-    with pytest.raises(ValueError, match=r"'HalfCheetah-v5' has no dynamics source.*recipes/gcl"):
+    with pytest.raises(
+        ValueError, match=r"env=HalfCheetah-v5: gcl_ilqr plans with iLQR through a dynamics source.*recipes/gcl"
+    ):
         train.main(["env=HalfCheetah-v5", f"log_dir={tmp_path}"])
     assert not any(tmp_path.iterdir())
     with pytest.raises(ValueError, match="ilqr_init"):

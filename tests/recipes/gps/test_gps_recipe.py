@@ -64,7 +64,7 @@ def test_gps_resume_equals_uninterrupted(recipe, tmp_path):
 def test_gps_recipe_rejects_bad_overrides(recipe, tmp_path):
     with pytest.raises(ValueError, match="unknown config key.*num_condition"):
         recipe("gps").main(["num_condition=3", f"log_dir={tmp_path}"])
-    with pytest.raises(ValueError, match="env: no control task for 'HalfCheetah-v5'"):
+    with pytest.raises(ValueError, match=r"env=HalfCheetah-v5: gps optimises trajectories .*Fix: use recipes/expert"):
         recipe("gps").main(["env=HalfCheetah-v5", f"log_dir={tmp_path}"])
 
 
