@@ -28,7 +28,7 @@ ppo:  # TorchRL's ClipPPOLoss with GAE (discrete actions).
   gae_lambda: 0.95  # GAE lambda
   clip_epsilon: 0.2  # ratio clip
 eval:  # Deterministic evaluation on the env's reward (3 episodes during training).
-  interval: 10000  # [eval_interval] env steps between evaluations
+  interval: 2000  # [eval_interval] env steps between evaluations (the export judges the curve from them: at least 4)
   episodes: 10  # [eval_episodes] episodes of the export's (or the final) evaluation
 export:  # The exported expert: weights, demonstrations, metadata.json.
   enabled: true  # [export] export the expert at the end (false: evaluate it instead)

@@ -70,7 +70,9 @@ class ExpertPPOConfig:
 class ExpertEvalConfig:
     """Deterministic evaluation on the env's reward (3 episodes during training)."""
 
-    interval: int = option(10000, "env steps between evaluations", alias="eval_interval")
+    interval: int = option(
+        2000, "env steps between evaluations (the export judges the curve from them: at least 4)", alias="eval_interval"
+    )
     episodes: int = option(10, "episodes of the export's (or the final) evaluation", alias="eval_episodes")
 
 

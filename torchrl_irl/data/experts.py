@@ -439,6 +439,15 @@ def export_expert(
     }
     for concern in meta["judgement_warnings"]:
         logger.warning("exported expert %s: %s", env_id, concern)
+    if meta["convergence"]["flattened"] is None:
+        logger.warning(
+            "exported expert %s: whether its evaluation curve had flattened is unknown (%s); scores normalised to it "
+            "say so. For a judged expert, train with at least %d evaluations (a larger total_frames or a smaller "
+            "eval_interval).",
+            env_id,
+            meta["convergence"]["reason"],
+            meta["convergence"]["window"] + 1,
+        )
     fd, tmp = tempfile.mkstemp(dir=out, prefix=".metadata.")
     with os.fdopen(fd, "w") as f:
         json.dump(meta, f, indent=2)

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import json
+import logging
 
 import pytest
 import torch
@@ -23,7 +24,7 @@ TINY = [
 ]
 
 
-def test_expert_recipe_trains_exports_and_resumes(recipe, tmp_path):
+def test_expert_recipe_trains_exports_and_resumes(recipe, tmp_path, caplog):
     mod = recipe("expert")
     export = tmp_path / "experts"
     args = ["env=Pendulum-v1", f"log_dir={tmp_path}", f"export_dir={export}", *TINY]
@@ -32,8 +33,12 @@ def test_expert_recipe_trains_exports_and_resumes(recipe, tmp_path):
     run_dir = tmp_path / "expert-sac_Pendulum-v1_seed0"
     assert tb_event_files(run_dir) and (run_dir / "checkpoints").exists()
     # resume continues from 300 frames up to 500, then exports
-    summary = mod.main([*args, "total_frames=500", "resume=true"])
+    with caplog.at_level(logging.WARNING, logger="torchrl_irl.data.experts"):
+        summary = mod.main([*args, "total_frames=500", "resume=true"])
     assert summary["frames"] == 500
+    # no evaluation during training (eval_interval > total_frames): the export cannot judge the curve, and says so
+    unknown = [r.getMessage() for r in caplog.records if "flattened is unknown" in r.getMessage()]
+    assert unknown and "at least 4 evaluations" in unknown[0], [r.getMessage() for r in caplog.records]
     meta = load_metadata("Pendulum-v1", export)
     for key in (
         "env_id",
