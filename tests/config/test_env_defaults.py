@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import subprocess
 import sys
@@ -89,6 +90,23 @@ def test_derived_values_logged_and_overrides_kept(caplog):
     assert dm.collector.kind == "auto" and dm.reward.absorbing_state is False
     assert dm.collector.total_frames % dm.collector.frames_per_batch == 0
     assert load(cls, ["env=HalfCheetah-v5", "total_frames=1e5"]).collector.total_frames == 100_000
+
+
+def test_discount_follows_the_horizon():
+    cls = _config("gail")
+    # Pendulum's 0.95 is an effective horizon of 20 steps in 200; CartPole's 500 steps get 50, 1000-step tasks the
+    # 100-step cap, a 50-step task keeps the declared discount (never below it)
+    for env, gamma in (("Pendulum-v1", 0.95), ("CartPole-v1", 0.98), ("HalfCheetah-v5", 0.99), ("Reacher-v5", 0.95)):
+        assert load(cls, [f"env={env}"]).policy.gamma == pytest.approx(gamma, abs=1e-9), env
+    assert load(cls, ["env=dm_control/cheetah-run"]).policy.gamma == pytest.approx(0.99, abs=1e-9)
+    assert load(cls, ["env=CartPole-v1", "gamma=0.9"]).policy.gamma == 0.9  # given: kept
+    line = RULES["discount"].derive(profile_env("InvertedPendulum-v5"), profile_env("Pendulum-v1"), 0.95, {})[1]
+    assert "20 × 1000/200" in line and line.endswith("= 100 steps")
+    long = dataclasses.replace(profile_env("HalfCheetah-v5"), horizon=5000)
+    value, line = RULES["discount"].derive(long, profile_env("Pendulum-v1"), 0.95, {})
+    assert value == 0.99 and line.endswith("capped at 100")
+    # a recipe tuned on a long-horizon env keeps its gamma there and does not exceed the cap elsewhere
+    assert RULES["discount"].derive(profile_env("Hopper-v5"), profile_env("Hopper-v5"), 0.99, {})[0] == 0.99
 
 
 def test_refusals_name_the_alternative():

@@ -224,6 +224,26 @@ def _scaled(profile: EnvProfile, base: EnvProfile, default: Any, values: Mapping
     )
 
 
+#: The longest effective horizon ``1 / (1 - gamma)`` the discount rule gives (gamma 0.99).
+MAX_EFFECTIVE_HORIZON = 100
+
+
+def _discount(profile: EnvProfile, base: EnvProfile, default: Any, values: Mapping[str, Any]) -> tuple[Any, str]:
+    h, hb = profile.horizon or REFERENCE.horizon, base.horizon or REFERENCE.horizon
+    if not isinstance(default, float) or not 0 < default < 1:
+        return default, "the declared default"
+    declared = 1.0 / (1.0 - default)
+    effective = min(max(declared * h / hb, declared), max(MAX_EFFECTIVE_HORIZON, declared))
+    if effective == declared:
+        return default, f"the declared default (effective horizon 1/(1-gamma) = {declared:.3g} steps, kept here)"
+    value = round(1.0 - 1.0 / effective, 6)
+    return value, (
+        f"effective horizon 1/(1-gamma) {declared:.3g} × {h}/{hb} (horizon from {base.env_id}, where {default} is "
+        f"tuned) = {effective:.3g} steps"
+        + (f", capped at {MAX_EFFECTIVE_HORIZON}" if effective < declared * h / hb else "")
+    )
+
+
 def _absorbing(profile: EnvProfile, base: EnvProfile, default: Any, values: Mapping[str, Any]) -> tuple[Any, str]:
     if profile.terminates:
         return True, f"the env can terminate ({profile.termination_evidence}): absorbing state after terminations"
@@ -245,6 +265,11 @@ RULES: dict[str, Rule] = {
         "dims, H_0, A_0: the declared env's",
         _scaled,
     ),
+    "discount": Rule(
+        "env-derived: the effective horizon 1/(1-gamma) grows with the episode, the declared one × H / H_0, never "
+        f"below the declared gamma, at most {MAX_EFFECTIVE_HORIZON} steps (0.99)",
+        _discount,
+    ),
     "absorbing": Rule("env-derived: true when the env can terminate (its spec or a seeded 300-step probe)", _absorbing),
     "collector": Rule("env-derived: auto is lean for gymnasium ids, torchrl for dm-control", _collector),
 }
@@ -254,6 +279,7 @@ _ON_POLICY = {
     "eval_interval": "budget",
     "checkpoint_interval": "budget",
     "collector": "collector",
+    "gamma": "discount",
 }
 #: Recipe (its directory under ``recipes/``) -> {command-line key: rule name}.
 RECIPE_RULES: dict[str, dict[str, str]] = {

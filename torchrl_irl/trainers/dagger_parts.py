@@ -303,12 +303,12 @@ class BCFit:
             actor.load_state_dict(self.initial)
             self.optimizer.state.clear()
         bs = self.batch_size
-        if len(self.dataset) < bs:
-            logger.warning(
-                "round %d: batch_size=%d exceeds the dataset (%d rows); using minibatches of %d.",
+        if len(self.dataset) < bs:  # the aggregated dataset grows each round: expected in the first ones
+            logger.info(
+                "round %d: the dataset has %d rows, fewer than batch_size=%d: minibatches of %d this round.",
                 round_index,
-                bs,
                 len(self.dataset),
+                bs,
                 len(self.dataset),
             )
             bs = len(self.dataset)
