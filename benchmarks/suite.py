@@ -76,13 +76,6 @@ CAUSES: dict[tuple[str, str, int], str] = {
     ("dac", "CartPole-v1", 0): "by design: DAC's learner is SAC (continuous actions); the fast pre-check refuses the "
     "2 discrete actions before torch loads (0.35 s CPU) and names GAIL, AIRL or IQ-Learn. DAC >= 0.9 on CartPole "
     "needs a discrete-action DAC, which the library does not have",
-    ("gail", "CartPole-v1", 0): "not converged, not rising steadily: the 5-episode evaluations every 51k frames "
-    "read 0.44, 0.18, 0.33, 0.26, 0.42, 0.59, the final 10 episodes 0.32 (return 185 ± 31 of the expert's 500). "
-    "The budget (122,880 × 2.5 for the 500-step horizon) and everything else are the Pendulum-tuned defaults "
-    "(TRPO, gamma 0.95); absorbing state on (CartPole terminates)",
-    ("airl", "CartPole-v1", 0): "unstable, not short of budget: the 5-episode evaluations every 51k frames read "
-    "1.00, 0.28, 0.30, 0.24, 1.00, 0.28 (the expert's 500 reached twice and lost), the final 10 episodes 0.31 "
-    "(return 178 ± 51). Pendulum-tuned defaults apart from the derived budget (307k frames) and absorbing state",
 }
 #: env -> what the BC column says beside DAgger's where BC fails for compounding error (seen in the logs).
 BC_NOTES: dict[str, str] = {}
