@@ -45,8 +45,6 @@ optimiser dead under the other.
 from __future__ import annotations
 
 import logging
-import math
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,17 +53,15 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential
 from torchrl.data import ReplayBuffer
-from tqdm import tqdm
 
 from torchrl_irl.collectors import GymVectorCollector
 from torchrl_irl.devices import check_on_device
 from torchrl_irl.envs import ObsNormStats
-from torchrl_irl.modules import TensorActor
 from torchrl_irl.rewards.artefact import REWARD_DIR, export_reward
 from torchrl_irl.rewards.transform import LearnedReward
-from torchrl_irl.trainers.adversarial import check_fixed_horizon
-from torchrl_irl.trainers.base import Trainer, TrainerHooks, TrainerState, TrainResult
-from torchrl_irl.trainers.dac_data import ABSORBING_KEY, DAC_OBS_KEY, dac_transitions
+from torchrl_irl.trainers.base import Trainer, TrainerHooks, TrainerState
+from torchrl_irl.trainers.dac_data import DAC_OBS_KEY
+from torchrl_irl.trainers.offpolicy import OffPolicyTrainer
 from torchrl_irl.trainers.updates import DiscriminatorUpdate
 from torchrl_irl.trainers.updates_sac import SACUpdate
 
@@ -214,8 +210,11 @@ class StopAtScore:
         return True
 
 
-class DACTrainer(Trainer):
+class DACTrainer(OffPolicyTrainer):
     """Collect → replay → (discriminator step on replay vs demos → SAC step on a freshly priced replay batch)×k.
+
+    The loop is :class:`~torchrl_irl.trainers.offpolicy.OffPolicyTrainer`'s; an update round here is one SAC step,
+    after a discriminator step every ``discriminator_every`` SAC steps.
 
     Why 15 parameters: a trainer is built from its parts, each passed by keyword so the recipe shows what the loop uses.
 
@@ -245,7 +244,7 @@ class DACTrainer(Trainer):
             env frames). Callbacks such as :class:`StopAtScore` end the run before the budget.
     """
 
-    unit = "frames"
+    desc = "dac"
 
     def __init__(
         self,
@@ -266,62 +265,35 @@ class DACTrainer(Trainer):
         hooks: TrainerHooks | None = None,
         state: DACState | None = None,
     ) -> None:
-        super().__init__(hooks=hooks, state=state if state is not None else DACState())
-        for cb in self.hooks.callbacks:
-            if isinstance(cb, StopAtScore) and (self.hooks.evaluate is None or not self.hooks.eval_interval):
+        for cb in hooks.callbacks if hooks is not None else ():
+            if isinstance(cb, StopAtScore) and (hooks.evaluate is None or not hooks.eval_interval):
                 raise ValueError(
                     f"stop_at_score={cb.score} needs an evaluation (hooks.evaluate and hooks.eval_interval), got "
-                    f"eval_interval={self.hooks.eval_interval}."
+                    f"eval_interval={hooks.eval_interval}."
                 )
         if utd_ratio <= 0 or discriminator_every < 1 or init_random_frames < 0:
             raise ValueError(
                 f"utd_ratio > 0, discriminator_every >= 1 and init_random_frames >= 0 expected, got {utd_ratio}, "
                 f"{discriminator_every}, {init_random_frames}."
             )
-        self.collector = collector
-        self.replay = replay
+        super().__init__(
+            collector,
+            replay=replay,
+            actor=actor,
+            warmup_actor=warmup_actor,
+            init_random_frames=init_random_frames,
+            utd_ratio=utd_ratio,
+            absorbing=absorbing,
+            allow_variable_horizon=allow_variable_horizon,
+            hooks=hooks,
+            state=state if state is not None else DACState(),
+        )
         self.discriminator_update = discriminator_update
         self.sac_update = sac_update
-        self._policy, self._warmup = TensorActor(actor), TensorActor(warmup_actor)
-        self.init_random_frames = int(init_random_frames)
-        self.utd_ratio = float(utd_ratio)
         self.discriminator_every = int(discriminator_every)
         self.discriminator_batch_size = int(discriminator_batch_size)
-        self.absorbing = bool(absorbing)
-        self.allow_variable_horizon = bool(allow_variable_horizon)
         self.device = None if device is None or torch.device(device).type == "cpu" else torch.device(device)
         self._device_checked = False
-
-    def steps_due(self, frames: int) -> int:
-        """SAC steps owed after ``frames`` collected frames: ``⌊(frames − init_random_frames) · utd_ratio⌋``."""
-        return max(math.floor((frames - self.init_random_frames) * self.utd_ratio), 0)
-
-    def train(self) -> TrainResult:
-        """Run until the collector's budget is spent or a callback stops the run (the state is updated in place)."""
-        st, collector = self.state, self.collector
-        self._stop_reason = None
-        for cb in self.hooks.callbacks:
-            if hasattr(cb, "on_start") and cb.on_start(self):
-                self._stop_reason = getattr(cb, "reason", type(cb).__name__)
-        pbar = tqdm(total=collector.total_frames, initial=st.step, desc="dac", disable=not self.hooks.progress)
-        while self._stop_reason is None and (collector.total_frames < 0 or collector.frames < collector.total_frames):
-            t_iter, previous = time.perf_counter(), st.step
-            collector.actor = self._warmup if st.step < self.init_random_frames else self._policy
-            batch = collector.next_batch()
-            n = batch.numel()
-            st.step += n
-            st.batches += 1
-            metrics = self._store(batch)
-            metrics.update(self._updates(self.steps_due(st.step) - st.sac_steps))
-            metrics["perf/env_steps_per_s"] = n / max(time.perf_counter() - t_iter, 1e-9)
-            metrics["perf/sac_steps"] = float(st.sac_steps)
-            pbar.update(n)
-            if self.end_step(previous, metrics):
-                break
-            if "eval/normalized_score" in metrics:
-                pbar.set_postfix(score=f"{metrics['eval/normalized_score']:.2f}")
-        pbar.close()
-        return self.finish()
 
     def _updates(self, todo: int) -> dict[str, float]:
         st = self.state
@@ -348,23 +320,11 @@ class DACTrainer(Trainer):
             out.update({k: float(torch.stack([m[k] for m in sac]).mean()) for k in sac[0]})
         return out
 
-    def _store(self, batch: TensorDictBase) -> dict[str, float]:
-        st = self.state
-        if self.device is not None:
-            batch = batch.cpu()  # the replay lives on the CPU (make_agent_replay)
-        terminated = batch.get(("next", "terminated"))
-        if check_fixed_horizon(
-            terminated,
-            where=f"agent batch {st.batches}",
-            allow_variable_horizon=self.absorbing or self.allow_variable_horizon,
-        ):
-            st.saw_termination = True
-        rows = dac_transitions(batch, absorbing=self.absorbing)
-        self.replay.extend(rows)
-        added = int(rows.get(ABSORBING_KEY).sum())
-        st.absorbing_entries += added
-        out = {"replay/size": float(len(self.replay)), "replay/absorbing_entries": float(st.absorbing_entries)}
-        done = batch.get(("next", "done")).squeeze(-1)
-        if done.any():
-            out["train/episode_return"] = float(batch.get(("next", "episode_reward")).squeeze(-1)[done].mean())
-        return out
+    def _updates_taken(self) -> int:
+        return self.state.sac_steps
+
+    def _replay_metrics(self) -> dict[str, float]:
+        return {"replay/size": float(len(self.replay))}
+
+    def _counters(self) -> dict[str, float]:
+        return {"perf/sac_steps": float(self.state.sac_steps)}

@@ -14,8 +14,9 @@ demonstrations (SQIL: half) and the rest agent rows, each side labelled by its o
 :class:`~torchrl_irl.rewards.sqil.ConstantReward`. Continuous actions train the project's SAC
 (:class:`~torchrl_irl.trainers.updates_sac.SACUpdate`, the step DAC takes, its written-out fast path included);
 discrete ones soft Q-learning (:class:`SoftQUpdate` over :class:`~torchrl_irl.objectives.soft_q.SoftQLoss`),
-acting with ``softmax(Q/α)`` (:func:`soft_q_actor`). Terminations become absorbing transitions as in DAC
-(:mod:`~torchrl_irl.trainers.dac_data`), on both sides.
+acting with ``softmax(Q/α)`` (:func:`soft_q_actor`; both live in :mod:`~torchrl_irl.trainers.offpolicy`, beside
+the loop :class:`SQILTrainer` shares with DAC, and are importable from here). Terminations become absorbing
+transitions as in DAC (:mod:`~torchrl_irl.trainers.dac_data`), on both sides.
 
 The first ``init_random_frames`` frames are collected with uniform random actions; after them each batch of ``n``
 frames buys ``n · utd_ratio`` updates (counted from the warm-up's end, so a resumed run takes exactly the same
@@ -26,8 +27,6 @@ stored without one.
 from __future__ import annotations
 
 import logging
-import math
-import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,19 +35,13 @@ from tensordict import TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModule
 from torch import nn
 from torchrl.data import LazyTensorStorage, OfflineToOnlineReplayBuffer, ReplayBuffer, TensorSpec
-from torchrl.objectives import SoftUpdate
-from tqdm import tqdm
 
 from torchrl_irl.collectors import GymVectorCollector
 from torchrl_irl.envs import NORM_KEY
-from torchrl_irl.modules import TensorActor
 from torchrl_irl.networks import probabilistic_actor
-from torchrl_irl.objectives.soft_q import SoftQLoss
 from torchrl_irl.rewards.sqil import AGENT_REWARD, DEMO_REWARD, ConstantReward
-from torchrl_irl.trainers.adversarial import check_fixed_horizon
-from torchrl_irl.trainers.base import Trainer, TrainerHooks, TrainerState, TrainResult
-from torchrl_irl.trainers.dac_data import ABSORBING_KEY, dac_transitions
-from torchrl_irl.trainers.updates import NonFiniteGuard
+from torchrl_irl.trainers.base import TrainerHooks, TrainerState
+from torchrl_irl.trainers.offpolicy import OffPolicyTrainer, SoftQLogits, SoftQUpdate, soft_q_actor
 from torchrl_irl.trainers.updates_sac import SACUpdate
 
 logger = logging.getLogger(__name__)
@@ -122,35 +115,6 @@ class _ToDevice:
         return batch.to(self.device)
 
 
-class SoftQLogits(nn.Module):
-    """``Q([observation_norm, 0], ·) / α``: the soft-Q policy's logits on real states, from the absorbing-aware
-    Q-network of :func:`soft_q_actor` (the indicator feature is appended as 0: a policy only acts in real states)."""
-
-    def __init__(self, q_net: nn.Module, alpha: float, *, absorbing_feature: bool = True) -> None:
-        super().__init__()
-        if not alpha > 0:
-            raise ValueError(f"alpha: the soft-Q temperature must be > 0, got {alpha}.")
-        self.q_net, self.alpha, self.absorbing_feature = q_net, float(alpha), bool(absorbing_feature)
-
-    def forward(self, observation: torch.Tensor) -> torch.Tensor:
-        if self.absorbing_feature:
-            observation = torch.cat([observation, observation.new_zeros(*observation.shape[:-1], 1)], -1)
-        return self.q_net(observation) / self.alpha
-
-
-def soft_q_actor(
-    qvalue: TensorDictModule, action_spec: TensorSpec, *, alpha: float, in_key: str = NORM_KEY
-) -> ProbabilisticTensorDictSequential:
-    """``π(a|s) = softmax(Q(s, ·)/α)`` over ``qvalue``'s own weights (no copy), reading ``in_key``: the actor the
-    lean collector runs and the evaluator scores (deterministic: ``argmax Q``).
-
-    ``qvalue`` reads :data:`~torchrl_irl.trainers.dac_data.DAC_OBS_KEY` (``[observation_norm, indicator]``); the
-    actor reads ``observation_norm`` and appends the 0 indicator (:class:`SoftQLogits`).
-    """
-    logits = SoftQLogits(qvalue.module, alpha)
-    return probabilistic_actor(TensorDictModule(logits, in_keys=[in_key], out_keys=["logits"]), action_spec)
-
-
 class _ZeroLogits(nn.Module):
     def __init__(self, num_actions: int) -> None:
         super().__init__()
@@ -165,68 +129,6 @@ def uniform_discrete_actor(action_spec: TensorSpec, *, in_key: str = NORM_KEY) -
     runs both the same way."""
     n = int(action_spec.space.n)
     return probabilistic_actor(TensorDictModule(_ZeroLogits(n), in_keys=[in_key], out_keys=["logits"]), action_spec)
-
-
-class SoftQUpdate:
-    """One step of soft Q-learning per call (:class:`~torchrl_irl.objectives.soft_q.SoftQLoss`), on a batch sampled
-    from the SQIL replay: Adam over the Q-network, then the target network's soft update.
-
-    Args:
-        loss: ``SoftQLoss(reduction="mean")``.
-        optimizer: over ``loss.parameters()``.
-        target_update: the loss's ``SoftUpdate``.
-        replay: the replay sampled (its transforms label the rows).
-
-    Keyword Args:
-        max_grad_norm: clip the gradient norm (``None`` or 0: no clipping).
-
-    A non-finite loss skips the step, counts it and leaves the parameters unchanged
-    (:class:`~torchrl_irl.trainers.updates.NonFiniteGuard`).
-    """
-
-    def __init__(
-        self,
-        loss: SoftQLoss,
-        optimizer: torch.optim.Optimizer,
-        target_update: SoftUpdate,
-        replay: Any,
-        *,
-        max_grad_norm: float | None = None,
-    ) -> None:
-        if loss.reduction != "mean":
-            raise ValueError(f"SoftQUpdate: expected SoftQLoss(reduction='mean'), got {loss.reduction!r}.")
-        self.loss, self.optimizer, self.target_update, self.replay = loss, optimizer, target_update, replay
-        self.max_grad_norm = max_grad_norm or None
-        self.params = [p for p in loss.parameters() if p.requires_grad]
-        self.guard = NonFiniteGuard("soft-Q")
-        self.steps = 0
-
-    def __call__(self) -> dict[str, torch.Tensor]:
-        """Sample, take one step; return detached diagnostics (tensors)."""
-        return self.step(self.replay.sample())
-
-    def step(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
-        """One step on an already labelled ``batch``."""
-        out = self.loss(batch)
-        total = out["loss_qvalue"]
-        if self.guard.ok(total):
-            self.optimizer.zero_grad(set_to_none=True)
-            total.backward()
-            if self.max_grad_norm is not None:
-                torch.nn.utils.clip_grad_norm_(self.params, self.max_grad_norm)
-            self.optimizer.step()
-            self.target_update.step()
-            self.steps += 1
-        metrics = {f"softq/{k}": v.detach() for k, v in out.items()}
-        metrics["softq/reward_mean"] = batch.get(("next", "reward")).mean()
-        return metrics
-
-    def state_dict(self) -> dict[str, int]:
-        return {"steps": self.steps, **self.guard.state_dict()}
-
-    def load_state_dict(self, state: dict[str, int]) -> None:
-        self.steps = int(state["steps"])
-        self.guard.load_state_dict({k: state[k] for k in ("consecutive", "skipped")})
 
 
 @dataclass
@@ -245,8 +147,11 @@ class SQILState(TrainerState):
         self.wall_time_s, self.saw_termination = float(self.wall_time_s), bool(self.saw_termination)
 
 
-class SQILTrainer(Trainer):
+class SQILTrainer(OffPolicyTrainer):
     """Collect → agent replay → (one balanced, labelled batch → SAC or soft-Q step) × k.
+
+    The loop is :class:`~torchrl_irl.trainers.offpolicy.OffPolicyTrainer`'s; an update round here is one step of
+    ``update``.
 
     Args:
         collector: a :class:`~torchrl_irl.collectors.GymVectorCollector` or, on any env (dm-control included), a
@@ -268,7 +173,7 @@ class SQILTrainer(Trainer):
     the loop uses.
     """
 
-    unit = "frames"
+    desc = "sqil"
 
     def __init__(
         self,
@@ -285,42 +190,19 @@ class SQILTrainer(Trainer):
         hooks: TrainerHooks | None = None,
         state: SQILState | None = None,
     ) -> None:
-        super().__init__(hooks=hooks, state=state if state is not None else SQILState())
-        if utd_ratio <= 0 or init_random_frames < 0:
-            raise ValueError(
-                f"utd_ratio > 0 and init_random_frames >= 0 expected, got {utd_ratio} and {init_random_frames}."
-            )
-        self.collector, self.replay, self.update = collector, replay, update
-        self._policy, self._warmup = TensorActor(actor), TensorActor(warmup_actor)
-        self.init_random_frames, self.utd_ratio = int(init_random_frames), float(utd_ratio)
-        self.absorbing, self.allow_variable_horizon = bool(absorbing), bool(allow_variable_horizon)
-
-    def steps_due(self, frames: int) -> int:
-        """Updates owed after ``frames`` collected frames: ``⌊(frames − init_random_frames) · utd_ratio⌋``."""
-        return max(math.floor((frames - self.init_random_frames) * self.utd_ratio), 0)
-
-    def train(self) -> TrainResult:
-        """Run until the collector's budget is spent or a callback stops the run (the state is updated in place)."""
-        st, collector = self.state, self.collector
-        self._stop_reason = None
-        pbar = tqdm(total=collector.total_frames, initial=st.step, desc="sqil", disable=not self.hooks.progress)
-        while self._stop_reason is None and (collector.total_frames < 0 or collector.frames < collector.total_frames):
-            t_iter, previous = time.perf_counter(), st.step
-            collector.actor = self._warmup if st.step < self.init_random_frames else self._policy
-            batch = collector.next_batch()
-            n = batch.numel()
-            st.step += n
-            st.batches += 1
-            metrics = self._store(batch)
-            metrics.update(self._updates(self.steps_due(st.step) - st.updates))
-            metrics["perf/env_steps_per_s"] = n / max(time.perf_counter() - t_iter, 1e-9)
-            pbar.update(n)
-            if self.end_step(previous, metrics):
-                break
-            if "eval/normalized_score" in metrics:
-                pbar.set_postfix(score=f"{metrics['eval/normalized_score']:.2f}")
-        pbar.close()
-        return self.finish()
+        super().__init__(
+            collector,
+            replay=replay,
+            actor=actor,
+            warmup_actor=warmup_actor,
+            init_random_frames=init_random_frames,
+            utd_ratio=utd_ratio,
+            absorbing=absorbing,
+            allow_variable_horizon=allow_variable_horizon,
+            hooks=hooks,
+            state=state if state is not None else SQILState(),
+        )
+        self.update = update
 
     def _updates(self, todo: int) -> dict[str, float]:
         out: list[dict[str, torch.Tensor]] = []
@@ -331,24 +213,8 @@ class SQILTrainer(Trainer):
             return {}
         return {k: float(torch.stack([m[k] for m in out]).float().mean()) for k in out[0]}
 
-    def _store(self, batch: TensorDictBase) -> dict[str, float]:
-        st = self.state
-        batch = batch.cpu()  # the replay lives on the CPU
-        terminated = batch.get(("next", "terminated"))
-        if check_fixed_horizon(
-            terminated,
-            where=f"agent batch {st.batches}",
-            allow_variable_horizon=self.absorbing or self.allow_variable_horizon,
-        ):
-            st.saw_termination = True
-        rows = dac_transitions(batch, absorbing=self.absorbing)
-        self.replay.extend(rows)
-        st.absorbing_entries += int(rows.get(ABSORBING_KEY).sum())
-        out = {
-            "replay/agent_size": float(len(self.replay.online_buffer)),
-            "replay/absorbing_entries": float(st.absorbing_entries),
-        }
-        done = batch.get(("next", "done")).squeeze(-1)
-        if done.any():
-            out["train/episode_return"] = float(batch.get(("next", "episode_reward")).squeeze(-1)[done].mean())
-        return out
+    def _updates_taken(self) -> int:
+        return self.state.updates
+
+    def _replay_metrics(self) -> dict[str, float]:
+        return {"replay/agent_size": float(len(self.replay.online_buffer))}
