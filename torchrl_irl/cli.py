@@ -20,6 +20,7 @@ the traceback instead. :func:`torchrl_irl.trainers.exits.run_cli` does the same 
 from __future__ import annotations
 
 import difflib
+import logging
 import sys
 from collections.abc import Sequence
 
@@ -30,6 +31,22 @@ from torchrl_irl.physics import DM_CONTROL_PREFIX
 __all__ = ["EXIT_USAGE", "check_env_id", "fail", "preflight"]
 
 EXIT_USAGE = 2
+
+
+#: The recipes' log line: time, logger, level, message.
+LOG_FORMAT = "%(asctime)s %(name)s %(levelname)s %(message)s"
+
+
+def configure_logging() -> None:
+    """Log INFO and above to stderr in :data:`LOG_FORMAT`, once, before any import can claim the root logger.
+
+    A library that logs through the root before it is configured (dm-control's absl warnings when a MuJoCo model
+    compiles) makes Python install a bare WARNING-level handler there, after which ``logging.basicConfig`` does
+    nothing: every INFO line of the run (derived defaults, evaluations) would be lost. The recipes call this first.
+    Under a host that already configured logging (pytest, a notebook) it changes nothing.
+    """
+    logging.basicConfig(level=logging.INFO, format=LOG_FORMAT)
+    logging.getLogger("absl").setLevel(logging.WARNING)  # dm-control's OpenGL/MuJoCo version chatter
 
 
 def fail(err: BaseException, *, debug: bool) -> None:
@@ -94,6 +111,7 @@ def preflight(config: type, argv: Sequence[str] | None = None, *, prog: str | No
         argv: the command line (default ``sys.argv[1:]``).
         prog: how the command is shown in ``--help``.
     """
+    configure_logging()
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     if not isinstance(config, type):
@@ -114,6 +132,6 @@ def preflight(config: type, argv: Sequence[str] | None = None, *, prog: str | No
         if "env.id" in overrides and _is_registered(default_env):
             check_env_id(overrides["env.id"])
         # the env-derived defaults and what the recipe cannot do on the env: known here, before torch loads
-        apply_env_defaults(schema, schema.from_flat(overrides), set(overrides))
+        apply_env_defaults(schema, schema.from_flat(overrides), set(overrides), log=False)
     except ConfigError as err:
         fail(err, debug=debug)

@@ -490,7 +490,7 @@ def check_env_support(config_cls: type, values: Mapping[str, Any], profile: EnvP
         )
 
 
-def apply_env_defaults(schema: Any, cfg: Any, explicit: set[str]) -> list[str]:
+def apply_env_defaults(schema: Any, cfg: Any, explicit: set[str], *, log: bool = True) -> list[str]:
     """Set each derived key not in ``explicit`` (dotted paths the user gave) from the env's profile; return and log
     one line per derived key (what it chose and why); then :func:`check_env_support`.
 
@@ -498,6 +498,9 @@ def apply_env_defaults(schema: Any, cfg: Any, explicit: set[str]) -> list[str]:
         schema: the config's :class:`~torchrl_irl.config.core.Schema`.
         cfg: the config instance, changed in place.
         explicit: dotted paths set on the command line (never derived).
+
+    Keyword Args:
+        log: log the profile and one line per key (the fast pre-check derives them silently; the run logs them).
     """
     rules = derived_keys(schema.config_cls)
     values = _values(schema, cfg)
@@ -513,7 +516,8 @@ def apply_env_defaults(schema: Any, cfg: Any, explicit: set[str]) -> list[str]:
     base = profile_env(str(declared[schema.paths["env.id"].name])) if rules else None
     lines = []
     if profile is not None and base is not None:
-        logger.info("env profile: %s", profile.describe())
+        if log:
+            logger.info("env profile: %s", profile.describe())
         for key, rule in rules.items():
             spec = schema.keys.get(key)
             if spec is None:
@@ -526,7 +530,7 @@ def apply_env_defaults(schema: Any, cfg: Any, explicit: set[str]) -> list[str]:
             schema.set(cfg, spec.path, value)
             values[key] = value
             lines.append(f"{key}={_shown(value)}: {why}")
-        for line in lines:
+        for line in lines if log else ():
             logger.info("env default: %s", line)
     check_env_support(schema.config_cls, values, profile)
     return lines

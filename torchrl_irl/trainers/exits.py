@@ -8,13 +8,12 @@
 from __future__ import annotations
 
 import errno
-import logging
 import re
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from torchrl_irl.cli import fail
+from torchrl_irl.cli import configure_logging, fail
 from torchrl_irl.trainers.common import (
     EXIT_WORKER,
     EXIT_WRITE,
@@ -80,7 +79,7 @@ def run_cli(main: Callable[[list[str]], Any], argv: Sequence[str] | None = None)
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     argv = [a for a in argv if a != "--debug"]
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    configure_logging()
     command = resume_command([sys.argv[0], *argv])
     try:
         main(argv)
