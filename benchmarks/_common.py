@@ -1,5 +1,6 @@
-"""Shared helpers for benchmarks: recipe loading, machine/commit stamp, markdown tables, and the results root
-with its finished cells (:class:`Cells`), so a long benchmark outlives a stop.
+"""Shared helpers for benchmarks: recipe loading, machine/commit stamp, markdown tables, child runs with their CPU
+and load, the scaffolding of paired runs (two sides per seed, interleaved: ``density.py``, ``preferences.py``), and
+the results root with its finished cells (:class:`Cells`), so a long benchmark outlives a stop.
 
 Every runner that launches training runs keeps them under one results root (``--root``, else
 ``$TORCHRL_IRL_BENCH_ROOT``, else ``benchmarks/results``)::
@@ -25,12 +26,13 @@ import logging
 import os
 import platform
 import re
+import resource
 import subprocess
 import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -104,6 +106,55 @@ def stamp() -> str:
     now = commit()
     moved = f" (HEAD at the end: `{now}`)" if now != _START_COMMIT else ""
     return f"commit `{_START_COMMIT}`{moved}, machine: {machine()}"
+
+
+def bench_command(script: str) -> str:
+    """``python benchmarks/<script> <this invocation's arguments>``: the command a results file names."""
+    return f"python benchmarks/{script} " + " ".join(sys.argv[1:])
+
+
+def provenance(command: str, *, with_stamp: bool = True) -> dict[str, str]:
+    """The head of a raw results file: ``commit``, ``machine``, ``stamp`` (:func:`stamp`; left out when
+    ``with_stamp`` is false) and ``command``."""
+    head = {"commit": commit(), "machine": machine()}
+    if with_stamp:
+        head["stamp"] = stamp()
+    return {**head, "command": command}
+
+
+def commit_line(raw: dict) -> str:
+    """``commit `<sha>` (HEAD at the end: `<sha>`), machine: ...`` from a raw file's ``commit``, ``machine`` and
+    ``commit_at_end`` (the HEAD part only when that differs): :func:`stamp` of a run that has ended."""
+    moved = raw.get("commit_at_end", raw["commit"])
+    return (
+        f"commit `{raw['commit']}`"
+        + (f" (HEAD at the end: `{moved}`)" if moved != raw["commit"] else "")
+        + f", machine: {raw['machine']}"
+    )
+
+
+def uptime() -> str:
+    """``uptime``'s line: the machine's load when a run starts or ends (a table shows :func:`load_average`)."""
+    return subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
+
+
+def load_average(uptime_line: str) -> str:
+    """The 1, 5 and 15 min load averages of an :func:`uptime` line."""
+    return uptime_line.split("load average:")[-1].strip()
+
+
+def run_child(cmd: list[str]) -> tuple[subprocess.CompletedProcess, float, float]:
+    """Run ``cmd`` in the repository root, its output captured: the process, its wall s and its CPU s (its own,
+    ``RUSAGE_CHILDREN``). A non-zero exit raises ``RuntimeError`` naming the command, with the end of its stderr."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False, cwd=ROOT)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-3000:]}")
+    return proc, wall, cpu
 
 
 def mean_std(xs: list[float]) -> str:
@@ -311,6 +362,70 @@ class CellAttempt:
         atomic_write(self.folder / Cells.RECORD, json.dumps(row, indent=1, default=float) + "\n")
         self.cells.ran.append(self.cell)
         return row
+
+
+# Paired runs (benchmarks/density.py, benchmarks/preferences.py): two sides per seed, interleaved in one invocation,
+# each run a cell with ``uptime`` before and after it; the table ends with that load, the stamp and the command.
+
+
+def add_env_seed_arguments(
+    parser: argparse.ArgumentParser, envs: Iterable[str], *, seeds_help: str | None = None
+) -> None:
+    """``--env`` (one of ``envs``, default Pendulum-v1) and ``--seeds`` (default 0 1 2)."""
+    parser.add_argument("--env", default="Pendulum-v1", choices=sorted(envs))
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help=seeds_help)
+
+
+def add_sides_argument(parser: argparse.ArgumentParser, flag: str, sides: Sequence[str], noun: str) -> None:
+    """``flag`` (``--algos``, ``--impls``): run only these of ``sides`` (default all), so that two invocations can
+    share one benchmark's cells."""
+    parser.add_argument(
+        flag,
+        nargs="+",
+        default=list(sides),
+        choices=list(sides),
+        help=f"run these {noun} only (invocations on other cells may run beside it)",
+    )
+
+
+def add_output_arguments(parser: argparse.ArgumentParser, *, render_help: str) -> None:
+    """``--render-only`` (re-render the table, run nothing; ``render_help`` says from what) and ``--root``."""
+    parser.add_argument("--render-only", action="store_true", help=render_help)
+    add_root_argument(parser)
+
+
+def interleaved(seeds: Iterable[int], sides: tuple[str, str]) -> list[tuple[int, str]]:
+    """Every ``(seed, side)`` in run order: both sides per seed, ``sides[0]`` first on even positions and
+    ``sides[1]`` first on odd ones, so that neither side always runs in the later window of a shared machine."""
+    first, second = sides
+    order = ((first, second), (second, first))
+    return [(seed, side) for i, seed in enumerate(seeds) for side in order[i % 2]]
+
+
+def report_cell(seed: int, side: str, score: float, cpu_s: float) -> None:
+    """One finished cell on stdout: ``seed <s> <side>: score <x>, <n> CPU s``."""
+    print(f"seed {seed} {side}: score {score:.3f}, {cpu_s:.0f} CPU s", flush=True)  # noqa: T201
+
+
+def load_and_command_lines(raw: dict, side_key: str) -> list[str]:
+    """A paired table's last lines: the load before each run (``seed <s> <run[side_key]>: <load averages>``), the
+    raw file's stamp and its command."""
+    loads = "; ".join(f"seed {r['seed']} {r[side_key]}: {load_average(r['uptime_before'])}" for r in raw["runs"])
+    return [f"Load (`uptime`) before each run: {loads}.", f"{raw['stamp']}.", f"Command: `{raw['command']}`", ""]
+
+
+def render_from_raw(name: str, render: Callable[[dict], str], root: Path) -> Path:
+    """Re-render ``<root>/<name>.md`` from ``<root>/<name>_raw.json`` (a runner's ``--render-only``)."""
+    return write_result(f"{name}.md", render(json.loads((root / f"{name}_raw.json").read_text())), root)
+
+
+def write_tables(name: str, raw: dict, render: Callable[[dict], str], root: Path) -> str:
+    """Write ``<root>/<name>_raw.json``, then the table rendered from it, ``<root>/<name>.md``, and print the table."""
+    write_result(f"{name}_raw.json", json.dumps(raw, indent=2) + "\n", root)
+    text = render(raw)
+    print(text)  # noqa: T201 - benchmarks report on stdout
+    write_result(f"{name}.md", text, root)
+    return text
 
 
 def stop_on_graceful(fn: Callable[[], Any]) -> Any:

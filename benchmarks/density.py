@@ -21,22 +21,27 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
-import subprocess
 import sys
 from pathlib import Path
 
 from _common import (
     ROOT,
     Cells,
-    add_root_argument,
+    add_env_seed_arguments,
+    add_output_arguments,
+    add_sides_argument,
+    bench_command,
     cell_id,
-    commit,
-    machine,
+    interleaved,
+    load_and_command_lines,
     mean_std,
+    provenance,
+    render_from_raw,
+    report_cell,
     results_root,
-    stamp,
-    write_result,
+    run_child,
+    uptime,
+    write_tables,
 )
 
 FIELDS = ("final_eval_return", "normalized_score", "env_steps", "wall_time_s", "command", "eval_curve")
@@ -82,23 +87,14 @@ ENVS: dict[str, dict] = {
 }
 
 
-def uptime() -> str:
-    return subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
-
-
 def run(algo: str, seed: int, extra: list[str], cells: Cells, cell: str) -> dict:
     cmd = [sys.executable, str(ROOT / "recipes" / algo / "train.py"), f"seed={seed}", "progress=false", *extra,
            *cells.recipe_args(cell)]  # fmt: skip
     before_load = uptime()
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False, cwd=ROOT)
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if proc.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-3000:]}")
+    # CPU seconds of this attempt's process (a resumed cell: of its last attempt only; cell.attempts says how many)
+    _, _, cpu = run_child(cmd)
     summary = json.loads((cells.run_dir(cell) / "summary.json").read_text())
     out = {k: summary[k] for k in FIELDS}
-    # CPU seconds of this attempt's process (a resumed cell: of its last attempt only; cell.attempts says how many)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     out.update(algo=algo, seed=seed, cpu_s=cpu, uptime_before=before_load, uptime_after=uptime())
     if "bandwidth_selection" in summary:
         out["bandwidth_selection"] = summary["bandwidth_selection"]
@@ -111,10 +107,6 @@ def _cpu(runs: list[dict]) -> str:
     if not whole:
         return "— (resumed)"
     return mean_std(whole) + (f" ({len(whole)} of {len(runs)} runs)" if len(whole) < len(runs) else "")
-
-
-def _load(text: str) -> str:
-    return text.split("load average:")[-1].strip()
 
 
 def render(raw: dict) -> str:
@@ -185,60 +177,45 @@ def render(raw: dict) -> str:
             + ".",
             "",
         ]
-    lines += [
-        "Load (`uptime`) before each run: "
-        + "; ".join(f"seed {r['seed']} {r['algo']}: {_load(r['uptime_before'])}" for r in raw["runs"])
-        + ".",
-        f"{raw['stamp']}.",
-        f"Command: `{raw['command']}`",
-        "",
-    ]
-    return "\n".join(lines)
+    return "\n".join(lines + load_and_command_lines(raw, "algo"))
 
 
 def main() -> None:
     p = argparse.ArgumentParser()
-    p.add_argument("--env", default="Pendulum-v1", choices=sorted(ENVS))
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    add_env_seed_arguments(p, ENVS)
     p.add_argument(
         "--total-frames",
         type=int,
         default=None,
         help="a budget other than the env's (HalfCheetah-v5: 1000000): its own cells and <name>_<k>k.md",
     )
-    p.add_argument("--algos", nargs="+", default=["gail", "density"], choices=["gail", "density"],
-                   help="run these recipes only (invocations on other cells may run beside it)")  # fmt: skip
-    p.add_argument(
-        "--render-only",
-        action="store_true",
-        help="re-render <name>.md: from the finished cells under the root (HalfCheetah-v5), or <name>_raw.json",
+    add_sides_argument(p, "--algos", ["gail", "density"], "recipes")
+    add_output_arguments(
+        p,
+        render_help="re-render <name>.md: from the finished cells under the root (HalfCheetah-v5), or <name>_raw.json",
     )
-    add_root_argument(p)
     args = p.parse_args()
     spec, root = ENVS[args.env], results_root(args.root)
     name = spec["name"] + (f"_{args.total_frames // 1000}k" if args.total_frames else "")
     cells = Cells(spec["name"], root)  # one cell directory per env; a budget's cells carry it in their id and key
     budget = [f"total_frames={args.total_frames}"] if args.total_frames else []
     if args.render_only and not cells.rows():
-        write_result(f"{name}.md", render(json.loads((root / f"{name}_raw.json").read_text())), root)
+        render_from_raw(name, render, root)
         return
-    command = "python benchmarks/density.py " + " ".join(sys.argv[1:])
-    for i, seed in enumerate([] if args.render_only else args.seeds):
-        for algo in ("gail", "density") if i % 2 == 0 else ("density", "gail"):
-            if algo not in args.algos:
-                continue
-            frames = [f"{args.total_frames}frames"] if args.total_frames else []
-            cell = cell_id(algo, args.env, *frames, f"seed{seed}")
-            common = [o for o in spec["common"] if not (budget and o.startswith("total_frames="))] + budget
-            extra = common + spec.get(algo, [])
+    command = bench_command("density.py")
+    common = [o for o in spec["common"] if not (budget and o.startswith("total_frames="))] + budget
+    for seed, algo in interleaved([] if args.render_only else args.seeds, ("gail", "density")):
+        if algo not in args.algos:
+            continue
+        frames = [f"{args.total_frames}frames"] if args.total_frames else []
+        cell = cell_id(algo, args.env, *frames, f"seed{seed}")
+        extra = common + spec.get(algo, [])
 
-            def fn(_: Path, algo=algo, seed=seed, extra=extra, cell=cell) -> dict:
-                return {**run(algo, seed, extra, cells, cell), "bench_command": command}
+        def fn(_: Path, algo=algo, seed=seed, extra=extra, cell=cell) -> dict:
+            return {**run(algo, seed, extra, cells, cell), "bench_command": command}
 
-            res = cells.run(
-                cell, fn, key={"algo": algo, "env": args.env, "seed": seed, "total_frames": args.total_frames}
-            )
-            print(f"seed {seed} {algo}: score {res['normalized_score']:.3f}, {res['cpu_s']:.0f} CPU s", flush=True)  # noqa: T201
+        res = cells.run(cell, fn, key={"algo": algo, "env": args.env, "seed": seed, "total_frames": args.total_frames})
+        report_cell(seed, algo, res["normalized_score"], res["cpu_s"])
     # the table holds every finished cell of this env under the root, whichever invocation ran it
     runs = sorted(
         (
@@ -250,14 +227,11 @@ def main() -> None:
     )
     commands = sorted({r.get("bench_command", command) for r in runs})
     raw = {
-        "commit": commit(),
-        "machine": machine(),
-        "stamp": stamp(),
-        "command": "`; `".join(commands) if commands else command,
+        **provenance("`; `".join(commands) if commands else command),
         "env": args.env,
         "total_frames": args.total_frames,
         "overrides": {
-            "common": [o for o in spec["common"] if not (budget and o.startswith("total_frames="))] + budget,
+            "common": common,
             "gail": spec.get("gail", []),
             "density": spec.get("density", []),
         },
@@ -266,10 +240,7 @@ def main() -> None:
     }
     if not runs:
         return
-    write_result(f"{name}_raw.json", json.dumps(raw, indent=2) + "\n", root)
-    text = render(raw)
-    print(text)  # noqa: T201 - benchmarks report on stdout
-    write_result(f"{name}.md", text, root)
+    write_tables(name, raw, render, root)
 
 
 if __name__ == "__main__":

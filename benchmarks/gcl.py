@@ -37,10 +37,13 @@ from _common import (
     add_root_argument,
     cell_id,
     commit,
+    commit_line,
+    load_average,
     machine,
     mean_std,
     results_root,
     stamp,
+    uptime,
     write_result,
 )
 
@@ -132,10 +135,6 @@ def _collect(job: tuple, returncode: int, log_dir: Path, started: float) -> dict
     return summary
 
 
-def _uptime() -> str:
-    return subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
-
-
 def render_samplers(raw: dict) -> str:
     """The docs table of the sampler comparison (docs/algorithms/gcl.md), from its raw JSON (``gcl_samplers_raw.json``)."""
     rows = []
@@ -193,15 +192,8 @@ def render_samplers(raw: dict) -> str:
         "the learner never sees it). Model steps: iLQR's line-search and finite-difference "
         "steps through the model (not env samples). Reward corr.: −c(x,u) vs the env reward per transition on held-out "
         "expert + random episodes. Score 0 = random, 1 = expert.\n\n"
-        f"commit `{raw['commit']}`"
-        + (
-            f" (HEAD at the end: `{raw['commit_at_end']}`)"
-            if raw.get("commit_at_end", raw["commit"]) != raw["commit"]
-            else ""
-        )
-        + f", machine: {raw['machine']}; load (`uptime`) at the start: "
-        f"{raw['uptime_start'].split('load average:')[-1].strip()}, at the end: "
-        f"{raw.get('uptime_end', 'n/a (partial)').split('load average:')[-1].strip()}.\n"
+        f"{commit_line(raw)}; load (`uptime`) at the start: {load_average(raw['uptime_start'])}, at the end: "
+        f"{load_average(raw.get('uptime_end', 'n/a (partial)'))}.\n"
         f"Command: `{raw['command']}`\n"
     )
 
@@ -224,7 +216,7 @@ def compare_samplers(args: argparse.Namespace) -> None:
         f"python benchmarks/gcl.py --compare-samplers --envs {' '.join(envs)} --seeds {' '.join(map(str, args.seeds))}"
     )
     cells = Cells("gcl_samplers", root)
-    raw = {"commit": _START_COMMIT, "machine": machine(), "uptime_start": _uptime(), "command": cmd, "runs": []}
+    raw = {"commit": _START_COMMIT, "machine": machine(), "uptime_start": uptime(), "command": cmd, "runs": []}
     for seed, env, name in [(s, e, n) for s in args.seeds for e in envs for n in SAMPLERS]:  # seed 0 first
         budget, extra, ilqr_extra = SAMPLER_ENVS.get(env, (args.total_frames, [], []))
         recipe, overrides = SAMPLERS[name]
@@ -257,7 +249,7 @@ def compare_samplers(args: argparse.Namespace) -> None:
                 summary = {"env": env, "seed": seed, "variant": name, "failed": str(err)[-1500:], "overrides": run_args}
         raw["runs"].append(summary)
         write_result(raw_path.name, json.dumps(raw, indent=1, default=float), root)
-    raw["uptime_end"] = _uptime()
+    raw["uptime_end"] = uptime()
     raw["commit_at_end"] = commit()
     write_result(raw_path.name, json.dumps(raw, indent=1, default=float), root)
     text = render_samplers(raw)

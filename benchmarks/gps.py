@@ -31,11 +31,13 @@ import torch
 from _common import (
     ROOT,
     Cells,
-    add_root_argument,
+    add_output_arguments,
+    bench_command,
     cell_id,
     commit,
-    machine,
+    commit_line,
     mean_std,
+    provenance,
     results_root,
     stamp,
     write_result,
@@ -334,20 +336,14 @@ def main() -> None:
         "(as trpo_<N>)",
     )
     parser.add_argument("--append", action="store_true", help="add these runs to the existing gps_raw.json")
-    parser.add_argument("--render-only", action="store_true", help="re-render gps.md/gps.png from gps_raw.json")
-    add_root_argument(parser)
+    add_output_arguments(parser, render_help="re-render gps.md/gps.png from gps_raw.json")
     args = parser.parse_args()
     root = results_root(args.root)
     cells = Cells("gps", root)
     if args.render_only:
         render(json.loads((root / "gps_raw.json").read_text()), root)
         return
-    raw = {
-        "commit": commit(),
-        "machine": machine(),
-        "command": "python benchmarks/gps.py " + " ".join(sys.argv[1:]),
-        "runs": {},
-    }
+    raw = {**provenance(bench_command("gps.py"), with_stamp=False), "runs": {}}
     raw_path = root / "gps_raw.json"
     if args.append and raw_path.exists():
         previous = json.loads(raw_path.read_text())
@@ -400,7 +396,7 @@ def render(raw: dict, root: Path) -> None:
     lines = [
         "### Guided Policy Search: the policy alone vs iLQR, BC of the same trajectories, and TRPO",
         "",
-        f"{stamp() if raw['commit'] == commit() else 'commit `' + raw['commit'] + '`, machine: ' + raw['machine']}. "
+        f"{stamp() if raw['commit'] == commit() else commit_line(raw)}. "
         f"Command: `{raw['command']}`. Returns on the env's true reward, 10 held-out initial states per seed, "
         "mean ± std over seeds; fraction = (R − R_random) / (R_iLQR − R_random). TRPO column, per seed: 'on the GPS states' -- "
         "the smallest of the TRPO budgets run (`--trpo-frames`, seeded, one run each) whose final deterministic "

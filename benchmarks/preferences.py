@@ -27,23 +27,27 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 from _common import (
     ROOT,
     Cells,
-    add_root_argument,
+    add_env_seed_arguments,
+    add_output_arguments,
+    add_sides_argument,
+    bench_command,
     cell_id,
-    commit,
-    machine,
+    interleaved,
+    load_and_command_lines,
     mean_std,
+    provenance,
+    render_from_raw,
+    report_cell,
     results_root,
-    stamp,
-    write_result,
+    run_child,
+    uptime,
+    write_tables,
 )
 
 HERE = Path(__file__).resolve().parent
@@ -60,27 +64,11 @@ ENVS: dict[str, dict] = {
 }
 
 
-def uptime() -> str:
-    return subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
-
-
-def _child(cmd: list[str]) -> tuple[subprocess.CompletedProcess, float, float]:
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False, cwd=ROOT)
-    wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    if proc.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr[-3000:]}")
-    return proc, wall, cpu
-
-
 def rollout_check(python: str, ours_env: str, imitation_env: str) -> dict:
     """Roll both sides' envs the same way (imitation_preferences.py ``--rollout-check``) and compare step by step."""
     script = str(HERE / "imitation_preferences.py")
-    a = json.loads(_child([python, script, "--env", imitation_env, "--rollout-check"])[0].stdout.splitlines()[-1])
-    b = json.loads(_child([sys.executable, script, "--env", ours_env, "--rollout-check"])[0].stdout.splitlines()[-1])
+    a = json.loads(run_child([python, script, "--env", imitation_env, "--rollout-check"])[0].stdout.splitlines()[-1])
+    b = json.loads(run_child([sys.executable, script, "--env", ours_env, "--rollout-check"])[0].stdout.splitlines()[-1])
     diff = max(abs(x - y) for ra, rb in zip(a["rows"], b["rows"], strict=False) for x, y in zip(ra, rb, strict=True))
     same = len(a["rows"]) == len(b["rows"]) and a["dt"] == b["dt"] and a["horizon"] == b["horizon"] and diff == 0.0
     out = {"imitation_env": imitation_env, "imitation_gymnasium": a["gymnasium"], "ours_env": ours_env,
@@ -98,7 +86,7 @@ def rollout_check(python: str, ours_env: str, imitation_env: str) -> dict:
 def run_imitation(python: str, env: str, seed: int, frames: int, comparisons: int, extra: list[str]) -> dict:
     cmd = [python, str(HERE / "imitation_preferences.py"), "--env", env, "--seed", str(seed), "--total-timesteps",
            str(frames), "--total-comparisons", str(comparisons), *extra]  # fmt: skip
-    proc, wall, cpu = _child(cmd)
+    proc, wall, cpu = run_child(cmd)
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     out.update(process_wall_s=wall, process_cpu_s=cpu, command=" ".join(cmd[1:]))
     return out
@@ -107,7 +95,7 @@ def run_imitation(python: str, env: str, seed: int, frames: int, comparisons: in
 def run_ours(seed: int, frames: int, comparisons: int, extra: list[str], cells: Cells, cell: str) -> dict:
     args = [f"seed={seed}", f"total_frames={frames}", f"total_comparisons={comparisons}", "eval_interval=100000000",
             "progress=false", *extra, *cells.recipe_args(cell)]  # fmt: skip
-    _, wall, cpu = _child([sys.executable, str(ROOT / "recipes" / "preference" / "train.py"), *args])
+    _, wall, cpu = run_child([sys.executable, str(ROOT / "recipes" / "preference" / "train.py"), *args])
     summary = json.loads((cells.run_dir(cell) / "summary.json").read_text())
     return {
         "impl": "torchrl_irl",
@@ -123,10 +111,6 @@ def run_ours(seed: int, frames: int, comparisons: int, extra: list[str], cells: 
         "process_wall_s": wall,
         "process_cpu_s": cpu,
     }
-
-
-def _load(text: str) -> str:
-    return text.split("load average:")[-1].strip()
 
 
 def render(raw: dict) -> str:
@@ -184,34 +168,23 @@ def render(raw: dict) -> str:
                 + ".",
                 "",
             ]
-    lines += [
-        "Load (`uptime`) before each run: "
-        + "; ".join(f"seed {r['seed']} {r['impl']}: {_load(r['uptime_before'])}" for r in raw["runs"])
-        + ".",
-        f"{raw['stamp']}.",
-        f"Command: `{raw['command']}`",
-        "",
-    ]
-    return "\n".join(lines)
+    return "\n".join(lines + load_and_command_lines(raw, "impl"))
 
 
 def main() -> None:
     p = argparse.ArgumentParser()
-    p.add_argument("--env", default="Pendulum-v1", choices=sorted(ENVS))
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds run by both implementations")
+    add_env_seed_arguments(p, ENVS, seeds_help="seeds run by both implementations")
     p.add_argument("--ours-seeds", type=int, nargs="*", default=[], help="more seeds of torchrl_irl alone, run last")
-    p.add_argument("--impls", nargs="+", default=["imitation", "torchrl_irl"], choices=["imitation", "torchrl_irl"],
-                   help="run these implementations only (invocations on other cells may run beside it)")  # fmt: skip
+    add_sides_argument(p, "--impls", ["imitation", "torchrl_irl"], "implementations")
     p.add_argument("--total-frames", type=int, default=61440)
     p.add_argument("--total-comparisons", type=int, default=400)
     p.add_argument("--imitation-python", default="/work/venv-imitation/bin/python")
-    p.add_argument("--render-only", action="store_true", help="re-render <name>.md from <root>/<name>_raw.json")
-    add_root_argument(p)
+    add_output_arguments(p, render_help="re-render <name>.md from <root>/<name>_raw.json")
     args = p.parse_args()
     spec, root = ENVS[args.env], results_root(args.root)
     name = spec["name"]
     if args.render_only:
-        write_result(f"{name}.md", render(json.loads((root / f"{name}_raw.json").read_text())), root)
+        render_from_raw(name, render, root)
         return
     check = None
     if spec["imitation_env"] != args.env:
@@ -220,8 +193,7 @@ def main() -> None:
     meta = json.loads((ROOT / "assets" / "experts" / args.env / "metadata.json").read_text())
     expert, rnd = meta["expert_return_mean"], meta["random_return_mean"]
     cells = Cells(name, root)
-    plan = [(seed, impl) for i, seed in enumerate(args.seeds)
-            for impl in (("imitation", "torchrl_irl") if i % 2 == 0 else ("torchrl_irl", "imitation"))]  # fmt: skip
+    plan = interleaved(args.seeds, ("imitation", "torchrl_irl"))
     plan += [(seed, "torchrl_irl") for seed in args.ours_seeds if seed not in args.seeds]
     runs = []
     for seed, impl in plan:
@@ -241,15 +213,12 @@ def main() -> None:
             return res
 
         res = cells.run(cell, fn, key={"impl": impl, "env": args.env, "seed": seed})
-        print(f"seed {seed} {impl}: score {res['normalized_score']:.3f}, {res['process_cpu_s']:.0f} CPU s", flush=True)  # noqa: T201
+        report_cell(seed, impl, res["normalized_score"], res["process_cpu_s"])
         runs.append(res)
     if not any(r["impl"] == "imitation" for r in runs):
         return  # the table needs both sides: the invocation that runs imitation's cells writes it
     raw = {
-        "commit": commit(),
-        "machine": machine(),
-        "stamp": stamp(),
-        "command": "python benchmarks/preferences.py " + " ".join(sys.argv[1:]),
+        **provenance(bench_command("preferences.py")),
         "env": args.env,
         "seeds": args.seeds,
         "ours_seeds": sorted(set(args.seeds) | set(args.ours_seeds)),
@@ -263,10 +232,7 @@ def main() -> None:
         "cells": cells.report(),
         "runs": runs,
     }
-    write_result(f"{name}_raw.json", json.dumps(raw, indent=2) + "\n", root)
-    text = render(raw)
-    print(text)  # noqa: T201 - benchmarks report on stdout
-    write_result(f"{name}.md", text, root)
+    write_tables(name, raw, render, root)
 
 
 if __name__ == "__main__":
