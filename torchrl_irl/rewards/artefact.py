@@ -160,7 +160,8 @@ def export_reward(
 ) -> Path:
     """Write a trained :class:`~torchrl_irl.rewards.transform.LearnedReward` as an artefact, atomically.
 
-    Why it is long: one algorithm written as one sequence of steps; split, its order would be harder to check against the paper.
+    Why it is long: the artefact's files are written in one order (weights, spec, probe, manifest, then the atomic
+    rename) that a reader checks in reverse; split, that order would be harder to check against the reader.
 
     Args:
         directory: where to write (``<run dir>/reward``); an existing artefact is replaced only once the new
