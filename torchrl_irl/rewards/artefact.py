@@ -160,8 +160,9 @@ def export_reward(
 ) -> Path:
     """Write a trained :class:`~torchrl_irl.rewards.transform.LearnedReward` as an artefact, atomically.
 
-    Why it is long: the artefact's files are written in one order (weights, spec, probe, manifest, then the atomic
-    rename) that a reader checks in reverse; split, that order would be harder to check against the reader.
+    Why it is long: one sequence a reader checks in reverse (the inputs refused, the probe's rewards computed with
+    the statistics frozen, the spec and weights staged, the manifest, then the atomic replace); split, that
+    order would be harder to check against :func:`load_reward`.
 
     Args:
         directory: where to write (``<run dir>/reward``); an existing artefact is replaced only once the new
