@@ -134,6 +134,8 @@ def _check_command(words: list[str]) -> None:
         script = ROOT / words[1]
         assert script.exists(), f"{words[1]} does not exist"
         text = script.read_text()
+        if script.parent.name == "benchmarks" and "_common" in text:  # shared argument helpers (_common.py)
+            text += (ROOT / "benchmarks" / "_common.py").read_text()
         for flag in (w.split("=")[0] for w in words[2:] if w.startswith("--")):
             assert f'"{flag}"' in text, f"{words[1]} has no flag {flag}"
     elif head == "python" and words[1:3] in (["-m", "pytest"], ["-m", "sphinx"]):

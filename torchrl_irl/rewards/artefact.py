@@ -35,7 +35,7 @@ failure is one :class:`~torchrl_irl.integrity.IntegrityError` (a ``ValueError``)
 and the fix. Artefacts of ``format_version`` 1, written before the manifest, load with a warning that their files
 are unverified (their stored probe is still recomputed); a later version without its manifest is refused.
 
-This module is the one definition of the format: its files and version, the keys of ``reward.json``
+Why this file is long: it is the one definition of the format: its files and version, the keys of ``reward.json``
 (``_SPEC_KEYS``) and of ``reward.pt`` beside the writer (:func:`export_reward`) and the reader that checks them, so a
 key added to the writer cannot be missed by the checks. The parts that do not depend on those key tables are modules
 of their own, and the names users import from here are still importable from here: the builders and network specs
