@@ -1,17 +1,20 @@
-"""DAC (Kostrikov et al. 2019, arXiv:1809.02925): GAIL's (or AIRL's) discriminator with TorchRL's SACLoss on a replay.
+"""DAC (Kostrikov et al. 2019, arXiv:1809.02925): GAIL's (or AIRL's) discriminator with an off-policy learner on a
+replay: TorchRL's SACLoss on continuous actions, soft Q-learning on discrete ones.
 
     python recipes/dac/train.py                                   # Pendulum-v1, 12k env steps
     python recipes/dac/train.py env=InvertedPendulum-v5           # terminations: absorbing states
+    python recipes/dac/train.py env=CartPole-v1                   # discrete actions: soft Q-learning
     python recipes/dac/train.py env=dm_control/cartpole-swingup   # collector=auto: TorchRL's Collector
     python recipes/dac/train.py discriminator=airl state_only=true # AIRL's D; its reward g(s) transfers
     python recipes/dac/train.py env=HalfCheetah-v5 num_demos=4 total_frames=300000 buffer_size=300000 eval_interval=10000
 
 Reads top to bottom: config → demos (validated; their env reward dropped; one frozen observation normaliser) → the
-demos as replay rows (absorbing entries after terminations) → actor, twin Q, discriminator → learned reward (the
-replay's sample-time transform: every sampled batch is priced by the discriminator as it is then) → SACLoss +
-SoftUpdate, discriminator loss → collector (lean for gymnasium, TorchRL's for dm-control) → :class:`~torchrl_irl.trainers.dac.DACTrainer` (collect → replay
+demos as replay rows (absorbing entries after terminations) → actor and twin Q (discrete actions: one Q-network,
+the policy softmax(Q/alpha)), discriminator → learned reward (the replay's sample-time transform: every sampled
+batch is priced by the discriminator as it is then) → SACLoss (discrete: SoftQLoss) + SoftUpdate, discriminator
+loss → collector (lean for gymnasium, TorchRL's for dm-control) → :class:`~torchrl_irl.trainers.dac.DACTrainer` (collect → replay
 → discriminator step → SAC step) → final deterministic evaluation on the env reward → summary.json, and the learned
-reward as an artefact (``<run dir>/reward``). AIRL's discriminator and why SAC is trained on its ``f``:
+reward as an artefact (``<run dir>/reward``). AIRL's discriminator and why the learner is trained on its ``f``:
 :mod:`torchrl_irl.trainers.dac`.
 """
 
@@ -46,10 +49,10 @@ from torchrl_irl.config import load
 from torchrl_irl.devices import to_device
 from torchrl_irl.envs import NORM_KEY, ObsNormStats
 from torchrl_irl.eval import BatchedEvaluator, score_from_metadata
-from torchrl_irl.networks import make_actor
+from torchrl_irl.networks import is_discrete, make_actor
 from torchrl_irl.trainers import GeneratorState, RunContext, run_cli, write_summary
 from torchrl_irl.trainers.base import TrainerHooks
-from torchrl_irl.trainers.builders import build_offpolicy_collector
+from torchrl_irl.trainers.builders import build_offpolicy_collector, reward_model_action_args
 from torchrl_irl.trainers.dac import (
     DACRewardExport,
     DACTrainer,
@@ -60,7 +63,9 @@ from torchrl_irl.trainers.dac import (
 )
 from torchrl_irl.trainers.dac_builders import check_dac_inputs, make_dac_discriminator, make_sac_update
 from torchrl_irl.trainers.dac_data import dac_transitions, make_agent_replay, make_dac_qvalue, uniform_random_actor
+from torchrl_irl.trainers.offpolicy import make_soft_q_qvalue, make_soft_q_update, soft_q_actor
 from torchrl_irl.trainers.recipe_builders import final_scores, load_demos, start_run
+from torchrl_irl.trainers.sqil import uniform_discrete_actor
 
 logger = logging.getLogger("recipes.dac")
 
@@ -77,24 +82,40 @@ def main(argv: list[str] | None = None) -> dict:
     data = load_demos(cfg.data, env_id, seed, batch_size=rm.batch_size)
     demos, obs_norm, meta = data.transitions, data.obs_norm, data.meta
     action_spec = data.probe_env.action_spec_unbatched
-    check_dac_inputs(env_id, action_spec, meta=meta, stop_at_score=cfg.stop.at_score)
+    check_dac_inputs(env_id, action_spec, meta=meta, stop_at_score=cfg.stop.at_score, learner=sac)
     expert = to_device(dac_transitions(demos, absorbing=rm.absorbing_state), device)  # once, built on the CPU
 
     # -- networks: policy on observation_norm; twin Q and discriminator on [observation_norm, absorbing] -------
-    obs_dim, action_dim = data.probe_env.observation_spec["observation"].shape[-1], action_spec.shape[-1]
+    # (discrete actions: one Q(observation_dac, ·) and the policy softmax(Q/soft_q_alpha) over its weights)
+    obs_dim, discrete = data.probe_env.observation_spec["observation"].shape[-1], is_discrete(action_spec)
     hidden = tuple(sac.hidden_sizes)
-    actor = make_actor(action_spec, obs_dim, hidden_sizes=hidden, activation=sac.activation, in_key=NORM_KEY)
-    actor = to_device(actor, device)
-    qvalue = to_device(make_dac_qvalue(obs_dim, action_dim, hidden_sizes=hidden), device)
+    if discrete:
+        qvalue = make_soft_q_qvalue(action_spec, obs_dim, hidden_sizes=hidden, device=device)
+        actor = soft_q_actor(qvalue, action_spec, alpha=sac.soft_q_alpha)
+    else:
+        actor = make_actor(action_spec, obs_dim, hidden_sizes=hidden, activation=sac.activation, in_key=NORM_KEY)
+        actor = to_device(actor, device)
+        qvalue = to_device(make_dac_qvalue(obs_dim, action_spec.shape[-1], hidden_sizes=hidden), device)
 
-    # -- losses and updates: the discriminator (replay vs demos; its reward prices every replay sample), SAC ----
+    # -- losses and updates: the discriminator (replay vs demos; its reward prices every replay sample), learner -
+    action_dim, num_discrete = reward_model_action_args(action_spec)  # a discrete action: its one-hot vector
     disc = make_dac_discriminator(
         rm, gamma=sac.gamma, obs_dim=obs_dim, action_dim=action_dim, actor=actor, expert=expert, seed=seed,
-        device=device,
+        num_discrete_actions=num_discrete, device=device,
     )  # fmt: skip
     replay = make_agent_replay(sac.buffer_size, sac.batch_size, disc.reward)  # on the CPU; priced on the device
-    sac_loss, sac_optim, sac_update = make_sac_update(sac, actor, qvalue, action_spec, replay, device=device)
-    described, refused = dac_reward_description(rm.kind, env_id, seed, rm.state_only, rm.inputs, rm.reward_form)
+    if discrete:
+        learner, learner_parts = make_soft_q_update(
+            qvalue, replay, gamma=sac.gamma, tau=sac.tau, lr=sac.lr, alpha=sac.soft_q_alpha, device=device
+        )
+        warmup = uniform_discrete_actor(action_spec)
+    else:
+        sac_loss, sac_optim, learner = make_sac_update(sac, actor, qvalue, action_spec, replay, device=device)
+        learner_parts = {"sac_loss": sac_loss, "sac_optim": sac_optim, "sac_update": learner}
+        warmup = uniform_random_actor(action_spec)
+    described, refused = dac_reward_description(
+        rm.kind, env_id, seed, rm.state_only, rm.inputs, rm.reward_form, "soft Q-learning" if discrete else "SAC"
+    )
     export = DACRewardExport(disc.reward, disc.spec, described, dac_reward_probe(demos), refused_forms=refused)
 
     # -- collector, evaluation, the trainer and its checkpoints (replay included: a bitwise resume) ------------
@@ -113,15 +134,15 @@ def main(argv: list[str] | None = None) -> dict:
     stop = [] if cfg.stop.at_score is None else [StopAtScore(cfg.stop.at_score, cfg.stop.patience)]
     hooks = TrainerHooks(evaluate, cfg.eval.interval, run.log, callbacks=stop, progress=cfg.run.progress)
     trainer = DACTrainer(
-        collector, replay=replay, discriminator_update=disc.update, sac_update=sac_update, actor=actor,
-        warmup_actor=to_device(uniform_random_actor(action_spec), device), init_random_frames=c.init_random_frames,
+        collector, replay=replay, discriminator_update=disc.update, sac_update=learner, actor=actor,
+        warmup_actor=to_device(warmup, device), init_random_frames=c.init_random_frames,
         utd_ratio=sac.utd_ratio, discriminator_every=rm.every, discriminator_batch_size=rm.batch_size,
         absorbing=rm.absorbing_state, allow_variable_horizon=rm.allow_variable_horizon, device=device, hooks=hooks,
     )  # fmt: skip
     saved_norm = ObsNormStats.from_state_dict(obs_norm.state_dict())
-    parts = {"sac_loss": sac_loss, "sac_optim": sac_optim, "discriminator": disc.network}
-    parts |= {"discriminator_optim": disc.optim, "discriminator_generator": GeneratorState(disc.generator)}
-    parts |= {"replay_buffer": replay, "discriminator_update": disc.update, "sac_update": sac_update}
+    parts = {**learner_parts, "discriminator": disc.network, "discriminator_optim": disc.optim}
+    parts |= {"discriminator_generator": GeneratorState(disc.generator)}
+    parts |= {"replay_buffer": replay, "discriminator_update": disc.update}
     ckpt = run.checkpointer(
         cfg.run.checkpoint_interval, **parts, collector=collector, obs_norm=saved_norm, state=trainer
     )  # fmt: skip
@@ -148,7 +169,8 @@ def main(argv: list[str] | None = None) -> dict:
     run.log({"final/return": final.mean_return, "final/normalized_score": scores["normalized_score"]}, result.steps)
     st = trainer.state
     summary = {
-        "algo": "dac", "env": env_id, "seed": seed, "num_demos": cfg.data.num_demos,
+        "algo": "dac", "env": env_id, "seed": seed, "learner": "soft_q" if discrete else "sac",
+        "num_demos": cfg.data.num_demos,
         "demo_transitions": int(demos.shape[0]), "env_steps": result.steps,
         "env_steps_this_session": result.steps - frames_at_start, "sac_steps": st.sac_steps,
         "discriminator_steps": st.discriminator_steps, "absorbing_entries": st.absorbing_entries, **scores,
@@ -162,8 +184,9 @@ def main(argv: list[str] | None = None) -> dict:
     run.close()
     score = scores["normalized_score"]
     shown = "n/a" if score is None else f"{score:.3f}"
-    logger.info("DAC %s: return %.1f ± %.1f, normalised score %s, %d env steps, %d SAC steps in %.0f s",
-                env_id, final.mean_return, final.std_return, shown, result.steps, st.sac_steps, result.wall_time_s)  # fmt: skip
+    logger.info("DAC %s: return %.1f ± %.1f, normalised score %s, %d env steps, %d %s steps in %.0f s",
+                env_id, final.mean_return, final.std_return, shown, result.steps, st.sac_steps,
+                "soft-Q" if discrete else "SAC", result.wall_time_s)  # fmt: skip
     return summary
 
 

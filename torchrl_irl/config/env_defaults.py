@@ -333,10 +333,6 @@ class Limit:
     found: Callable[[EnvProfile, Mapping[str, Any]], str | None]
 
 
-def _discrete_actions(profile: EnvProfile, values: Mapping[str, Any]) -> str | None:
-    return f"{profile.num_actions} discrete actions" if profile.discrete else None
-
-
 def _unpriced_terminations(profile: EnvProfile, values: Mapping[str, Any]) -> str | None:
     if profile.terminates and values.get("allow_variable_horizon") is False:
         return f"can terminate, {profile.termination_evidence}"
@@ -350,12 +346,6 @@ def _vectorised_off_point_mass(profile: EnvProfile, values: Mapping[str, Any]) -
     return None
 
 
-_DISCRETE = Limit(
-    "discrete actions",
-    "needs continuous actions (SAC)",
-    "use recipes/gail, recipes/airl, recipes/sqil or recipes/iq_learn (discrete actions)",
-    _discrete_actions,
-)
 _TERMINATIONS = Limit(
     "terminations",
     "has no absorbing state: on an env that terminates, the sign of its learned reward biases episode length "
@@ -399,7 +389,6 @@ ENVS_ONLY: dict[str, EnvsOnly] = {
 }
 #: Recipe -> what it cannot do on an env's profile (checked once the env is profiled, before torch loads).
 LIMITS: dict[str, tuple[Limit, ...]] = {
-    "dac": (_DISCRETE,),
     "dagger": (_VECTORISED,),
     "density": (_TERMINATIONS,),
     "preference": (_TERMINATIONS,),
@@ -466,7 +455,8 @@ def check_env_support(config_cls: type, values: Mapping[str, Any], profile: EnvP
 
     Raises:
         ConfigError: what :data:`LIMITS` lists for
-            the recipe (discrete actions for DAC, terminations for a recipe without an absorbing state);
+            the recipe (terminations for a recipe without an absorbing state, num_envs > 1 for DAgger off its
+            task);
             ``collector=lean`` on a non-gymnasium env; a terminating env without the absorbing state and without
             ``allow_variable_horizon=true``.
     """

@@ -6,33 +6,45 @@ One iteration, data flowing one way::
                                                                                      │ uniform samples
          expert rows (same transform) ──▶ discriminator step  ◀── agent side ────────┤
                                                                                      ▼ priced by the live D
-                                                        SACLoss step (+ SoftUpdate) ◀── ("next","reward")
+                                     SACLoss | SoftQLoss step (+ SoftUpdate) ◀── ("next","reward")
 
-The first ``init_random_frames`` frames are collected with uniform random actions, then with the SAC policy;
-after the warm-up each batch of ``n`` frames buys ``n · utd_ratio`` SAC steps (counted from the warm-up's end,
-so a resumed run takes exactly the same steps), with one discriminator step every ``discriminator_every`` SAC
-steps, before it. The discriminator never sees the env reward (the demos' is removed when they are prepared);
-the SAC step never sees a stored reward.
+The learner follows the action space: continuous actions train TorchRL's SAC
+(:class:`~torchrl_irl.trainers.updates_sac.SACUpdate`), discrete ones soft Q-learning -- the learner SQIL uses on
+discrete actions (:class:`~torchrl_irl.trainers.offpolicy.SoftQUpdate` over
+:class:`~torchrl_irl.objectives.soft_q.SoftQLoss`, acting with ``softmax(Q/α)``, α fixed:
+:func:`~torchrl_irl.trainers.offpolicy.soft_q_actor`). Either way the reward in its target is the discriminator's,
+written on each sampled batch; the discriminator reads a discrete action as its one-hot vector, as in the GAIL and
+AIRL recipes, and the absorbing state's self-loop stores the all-zero action (the soft-Q target's ``V(s_a)`` is
+its one value ``Q(s_a, 0)``, no choice, no entropy).
+
+The first ``init_random_frames`` frames are collected with uniform random actions, then with the learned policy;
+after the warm-up each batch of ``n`` frames buys ``n · utd_ratio`` learner steps (counted from the warm-up's end,
+so a resumed run takes exactly the same steps; the state's counter is ``sac_steps`` for both learners), with one
+discriminator step every ``discriminator_every`` learner steps, before it. The discriminator never sees the env
+reward (the demos' is removed when they are prepared); the learner never sees a stored reward.
 
 A finished run (and every checkpoint) exports its learned reward to ``<run dir>/reward``
 (:mod:`torchrl_irl.rewards.artefact`, :class:`DACRewardExport`), the artefact the GAIL / AIRL recipes write:
 :meth:`~torchrl_irl.rewards.transform.LearnedReward.from_run` and ``recipes/reward_transfer`` load it, reading raw
-observations (the normaliser and the absorbing indicator are rebuilt inside).
+observations and the raw action (a discrete one as the env gives it, one-hot; the normaliser and the absorbing
+indicator are rebuilt inside).
 
 ``discriminator=airl`` (Fu, Luo & Levine 2018, arXiv:1710.11248): ``D = exp f / (exp f + π(a|s))`` with
 ``f = g(s[,a]) + γ·h(s') − h(s)`` (:class:`~torchrl_irl.rewards.networks.AIRLRewardNet` on ``observation_dac``,
-γ = ``gamma``). ``log π(a|s)`` is the *live* SAC policy's, recomputed by
+γ = ``gamma``). ``log π(a|s)`` is the *live* policy's -- SAC's tanh-Gaussian, or on discrete actions
+``log_softmax(Q(s, ·)/α)`` at the chosen action -- recomputed by
 :class:`~torchrl_irl.objectives.airl.AIRLDiscriminatorLoss` for every discriminator batch -- the replay sample
 and the expert rows alike -- never stored at collection. The absorbing state ``s_a`` is a state of the reward
 network like any other: the transition into it is priced ``g(s,a) + γ·h(s_a) − h(s)`` (``terminated`` is cleared,
 the episode goes on in ``s_a``) and the self-loop ``g(s_a, 0) − (1 − γ)·h(s_a)``; the policy makes no decision in
 ``s_a`` (its one action has probability 1), so ``log π := 0`` on absorbing rows and their logit is ``f``.
 
-SAC's reward under AIRL is ``f`` alone, not ``f − log π``: AIRL's policy objective is
+The learner's reward under AIRL is ``f`` alone, not ``f − log π``: AIRL's policy objective is
 ``E[Σ γᵗ (log D − log(1 − D))] = E[Σ γᵗ (f − log π)]``, i.e. ``f`` under maximum-entropy RL with temperature 1
-(Fu et al. 2018, §4-5), and SAC already is that RL -- its soft Q-target and actor loss add ``−α log π`` for every
-step. Feeding it ``f − log π`` would count the entropy twice (temperature 1 + α). With α learned (``alpha_init``,
-TorchRL's target entropy) the temperature is tuned rather than fixed at 1.
+(Fu et al. 2018, §4-5), and both learners already are that RL -- SAC's soft Q-target and actor loss add
+``−α log π`` for every step, soft Q-learning's target is the soft value ``α logsumexp Q/α``. Feeding them
+``f − log π`` would count the entropy twice (temperature 1 + α). With SAC's α learned (``alpha_init``, TorchRL's
+target entropy) the temperature is tuned rather than fixed at 1; soft Q-learning's is ``soft_q_alpha``.
 
 Why a recipe of its own rather than ``policy_optimizer=sac`` in the GAIL/AIRL recipes: the on-policy loop relabels
 each collected batch once and runs GAE; here nothing is relabelled at collection, the reward is computed per
@@ -61,7 +73,7 @@ from torchrl_irl.rewards.artefact import REWARD_DIR, export_reward
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers.base import Trainer, TrainerHooks, TrainerState
 from torchrl_irl.trainers.dac_data import DAC_OBS_KEY
-from torchrl_irl.trainers.offpolicy import OffPolicyTrainer
+from torchrl_irl.trainers.offpolicy import OffPolicyTrainer, SoftQUpdate
 from torchrl_irl.trainers.updates import DiscriminatorUpdate
 from torchrl_irl.trainers.updates_sac import SACUpdate
 
@@ -83,7 +95,7 @@ class DACRewardExport:
     """The learned reward of a DAC run and what its artefact (``<run dir>/reward``) is written with (:meth:`write`).
 
     Attributes:
-        reward: the replay's pricing transform (the live discriminator, the form SAC is trained on).
+        reward: the replay's pricing transform (the live discriminator, the form the learner is trained on).
         network_spec: the :func:`~torchrl_irl.rewards.artefact.reward_network_spec` the network was built from.
         description: one line saying what the reward is.
         probe: raw demo transitions (:func:`dac_reward_probe`) stored with the values the trained reward gives them.
@@ -122,26 +134,35 @@ def dac_reward_probe(demos: TensorDictBase, num: int = 64) -> TensorDict:
 
 
 def dac_reward_description(
-    discriminator: str, env_id: str, seed: int, state_only: bool, inputs: str, reward_form: str
+    discriminator: str,
+    env_id: str,
+    seed: int,
+    state_only: bool,
+    inputs: str,
+    reward_form: str,
+    learner: str = "SAC",
 ) -> tuple[str, dict[str, str]]:
     """The artefact's one-line description and the forms ``LearnedReward.from_run`` refuses for it.
 
-    ``discriminator="airl"``: SAC was trained on AIRL's ``f``, so the form ``airl`` (``f − log π``) is refused (it
-    would count the policy's entropy twice); ``inputs`` and ``reward_form`` are GAIL's.
+    ``discriminator="airl"``: the ``learner`` (``"SAC"`` or ``"soft Q-learning"``) was trained on AIRL's ``f``, so
+    the form ``airl`` (``f − log π``) is refused (it would count the policy's entropy twice); ``inputs`` and
+    ``reward_form`` are GAIL's.
     """
     if discriminator == "airl":
         g_of = "s" if state_only else "s,a"
         described = (
-            f"DAC-AIRL reward f = g({g_of}) + γh(s') − h(s) on {env_id}, SAC trained on f (form 'g' is the "
+            f"DAC-AIRL reward f = g({g_of}) + γh(s') − h(s) on {env_id}, {learner} trained on f (form 'g' is the "
             f"transferable part), seed {seed}"
         )
         refused = {
-            "airl": "this DAC run trained SAC on AIRL's f (SAC adds its own −α log π); f − log π would count the "
+            "airl": f"this DAC run trained {learner} on AIRL's f ({learner} adds its own −α log π); f − log π would "
+            "count the "
             "policy's entropy twice. Use form 'f' (the training reward) or 'g' (the transferable part), with "
             "entropy_alpha > 0 in recipes/reward_transfer for MaxEnt RL."
         }
         return described, refused
-    return f"DAC reward (GAIL discriminator, {inputs}, form {reward_form}) on {env_id}, seed {seed}", {}
+    described = f"DAC reward (GAIL discriminator, {inputs}, form {reward_form}) on {env_id}, {learner}, seed {seed}"
+    return described, {}
 
 
 def check_same_obs_norm(restored: ObsNormStats, current: ObsNormStats) -> None:
@@ -211,10 +232,11 @@ class StopAtScore:
 
 
 class DACTrainer(OffPolicyTrainer):
-    """Collect → replay → (discriminator step on replay vs demos → SAC step on a freshly priced replay batch)×k.
+    """Collect → replay → (discriminator step on replay vs demos → learner step on a freshly priced replay batch)×k.
 
-    The loop is :class:`~torchrl_irl.trainers.offpolicy.OffPolicyTrainer`'s; an update round here is one SAC step,
-    after a discriminator step every ``discriminator_every`` SAC steps.
+    The loop is :class:`~torchrl_irl.trainers.offpolicy.OffPolicyTrainer`'s; an update round here is one learner
+    step (SAC, or soft Q-learning on discrete actions), after a discriminator step every ``discriminator_every``
+    learner steps.
 
     Why 15 parameters: a trainer is built from its parts, each passed by keyword so the recipe shows what the loop uses.
 
@@ -229,12 +251,13 @@ class DACTrainer(OffPolicyTrainer):
         replay: the agent replay (:func:`~torchrl_irl.trainers.dac_data.make_agent_replay`).
         discriminator_update: a :class:`~torchrl_irl.trainers.updates.DiscriminatorUpdate` holding the expert rows
             (``num_updates=1``), called with one replay sample of ``discriminator_batch_size`` rows per step.
-        sac_update: the :class:`~torchrl_irl.trainers.updates_sac.SACUpdate` over the same replay.
-        actor: the SAC policy; ``warmup_actor`` collects the first ``init_random_frames`` frames.
+        sac_update: the learner's step over the same replay: a :class:`~torchrl_irl.trainers.updates_sac.SACUpdate`
+            or, on discrete actions, a :class:`~torchrl_irl.trainers.offpolicy.SoftQUpdate`.
+        actor: the learned policy; ``warmup_actor`` collects the first ``init_random_frames`` frames.
         absorbing: complete terminations with the absorbing state (:mod:`~torchrl_irl.trainers.dac_data`).
         allow_variable_horizon: without ``absorbing``, accept terminations (else the first one raises).
-        utd_ratio: SAC steps per collected frame after the warm-up.
-        discriminator_every: one discriminator step every this many SAC steps.
+        utd_ratio: learner steps per collected frame after the warm-up.
+        discriminator_every: one discriminator step every this many learner steps.
         discriminator_batch_size: agent rows per discriminator step.
         device: the learner's device (``None`` or the CPU: nothing moves). The collector's batches come back to the
             CPU, where the replay lives; each sampled batch goes to the device as the replay's transform (a
@@ -252,7 +275,7 @@ class DACTrainer(OffPolicyTrainer):
         *,
         replay: ReplayBuffer,
         discriminator_update: DiscriminatorUpdate,
-        sac_update: SACUpdate,
+        sac_update: SACUpdate | SoftQUpdate,
         actor: ProbabilisticTensorDictSequential,
         warmup_actor: ProbabilisticTensorDictSequential,
         init_random_frames: int,

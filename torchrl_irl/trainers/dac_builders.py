@@ -1,11 +1,13 @@
 """Builders of DAC's parts from its typed groups (:mod:`torchrl_irl.config.dac`): the discriminator (GAIL's or
 AIRL's) with the learned reward that prices every replay sample, its loss and update; TorchRL's ``SACLoss`` with its
-optimiser, soft update and step. :mod:`torchrl_irl.trainers.dac` has the loop and why SAC is trained on AIRL's ``f``.
+optimiser, soft update and step (continuous actions; discrete ones train soft Q-learning,
+:func:`~torchrl_irl.trainers.offpolicy.make_soft_q_update`). :mod:`torchrl_irl.trainers.dac` has the loop and why
+the learner is trained on AIRL's ``f``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import torch
@@ -26,26 +28,58 @@ from torchrl_irl.trainers.dac_data import ABSORBING_KEY, DAC_OBS_KEY
 from torchrl_irl.trainers.updates import DiscriminatorUpdate
 from torchrl_irl.trainers.updates_sac import SACUpdate
 
-__all__ = ["DACDiscriminator", "check_dac_inputs", "make_dac_discriminator", "make_sac_update"]
+__all__ = [
+    "SAC_ONLY_KEYS",
+    "SOFT_Q_ONLY_KEYS",
+    "DACDiscriminator",
+    "check_dac_inputs",
+    "make_dac_discriminator",
+    "make_sac_update",
+]
 
 
-def check_dac_inputs(env_id: str, action_spec: TensorSpec, *, meta: dict | None, stop_at_score: float | None) -> None:
+#: The learner keys that mean something for one learner only: SAC's (continuous actions), soft Q-learning's (discrete).
+SAC_ONLY_KEYS = ("activation", "alpha_init", "sac_fast_path")
+SOFT_Q_ONLY_KEYS = ("soft_q_alpha",)
+
+
+def check_dac_inputs(
+    env_id: str,
+    action_spec: TensorSpec,
+    *,
+    meta: dict | None,
+    stop_at_score: float | None,
+    learner: SACConfig | None = None,
+) -> None:
     """DAC's refusals before its networks are built: ``stop_at_score`` (an expert-normalised score) needs demos
-    with the expert's and random returns; SAC needs continuous actions (which collector steps the env is the
-    collector group's choice: ``collector=auto`` takes TorchRL's for dm-control ids).
+    with the expert's and random returns; a key of the learner the action space does not train, changed from its
+    default (SAC's ``activation``, ``alpha_init``, ``sac_fast_path`` on discrete actions, where the learner is soft
+    Q-learning; ``soft_q_alpha`` on continuous ones), would do nothing, so it is refused.
 
     Raises:
-        ValueError: ``stop_at_score`` without metadata, or discrete actions; the message names the fix.
+        ValueError: ``stop_at_score`` without metadata, or a changed key of the other learner; the message names
+            the fix.
     """
     if stop_at_score is not None and meta is None:
         raise ValueError(
             f"stop_at_score={stop_at_score}: the score is expert-normalised, and these demos carry no expert and "
             "random returns (metadata.json); set stop_at_score=null or use demos with metadata."
         )
-    if is_discrete(action_spec):
+    if learner is None:
+        return
+    discrete = is_discrete(action_spec)
+    unused = SAC_ONLY_KEYS if discrete else SOFT_Q_ONLY_KEYS
+    defaults = {f.name: f.default for f in fields(SACConfig)}
+    changed = [k for k in unused if getattr(learner, k) != defaults[k]]
+    if changed:
+        kind = f"{type(action_spec).__name__} (discrete) actions, where DAC's learner is soft Q-learning"
+        if not discrete:
+            kind = "continuous actions, where DAC's learner is SAC"
+        shown = ", ".join(f"{k}={getattr(learner, k)}" for k in changed)
         raise ValueError(
-            f"dac: SAC needs continuous actions, {env_id} has {type(action_spec).__name__} actions; "
-            "use GAIL, AIRL or IQ-Learn."
+            f"{shown}: {env_id} has {kind}, which does not read {'it' if len(changed) == 1 else 'them'}; "
+            f"leave {', '.join(changed)} at the default"
+            + (" (the soft-Q temperature is soft_q_alpha)." if discrete else " (SAC's temperature is learned).")
         )
 
 
@@ -77,17 +111,25 @@ def make_dac_discriminator(
     *,
     gamma: float,
     obs_dim: int,
-    action_dim: int,
+    action_dim: int | None,
     actor: ProbabilisticTensorDictSequential,
     expert: TensorDictBase,
     seed: int,
+    num_discrete_actions: int | None = None,
     device: torch.device | str | None = None,
 ) -> DACDiscriminator:
     """GAIL's discriminator (``rm.kind="gail"``, the DAC paper) or AIRL's ``f = g + γh(s') − h(s)`` on
-    ``[observation_norm, absorbing]``, the reward SAC is trained on (GAIL: ``rm.reward_form``, the logit
+    ``[observation_norm, absorbing]``, the reward the learner is trained on (GAIL: ``rm.reward_form``, the logit
     ``log D − log(1 − D)`` by default; AIRL: ``f``), its loss over replay rows and the ``expert`` rows (gradient
     penalty on real states only; AIRL's ``log π`` from the live ``actor``, 0 in the absorbing state) and update.
     The loss draws with a generator seeded ``seed + 1``.
+
+    ``action_dim`` and ``num_discrete_actions`` are
+    :func:`~torchrl_irl.trainers.builders.reward_model_action_args`'s, as in the GAIL and AIRL recipes: a one-hot
+    discrete action is read as its vector (``action_dim`` = the number of actions), an integer-coded one is one-hot
+    encoded inside the network. With a discrete ``actor`` (``softmax(Q/α)``,
+    :func:`~torchrl_irl.trainers.offpolicy.soft_q_actor`) AIRL's ``log π(a|s)`` is ``log_softmax(Q(s, ·)/α)`` at
+    the chosen action.
 
     Raises:
         ValueError: ``reward_form`` other than ``logit`` with AIRL's discriminator.
@@ -104,6 +146,8 @@ def make_dac_discriminator(
     else:
         net = {"inputs": rm.inputs, "hidden_sizes": list(rm.hidden_sizes)}
     name = "AIRLRewardNet" if airl else "make_discriminator"
+    if num_discrete_actions is not None:
+        net["num_discrete_actions"] = int(num_discrete_actions)
     spec = reward_network_spec(name, obs_dim + 1, action_dim, observation_key=DAC_OBS_KEY, **net)
     network = to_device(build_reward_network(spec), device)
 

@@ -45,7 +45,16 @@ from torchrl_irl.trainers.dac_data import ABSORBING_KEY, DAC_OBS_KEY, dac_transi
 from torchrl_irl.trainers.updates import NonFiniteGuard
 from torchrl_irl.trainers.updates_sac import SACUpdate
 
-__all__ = ["OffPolicyTrainer", "SoftQLogits", "SoftQUpdate", "make_sac_learner", "make_soft_q_learner", "soft_q_actor"]
+__all__ = [
+    "OffPolicyTrainer",
+    "SoftQLogits",
+    "SoftQUpdate",
+    "make_sac_learner",
+    "make_soft_q_learner",
+    "make_soft_q_qvalue",
+    "make_soft_q_update",
+    "soft_q_actor",
+]
 
 
 class SoftQLogits(nn.Module):
@@ -79,7 +88,7 @@ def soft_q_actor(
 
 class SoftQUpdate:
     """One step of soft Q-learning per call (:class:`~torchrl_irl.objectives.soft_q.SoftQLoss`), on a batch sampled
-    from the SQIL replay: Adam over the Q-network, then the target network's soft update.
+    from the replay (SQIL's, labelled 1/0; DAC's, priced by the discriminator): Adam over the Q-network, then the target network's soft update.
 
     Args:
         loss: ``SoftQLoss(reduction="mean")``.
@@ -183,6 +192,44 @@ def make_sac_learner(
     return actor, update, {"sac_loss": loss, "sac_optim": optim, "sac_update": update}
 
 
+def make_soft_q_qvalue(
+    action_spec: TensorSpec,
+    obs_dim: int,
+    *,
+    hidden_sizes: Sequence[int],
+    device: torch.device | str | None = None,
+) -> TensorDictModule:
+    """``Q(observation_dac, ·)``: one value per action on ``[observation_norm, absorbing indicator]``
+    (:func:`~torchrl_irl.networks.make_discrete_qvalue`), the network of :func:`make_soft_q_learner`.
+
+    Raises:
+        ValueError: continuous actions.
+    """
+    if not is_discrete(action_spec):
+        raise ValueError(f"soft Q-learning needs discrete actions, got {type(action_spec).__name__} actions.")
+    n = int(action_spec.space.n)
+    qvalue = make_discrete_qvalue(n, obs_dim + 1, hidden_sizes=tuple(hidden_sizes), in_key=DAC_OBS_KEY)
+    return to_device(qvalue, device)
+
+
+def make_soft_q_update(
+    qvalue: TensorDictModule,
+    replay: Any,
+    *,
+    gamma: float,
+    tau: float,
+    lr: float,
+    alpha: float,
+    device: torch.device | str | None = None,
+) -> tuple[SoftQUpdate, dict[str, Any]]:
+    """:class:`~torchrl_irl.objectives.soft_q.SoftQLoss` over ``qvalue`` with a soft-updated target, Adam, and the
+    :class:`SoftQUpdate` sampling ``replay``; returns ``(update, {"softq_loss", "softq_optim", "softq_update"})``."""
+    loss = to_device(SoftQLoss(qvalue, gamma=gamma, alpha=alpha), device)
+    optim = torch.optim.Adam(loss.parameters(), lr=lr)
+    update = SoftQUpdate(loss, optim, SoftUpdate(loss, tau=tau), replay)
+    return update, {"softq_loss": loss, "softq_optim": optim, "softq_update": update}
+
+
 def make_soft_q_learner(
     action_spec: TensorSpec,
     obs_dim: int,
@@ -195,22 +242,14 @@ def make_soft_q_learner(
     alpha: float,
     device: torch.device | str | None = None,
 ) -> tuple[ProbabilisticTensorDictSequential, SoftQUpdate, dict[str, Any]]:
-    """Soft Q-learning: ``Q(observation_dac, ·)`` (:func:`~torchrl_irl.networks.make_discrete_qvalue`),
-    :class:`~torchrl_irl.objectives.soft_q.SoftQLoss` with a soft-updated target, Adam; the actor is
-    ``softmax(Q/α)`` over the same weights (:func:`soft_q_actor`).
+    """Soft Q-learning: ``Q(observation_dac, ·)`` (:func:`make_soft_q_qvalue`), its update
+    (:func:`make_soft_q_update`); the actor is ``softmax(Q/α)`` over the same weights (:func:`soft_q_actor`).
 
     Returns ``(actor, SoftQUpdate, {"softq_loss", "softq_optim", "softq_update"})``.
     """
-    if not is_discrete(action_spec):
-        raise ValueError(f"soft Q-learning needs discrete actions, got {type(action_spec).__name__} actions.")
-    n = int(action_spec.space.n)
-    qvalue = make_discrete_qvalue(n, obs_dim + 1, hidden_sizes=tuple(hidden_sizes), in_key=DAC_OBS_KEY)
-    qvalue = to_device(qvalue, device)
-    loss = to_device(SoftQLoss(qvalue, gamma=gamma, alpha=alpha), device)
-    optim = torch.optim.Adam(loss.parameters(), lr=lr)
-    update = SoftQUpdate(loss, optim, SoftUpdate(loss, tau=tau), replay)
-    actor = soft_q_actor(qvalue, action_spec, alpha=alpha)
-    return actor, update, {"softq_loss": loss, "softq_optim": optim, "softq_update": update}
+    qvalue = make_soft_q_qvalue(action_spec, obs_dim, hidden_sizes=hidden_sizes, device=device)
+    update, parts = make_soft_q_update(qvalue, replay, gamma=gamma, tau=tau, lr=lr, alpha=alpha, device=device)
+    return soft_q_actor(qvalue, action_spec, alpha=alpha), update, parts
 
 
 class OffPolicyTrainer(Trainer):

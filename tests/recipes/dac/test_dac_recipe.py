@@ -200,11 +200,6 @@ def test_dac_sigterm_stop_keeps_the_checkpoint_schedule(recipe, tmp_path, monkey
         assert_same(sa, sb, name)
 
 
-def test_dac_recipe_rejects_discrete_actions(recipe, tmp_path):
-    with pytest.raises(ValueError, match="continuous actions"):
-        recipe("dac").main(["env=CartPole-v1", "num_demos=2", f"log_dir={tmp_path}", "progress=false"])
-
-
 def test_dac_airl_refuses_gail_reward_forms(recipe, tmp_path):
     """With AIRL's discriminator SAC's reward is f: a GAIL reward_form is refused, not silently ignored."""
     with pytest.raises(ValueError, match="reward_form='gail'.*SAC's reward is AIRL's f"):
