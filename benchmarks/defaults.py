@@ -30,6 +30,7 @@ from _common import RESULTS, ROOT, Cells, add_root_argument, cell_id, commit, ma
 from omegaconf import OmegaConf
 
 from torchrl_irl.config import RENAMED, flat_config, load
+from torchrl_irl.config.env_defaults import profile_env
 from torchrl_irl.config.render import recipe_config_class, typed_recipes
 
 #: recipe -> (summary key of its headline number, what it is, higher is better)
@@ -77,6 +78,9 @@ UNREAD_UNDER: dict[str, dict[tuple[str, object], tuple[str, ...]]] = {
     },
     "conditional": {("observation", "state"): ("image_size", "frame_stack", "conv_channels", "feature_dim")},
 }
+#: recipe -> keys read on discrete actions only (``recipes/dac``'s soft-Q temperature): dropped while the default's
+#: env has continuous actions (the run as measured before the key existed).
+DISCRETE_ONLY: dict[str, tuple[str, ...]] = {"dac": ("soft_q_alpha",)}
 
 
 def recipe_defaults(recipe: str) -> dict:
@@ -99,6 +103,10 @@ def result_config(recipe: str) -> dict:
     for (key, value), unread in UNREAD_UNDER.get(recipe, {}).items():
         if out.get(key) == value:
             out = {k: v for k, v in out.items() if k not in (key, *unread)}
+    if DISCRETE_ONLY.get(recipe):
+        profile = profile_env(str(out.get("env", "")))
+        if profile is not None and not profile.discrete:
+            out = {k: v for k, v in out.items() if k not in DISCRETE_ONLY[recipe]}
     if out.get("collector") == "auto" and not str(out.get("env", "")).startswith("dm_control/"):
         out["collector"] = "lean"
     if recipe == "dagger" and out.get("collector") == "torchrl":

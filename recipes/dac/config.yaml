@@ -1,6 +1,8 @@
-# DAC (Kostrikov et al. 2019, arXiv:1809.02925): GAIL's (or AIRL's) discriminator with TorchRL's SACLoss on a replay.
+# DAC (Kostrikov et al. 2019, arXiv:1809.02925): GAIL's (or AIRL's) discriminator with an off-policy learner on a
+# replay: TorchRL's SACLoss on continuous actions, soft Q-learning on discrete ones.
 # python recipes/dac/train.py                                   # Pendulum-v1, 12k env steps
 # python recipes/dac/train.py env=InvertedPendulum-v5           # terminations: absorbing states
+# python recipes/dac/train.py env=CartPole-v1                   # discrete actions: soft Q-learning
 # python recipes/dac/train.py env=dm_control/cartpole-swingup   # collector=auto: TorchRL's Collector
 # python recipes/dac/train.py discriminator=airl state_only=true # AIRL's D; its reward g(s) transfers
 # python recipes/dac/train.py env=HalfCheetah-v5 num_demos=4 total_frames=300000 buffer_size=300000 eval_interval=10000
@@ -18,20 +20,21 @@ collector:  # The collector (lean for gymnasium ids, TorchRL's for dm-control); 
   num_envs: 1  # envs stepped side by side (a batch is summed over them)
   frames_per_batch: 50  # frames collected between update rounds (summed over num_envs)
   total_frames: 12000  # env steps of the whole run
-  init_random_frames: 1000  # frames of uniform random actions before the SAC policy collects
-sac:  # TorchRL's SACLoss + SoftUpdate on a replay of agent transitions (no reward stored).
-  utd_ratio: 1.0  # SAC steps per collected frame after the warm-up
+  init_random_frames: 1000  # frames of uniform random actions before the learned policy collects
+sac:  # The learner on a replay of agent transitions (no reward stored): TorchRL's SACLoss + SoftUpdate on continuous
+  utd_ratio: 1.0  # learner steps per collected frame after the warm-up
   buffer_size: 100000  # replay capacity (checkpoints store the filled rows only)
-  batch_size: 256  # SAC batch, drawn uniformly from the replay
-  hidden_sizes: [256,256]  # actor and twin-Q MLP widths
-  activation: relu  # actor hidden activation
+  batch_size: 256  # learner batch, drawn uniformly from the replay
+  hidden_sizes: [256,256]  # actor and twin-Q MLP widths (discrete: the Q-network's)
+  activation: relu  # SAC: actor hidden activation
   gamma: 0.99  # discount (and AIRL's shaping discount)
   tau: 0.005  # target networks' soft-update rate
-  lr: 0.0003  # Adam step size of actor, twin Q and temperature
-  alpha_init: 1.0  # initial entropy temperature (learned to TorchRL's target entropy)
-  sac_fast_path: true  # the same SACLoss objective on plain tensors (tests/trainers check it equal)
-reward_model:  # The discriminator (agent side from the replay, expert side from the demos) and the reward it gives SAC.
-  kind: gail  # [discriminator] gail: GAILDiscriminatorLoss (the DAC paper) | airl: D = exp f / (exp f + pi), SAC trained on f
+  lr: 0.0003  # Adam step size of actor, twin Q and temperature (discrete: of the Q-network)
+  alpha_init: 1.0  # SAC: initial entropy temperature (learned to TorchRL's target entropy)
+  sac_fast_path: true  # SAC: the same SACLoss objective on plain tensors (tests/trainers check it)
+  soft_q_alpha: 0.01  # soft Q-learning (discrete actions): the fixed temperature of softmax(Q/alpha)
+reward_model:  # The discriminator (agent side from the replay, expert side from the demos) and the reward it gives the
+  kind: gail  # [discriminator] gail: GAILDiscriminatorLoss (the DAC paper) | airl: D = exp f / (exp f + pi), the learner trained on f
   inputs: state_action  # [discriminator_inputs] gail: what D reads
   hidden_sizes: [64,64]  # [discriminator_hidden_sizes] gail: MLP widths
   state_only: false  # airl: g(s) instead of g(s, a) (the disentangled reward that transfers)
@@ -39,7 +42,7 @@ reward_model:  # The discriminator (agent side from the replay, expert side from
   h_hidden_sizes: [64,64]  # airl: the potential h
   action_bound_eps: 1e-06  # airl: expert actions on a tanh bound are clamped this close for log pi
   lr: 0.0003  # [discriminator_lr] Adam step size
-  every: 1  # [discriminator_every] one discriminator step every k SAC steps
+  every: 1  # [discriminator_every] one discriminator step every k learner steps
   batch_size: 256  # [discriminator_batch_size] rows per side per step
   gradient_penalty_coeff: 10.0  # gradient penalty on real states (absorbing rows left out)
   entropy_coeff: 0.0  # [discriminator_entropy_coeff] Bernoulli-entropy bonus

@@ -118,8 +118,8 @@ def test_refusals_name_the_alternative():
     assert biased.reward.absorbing_state is False and biased.reward.allow_variable_horizon is True
     with pytest.raises(ConfigError, match=r"absorbing_state=false: env=Hopper-v5 can terminate"):
         load(_config("dac"), ["env=Hopper-v5", "absorbing_state=false"])  # DAC's own absorbing_state (default true)
-    with pytest.raises(ConfigError, match=r"dac needs continuous actions.*recipes/gail"):
-        load(_config("dac"), ["env=CartPole-v1"])
+    cartpole = load(_config("dac"), ["env=CartPole-v1"])  # discrete actions: soft Q-learning, accepted
+    assert cartpole.collector.total_frames == 30000 and cartpole.reward_model.absorbing_state is True
     with pytest.raises(ConfigError, match=r"collector=lean.*Fix: collector=torchrl"):
         load(_config("dac"), ["env=dm_control/cheetah-run", "collector=lean"])
 
@@ -136,13 +136,13 @@ def test_precheck_refuses_before_torch_loads():
     code = (
         "import runpy, sys\n"
         "sys.argv = ['train.py', 'env=CartPole-v1']\n"
-        "try:\n    runpy.run_path('recipes/dac/train.py', run_name='__main__')\n"
+        "try:\n    runpy.run_path('recipes/preference/train.py', run_name='__main__')\n"
         "except SystemExit as e:\n    print(e.code, 'torch' in sys.modules)\n"
     )
     t0 = time.perf_counter()
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert out.stdout.split() == ["2", "False"], out.stdout + out.stderr
-    assert "dac needs continuous actions" in out.stderr
+    assert "preference has no absorbing state" in out.stderr
     assert time.perf_counter() - t0 < 20
 
 

@@ -29,7 +29,6 @@ RECIPES = sorted(p.parent.name for p in (ROOT / "recipes").glob("*/train.py"))
 _TERMINATING = r"allow_variable_horizon=true"
 #: (recipe, env) -> what the refusal must name (a regex): the alternative.
 REFUSED: dict[tuple[str, str], str] = {
-    ("dac", "CartPole-v1"): r"needs continuous actions.*Fix: use recipes/gail",
     **{("gps", e): r"gps optimises trajectories.*Fix: use recipes/expert" for e in ("CartPole-v1", FAMILIES[2])},
     ("gps", "Hopper-v5"): r"Fix: use recipes/expert",
     **{("gcl_ilqr", e): r"gcl_ilqr plans with iLQR.*Fix: use recipes/gcl " for e in ("CartPole-v1", FAMILIES[2])},
