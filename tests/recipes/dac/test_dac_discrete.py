@@ -140,3 +140,37 @@ def test_dac_discrete_refuses_sac_only_keys(recipe, tmp_path):
     """On discrete actions the learner is soft Q-learning: a changed SAC-only key is refused, not ignored."""
     with pytest.raises(ValueError, match=r"alpha_init=0.5: CartPole-v1 has .*discrete.*soft_q_alpha"):
         recipe("dac").main([*TINY, "alpha_init=0.5", "total_frames=200", f"log_dir={tmp_path}"])
+
+
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow)])
+def test_dac_learns_cartpole(recipe, tmp_path, seed):
+    """Soft Q-learning on the discriminator-priced replay, 4 demos (the shipped CartPole-v1 expert), 3000 env steps
+    (500 random, then 2500 soft-Q and discriminator steps): >= 0.5 expert-normalised (random 0, the shipped expert 1).
+
+    Final scores (5 episodes) with these exact settings, seeds 0 / 1: 0.935 / 0.680 (106 / 71 absorbing entries),
+    about 50 s of CPU each (4.5 min wall on the shared 2-core machine at load 5-6). The curve is not monotone on
+    either seed (3-episode evaluations every 500 steps, seed 0: 0.48, 0.16, 0.78, 0.73 at 1500-3000), and with
+    these settings and 5000 env steps seed 0 fell back to 0.28 while seed 1 reached 1.0: the threshold is set below
+    both seeds' 3000-step scores, not at 0.9. Seed 0 runs in the default suite, seed 1 with ``-m slow``.
+    """
+    summary = recipe("dac").main(
+        [
+            f"env={ENV}",
+            f"seed={seed}",
+            "num_demos=4",
+            "total_frames=3000",
+            "init_random_frames=500",
+            "hidden_sizes=[64,64]",
+            "batch_size=128",
+            "discriminator_batch_size=128",
+            "lr=1e-3",
+            "buffer_size=3000",
+            "eval_interval=100000",
+            "final_eval_episodes=5",
+            "checkpoint_interval=100000",
+            "progress=false",
+            f"log_dir={tmp_path}",
+        ]
+    )
+    assert summary["learner"] == "soft_q" and summary["saw_termination"] and summary["absorbing_entries"] > 0
+    assert summary["normalized_score"] >= 0.5, summary["normalized_score"]
