@@ -73,9 +73,12 @@ BUDGET_KEYS = {
 }
 #: (recipe, env, seed) -> the cause of a miss, a refusal or a failure, as seen in that cell's log. Facts only.
 CAUSES: dict[tuple[str, str, int], str] = {
-    ("dac", "CartPole-v1", 0): "by design: DAC's learner is SAC (continuous actions); the fast pre-check refuses the "
-    "2 discrete actions before torch loads (0.35 s CPU) and names GAIL, AIRL or IQ-Learn. DAC >= 0.9 on CartPole "
-    "needs a discrete-action DAC, which the library does not have",
+    ("gcl", "CartPole-v1", 0): "not learning, not short of budget: the 10 evaluations every 40k frames fall from 0.09 "
+    "to 0.04 (return 77 to 53 of the expert's 500, policy entropy 0.27); the cost's IOC loss sits at 18.85 from the "
+    "second iteration on (importance-weight ESS 10 of 42 samples, largest weight 0.10) while the demos' cost per "
+    "step (-0.29) stays far below the samples' (-0.05). Every sampled trajectory terminates and is padded with "
+    "absorbing steps to 500; the demos never terminate. Derived budget (376k frames), gamma 0.98 and absorbing "
+    "state, Pendulum-tuned defaults otherwise; which part of GCL stalls is not isolated yet",
 }
 #: env -> what the BC column says beside DAgger's where BC fails for compounding error (seen in the logs).
 BC_NOTES: dict[str, str] = {}

@@ -109,6 +109,26 @@ def test_discount_follows_the_horizon():
     assert RULES["discount"].derive(profile_env("Hopper-v5"), profile_env("Hopper-v5"), 0.99, {})[0] == 0.99
 
 
+def test_discriminator_batch_fits_the_demos():
+    # Reacher's 50-step episodes: GAIL's 10 demos hold 500 transitions (< 512), DAC's 4 hold 200 (< 256)
+    gail, dac = _config("gail"), _config("dac")
+    assert load(gail, ["env=Reacher-v5"]).reward_model.batch_size == 500
+    assert load(gail, ["env=Reacher-v5", "num_demos=25"]).reward_model.batch_size == 512
+    assert load(gail, ["env=Reacher-v5", "subsample_every=20"]).reward_model.batch_size == 30  # 10 × ceil(50/20)
+    assert load(gail, ["env=Pendulum-v1"]).reward_model.batch_size == 512
+    assert load(dac, ["env=Reacher-v5"]).reward_model.batch_size == 200
+    assert load(gail, ["env=Reacher-v5", "discriminator_batch_size=512"]).reward_model.batch_size == 512  # kept
+
+
+def test_a_demo_set_too_small_for_the_batch_names_the_recipes_key():
+    from torchrl_irl.config.groups import DataConfig
+    from torchrl_irl.data.validate import DemoValidationError
+    from torchrl_irl.trainers.recipe_builders import load_demos
+
+    with pytest.raises(DemoValidationError, match=r"^discriminator_batch_size: 512 is larger .* \(50 transitions\)"):
+        load_demos(DataConfig(num_demos=1), "Reacher-v5", 0, batch_size=512)
+
+
 def test_refusals_name_the_alternative():
     with pytest.raises(
         ConfigError, match=r"absorbing_state=false: env=InvertedPendulum-v5 can terminate.*allow_variable_horizon=true"

@@ -244,6 +244,20 @@ def _discount(profile: EnvProfile, base: EnvProfile, default: Any, values: Mappi
     )
 
 
+def _demo_batch(profile: EnvProfile, base: EnvProfile, default: Any, values: Mapping[str, Any]) -> tuple[Any, str]:
+    n, h, k = values.get("num_demos"), profile.horizon, values.get("subsample_every", 1)
+    if not isinstance(default, int) or not isinstance(n, int) or not isinstance(k, int) or k < 1 or not h:
+        return default, "the declared default"
+    held = n * math.ceil(h / k)
+    kept = f"{n} demo episodes of up to {h} steps" + (f", every {k}th kept," if k > 1 else "")
+    if held >= default:
+        return default, f"the declared default ({kept} hold up to {held} transitions)"
+    return held, (
+        f"{kept} hold {held} transitions, fewer than the declared {default}: the whole demo set per step "
+        "(more demos: num_demos=)"
+    )
+
+
 def _absorbing(profile: EnvProfile, base: EnvProfile, default: Any, values: Mapping[str, Any]) -> tuple[Any, str]:
     if profile.terminates:
         return True, f"the env can terminate ({profile.termination_evidence}): absorbing state after terminations"
@@ -270,6 +284,11 @@ RULES: dict[str, Rule] = {
         f"below the declared gamma, at most {MAX_EFFECTIVE_HORIZON} steps (0.99)",
         _discount,
     ),
+    "demo_batch": Rule(
+        "env-derived: the declared default, or num_demos × H where the demos hold fewer transitions (H: the "
+        "env's horizon)",
+        _demo_batch,
+    ),
     "absorbing": Rule("env-derived: true when the env can terminate (its spec or a seeded 300-step probe)", _absorbing),
     "collector": Rule("env-derived: auto is lean for gymnasium ids, torchrl for dm-control", _collector),
 }
@@ -283,8 +302,8 @@ _ON_POLICY = {
 }
 #: Recipe (its directory under ``recipes/``) -> {command-line key: rule name}.
 RECIPE_RULES: dict[str, dict[str, str]] = {
-    "gail": {**_ON_POLICY, "absorbing_state": "absorbing"},
-    "airl": {**_ON_POLICY, "absorbing_state": "absorbing"},
+    "gail": {**_ON_POLICY, "absorbing_state": "absorbing", "discriminator_batch_size": "demo_batch"},
+    "airl": {**_ON_POLICY, "absorbing_state": "absorbing", "discriminator_batch_size": "demo_batch"},
     "gcl": {**_ON_POLICY, "absorbing_state": "absorbing"},
     "trpo": dict(_ON_POLICY),
     "reward_transfer": dict(_ON_POLICY),
@@ -294,6 +313,7 @@ RECIPE_RULES: dict[str, dict[str, str]] = {
         "eval_interval": "budget",
         "checkpoint_interval": "budget",
         "collector": "collector",
+        "discriminator_batch_size": "demo_batch",
     },
     "sqil": {"collector": "collector"},
     # gcl_ilqr's allow_variable_horizon completes a terminated trajectory with absorbing steps of learned cost

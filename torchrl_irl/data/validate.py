@@ -116,6 +116,7 @@ def validate_demos(
     spec: dict[str, Any] | None = None,
     source: str = "demos",
     batch_size: int | None = None,
+    batch_key: str = "demo_batch_size",
     max_out_of_bounds_fraction: float = 0.01,
     bound_tolerance: float = 1e-5,
     max_episode_steps: int | None = None,
@@ -232,7 +233,7 @@ def validate_demos(
         _check_against_spec(demos, spec, source, max_out_of_bounds_fraction, bound_tolerance)
         _check_action_dtype(demos, spec, source)
     if batch_size is not None:
-        check_batch_size(demos, batch_size)
+        check_batch_size(demos, batch_size, key=batch_key)
     return demos
 
 

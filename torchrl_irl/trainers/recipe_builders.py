@@ -45,7 +45,13 @@ def start_run(run: RunConfig, seed: int, *, cpu_only: str | None = None) -> torc
 
 
 def prepare_demos(
-    demos: TensorDictBase, env_id: str, probe_env: EnvBase, *, batch_size: int, subsampled: bool = False
+    demos: TensorDictBase,
+    env_id: str,
+    probe_env: EnvBase,
+    *,
+    batch_size: int,
+    subsampled: bool = False,
+    batch_key: str = "demo_batch_size",
 ) -> tuple[TensorDictBase, ObsNormStats]:
     """Validate ``demos`` against the env, drop their env reward (an IRL learner never reads it), and fit the
     frozen observation normaliser the agent's env and the demos share; ``observation_norm`` is written in place.
@@ -56,6 +62,7 @@ def prepare_demos(
         env=probe_env,
         source=f"{env_id} demos",
         batch_size=batch_size,
+        batch_key=batch_key,
         max_episode_steps=limit,
         complete_episodes=not subsampled,  # a subsample of a set validated whole at load may drop the last step
     )
@@ -86,18 +93,27 @@ class Demos:
 
 
 def load_demos(
-    data: DataConfig, env_id: str, seed: int, *, batch_size: int, device: torch.device | str | None = None
+    data: DataConfig,
+    env_id: str,
+    seed: int,
+    *,
+    batch_size: int,
+    batch_key: str = "discriminator_batch_size",
+    device: torch.device | str | None = None,
 ) -> Demos:
     """The first ``data.num_demos`` episodes of the demo source (``data.demo_path``, else the shipped expert under
     ``data.demo_root``), every ``data.subsample_every``-th row of them (drawn with a generator seeded ``seed``),
-    prepared by :func:`prepare_demos` (``batch_size``: the largest batch drawn from them) and moved to ``device``.
+    prepared by :func:`prepare_demos` (``batch_size``: the largest batch drawn from them, the recipe's key
+    ``batch_key``, named when the demos hold fewer transitions) and moved to ``device``.
     """
     all_demos, meta = load_demo_source(env_id, demo_path=data.demo_path, root=data.demo_root)
     episodes = select_episodes(all_demos, data.num_demos)
     demos = subsample(episodes, data.subsample_every, generator=torch.Generator().manual_seed(seed))
     probe_env = make_env(env_id)
     subsampled = data.subsample_every > 1
-    demos, obs_norm = prepare_demos(demos, env_id, probe_env, batch_size=batch_size, subsampled=subsampled)
+    demos, obs_norm = prepare_demos(
+        demos, env_id, probe_env, batch_size=batch_size, subsampled=subsampled, batch_key=batch_key
+    )
     demos = to_device(demos, device)  # once, validated and normalised on the CPU (obs_norm stays there, as the envs)
     return Demos(demos, episodes, obs_norm, meta, probe_env)
 
