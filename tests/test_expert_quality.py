@@ -69,7 +69,8 @@ def test_caveats_for_scores(tmp_path):
     assert flat["convergence"]["flattened"] and expert_caveat(flat) is None
     rising = {"env_id": "Hopper-v5", "expert_return_mean": 3000.0, "random_return_mean": 20.0}
     rising.update(judge_expert("Hopper-v5", 3000.0, 20.0, _curve([100, 1000, 2000, 3000])))
-    assert "had not flattened" in expert_caveat(rising)
+    assert "whose evaluation curve had not flattened" in expert_caveat(rising)
+    assert "whose its" not in expert_caveat(rising)
     old = {"env_id": "Pendulum-v1", "expert_return_mean": -167.0, "random_return_mean": -1205.0}  # no judgement
     assert "convergence is unknown (its metadata records no evaluation curve)" in expert_caveat(old)
     assert expert_caveat(None) is None

@@ -226,7 +226,8 @@ def expert_caveat(meta: dict[str, Any] | None) -> str | None:
     if meta is None or "expert_return_mean" not in meta:
         return None
     warnings, unknown = _concerns(meta)
-    parts = [*warnings, *([f"convergence is unknown ({unknown})"] if unknown else [])]
+    # each warning reads "its ...": after "whose" the possessive is already said
+    parts = [w.removeprefix("its ") for w in warnings] + ([f"convergence is unknown ({unknown})"] if unknown else [])
     return (
         f"normalised to the expert of {meta.get('env_id', 'the env')}, whose " + "; whose ".join(parts)
         if parts
