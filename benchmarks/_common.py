@@ -317,7 +317,8 @@ class CellAttempt:
         self.resumed_from = cells._resume_step(cell)
         now = time.time()
         self.attempts.append(
-            {"start": now, "end": now, "commit": _START_COMMIT, "resumed_from_step": self.resumed_from}
+            # the code of this attempt: a cell run in a subprocess reads the checkout as it is when it starts
+            {"start": now, "end": now, "commit": commit(), "resumed_from_step": self.resumed_from}
         )
         self._write()
         self._t0 = time.perf_counter()
@@ -349,7 +350,7 @@ class CellAttempt:
             "benchmark": self.cells.name,
             "id": self.cell,
             "key": self.key,
-            "commit": _START_COMMIT,
+            "commit": self.attempts[-1]["commit"],
             "commits": sorted({s["commit"] for s in self.attempts}),
             "machine": machine_info(),
             # earlier attempts: start to their last heartbeat (a killed one's end is known to HEARTBEAT_S)

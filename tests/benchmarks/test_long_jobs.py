@@ -104,3 +104,20 @@ def test_the_results_root_comes_from_the_flag_then_the_environment(tmp_path, mon
     with pytest.raises(SystemExit, match="is a file"):
         _common.results_root(str(tmp_path / "file"))
     assert _common.cell_id("gail", "dm_control/cheetah-run", "seed0") == "gail_dm_control-cheetah-run_seed0"
+
+
+def test_each_attempt_records_the_code_it_started_from(tmp_path, monkeypatch):
+    """A cell runs in a subprocess that reads the checkout as it is at the cell's start: its commit is that one,
+    not the one the runner started from (the checkout may move while a long benchmark runs)."""
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    try:
+        import _common
+    finally:
+        sys.path.remove(str(REPO / "benchmarks"))
+    cells = _common.Cells("probe", tmp_path)
+    monkeypatch.setattr(_common, "commit", lambda: "1111111")
+    first = cells.begin("a")
+    first.close()
+    monkeypatch.setattr(_common, "commit", lambda: "2222222")
+    row = cells.begin("a").finish({"score": 1.0})
+    assert row["cell"]["commit"] == "2222222" and row["cell"]["commits"] == ["1111111", "2222222"]
