@@ -38,6 +38,7 @@ FLOORS = {
     "InvertedPendulum-v5": 950,
     "Walker2d-v5": 4000,
     "Ant-v5": 3000,
+    "dm_control/ball_in_cup-catch": 900,
     "Reacher-v5": -3.75,  # gymnasium's registered reward_threshold
 }
 
