@@ -18,21 +18,12 @@ import json
 
 import numpy as np
 from _common import add_root_argument, atomic_write, bench_command, provenance, results_root, uptime, write_result
+from suite import SUITE_ENVS
 
 from torchrl_irl.data import available_experts, load_metadata
 from torchrl_irl.physics import DM_CONTROL_PREFIX
 
-ENVS = (
-    "Pendulum-v1",
-    "InvertedPendulum-v5",
-    "Reacher-v5",
-    "Swimmer-v5",
-    "Hopper-v5",
-    "HalfCheetah-v5",
-    "dm_control/cheetah-run",
-    "dm_control/finger-spin",
-    "dm_control/ball_in_cup-catch",
-)
+ENVS = [env for env in SUITE_ENVS if env != "CartPole-v1"]  # the suite's envs with continuous actions
 
 
 def still_returns(env_id: str, episodes: int) -> list[float]:
