@@ -254,7 +254,27 @@ def collect(cells: Cells, envs: list[str], shipped: set[str]) -> list[dict]:
             if path.parent.name not in done:
                 rows.append(json.loads(path.read_text()))
     rows += [{"env": env, "status": "no_expert"} for env in envs if env not in shipped]
+    for row in rows:
+        _refresh_expert_note(row)
     return rows
+
+
+def _refresh_expert_note(row: dict) -> None:
+    """The note on the expert a cell was normalised to, in the library's current words: recomputed from the shipped
+    expert's metadata (``torchrl_irl.expert_quality.expert_caveat``) when that expert is the one the cell scored
+    against (same return), else the note the run itself wrote."""
+    from torchrl_irl.data import load_metadata
+    from torchrl_irl.expert_quality import expert_caveat
+
+    expert_return = row.get("expert_return_mean")
+    if row.get("status") != "finished" or expert_return is None:
+        return
+    try:
+        meta = load_metadata(row["env"])
+    except (FileNotFoundError, ValueError):
+        return
+    if abs(float(meta.get("expert_return_mean", float("nan"))) - float(expert_return)) < 1e-6:
+        row["expert_note"] = expert_caveat(meta)
 
 
 def _fmt_min(seconds: float) -> str:

@@ -138,3 +138,16 @@ def test_render_marks_pass_miss_and_causes(suite, monkeypatch):
     assert "| CartPole-v1 | dac | 0 | error: env=CartPole-v1: dac needs continuous actions |" in text
     assert "| InvertedPendulum-v5 | bc |" not in text.split("with their cause")[1].split("Every cell")[0]  # BC: no miss
     assert "commit `" in text and "machine:" in text
+
+
+def test_the_expert_note_is_recomputed_from_the_shipped_expert_it_was_scored_against(suite, monkeypatch):
+    import torchrl_irl.data
+
+    meta = {"env_id": "Reacher-v5", "expert_return_mean": -4.4, "random_return_mean": -42.4}
+    monkeypatch.setattr(torchrl_irl.data, "load_metadata", lambda env: meta)
+    same = {"status": "finished", "env": "Reacher-v5", "expert_return_mean": -4.4, "expert_note": "whose its (old)"}
+    other = {"status": "finished", "env": "Reacher-v5", "expert_return_mean": -9.0, "expert_note": "the run's own"}
+    suite._refresh_expert_note(same)
+    suite._refresh_expert_note(other)
+    assert same["expert_note"].startswith("normalised to the expert of Reacher-v5, whose convergence is unknown")
+    assert other["expert_note"] == "the run's own"  # another expert than the shipped one: its run's words stand
