@@ -28,6 +28,7 @@ from torchrl_irl.data.keys import METADATA_FILE
 from torchrl_irl.expert_quality import FAR_BELOW, judge_expert
 from torchrl_irl.integrity import write_manifest
 from torchrl_irl.trainers.expert import eval_curve_from_events
+from torchrl_irl.trainers.rundir import reproducing_command
 
 FLOORS = {
     "Pendulum-v1": -200,
@@ -115,7 +116,7 @@ def main(argv: list[str] | None = None) -> None:
             f"| {env_id} | {m['algo']} | {m['frames']:,} | {m['expert_return_mean']:.1f} ± {m['expert_return_std']:.1f} "
             f"(n={m['expert_eval_episodes']}) | {m['random_return_mean']:.1f} | {floor if floor is not None else '-'} "
             f"| {ok} | {_flat(m)} | {_reference(m, notes)} | {m['demo_episodes']} | {m['wall_time_s'] / 60:.0f} min "
-            f"| `{m['command']}` |"
+            f"| `{reproducing_command(m['command'])}` |"
         )
     text = "\n".join(
         [

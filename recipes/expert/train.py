@@ -63,6 +63,7 @@ from torchrl_irl.networks import is_discrete, make_actor, make_qvalue, make_valu
 from torchrl_irl.trainers import RunContext, run_cli, seed_everything, write_summary
 from torchrl_irl.trainers.base import TrainerHooks
 from torchrl_irl.trainers.expert import PPOTrainer, SACStep, SACTrainer, expert_eval_curve, make_rollout_collector
+from torchrl_irl.trainers.rundir import reproducing_command
 
 logger = logging.getLogger("recipes.expert")
 
@@ -148,8 +149,7 @@ def main(argv: list[str] | None = None) -> dict:
             frames=progress["frames"],
             wall_time_s=progress["wall_time_s"],
             # the command that reproduces the run: where it logged and whether it was resumed do not matter
-            command="python recipes/expert/train.py "
-            + " ".join(a for a in argv if not a.startswith(("resume=", "log_dir=", "checkpoint_dir="))),
+            command=reproducing_command("python recipes/expert/train.py " + " ".join(argv)),
             algo=algo,
             eval_episodes=cfg.eval.episodes,
             num_demo_episodes=cfg.export.num_demo_episodes,

@@ -58,6 +58,7 @@ __all__ = [
     "VerifiedAdapter",
     "clean_checkpoint_leftovers",
     "config_differences",
+    "reproducing_command",
     "intact_checkpoints",
     "move_aside_corrupted",
     "verify_checkpoint",
@@ -87,6 +88,30 @@ FREE_KEYS = frozenset(
         "export_dir",
     }
 )
+#: keys that say where a run writes, what it prints and how it was resumed: left out of a command that reproduces it
+#: (so a recorded command carries no machine's paths)
+WHERE_KEYS = (
+    "log_dir",
+    "run_name",
+    "checkpoint_dir",
+    "export_dir",
+    "resume",
+    "overwrite",
+    "resume_override",
+    "progress",
+)
+
+
+def reproducing_command(command: str) -> str:
+    """``command`` without its :data:`WHERE_KEYS` overrides: what reproduces the run on any machine.
+
+    Examples:
+        >>> reproducing_command("python recipes/expert/train.py env=Ant-v5 log_dir=/root/runs resume=true seed=1")
+        'python recipes/expert/train.py env=Ant-v5 seed=1'
+    """
+    return " ".join(a for a in command.split() if a.partition("=")[0] not in WHERE_KEYS)
+
+
 # budgets: a resumed run may go further (never back)
 GROWABLE_KEYS = frozenset(
     {

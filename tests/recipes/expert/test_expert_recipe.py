@@ -53,6 +53,9 @@ def test_expert_recipe_trains_exports_and_resumes(recipe, tmp_path, caplog):
     ):
         assert key in meta
     assert meta["frames"] == 500 and meta["versions"]["torchrl"].startswith("0.15")
+    # the recorded command reproduces the run on any machine: no paths of this one, no resume flags
+    assert meta["command"].startswith("python recipes/expert/train.py env=Pendulum-v1 ")
+    assert str(tmp_path) not in meta["command"] and "resume=" not in meta["command"], meta["command"]
     demos = load_expert_demos("Pendulum-v1", root=export)
     assert demos.shape[0] == 400
     actor = load_expert("Pendulum-v1", root=export)
