@@ -18,12 +18,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import tempfile
 from collections import defaultdict
 
 import torch
-from _common import _START_COMMIT, RESULTS, commit, load_recipe, machine, mean_std, write_result
+from _common import (
+    _START_COMMIT,
+    RESULTS,
+    commit,
+    load_average,
+    load_recipe,
+    machine,
+    mean_std,
+    uptime,
+    write_result,
+)
 
 from torchrl_irl.config import load
 
@@ -34,14 +43,6 @@ CELLS = {  # name -> recipe overrides
     "pixels, unconditioned": ["observation=pixels", "policy=unconditioned"],
 }
 TARGET_GAP = 0.1  # the branched pixel policy's mean success within this of the state-based one
-
-
-def _uptime() -> str:
-    return subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
-
-
-def _load(text: str) -> str:
-    return text.split("load average:")[-1].strip()
 
 
 def render(raw: dict) -> str:
@@ -88,8 +89,8 @@ def render(raw: dict) -> str:
             if raw.get("commit_at_end", raw["commit"]) != raw["commit"]
             else ""
         )
-        + f", machine: {raw['machine']}; load (`uptime`) at the start: {_load(raw['uptime_start'])}, at the end: "
-        f"{_load(raw.get('uptime_end', 'n/a (partial)'))}.\n"
+        + f", machine: {raw['machine']}; load (`uptime`) at the start: {load_average(raw['uptime_start'])}, at the end: "
+        f"{load_average(raw.get('uptime_end', 'n/a (partial)'))}.\n"
         f"Command: `{raw['command']}`\n"
     )
 
@@ -142,7 +143,7 @@ def main() -> None:
         pixels.update(conv_channels=cfg.policy.conv_channels, feature_dim=cfg.policy.feature_dim)
         cmd = f"python benchmarks/conditional_pixels.py --seeds {' '.join(map(str, args.seeds))}"
         cmd += "".join(f" {e}" for e in args.extra)
-        raw = {"commit": _START_COMMIT, "machine": machine(), "uptime_start": _uptime(), "command": cmd}
+        raw = {"commit": _START_COMMIT, "machine": machine(), "uptime_start": uptime(), "command": cmd}
         raw.update(pixels=pixels, runs=[])
         for seed in args.seeds:
             for name in args.cells:
@@ -152,7 +153,7 @@ def main() -> None:
                 summary.update(cell=name, overrides=[*CELLS[name], *args.extra])
                 raw["runs"].append(summary)
                 RAW.write_text(json.dumps(raw, indent=1, default=float))
-        raw.update(uptime_end=_uptime(), commit_at_end=commit())
+        raw.update(uptime_end=uptime(), commit_at_end=commit())
         RAW.write_text(json.dumps(raw, indent=1, default=float))
     frames_png(raw["pixels"], RESULTS / "conditional_pixels_frames.png")
     text = render(raw)

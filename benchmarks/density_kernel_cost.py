@@ -13,12 +13,11 @@ search chose there), for each chunk size; the log-densities of every chunk size 
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import time
 
 import torch
-from _common import RESULTS, stamp, write_result
+from _common import RESULTS, load_average, stamp, uptime, write_result
 
 from torchrl_irl.rewards.density import gaussian_kde_log_density
 
@@ -29,7 +28,7 @@ def main() -> None:
     torch.set_num_threads(1)
     g = torch.Generator().manual_seed(0)
     queries = torch.randn(ROWS, DIM, generator=g)
-    load = subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
+    load = uptime()
     rows = []
     for n in (25_000, 5_000):
         points = torch.randn(n, DIM, generator=g)
@@ -54,7 +53,7 @@ def main() -> None:
             for r in rows
         ],
         "",
-        f"Load (`uptime`) before: {load.split('load average:')[-1].strip()}. {raw['stamp']}.",
+        f"Load (`uptime`) before: {load_average(load)}. {raw['stamp']}.",
         f"Command: `{raw['command']}`",
         "",
     ]
