@@ -87,8 +87,11 @@ CAUSES: dict[tuple[str, str, int], str] = {
     "absorbing steps to 500; the demos never terminate. Derived budget (376k frames), gamma 0.98 and absorbing "
     "state, Pendulum-tuned defaults otherwise; which part of GCL stalls is not isolated yet",
 }
-#: env -> what the BC column says beside DAgger's where BC fails for compounding error (seen in the logs).
-BC_NOTES: dict[str, str] = {}
+#: env -> what the BC column says of a BC score below the expert's: its cause as the logs show it (compounding error: beside DAgger's row).
+BC_NOTES: dict[str, str] = {
+    "Hopper-v5": "the 5-episode evaluations during training read 0.96-1.05; some of the final 10 episodes fall "
+    "(2554 ± 930), as the expert's own do (3004 ± 510; its 25 demos average 724 steps of 1000)",
+}
 
 _ENV_DEFAULT = re.compile(r"env default: (\S+?)=(.*)$")
 
