@@ -11,9 +11,9 @@ with the recipe's typed ``Config`` (:mod:`torchrl_irl.config`) defined above it;
 bad override (``total_frames=abc``, ``resume=maybe``, an env id gymnasium does not know) get their answer in
 about a second rather than after torch and TorchRL load. The env is profiled there too (gymnasium or dm-control
 alone, :mod:`torchrl_irl.config.env_defaults`): what the recipe cannot do on it (an env it is not written for, by
-id: GPS, GCL-iLQR, MaxEnt, conditional; discrete actions for DAC; the lean collector on dm-control; a terminating
-env without the absorbing state nor ``allow_variable_horizon=true``) is refused before the heavy imports, with the
-alternative named. Errors print one line and exit 2; ``--debug`` shows
+id: GPS, GCL-iLQR, MaxEnt, conditional; the lean collector on dm-control; a terminating env without the absorbing
+state nor ``allow_variable_horizon=true``; DAC's and SQIL's SAC-only keys changed on discrete actions, or
+``soft_q_alpha`` on continuous ones) is refused before the heavy imports, with the alternative named. Errors print one line and exit 2; ``--debug`` shows
 the traceback instead. :func:`torchrl_irl.trainers.exits.run_cli` does the same for errors found later.
 """
 

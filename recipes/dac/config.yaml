@@ -23,11 +23,11 @@ collector:  # The collector (lean for gymnasium ids, TorchRL's for dm-control); 
   init_random_frames: 1000  # frames of uniform random actions before the learned policy collects
 sac:  # The learner on a replay of agent transitions (no reward stored): TorchRL's SACLoss + SoftUpdate on continuous
   utd_ratio: 1.0  # learner steps per collected frame after the warm-up
-  buffer_size: 100000  # replay capacity (checkpoints store the filled rows only)
-  batch_size: 256  # learner batch, drawn uniformly from the replay
+  buffer_size: 100000  # agent replay capacity (checkpoints store the filled rows only)
+  batch_size: 256  # rows per learner step, drawn from the replay
   hidden_sizes: [256,256]  # actor and twin-Q MLP widths (discrete: the Q-network's)
   activation: relu  # SAC: actor hidden activation
-  gamma: 0.99  # discount (and AIRL's shaping discount)
+  gamma: 0.99  # discount
   tau: 0.005  # target networks' soft-update rate
   lr: 0.0003  # Adam step size of actor, twin Q and temperature (discrete: of the Q-network)
   alpha_init: 1.0  # SAC: initial entropy temperature (learned to TorchRL's target entropy)

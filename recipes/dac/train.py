@@ -23,14 +23,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from torchrl_irl.config import DataConfig, EnvConfig, EvalConfig, RunConfig, group
-from torchrl_irl.config.dac import DACCollectorConfig, DACDiscriminatorConfig, SACConfig, StopConfig
+from torchrl_irl.config.dac import DACDiscriminatorConfig, StopConfig
+from torchrl_irl.config.offpolicy import OffPolicyCollectorConfig, SACConfig
 
 
 @dataclass
 class Config:
     env: EnvConfig = group(EnvConfig, id="Pendulum-v1")
     data: DataConfig = group(DataConfig, num_demos=4)
-    collector: DACCollectorConfig = field(default_factory=DACCollectorConfig)
+    collector: OffPolicyCollectorConfig = field(default_factory=OffPolicyCollectorConfig)
     sac: SACConfig = field(default_factory=SACConfig)
     reward_model: DACDiscriminatorConfig = field(default_factory=DACDiscriminatorConfig)
     eval: EvalConfig = group(EvalConfig, interval=2000, episodes=5, final_episodes=10)

@@ -18,18 +18,18 @@ collector:  # The collector (lean for gymnasium ids, TorchRL's for dm-control); 
   total_frames: 6000  # env steps of the whole run
   init_random_frames: 500  # frames of uniform random actions before the learned policy collects
 learner:  # SAC (continuous actions) or soft Q-learning (discrete) on batches of the balanced, labelled replay.
-  utd_ratio: 1.0  # updates per collected frame after the warm-up
+  utd_ratio: 1.0  # learner steps per collected frame after the warm-up
   buffer_size: 100000  # agent replay capacity (checkpoints store the filled rows only)
-  batch_size: 128  # rows per update, demos and agent rows together
-  demo_fraction: 0.5  # the demonstrations' share of every batch (SQIL: half)
-  hidden_sizes: [64,64]  # actor and Q MLP widths (MuJoCo: [256,256])
+  batch_size: 128  # rows per learner step, drawn from the replay
+  hidden_sizes: [64,64]  # actor and twin-Q MLP widths (discrete: the Q-network's)
   activation: relu  # SAC: actor hidden activation
   gamma: 0.99  # discount
   tau: 0.005  # target networks' soft-update rate
-  lr: 0.001  # Adam step size (actor, Q, temperature; MuJoCo: 3e-4)
+  lr: 0.001  # Adam step size of actor, twin Q and temperature (discrete: of the Q-network)
   alpha_init: 1.0  # SAC: initial entropy temperature (learned to TorchRL's target entropy)
   sac_fast_path: true  # SAC: the same SACLoss objective on plain tensors (tests/trainers check it)
-  soft_q_alpha: 0.01  # soft Q-learning: the fixed temperature of softmax(Q/alpha)
+  soft_q_alpha: 0.01  # soft Q-learning (discrete actions): the fixed temperature of softmax(Q/alpha)
+  demo_fraction: 0.5  # the demonstrations' share of every batch (SQIL: half)
   absorbing_state: true  # a terminated transition goes to an absorbing state, its own replay row
   allow_variable_horizon: false  # without absorbing_state: accept terminations
 eval:  # Deterministic evaluation on the env's true reward, normalised to the expert (never fed to a learner).

@@ -14,18 +14,19 @@ the env reward → summary.json. SQIL learns no reward model: nothing is exporte
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from torchrl_irl.config import DataConfig, EnvConfig, EvalConfig, RunConfig, group
-from torchrl_irl.config.sqil import SQILCollectorConfig, SQILLearnerConfig
+from torchrl_irl.config.offpolicy import OffPolicyCollectorConfig
+from torchrl_irl.config.sqil import SQILLearnerConfig
 
 
 @dataclass
 class Config:
     env: EnvConfig = group(EnvConfig, id="Pendulum-v1")
     data: DataConfig = group(DataConfig, num_demos=1)
-    collector: SQILCollectorConfig = field(default_factory=SQILCollectorConfig)
-    learner: SQILLearnerConfig = field(default_factory=SQILLearnerConfig)
+    collector: OffPolicyCollectorConfig = group(OffPolicyCollectorConfig, total_frames=6000, init_random_frames=500)
+    learner: SQILLearnerConfig = group(SQILLearnerConfig, batch_size=128, hidden_sizes=[64, 64], lr=1e-3)
     eval: EvalConfig = group(EvalConfig, interval=1000, episodes=5, final_episodes=10)
     run: RunConfig = group(RunConfig, checkpoint_interval=1000)
 

@@ -7,7 +7,8 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from torchrl_irl.config.dac import DACDiscriminatorConfig, SACConfig
+from torchrl_irl.config.dac import DACDiscriminatorConfig
+from torchrl_irl.config.offpolicy import SACConfig
 from torchrl_irl.envs import NORM_KEY, make_env
 from torchrl_irl.trainers.dac_builders import check_dac_inputs, make_dac_discriminator
 from torchrl_irl.trainers.dac_data import ABSORBING_KEY, DAC_OBS_KEY, dac_transitions, make_agent_replay

@@ -89,7 +89,11 @@ def group(cls: type, **defaults: Any) -> Any:
     unknown = sorted(set(defaults) - names)
     if unknown:
         raise TypeError(f"group({cls.__name__}, ...): {unknown} are not fields of {cls.__name__}")
-    return dataclasses.field(default_factory=lambda: cls(**defaults))
+
+    def make() -> Any:  # lists are copied per instance, as option() does
+        return cls(**{k: list(v) if isinstance(v, list) else v for k, v in defaults.items()})
+
+    return dataclasses.field(default_factory=make)
 
 
 # -- ranges by name, where a leaf states none ---------------------------------------------------------------------

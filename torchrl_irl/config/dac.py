@@ -1,12 +1,11 @@
-"""Config groups of DAC (``recipes/dac``): the collector with its random warm-up, the learner on the replay (SAC
-for continuous actions, soft Q-learning for discrete ones), the discriminator (GAIL's or AIRL's) and the reward it
-gives the learner, and the early stop.
+"""Config groups of DAC (``recipes/dac``) of its own: the discriminator (GAIL's or AIRL's) and the reward it gives
+the learner, and the early stop. The collector with its random warm-up and the learner on the replay (SAC for
+continuous actions, soft Q-learning for discrete ones) are the groups DAC shares with SQIL
+(:mod:`torchrl_irl.config.offpolicy`).
 
-They configure :func:`torchrl_irl.trainers.dac_builders.make_dac_discriminator`,
-:func:`~torchrl_irl.trainers.dac_builders.make_sac_update` (continuous),
-:func:`~torchrl_irl.trainers.offpolicy.make_soft_q_update` (discrete) and :class:`~torchrl_irl.trainers.dac.DACTrainer`
-(:func:`~torchrl_irl.trainers.dac_builders.check_dac_inputs` refuses a changed key of the other learner); they
-live here, beside the other groups, because ``--help`` is answered before torch loads.
+They configure :func:`torchrl_irl.trainers.dac_builders.make_dac_discriminator` and
+:class:`~torchrl_irl.trainers.dac.DACTrainer`; they live here, beside the other groups, because ``--help`` is
+answered before torch loads.
 """
 
 from __future__ import annotations
@@ -16,40 +15,7 @@ from typing import Literal
 
 from torchrl_irl.config.core import option
 
-__all__ = ["DACCollectorConfig", "DACDiscriminatorConfig", "SACConfig", "StopConfig"]
-
-
-@dataclass
-class DACCollectorConfig:
-    """The collector (lean for gymnasium ids, TorchRL's for dm-control); uniform random actions at first."""
-
-    kind: Literal["auto", "lean", "torchrl"] = option(
-        "auto",
-        "auto: lean for gymnasium ids, torchrl otherwise | lean: GymVectorCollector | torchrl",
-        alias="collector",
-    )
-    num_envs: int = option(1, "envs stepped side by side (a batch is summed over them)")
-    frames_per_batch: int = option(50, "frames collected between update rounds (summed over num_envs)")
-    total_frames: int = option(12000, "env steps of the whole run")
-    init_random_frames: int = option(1000, "frames of uniform random actions before the learned policy collects")
-
-
-@dataclass
-class SACConfig:
-    """The learner on a replay of agent transitions (no reward stored): TorchRL's SACLoss + SoftUpdate on continuous
-    actions, soft Q-learning (SoftQLoss + SoftUpdate, policy softmax(Q/alpha)) on discrete ones."""
-
-    utd_ratio: float = option(1.0, "learner steps per collected frame after the warm-up")
-    buffer_size: int = option(100000, "replay capacity (checkpoints store the filled rows only)")
-    batch_size: int = option(256, "learner batch, drawn uniformly from the replay")
-    hidden_sizes: list[int] = option([256, 256], "actor and twin-Q MLP widths (discrete: the Q-network's)")
-    activation: Literal["relu", "tanh"] = option("relu", "SAC: actor hidden activation")
-    gamma: float = option(0.99, "discount (and AIRL's shaping discount)")
-    tau: float = option(0.005, "target networks' soft-update rate")
-    lr: float = option(3.0e-4, "Adam step size of actor, twin Q and temperature (discrete: of the Q-network)")
-    alpha_init: float = option(1.0, "SAC: initial entropy temperature (learned to TorchRL's target entropy)")
-    sac_fast_path: bool = option(True, "SAC: the same SACLoss objective on plain tensors (tests/trainers check it)")
-    soft_q_alpha: float = option(0.01, "soft Q-learning (discrete actions): the fixed temperature of softmax(Q/alpha)")
+__all__ = ["DACDiscriminatorConfig", "StopConfig"]
 
 
 @dataclass

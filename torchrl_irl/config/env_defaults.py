@@ -20,7 +20,9 @@ collector that can step the env. This module decides those from an :class:`EnvPr
 per key saying what it chose and why; :func:`check_env_support` refuses what a recipe cannot do on the env (with
 the alternative named) and runs in the recipes' fast pre-check (:func:`torchrl_irl.cli.preflight`) as well as in
 ``load``: the env ids a recipe is written for (:data:`ENVS_ONLY`, checked by id before any env is made) and what it
-cannot do on an env's profile (:data:`LIMITS`). ``--help`` shows each derived key's rule.
+cannot do on an env's profile (:data:`LIMITS`); :func:`check_learner_support` refuses, in the same places, a changed
+key of the off-policy learner the env's actions do not train (SAC's on discrete actions, soft Q-learning's on
+continuous ones). ``--help`` shows each derived key's rule.
 
 Example:
     >>> from torchrl_irl.config.env_defaults import profile_env, budget_factor
@@ -31,6 +33,7 @@ Example:
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import sys
@@ -41,6 +44,7 @@ from pathlib import Path
 from typing import Any
 
 from torchrl_irl.config.core import ConfigError
+from torchrl_irl.config.offpolicy import SACConfig, check_learner_keys
 
 logger = logging.getLogger(__name__)
 
@@ -60,6 +64,7 @@ __all__ = [
     "check_env_id_support",
     "check_env_override",
     "check_env_support",
+    "check_learner_support",
     "derived_keys",
     "profile_env",
     "recipe_name",
@@ -500,9 +505,39 @@ def check_env_support(config_cls: type, values: Mapping[str, Any], profile: EnvP
         )
 
 
+def _learner_groups(cfg: Any) -> list[str]:
+    """The groups of a recipe config that are an off-policy learner (:class:`~torchrl_irl.config.offpolicy.SACConfig`:
+    SAC on continuous actions, soft Q-learning on discrete ones; ``recipes/dac``'s ``sac``, ``recipes/sqil``'s
+    ``learner``)."""
+    if not dataclasses.is_dataclass(cfg):
+        return []
+    return [f.name for f in dataclasses.fields(cfg) if isinstance(getattr(cfg, f.name), SACConfig)]
+
+
+def check_learner_support(cfg: Any, profile: EnvProfile | None) -> None:
+    """Refuse a changed key of the learner the env's actions do not train (SAC's ``activation``, ``alpha_init``,
+    ``sac_fast_path`` on discrete actions, ``soft_q_alpha`` on continuous ones), in every learner group of a recipe
+    config, against the recipe's declared defaults: :func:`~torchrl_irl.config.offpolicy.check_learner_keys` on the
+    env's profile (run before training, and before torch loads).
+
+    Raises:
+        ConfigError: the key, the learner the env's actions train, and the fix.
+    """
+    groups = _learner_groups(cfg)
+    if profile is None or not groups:
+        return
+    declared = type(cfg)()
+    algo = (recipe_name(type(cfg)) or type(cfg).__name__).upper()
+    actions = f"{profile.num_actions} discrete actions" if profile.discrete else "continuous actions"
+    for name in groups:
+        learner, default = getattr(cfg, name), getattr(declared, name)
+        check_learner_keys(algo, profile.env_id, learner, discrete=profile.discrete, declared=default, actions=actions)
+
+
 def apply_env_defaults(schema: Any, cfg: Any, explicit: set[str], *, log: bool = True) -> list[str]:
     """Set each derived key not in ``explicit`` (dotted paths the user gave) from the env's profile; return and log
-    one line per derived key (what it chose and why); then :func:`check_env_support`.
+    one line per derived key (what it chose and why); then :func:`check_env_support` and
+    :func:`check_learner_support`.
 
     Args:
         schema: the config's :class:`~torchrl_irl.config.core.Schema`.
@@ -519,7 +554,7 @@ def apply_env_defaults(schema: Any, cfg: Any, explicit: set[str], *, log: bool =
     env_id = str(values[schema.paths["env.id"].name])
     check_env_id_support(schema.config_cls, env_id)  # by id: before any env is made
     checked = LIMITS.get(recipe_name(schema.config_cls) or "") or {"collector", "absorbing_state"} & set(values)
-    if not rules and not checked:
+    if not rules and not checked and not _learner_groups(cfg):
         return []
     profile = profile_env(env_id)
     declared = schema.by_name(schema.config_cls())
@@ -543,4 +578,5 @@ def apply_env_defaults(schema: Any, cfg: Any, explicit: set[str], *, log: bool =
         for line in lines if log else ():
             logger.info("env default: %s", line)
     check_env_support(schema.config_cls, values, profile)
+    check_learner_support(cfg, profile)
     return lines

@@ -7,7 +7,7 @@ the learner is trained on AIRL's ``f``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -16,7 +16,8 @@ from tensordict.nn import ProbabilisticTensorDictSequential
 from torchrl.data import TensorSpec
 from torchrl.objectives import LossModule, SACLoss, SoftUpdate
 
-from torchrl_irl.config.dac import DACDiscriminatorConfig, SACConfig
+from torchrl_irl.config.dac import DACDiscriminatorConfig
+from torchrl_irl.config.offpolicy import SACConfig, check_learner_keys
 from torchrl_irl.devices import to_device
 from torchrl_irl.networks import is_discrete
 from torchrl_irl.objectives.airl import AIRLDiscriminatorLoss
@@ -29,18 +30,11 @@ from torchrl_irl.trainers.updates import DiscriminatorUpdate
 from torchrl_irl.trainers.updates_sac import SACUpdate
 
 __all__ = [
-    "SAC_ONLY_KEYS",
-    "SOFT_Q_ONLY_KEYS",
     "DACDiscriminator",
     "check_dac_inputs",
     "make_dac_discriminator",
     "make_sac_update",
 ]
-
-
-#: The learner keys that mean something for one learner only: SAC's (continuous actions), soft Q-learning's (discrete).
-SAC_ONLY_KEYS = ("activation", "alpha_init", "sac_fast_path")
-SOFT_Q_ONLY_KEYS = ("soft_q_alpha",)
 
 
 def check_dac_inputs(
@@ -54,7 +48,9 @@ def check_dac_inputs(
     """DAC's refusals before its networks are built: ``stop_at_score`` (an expert-normalised score) needs demos
     with the expert's and random returns; a key of the learner the action space does not train, changed from its
     default (SAC's ``activation``, ``alpha_init``, ``sac_fast_path`` on discrete actions, where the learner is soft
-    Q-learning; ``soft_q_alpha`` on continuous ones), would do nothing, so it is refused.
+    Q-learning; ``soft_q_alpha`` on continuous ones), would do nothing, so it is refused
+    (:func:`~torchrl_irl.config.offpolicy.check_learner_keys`, the check SQIL's config shares; the recipes run it
+    in their pre-check too, on the env's profile).
 
     Raises:
         ValueError: ``stop_at_score`` without metadata, or a changed key of the other learner; the message names
@@ -68,19 +64,8 @@ def check_dac_inputs(
     if learner is None:
         return
     discrete = is_discrete(action_spec)
-    unused = SAC_ONLY_KEYS if discrete else SOFT_Q_ONLY_KEYS
-    defaults = {f.name: f.default for f in fields(SACConfig)}
-    changed = [k for k in unused if getattr(learner, k) != defaults[k]]
-    if changed:
-        kind = f"{type(action_spec).__name__} (discrete) actions, where DAC's learner is soft Q-learning"
-        if not discrete:
-            kind = "continuous actions, where DAC's learner is SAC"
-        shown = ", ".join(f"{k}={getattr(learner, k)}" for k in changed)
-        raise ValueError(
-            f"{shown}: {env_id} has {kind}, which does not read {'it' if len(changed) == 1 else 'them'}; "
-            f"leave {', '.join(changed)} at the default"
-            + (" (the soft-Q temperature is soft_q_alpha)." if discrete else " (SAC's temperature is learned).")
-        )
+    actions = f"{type(action_spec).__name__} (discrete) actions" if discrete else "continuous actions"
+    check_learner_keys("DAC", env_id, learner, discrete=discrete, actions=actions)
 
 
 @dataclass
