@@ -21,29 +21,11 @@ from tests.recipes._adversarial import (
     poisoned_expert_root,
     read_component,
 )
-from tests.recipes.conftest import ROOT, read_scalars, tb_event_files
+from tests.recipes.conftest import ROOT, TINY_DAC, read_scalars, tb_event_files
 
 ENV = "CartPole-v1"
 RUN = f"dac_{ENV}_seed0"
-TINY = [
-    f"env={ENV}",
-    "num_demos=2",
-    "frames_per_batch=50",
-    "init_random_frames=100",
-    "hidden_sizes=[16,16]",
-    "discriminator_hidden_sizes=[16]",
-    "g_hidden_sizes=[16]",
-    "h_hidden_sizes=[16]",
-    "batch_size=32",
-    "discriminator_batch_size=32",
-    "buffer_size=400",
-    "utd_ratio=0.5",
-    "eval_interval=100",
-    "eval_episodes=1",
-    "final_eval_episodes=1",
-    "checkpoint_interval=100",
-    "progress=false",
-]
+TINY = [f"env={ENV}", *TINY_DAC]
 
 # Run the recipe in a child process that SIGKILLs itself (no handler runs, nothing is flushed) at ``kill_at``
 # frames, after the checkpoint of ``kill_at - 50`` and before the next one.

@@ -16,28 +16,10 @@ from tests.recipes._adversarial import (
     poisoned_expert_root,
     read_component,
 )
-from tests.recipes.conftest import load_recipe, read_scalars, tb_event_files
+from tests.recipes.conftest import TINY_DAC, load_recipe, read_scalars, tb_event_files
 
 RUN = "dac_Pendulum-v1_seed0"
-TINY = [
-    "env=Pendulum-v1",
-    "num_demos=2",
-    "frames_per_batch=50",
-    "init_random_frames=100",
-    "hidden_sizes=[16,16]",
-    "discriminator_hidden_sizes=[16]",
-    "g_hidden_sizes=[16]",
-    "h_hidden_sizes=[16]",
-    "batch_size=32",
-    "discriminator_batch_size=32",
-    "buffer_size=400",
-    "utd_ratio=0.5",
-    "eval_interval=100",
-    "eval_episodes=1",
-    "final_eval_episodes=1",
-    "checkpoint_interval=100",
-    "progress=false",
-]
+TINY = ["env=Pendulum-v1", *TINY_DAC]
 
 
 def _replay(run_dir):

@@ -1,36 +1,27 @@
 """recipes/sqil: a run killed with SIGKILL resumes bit for bit (agent replay included), the demos' env reward is
-never read, and SQIL learns Pendulum-v1 (SAC) and CartPole-v1 (soft Q-learning) from one demonstration."""
+never read, a key of the learner the env's actions do not train is refused (before torch loads), and SQIL learns
+Pendulum-v1 (SAC) and CartPole-v1 (soft Q-learning) from one demonstration."""
 
 from __future__ import annotations
 
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
 import textwrap
+import time
 
 import pytest
 from torchrl.checkpoint import Checkpoint
 
 from tests.recipes._adversarial import assert_same, latest_checkpoint, poisoned_expert_root, read_component
-from tests.recipes.conftest import ROOT, read_scalars, tb_event_files
+from tests.recipes.conftest import ROOT, TINY_SQIL, read_scalars, tb_event_files
+from torchrl_irl.config import ConfigError
 
-TINY = [
-    "num_demos=1",
-    "frames_per_batch=50",
-    "init_random_frames=100",
-    "hidden_sizes=[16,16]",
-    "batch_size=32",
-    "buffer_size=400",
-    "utd_ratio=0.5",
-    "eval_interval=100",
-    "eval_episodes=1",
-    "final_eval_episodes=1",
-    "checkpoint_interval=100",
-    "progress=false",
-]
+TINY = TINY_SQIL
 
 # Run the recipe in a child process that SIGKILLs itself (no handler runs, nothing is flushed) at ``kill_at``
 # frames, after the checkpoint of ``kill_at - 50`` and before the next one.
@@ -117,6 +108,46 @@ def test_sqil_resume_after_sigkill_equals_uninterrupted(recipe, tmp_path, env):
         if name == "state":
             sa.pop("wall_time_s"), sb.pop("wall_time_s")
         assert_same(sa, sb, name)
+
+
+#: (overrides, the refusal's start): SAC's keys on discrete actions, soft Q-learning's on continuous ones.
+OTHER_LEARNERS_KEYS = [
+    (
+        ["env=CartPole-v1", "alpha_init=0.3"],
+        "alpha_init=0.3: CartPole-v1 has 2 discrete actions, where SQIL's learner is soft Q-learning, which does not "
+        "read it; leave alpha_init at the default (alpha_init=1.0",
+    ),
+    (
+        ["env=Pendulum-v1", "soft_q_alpha=0.1"],
+        "soft_q_alpha=0.1: Pendulum-v1 has continuous actions, where SQIL's learner is SAC, which does not read it; "
+        "leave soft_q_alpha at the default (soft_q_alpha=0.01",
+    ),
+]
+
+
+@pytest.mark.parametrize(("overrides", "message"), OTHER_LEARNERS_KEYS, ids=["discrete", "continuous"])
+def test_sqil_refuses_the_other_learners_keys_before_torch_loads(overrides, message):
+    """The command line: one ``error:`` line naming the key, the learner and the fix, exit 2, torch not imported."""
+    code = (
+        "import runpy, sys\n"
+        f"sys.argv = ['train.py', *{overrides!r}]\n"
+        "try:\n    runpy.run_path('recipes/sqil/train.py', run_name='__main__')\n"
+        "except SystemExit as e:\n    print(e.code, 'torch' in sys.modules)\n"
+    )
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert out.stdout.split() == ["2", "False"], out.stdout + out.stderr
+    errors = [line for line in out.stderr.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and errors[0].startswith(f"error: {message}"), out.stderr
+    assert time.perf_counter() - t0 < 20
+
+
+@pytest.mark.parametrize(("overrides", "message"), OTHER_LEARNERS_KEYS, ids=["discrete", "continuous"])
+def test_sqil_main_refuses_the_other_learners_keys_before_the_demos_load(recipe, tmp_path, overrides, message):
+    """``main`` (``torchrl-irl sqil``, a notebook): the same refusal from the config, before anything is built."""
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        recipe("sqil").main([*TINY, *overrides, "total_frames=200", f"log_dir={tmp_path}"])
+    assert not list(tmp_path.iterdir())  # no run directory: refused before the run starts
 
 
 def _learn(recipe, tmp_path, env: str, seed: int, total_frames: int) -> dict:
