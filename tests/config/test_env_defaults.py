@@ -109,6 +109,33 @@ def test_discount_follows_the_horizon():
     assert RULES["discount"].derive(profile_env("Hopper-v5"), profile_env("Hopper-v5"), 0.99, {})[0] == 0.99
 
 
+def test_short_episodes_keep_the_updates_per_episode():
+    # Reacher's 50-step episodes: a quarter of Pendulum's 2048-frame batch holds as many episodes (10.2), the budget
+    # is whole batches of it, and the discriminator takes 200/50 × 4 steps per batch; no shorter horizon, no change
+    for name in ("gail", "airl"):
+        cls = _config(name)
+        cfg = load(cls, ["env=Reacher-v5"])
+        assert (cfg.collector.frames_per_batch, cfg.reward_model.num_updates) == (512, 16), name
+        assert cfg.collector.total_frames == 43_520 and cfg.collector.total_frames % 512 == 0
+        assert cfg.eval.interval % 512 == 0 and cfg.run.checkpoint_interval % 512 == 0
+        for env in ("Pendulum-v1", "CartPole-v1", "InvertedPendulum-v5", "HalfCheetah-v5", "dm_control/cheetah-run"):
+            other = load(cls, [f"env={env}"])
+            assert (other.collector.frames_per_batch, other.reward_model.num_updates) == (2048, 4), (name, env)
+    gail = _config("gail")
+    kept = load(gail, ["env=Reacher-v5", "frames_per_batch=2048", "num_discriminator_updates=4"])
+    assert (kept.collector.frames_per_batch, kept.reward_model.num_updates) == (2048, 4)
+    assert kept.collector.total_frames == 45_056  # whole batches of the batch given
+    # a multiple of num_envs, never below one step per env
+    assert load(gail, ["env=Reacher-v5", "num_envs=6"]).collector.frames_per_batch == 510
+    assert load(gail, ["env=Reacher-v5", "num_envs=1024"]).collector.frames_per_batch == 1024
+    pusher = dataclasses.replace(profile_env("HalfCheetah-v5"), horizon=100)
+    value, line = RULES["batch"].derive(pusher, REFERENCE, 2048, {"num_envs": 8})
+    assert value == 1024 and "2048 × 100/200" in line and "as many episodes" in line
+    value, line = RULES["discriminator_steps"].derive(pusher, REFERENCE, 4, {})
+    assert value == 8 and "4 × 200/100" in line
+    assert RULES["discriminator_steps"].derive(profile_env("Reacher-v5"), profile_env("Reacher-v5"), 4, {})[0] == 4
+
+
 def test_discriminator_batch_fits_the_demos():
     # Reacher's 50-step episodes: GAIL's 10 demos hold 500 transitions (< 512), DAC's 4 hold 200 (< 256)
     gail, dac = _config("gail"), _config("dac")

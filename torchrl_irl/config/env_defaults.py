@@ -258,6 +258,33 @@ def _demo_batch(profile: EnvProfile, base: EnvProfile, default: Any, values: Map
     )
 
 
+def _batch(profile: EnvProfile, base: EnvProfile, default: Any, values: Mapping[str, Any]) -> tuple[Any, str]:
+    h, hb = profile.horizon or REFERENCE.horizon, base.horizon or REFERENCE.horizon
+    envs = values.get("num_envs")
+    if not isinstance(default, int) or not isinstance(envs, int) or envs < 1 or h >= hb:
+        return default, f"the declared default (horizon {h}, not shorter than {base.env_id}'s {hb})"
+    value = max(envs, round(default * h / hb / envs) * envs)
+    return value, (
+        f"{default} × {h}/{hb} (horizon from {base.env_id}, where the default is tuned): a batch holds as many "
+        f"episodes ({default / hb:.3g}), so the policy and the discriminator update as often per episode; a "
+        f"multiple of num_envs={envs}"
+    )
+
+
+def _discriminator_steps(
+    profile: EnvProfile, base: EnvProfile, default: Any, values: Mapping[str, Any]
+) -> tuple[Any, str]:
+    h, hb = profile.horizon or REFERENCE.horizon, base.horizon or REFERENCE.horizon
+    if not isinstance(default, int) or h >= hb:
+        return default, f"the declared default (horizon {h}, not shorter than {base.env_id}'s {hb})"
+    value = max(default, round(default * hb / h))
+    return value, (
+        f"{default} × {hb}/{h} (horizon from {base.env_id}, where the default is tuned): the batch and the demos "
+        f"hold {h}/{hb} the transitions per episode, and the discriminator takes more steps on each to keep up "
+        "with the policy"
+    )
+
+
 def _absorbing(profile: EnvProfile, base: EnvProfile, default: Any, values: Mapping[str, Any]) -> tuple[Any, str]:
     if profile.terminates:
         return True, f"the env can terminate ({profile.termination_evidence}): absorbing state after terminations"
@@ -289,6 +316,16 @@ RULES: dict[str, Rule] = {
         "env's horizon)",
         _demo_batch,
     ),
+    "batch": Rule(
+        "env-derived: on a shorter episode than the declared env's, the default × H / H_0 (as many episodes per "
+        "batch), a multiple of num_envs; the declared default otherwise",
+        _batch,
+    ),
+    "discriminator_steps": Rule(
+        "env-derived: on a shorter episode than the declared env's, the default × H_0 / H; the declared default "
+        "otherwise",
+        _discriminator_steps,
+    ),
     "absorbing": Rule("env-derived: true when the env can terminate (its spec or a seeded 300-step probe)", _absorbing),
     "collector": Rule("env-derived: auto is lean for gymnasium ids, torchrl for dm-control", _collector),
 }
@@ -300,10 +337,12 @@ _ON_POLICY = {
     "collector": "collector",
     "gamma": "discount",
 }
+_ADVERSARIAL = {"frames_per_batch": "batch", **_ON_POLICY, "num_discriminator_updates": "discriminator_steps"}
 #: Recipe (its directory under ``recipes/``) -> {command-line key: rule name}.
 RECIPE_RULES: dict[str, dict[str, str]] = {
-    "gail": {**_ON_POLICY, "absorbing_state": "absorbing", "discriminator_batch_size": "demo_batch"},
-    "airl": {**_ON_POLICY, "absorbing_state": "absorbing", "discriminator_batch_size": "demo_batch"},
+    # frames_per_batch first: the budget keys are whole batches of the derived batch
+    "gail": {**_ADVERSARIAL, "absorbing_state": "absorbing", "discriminator_batch_size": "demo_batch"},
+    "airl": {**_ADVERSARIAL, "absorbing_state": "absorbing", "discriminator_batch_size": "demo_batch"},
     "gcl": {**_ON_POLICY, "absorbing_state": "absorbing"},
     "trpo": dict(_ON_POLICY),
     "reward_transfer": dict(_ON_POLICY),
