@@ -2,9 +2,9 @@
 
 A recipe's defaults are tuned on Pendulum-v1 (200-step episodes, 3 observations, 1 action, no terminations). On
 another task some of them must follow the task: the budget (a dm-control task's 1000-step episodes), the
-evaluation and checkpoint intervals, on shorter episodes the batch (as many episodes per batch)
-and the discriminator's steps per batch, whether the learned reward prices terminations with an absorbing state, the collector that can step
-the env. This module decides those from an :class:`EnvProfile` in two steps:
+evaluation and checkpoint intervals, on shorter episodes the batch (as many episodes per batch) and the
+discriminator's steps per batch, whether the learned reward prices terminations with an absorbing state, the
+collector that can step the env. This module decides those from an :class:`EnvProfile` in two steps:
 
 1. :func:`profile_env` probes the env cheaply and deterministically, before training and before torch loads: its
    family (``gymnasium-classic``, ``gymnasium-mujoco``, ``gymnasium``, ``dm_control``), its horizon (the
