@@ -286,8 +286,8 @@ def _discriminator_steps(
     value = max(default, round(default * hb / h))
     return value, (
         f"{default} × {hb}/{h} (horizon from {base.env_id}, where the default is tuned): the batch and the demos "
-        f"hold {h}/{hb} the transitions per episode, and the discriminator takes more steps on each to keep up "
-        "with the policy"
+        f"hold {h}/{hb} the transitions per episode; measured, not derived: on Reacher-v5's 50-step episodes 4 and "
+        "8 steps left GAIL's discriminator near chance, 16 did not (docs/howto/own-env.md)"
     )
 
 
@@ -328,8 +328,8 @@ RULES: dict[str, Rule] = {
         _batch,
     ),
     "discriminator_steps": Rule(
-        "env-derived: on a shorter episode than the declared env's, the default × H_0 / H; the declared default "
-        "otherwise",
+        "env-derived: on a shorter episode than the declared env's, the default × H_0 / H (a measured rule); the "
+        "declared default otherwise",
         _discriminator_steps,
     ),
     "absorbing": Rule("env-derived: true when the env can terminate (its spec or a seeded 300-step probe)", _absorbing),
