@@ -136,12 +136,35 @@ def test_short_episodes_keep_the_updates_per_episode():
     assert RULES["discriminator_steps"].derive(profile_env("Reacher-v5"), profile_env("Reacher-v5"), 4, {})[0] == 4
 
 
+def test_short_episodes_take_as_many_demo_transitions_as_the_demo_set_allows(tmp_path):
+    # Reacher's 50-step episodes: 10 × 200/50 = 40 demos would hold Pendulum's 2000 transitions; the shipped set
+    # holds 25 episodes, the cap. Longer episodes, your own demos, or no expert metadata: the declared 10
+    import json
+
+    for name in ("gail", "airl"):
+        cls = _config(name)
+        assert load(cls, ["env=Reacher-v5"]).data.num_demos == 25, name
+        for env in ("Pendulum-v1", "CartPole-v1", "HalfCheetah-v5", "dm_control/cheetah-run"):
+            assert load(cls, [f"env={env}"]).data.num_demos == 10, (name, env)
+    gail = _config("gail")
+    assert load(gail, ["env=Reacher-v5", "num_demos=4"]).data.num_demos == 4  # given: kept
+    assert load(gail, ["env=Reacher-v5", f"demo_path={tmp_path}"]).data.num_demos == 10
+    (tmp_path / "Reacher-v5").mkdir()
+    assert load(gail, ["env=Reacher-v5", f"demo_root={tmp_path}"]).data.num_demos == 10  # no metadata to count
+    (tmp_path / "Reacher-v5" / "metadata.json").write_text(json.dumps({"env_id": "Reacher-v5", "demo_episodes": 60}))
+    assert load(gail, ["env=Reacher-v5", f"demo_root={tmp_path}"]).data.num_demos == 40  # room for all 40
+    (tmp_path / "Reacher-v5" / "metadata.json").write_text(json.dumps({"env_id": "Reacher-v5", "demo_episodes": 6}))
+    assert load(gail, ["env=Reacher-v5", f"demo_root={tmp_path}"]).data.num_demos == 10  # never below the default
+    value, line = RULES["demo_count"].derive(profile_env("Reacher-v5"), REFERENCE, 10, {})
+    assert value == 25 and "10 × 200/50 = 40" in line and "capped at the 25 episodes" in line
+
+
 def test_discriminator_batch_fits_the_demos():
     # Reacher's 50-step episodes: GAIL's 10 demos hold 500 transitions (< 512), DAC's 4 hold 200 (< 256)
     gail, dac = _config("gail"), _config("dac")
-    assert load(gail, ["env=Reacher-v5"]).reward_model.batch_size == 500
-    assert load(gail, ["env=Reacher-v5", "num_demos=25"]).reward_model.batch_size == 512
-    assert load(gail, ["env=Reacher-v5", "subsample_every=20"]).reward_model.batch_size == 30  # 10 × ceil(50/20)
+    assert load(gail, ["env=Reacher-v5", "num_demos=10"]).reward_model.batch_size == 500
+    assert load(gail, ["env=Reacher-v5"]).reward_model.batch_size == 512  # 25 demos derived: 1250 transitions
+    assert load(gail, ["env=Reacher-v5", "subsample_every=20"]).reward_model.batch_size == 75  # 25 × ceil(50/20)
     assert load(gail, ["env=Pendulum-v1"]).reward_model.batch_size == 512
     assert load(dac, ["env=Reacher-v5"]).reward_model.batch_size == 200
     assert load(gail, ["env=Reacher-v5", "discriminator_batch_size=512"]).reward_model.batch_size == 512  # kept

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from torchrl_irl import expert_roots as roots_mod
 from torchrl_irl.data import (
     assets_dir,
     available_experts,
@@ -29,13 +30,13 @@ def test_user_dir_is_the_env_var_else_the_platform_data_dir(monkeypatch, tmp_pat
     monkeypatch.setenv("TORCHRL_IRL_ASSETS", str(tmp_path / "mine"))
     assert assets_dir() == tmp_path / "mine"
     monkeypatch.delenv("TORCHRL_IRL_ASSETS")
-    monkeypatch.setattr(experts_mod.sys, "platform", "linux")
+    monkeypatch.setattr(roots_mod.sys, "platform", "linux")
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "xdg"))
     assert assets_dir() == tmp_path / "xdg" / "torchrl_irl" / "experts"
     monkeypatch.delenv("XDG_DATA_HOME")
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
     assert assets_dir() == tmp_path / "home" / ".local" / "share" / "torchrl_irl" / "experts"
-    monkeypatch.setattr(experts_mod.sys, "platform", "darwin")
+    monkeypatch.setattr(roots_mod.sys, "platform", "darwin")
     assert assets_dir() == tmp_path / "home" / "Library" / "Application Support" / "torchrl_irl" / "experts"
 
 
@@ -90,8 +91,7 @@ def test_export_into_the_installed_package_is_refused(monkeypatch, tmp_path):
     any other folder are accepted."""
     fake_pkg = tmp_path / "site-packages" / "torchrl_irl"
     (fake_pkg / experts_mod.INSTALLED_EXPERTS).mkdir(parents=True)
-    (fake_pkg / "data").mkdir()
-    monkeypatch.setattr(experts_mod, "__file__", str(fake_pkg / "data" / "experts.py"))
+    monkeypatch.setattr(roots_mod, "__file__", str(fake_pkg / "expert_roots.py"))
     assert shipped_assets_dir() == fake_pkg / experts_mod.INSTALLED_EXPERTS
     with pytest.raises(ValueError, match=r"export_dir=.*_experts: inside the installed package"):
         experts_mod.resolve_export_root(fake_pkg / experts_mod.INSTALLED_EXPERTS)

@@ -291,6 +291,26 @@ def _discriminator_steps(
     )
 
 
+def _demo_count(profile: EnvProfile, base: EnvProfile, default: Any, values: Mapping[str, Any]) -> tuple[Any, str]:
+    from torchrl_irl.expert_roots import metadata_demo_episodes  # torch-free: the pre-check derives this too
+
+    h, hb = profile.horizon or REFERENCE.horizon, base.horizon or REFERENCE.horizon
+    if not isinstance(default, int) or h >= hb:
+        return default, f"the declared default (horizon {h}, not shorter than {base.env_id}'s {hb})"
+    if values.get("demo_path"):
+        return default, "the declared default (your own demos, demo_path=: their count is yours to choose)"
+    want = max(default, round(default * hb / h))
+    held = metadata_demo_episodes(profile.env_id, values.get("demo_root"))
+    if held is None:
+        return default, f"the declared default (no expert metadata for {profile.env_id} records its demo count)"
+    value = max(default, min(want, held))  # never below the declared count (a set smaller than it is refused)
+    return value, (
+        f"{default} × {hb}/{h} = {want} (as many demo transitions as {default} of {base.env_id}'s {hb}-step "
+        f"episodes, where the default is tuned)"
+        + (f", capped at the {held} episodes of the demo set" if want > held else "")
+    )
+
+
 def _absorbing(profile: EnvProfile, base: EnvProfile, default: Any, values: Mapping[str, Any]) -> tuple[Any, str]:
     if profile.terminates:
         return True, f"the env can terminate ({profile.termination_evidence}): absorbing state after terminations"
@@ -332,6 +352,11 @@ RULES: dict[str, Rule] = {
         "declared default otherwise",
         _discriminator_steps,
     ),
+    "demo_count": Rule(
+        "env-derived: on a shorter episode than the declared env's, the default × H_0 / H (as many demo "
+        "transitions), capped at the episodes the expert's demo set holds; the declared default otherwise",
+        _demo_count,
+    ),
     "absorbing": Rule("env-derived: true when the env can terminate (its spec or a seeded 300-step probe)", _absorbing),
     "collector": Rule("env-derived: auto is lean for gymnasium ids, torchrl for dm-control", _collector),
 }
@@ -347,8 +372,19 @@ _ADVERSARIAL = {"frames_per_batch": "batch", **_ON_POLICY, "num_discriminator_up
 #: Recipe (its directory under ``recipes/``) -> {command-line key: rule name}.
 RECIPE_RULES: dict[str, dict[str, str]] = {
     # frames_per_batch first: the budget keys are whole batches of the derived batch
-    "gail": {**_ADVERSARIAL, "absorbing_state": "absorbing", "discriminator_batch_size": "demo_batch"},
-    "airl": {**_ADVERSARIAL, "absorbing_state": "absorbing", "discriminator_batch_size": "demo_batch"},
+    # num_demos before discriminator_batch_size: the demo batch is read from the derived count
+    "gail": {
+        **_ADVERSARIAL,
+        "absorbing_state": "absorbing",
+        "num_demos": "demo_count",
+        "discriminator_batch_size": "demo_batch",
+    },
+    "airl": {
+        **_ADVERSARIAL,
+        "absorbing_state": "absorbing",
+        "num_demos": "demo_count",
+        "discriminator_batch_size": "demo_batch",
+    },
     "gcl": {**_ON_POLICY, "absorbing_state": "absorbing"},
     "trpo": dict(_ON_POLICY),
     "reward_transfer": dict(_ON_POLICY),

@@ -25,7 +25,6 @@ import json
 import logging
 import os
 import platform
-import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -48,6 +47,15 @@ from torchrl_irl.data.validate import DemoValidationError, spec_summary
 from torchrl_irl.envs import make_env
 from torchrl_irl.eval import evaluate
 from torchrl_irl.expert_quality import judge_expert, log_expert_caveat
+from torchrl_irl.expert_roots import (  # torch-free, for the fast pre-check; re-exported here
+    INSTALLED_EXPERTS,
+    _same_path,
+    assets_dir,
+    expert_dir,
+    expert_roots,
+    package_dir,
+    shipped_assets_dir,
+)
 from torchrl_irl.integrity import read_json, verify_manifest, write_manifest
 from torchrl_irl.networks import make_actor
 
@@ -57,8 +65,6 @@ WEIGHTS_FILE = "policy.pt"
 
 DEMOS_DIR = "demos"
 
-#: where a wheel installs ``assets/experts`` inside the package (setup.py's package_dir)
-INSTALLED_EXPERTS = "_experts"
 
 __all__ = [
     "assets_dir",
@@ -73,64 +79,6 @@ __all__ = [
     "resolve_export_root",
     "shipped_assets_dir",
 ]
-
-
-def _user_data_dir() -> Path:
-    """The platform's per-user data directory (what ``platformdirs.user_data_dir`` gives, without the dependency)."""
-    if sys.platform == "win32":
-        base = os.environ.get("LOCALAPPDATA") or str(Path.home() / "AppData" / "Local")
-        return Path(base)
-    if sys.platform == "darwin":
-        return Path.home() / "Library" / "Application Support"
-    return Path(os.environ.get("XDG_DATA_HOME") or Path.home() / ".local" / "share")
-
-
-def assets_dir() -> Path:
-    """The user's experts: ``$TORCHRL_IRL_ASSETS``, else ``<user data dir>/torchrl_irl/experts``.
-
-    The expert recipe exports here by default, and the loaders read it before :func:`shipped_assets_dir`. It need
-    not exist. On Linux the user data dir is ``$XDG_DATA_HOME`` (default ``~/.local/share``).
-    """
-    env = os.environ.get("TORCHRL_IRL_ASSETS")
-    if env:
-        return Path(env).expanduser()
-    return _user_data_dir() / "torchrl_irl" / "experts"
-
-
-def shipped_assets_dir() -> Path:
-    """The experts shipped with the package: ``torchrl_irl/_experts`` when installed from the wheel, the
-    repository's ``assets/experts`` in a source checkout (an editable install or ``PYTHONPATH``)."""
-    package = Path(__file__).resolve().parents[1]
-    installed = package / INSTALLED_EXPERTS
-    return installed if installed.is_dir() else package.parent / "assets" / "experts"
-
-
-def expert_roots(root: str | os.PathLike | None = None) -> list[Path]:
-    """The roots the loaders read, in order: ``[root]`` when given (``None`` or ``""``: not given), else
-    ``[assets_dir(), shipped_assets_dir()]``."""
-    if root is not None and str(root) != "":
-        return [Path(root)]
-    user, shipped = assets_dir(), shipped_assets_dir()
-    return [user] if _same_path(user, shipped) else [user, shipped]
-
-
-def _same_path(a: Path, b: Path) -> bool:
-    try:
-        return a.resolve() == b.resolve()
-    except OSError:
-        return False
-
-
-def expert_dir(env_id: str, root: str | os.PathLike | None = None) -> Path:
-    """The folder of the expert for ``env_id``: under ``root`` when given, else under the first of
-    :func:`expert_roots` that holds one (the user's, then the shipped); where none does, the user's (where the
-    expert recipe would export it)."""
-    name = env_id.replace("/", "_")
-    roots = expert_roots(root)
-    for base in roots:
-        if (base / name / METADATA_FILE).exists():
-            return base / name
-    return roots[0] / name
 
 
 def available_experts(root: str | os.PathLike | None = None) -> list[str]:
@@ -364,7 +312,7 @@ def resolve_export_root(export_dir: str | os.PathLike | None = None) -> Path:
             recipe asks before it trains.
     """
     root = Path(export_dir) if export_dir is not None and str(export_dir) != "" else assets_dir()
-    package = Path(__file__).resolve().parents[1]
+    package = package_dir()
     if (package / INSTALLED_EXPERTS).is_dir() and root.resolve().is_relative_to(package.resolve()):
         raise ValueError(
             f"export_dir={root}: inside the installed package {package}, which a reinstall replaces. Leave "
