@@ -109,6 +109,23 @@ def test_discount_follows_the_horizon():
     assert RULES["discount"].derive(profile_env("Hopper-v5"), profile_env("Hopper-v5"), 0.99, {})[0] == 0.99
 
 
+def test_gcl_discount_spans_the_horizon_on_a_terminating_env():
+    # GCL's cost is fitted on whole H-step trajectories, absorbing steps counted undiscounted: on an env that can
+    # terminate the sampler's effective horizon is H (CartPole's 0.98 made falling after ~120 steps of a drift the
+    # sampler's optimum under a cost that ranks it far below the demos); a non-terminating env keeps the horizon rule
+    gcl, gail = _config("gcl"), _config("gail")
+    for env, gamma in (("CartPole-v1", 0.998), ("InvertedPendulum-v5", 0.999), ("Pendulum-v1", 0.95)):
+        assert load(gcl, [f"env={env}"]).policy.gamma == pytest.approx(gamma, abs=1e-9), env
+    assert load(gcl, ["env=HalfCheetah-v5"]).policy.gamma == pytest.approx(0.99, abs=1e-9)  # never terminates
+    assert load(gcl, ["env=CartPole-v1", "gamma=0.98"]).policy.gamma == 0.98  # given: kept
+    assert load(gail, ["env=CartPole-v1"]).policy.gamma == pytest.approx(0.98, abs=1e-9)  # GAIL: the horizon rule
+    value, line = RULES["trajectory_discount"].derive(profile_env("CartPole-v1"), profile_env("Pendulum-v1"), 0.95, {})
+    assert value == 0.998 and "= H = 500 steps" in line and "the env can terminate" in line
+    assert (
+        RULES["trajectory_discount"].derive(profile_env("Pendulum-v1"), profile_env("Pendulum-v1"), 0.95, {})[0] == 0.95
+    )
+
+
 def test_discriminator_batch_fits_the_demos():
     # Reacher's 50-step episodes: GAIL's 10 demos hold 500 transitions (< 512), DAC's 4 hold 200 (< 256)
     gail, dac = _config("gail"), _config("dac")

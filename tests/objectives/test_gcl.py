@@ -22,6 +22,7 @@ from torchrl_irl.objectives.gcl import (
     trajectory_cost,
 )
 from torchrl_irl.rewards.cost import GCL_REWARD_KEY, CostNetwork, CostReward
+from torchrl_irl.rewards.inputs import NormalisedInputs
 from torchrl_irl.rewards.transform import LearnedReward
 from torchrl_irl.trainers.gcl_samples import SampleBank, trajectory_log_prob
 
@@ -417,6 +418,54 @@ def test_cost_reward_is_negative_cost_minus_entropy_and_prices_absorbing_steps()
         CostReward(cost, entropy_weight=1.0)(td.exclude("action_log_prob"))
     with pytest.raises(ValueError, match="entropy_weight"):
         CostReward(cost, entropy_weight=-1.0)
+
+
+@pytest.mark.parametrize("normalize", ["standard", "scale"])
+def test_normalised_cost_reward_shifts_absorbing_steps_like_real_steps(normalize):
+    # A terminating transition pays for the absorbing steps that follow it; normalised, each of them is one step
+    # ((r_abs − μ)/σ), and the tail is not counted in the statistics. Normalising the sum would shift the real
+    # steps by −μ and not the absorbing ones: with μ > 0 ending the episode is paid μ/σ per absorbing step.
+    cost = _cost()
+    with torch.no_grad():
+        cost.absorbing_cost.fill_(-0.5)
+    n, horizon, gamma = 6, 10, 0.9
+    td = TensorDict(
+        {
+            "observation": torch.randn(n, OBS),
+            "action": torch.randn(n, ACT),
+            "next": {
+                "reward": torch.zeros(n, 1),
+                "terminated": torch.tensor([[False], [True], [False], [False], [True], [False]]),
+                "step_count": torch.tensor([[3], [2], [10], [5], [7], [1]]),
+            },
+        },
+        [n],
+    )
+    with torch.no_grad():  # real-step rewards near +3: μ well above 0, as on CartPole
+        [m for m in cost.net.modules() if isinstance(m, nn.Linear)][-1].bias.sub_(3.0)
+    step = -cost(td.select("observation", "action").copy())["cost"].detach().double()
+    assert step.mean() > 2
+    view = CostReward(cost, horizon=horizon, discount=gamma)
+    transform = LearnedReward(view, form="f", in_key=GCL_REWARD_KEY, normalize=normalize, clip=None)
+    out = transform(td)["next", "reward"].double()
+    mu, sigma = step.mean(), step.var(unbiased=False).sqrt()  # the real steps' statistics, the tail left out
+    torch.testing.assert_close(transform.reward_mean, mu)
+    torch.testing.assert_close(transform.reward_var.sqrt(), sigma)
+    shift = mu if normalize == "standard" else 0.0
+    tail = torch.zeros(n, 1, dtype=torch.float64)
+    tail[1] = sum(gamma**k for k in range(1, horizon - 2 + 1))
+    tail[4] = sum(gamma**k for k in range(1, horizon - 7 + 1))
+    expected = (step - shift) / sigma + (0.5 - shift) / sigma * tail
+    torch.testing.assert_close(out, expected, rtol=1e-5, atol=1e-5)
+    # an exported reward reloads behind NormalisedInputs (raw observations): the tail is split off there too
+    wrapped = NormalisedInputs(view, torch.zeros(OBS), torch.ones(OBS))
+    again = LearnedReward(wrapped, form="f", in_key=GCL_REWARD_KEY, normalize=normalize)(td)["next", "reward"]
+    torch.testing.assert_close(again.double(), expected, rtol=1e-5, atol=1e-5)
+    # unnormalised, the view's own reward is what the transform writes (−c + r_abs·tail)
+    raw = LearnedReward(view, form="f", in_key=GCL_REWARD_KEY)(td)["next", "reward"].double()
+    torch.testing.assert_close(raw, step + 0.5 * tail, rtol=1e-5, atol=1e-5)
+    with pytest.raises(ValueError, match="form='f'"):
+        LearnedReward(view, form="gail")
 
 
 # --------------------------------------------------------------------------------------------------------------

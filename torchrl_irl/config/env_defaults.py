@@ -244,6 +244,24 @@ def _discount(profile: EnvProfile, base: EnvProfile, default: Any, values: Mappi
     )
 
 
+def _trajectory_discount(
+    profile: EnvProfile, base: EnvProfile, default: Any, values: Mapping[str, Any]
+) -> tuple[Any, str]:
+    value, why = _discount(profile, base, default, values)
+    h = profile.horizon
+    if not profile.terminates or not h or not isinstance(value, float):
+        return value, why
+    whole = round(1.0 - 1.0 / h, 6)
+    if whole <= value:
+        return value, why
+    return whole, (
+        f"effective horizon 1/(1-gamma) = H = {h} steps: the env can terminate ({profile.termination_evidence}), "
+        f"and the cost is fitted on whole {h}-step trajectories (absorbing steps after a termination counted "
+        f"undiscounted), so the sampler's return must weigh an early termination as the cost does (the horizon "
+        f"rule alone would give {value}: {why})"
+    )
+
+
 def _demo_batch(profile: EnvProfile, base: EnvProfile, default: Any, values: Mapping[str, Any]) -> tuple[Any, str]:
     n, h, k = values.get("num_demos"), profile.horizon, values.get("subsample_every", 1)
     if not isinstance(default, int) or not isinstance(n, int) or not isinstance(k, int) or k < 1 or not h:
@@ -284,6 +302,12 @@ RULES: dict[str, Rule] = {
         f"below the declared gamma, at most {MAX_EFFECTIVE_HORIZON} steps (0.99)",
         _discount,
     ),
+    "trajectory_discount": Rule(
+        "env-derived: as the discount rule (1/(1-gamma) × H / H_0, at most 100 steps); on an env that can "
+        "terminate, 1/(1-gamma) is the horizon H itself (the cost is fitted on undiscounted H-step trajectories, "
+        "absorbing steps included: a shorter one makes a distant termination nearly free to the sampler)",
+        _trajectory_discount,
+    ),
     "demo_batch": Rule(
         "env-derived: the declared default, or num_demos × H where the demos hold fewer transitions (H: the "
         "env's horizon)",
@@ -304,7 +328,7 @@ _ON_POLICY = {
 RECIPE_RULES: dict[str, dict[str, str]] = {
     "gail": {**_ON_POLICY, "absorbing_state": "absorbing", "discriminator_batch_size": "demo_batch"},
     "airl": {**_ON_POLICY, "absorbing_state": "absorbing", "discriminator_batch_size": "demo_batch"},
-    "gcl": {**_ON_POLICY, "absorbing_state": "absorbing"},
+    "gcl": {**_ON_POLICY, "gamma": "trajectory_discount", "absorbing_state": "absorbing"},
     "trpo": dict(_ON_POLICY),
     "reward_transfer": dict(_ON_POLICY),
     "expert": {"total_frames": "budget", "eval_interval": "budget", "checkpoint_interval": "budget"},

@@ -31,12 +31,14 @@ from torchrl.modules import MLP
 from torchrl_irl.rewards.absorbing import discounted_sum
 from torchrl_irl.rewards.networks import ConcatMLP, activation_class
 
-__all__ = ["COST_KEY", "GCL_REWARD_KEY", "CostNetwork", "CostReward"]
+__all__ = ["COST_KEY", "GCL_REWARD_KEY", "GCL_TAIL_KEY", "CostNetwork", "CostReward"]
 
 #: Default key of the per-step cost written by :class:`CostNetwork`. High = bad (the expert has low cost).
 COST_KEY = "cost"
 #: Default key of the reward written by :class:`CostReward` (read by ``LearnedReward(form="f", in_key=...)``).
 GCL_REWARD_KEY = "reward_gcl"
+#: Default key of the discounted absorbing-step count :class:`CostReward` writes on terminating transitions.
+GCL_TAIL_KEY = "reward_gcl_absorbing_tail"
 
 
 def _key(key: NestedKey) -> NestedKey:
@@ -213,7 +215,13 @@ class CostReward(TensorDictModuleBase):
     with ``H − L`` absorbing steps of cost ``c_abs`` (``CostNetwork.absorbing_cost``). For the RL return to
     optimise the same quantity, a terminating transition also pays the discounted cost of those steps,
     ``−c_abs·Σ_{k=1}^{H−L} γ^k`` (``horizon`` and ``discount`` given; ``L`` read from ``("next", "step_count")``).
-    Time-limit truncations pay nothing: the horizon is not an event.
+    Time-limit truncations pay nothing: the horizon is not an event. With ``horizon`` the view also writes the
+    discounted count ``Σ_{k=1}^{H−L} γ^k`` under ``tail_key`` (0 on every other transition) and names it in
+    :attr:`absorbing_tail_key`, with the per-step reward of an absorbing step in :attr:`absorbing_reward`
+    (``−c_abs``; an absorbing step has no action, hence no entropy term): a ``LearnedReward`` that normalises
+    splits the tail off, normalises the real step and the absorbing steps each as one step (``(r − μ)/σ``), and
+    keeps the tail out of its statistics. Normalising the sum instead would shift the real steps by ``−μ`` and not
+    the absorbing ones: a bias towards dying when ``μ > 0`` (towards surviving when ``μ < 0``).
 
     Wrap it in :class:`~torchrl_irl.rewards.transform.LearnedReward` with ``form="f"`` and
     ``in_key=GCL_REWARD_KEY``. The cost network is held as a submodule (shared, not copied): cost updates are
@@ -230,6 +238,8 @@ class CostReward(TensorDictModuleBase):
         log_prob_key: recorded ``log π(u|x)`` (with ``entropy_weight > 0``). Default ``"action_log_prob"``.
         terminated_key, step_count_key: read with ``horizon`` on terminated transitions.
         out_key: key written. Default ``"reward_gcl"``.
+        tail_key: with ``horizon``: where the discounted count of the absorbing steps is written. Default
+            ``"reward_gcl_absorbing_tail"``.
 
     Examples:
         >>> import torch
@@ -256,6 +266,7 @@ class CostReward(TensorDictModuleBase):
         terminated_key: NestedKey = ("next", "terminated"),
         step_count_key: NestedKey = ("next", "step_count"),
         out_key: NestedKey = GCL_REWARD_KEY,
+        tail_key: NestedKey = GCL_TAIL_KEY,
     ) -> None:
         super().__init__()
         if not isinstance(cost_network, TensorDictModuleBase):
@@ -282,13 +293,25 @@ class CostReward(TensorDictModuleBase):
         self.terminated_key = _key(terminated_key)
         self.step_count_key = _key(step_count_key)
         self.out_key = _key(out_key)
+        self.tail_key = _key(tail_key)
         keys = [_key(k) for k in cost_network.in_keys]
         if self.entropy_weight > 0:
             keys.append(self.log_prob_key)
         if horizon is not None:
             keys += [self.terminated_key, self.step_count_key]
         self.in_keys = list(dict.fromkeys(keys))
-        self.out_keys = [self.out_key]
+        self.out_keys = [self.out_key] + ([self.tail_key] if horizon is not None else [])
+
+    @property
+    def absorbing_tail_key(self) -> NestedKey | None:
+        """Where the discounted absorbing-step count of a terminating transition is written (``None`` without
+        ``horizon``): the part of ``out_key`` that :attr:`absorbing_reward` prices."""
+        return self.tail_key if self.horizon is not None else None
+
+    @property
+    def absorbing_reward(self) -> torch.Tensor:
+        """The reward of one absorbing step, ``−c_abs`` (a detached scalar)."""
+        return -self.cost_network.absorbing_cost.detach()
 
     def absorbing_tail(self, steps_done: torch.Tensor) -> torch.Tensor:
         """``Σ_{k=1}^{H−L} γ^k`` for episodes that terminated after ``L = steps_done`` steps (0 when ``L ≥ H``)."""
@@ -309,10 +332,11 @@ class CostReward(TensorDictModuleBase):
             reward = reward - self.entropy_weight * log_prob.reshape(reward.shape).to(reward.dtype)
         if self.horizon is not None:
             terminated = tensordict.get(self.terminated_key).reshape(reward.shape).bool()
+            tail = torch.zeros_like(reward)
             if terminated.any():
                 steps = tensordict.get(self.step_count_key).reshape(reward.shape)
-                tail = self.absorbing_tail(steps).to(reward.dtype)
-                tail = torch.where(terminated, tail, torch.zeros_like(tail))
+                tail = torch.where(terminated, self.absorbing_tail(steps).to(reward.dtype), tail)
                 reward = reward - self.cost_network.absorbing_cost.to(reward.dtype) * tail
+            tensordict.set(self.tail_key, tail)
         tensordict.set(self.out_key, reward)
         return tensordict

@@ -14,6 +14,7 @@ from typing import Any
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey
 
 from torchrl_irl.envs import NORM_KEY
 from torchrl_irl.rewards.networks import AIRLRewardNet
@@ -109,6 +110,17 @@ class NormalisedInputs(TensorDictModuleBase):
 
         self.in_keys = list(dict.fromkeys(k for key in module.in_keys for k in raw(nested_key(key))))
         self.out_keys = list(module.out_keys)
+
+    @property
+    def absorbing_tail_key(self) -> NestedKey | None:
+        """The wrapped reward's absorbing-tail key (a :class:`~torchrl_irl.rewards.cost.CostReward` with a horizon
+        prices the absorbing steps of a termination itself), ``None`` for any other."""
+        return getattr(self.module, "absorbing_tail_key", None)
+
+    @property
+    def absorbing_reward(self) -> torch.Tensor:
+        """The wrapped reward's per-step reward of an absorbing step (with :attr:`absorbing_tail_key`)."""
+        return self.module.absorbing_reward
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         for prefix in ((), ("next",)):

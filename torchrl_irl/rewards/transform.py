@@ -118,6 +118,13 @@ class LearnedReward(Transform):
     :mod:`torchrl_irl.rewards.absorbing`). The absorbing state is a submodule: its counts are saved in this
     transform's ``state_dict``.
 
+    A reward network that prices the absorbing tail itself (form ``"f"``; GCL's
+    :class:`~torchrl_irl.rewards.cost.CostReward` with a ``horizon``) names, in ``absorbing_tail_key``, the key
+    where it writes the discounted count ``Σ_{k=1}^{H−L} γ^k`` its reward includes, and gives the per-step reward
+    of an absorbing step as ``absorbing_reward``. The transform takes that tail off, normalises the real step,
+    and adds the absorbing steps back normalised (not counted in the statistics) and clipped like one step, as
+    above: normalising the sum would shift the real steps by ``−μ`` and not the absorbing ones that follow them.
+
     Works in three places (the network's weights are shared, not copied, so discriminator updates are seen at
     once; keep the env in the training process):
 
@@ -219,6 +226,18 @@ class LearnedReward(Transform):
                     f"or 'f' reading a discriminator's {LOGITS_KEY!r}); got form={form!r} reading "
                     f"{in_key if in_key is not None else _DEFAULT_IN_KEY[form]!r}, which is not a logit (AIRL's f "
                     "or g). Use form='airl' for AIRL's logit f - log pi, or absorbing=None."
+                )
+        if getattr(reward_network, "absorbing_tail_key", None) is not None:
+            if form != "f":
+                raise ValueError(
+                    f"reward_network: {type(reward_network).__name__} prices the absorbing steps of a termination in "
+                    f"its own reward (absorbing_tail_key), which form='f' reads as it is; got form={form!r}. Use "
+                    "form='f'."
+                )
+            if absorbing is not None:
+                raise ValueError(
+                    f"absorbing: {type(reward_network).__name__} already prices the absorbing steps of a termination "
+                    "(absorbing_tail_key); an AbsorbingState would add them twice. Pass absorbing=None."
                 )
         self._reward_sub = _sub(reward_key, "reward_key")
         self._env_reward_sub = _sub(env_reward_key, "env_reward_key")
@@ -388,6 +407,9 @@ class LearnedReward(Transform):
                 log_prob = tensordict.get(self.log_prob_key)
         if self.absorbing is not None:  # every form it accepts is a function of the logit, AIRL's f − log π too
             value = value + self.absorbing.real_logit_offset
+        priced_tail = self._priced_tail(out, value)
+        if priced_tail is not None:  # the network's own absorbing tail: off before normalising, back after
+            value = value - priced_tail[0] * priced_tail[1].reshape(value.shape).to(value.dtype)
         reward = learned_reward(value, self.form, log_prob)
         batch = tensordict.batch_size
         if reward.numel() != batch.numel():
@@ -397,7 +419,26 @@ class LearnedReward(Transform):
         reward = self._normalise(reward.reshape(*batch, 1).to(torch.float32))
         if self.absorbing is not None:
             reward = reward + self._absorbing_tail(tensordict, reward)
+        if priced_tail is not None:
+            per_step = self._normalise(priced_tail[0].reshape(1).to(reward.dtype), update=False).reshape(())
+            tail = priced_tail[1].reshape(reward.shape).to(torch.float64)
+            reward = reward + (per_step.to(torch.float64) * tail).to(reward.dtype)
         return reward
+
+    def _priced_tail(self, out: TensorDictBase, value: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """``(absorbing_reward, discounted tail)`` of a network that prices the absorbing steps in its reward
+        (``absorbing_tail_key``), ``None`` for any other."""
+        key = getattr(self.reward_network, "absorbing_tail_key", None)
+        if key is None:
+            return None
+        tail = out.get(key, None)
+        if tail is None or tail.numel() != value.numel():
+            raise KeyError(
+                f"LearnedReward: {type(self.reward_network).__name__} names {key!r} as its absorbing tail but wrote "
+                f"{'nothing there' if tail is None else f'shape {tuple(tail.shape)}'} (its reward: "
+                f"{tuple(value.shape)}); it must write the discounted absorbing-step count of every transition."
+            )
+        return self.reward_network.absorbing_reward.detach().to(value.device, value.dtype), tail
 
     def _absorbing_tail(self, tensordict: TensorDictBase, reward: torch.Tensor) -> torch.Tensor:
         """The discounted reward of the absorbing steps after each terminating transition (0 elsewhere)."""
