@@ -2,7 +2,7 @@
 
 Layers, lowest first (a module may import its own package and any lower layer, never a higher one)::
 
-    integrity, config, torchrl_compat, expert_quality  →  devices, physics  →  envs, networks, tabular, cli  →  modules  →  eval, collectors, distributed  →  data
+    expert_roots  →  integrity, config, torchrl_compat, expert_quality  →  devices, physics  →  envs, networks, tabular, cli  →  modules  →  eval, collectors, distributed  →  data
         →  rewards, metrics, dagger, control  →  objectives, conditional  →  trainers  →  console
 
 ``recipes/`` and ``benchmarks/`` sit above all of them. The test parses every module (so a function-local or
@@ -21,6 +21,7 @@ import pytest
 import torchrl_irl
 
 LAYERS = [
+    {"expert_roots"},  # where experts live, read by the config's fast pre-check (no torch)
     {"integrity", "config", "torchrl_compat", "expert_quality"},
     {"devices", "physics"},
     {"envs", "networks", "tabular", "cli"},

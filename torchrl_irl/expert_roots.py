@@ -12,7 +12,15 @@ import os
 import sys
 from pathlib import Path
 
-__all__ = ["assets_dir", "expert_dir", "expert_roots", "metadata_demo_episodes", "package_dir", "shipped_assets_dir"]
+__all__ = [
+    "assets_dir",
+    "expert_dir",
+    "expert_roots",
+    "metadata_demo_episodes",
+    "package_dir",
+    "same_path",
+    "shipped_assets_dir",
+]
 
 METADATA_FILE = "metadata.json"  # torchrl_irl.data.keys.METADATA_FILE (that package imports torch)
 #: where a wheel installs ``assets/experts`` inside the package (setup.py's package_dir)
@@ -56,7 +64,8 @@ def shipped_assets_dir() -> Path:
     return installed if installed.is_dir() else package.parent / "assets" / "experts"
 
 
-def _same_path(a: Path, b: Path) -> bool:
+def same_path(a: Path, b: Path) -> bool:
+    """Whether two paths name the same folder once resolved (``False`` where either cannot be resolved)."""
     try:
         return a.resolve() == b.resolve()
     except OSError:
@@ -69,7 +78,7 @@ def expert_roots(root: str | os.PathLike | None = None) -> list[Path]:
     if root is not None and str(root) != "":
         return [Path(root)]
     user, shipped = assets_dir(), shipped_assets_dir()
-    return [user] if _same_path(user, shipped) else [user, shipped]
+    return [user] if same_path(user, shipped) else [user, shipped]
 
 
 def expert_dir(env_id: str, root: str | os.PathLike | None = None) -> Path:

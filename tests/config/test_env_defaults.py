@@ -13,7 +13,6 @@ import pytest
 
 from torchrl_irl.config import ConfigError, load, schema_of
 from torchrl_irl.config.env_defaults import (
-    DM_CONTROL_PREFIX,
     RECIPE_RULES,
     REFERENCE,
     RULES,
@@ -21,6 +20,7 @@ from torchrl_irl.config.env_defaults import (
     derived_keys,
     profile_env,
 )
+from torchrl_irl.config.env_profile import DM_CONTROL_PREFIX
 from torchrl_irl.config.render import recipe_config_class
 
 ROOT = Path(__file__).resolve().parents[2]

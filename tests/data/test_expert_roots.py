@@ -83,7 +83,7 @@ def test_the_users_expert_is_read_before_the_shipped_one_and_the_log_says_so(mon
 def test_missing_expert_names_both_roots(monkeypatch, tmp_path):
     monkeypatch.setenv("TORCHRL_IRL_ASSETS", str(tmp_path / "mine"))
     with pytest.raises(FileNotFoundError, match=r"no expert in .*mine and .*assets/experts.*torchrl-irl expert"):
-        load_metadata("Ant-v5")
+        load_metadata("Pusher-v5")  # an env no expert ships for
 
 
 def test_export_into_the_installed_package_is_refused(monkeypatch, tmp_path):

@@ -49,11 +49,11 @@ from torchrl_irl.eval import evaluate
 from torchrl_irl.expert_quality import judge_expert, log_expert_caveat
 from torchrl_irl.expert_roots import (  # torch-free, for the fast pre-check; re-exported here
     INSTALLED_EXPERTS,
-    _same_path,
     assets_dir,
     expert_dir,
     expert_roots,
     package_dir,
+    same_path,
     shipped_assets_dir,
 )
 from torchrl_irl.integrity import read_json, verify_manifest, write_manifest
@@ -94,9 +94,9 @@ def available_experts(root: str | os.PathLike | None = None) -> list[str]:
 
 def _describe(folder: Path) -> str:
     """``"the user's expert at <folder>"`` / ``"the shipped expert at <folder>"`` / ``"the expert at <folder>"``."""
-    if _same_path(folder.parent, shipped_assets_dir()):
+    if same_path(folder.parent, shipped_assets_dir()):
         return f"the shipped expert at {folder}"
-    if _same_path(folder.parent, assets_dir()):
+    if same_path(folder.parent, assets_dir()):
         shadowed = shipped_assets_dir() / folder.name
         note = f", in place of the shipped one at {shadowed}" if (shadowed / METADATA_FILE).exists() else ""
         return f"the user's expert at {folder}{note}"
@@ -104,7 +104,7 @@ def _describe(folder: Path) -> str:
 
 
 def _restore_hint(folder: Path) -> str:
-    if _same_path(folder.parent, shipped_assets_dir()):
+    if same_path(folder.parent, shipped_assets_dir()):
         return f"Restore {folder} (checkout: git checkout assets/; installed: reinstall torchrl_irl)"
     return f"Restore {folder}"
 
