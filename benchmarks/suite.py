@@ -73,13 +73,6 @@ BUDGET_KEYS = {
 }
 #: (recipe, env, seed) -> the cause of a miss, a refusal or a failure, as seen in that cell's log. Facts only.
 CAUSES: dict[tuple[str, str, int], str] = {
-    ("gail", "Reacher-v5", 0): "rises, then collapses: the 5-episode evaluations every 8k frames read 0.75, 0.76, "
-    "0.30, 0.16, 0.10, the final 10 episodes 0.05 (return -41 of the expert's -4.4, random -42). The derived budget is "
-    "45k frames (122,880 × 0.354 for 50-step episodes and 2 action dims: 900 episodes); gamma 0.95, the whole 500-row "
-    "demo set per discriminator step (derived), Pendulum-tuned defaults otherwise; the collapse is not diagnosed yet",
-    ("airl", "Reacher-v5", 0): "close, not converged: the evaluations every 8k frames read 0.81, 0.92, 0.92, 0.71, "
-    "0.80, the final 10 episodes 0.82 (return -11.3 of the expert's -4.4). Derived budget 45k frames (900 episodes), "
-    "gamma 0.95, the whole 500-row demo set per discriminator step",
     ("gcl", "CartPole-v1", 0): "not learning, not short of budget: the 10 evaluations every 40k frames fall from 0.09 "
     "to 0.04 (return 77 to 53 of the expert's 500, policy entropy 0.27); the cost's IOC loss sits at 18.85 from the "
     "second iteration on (importance-weight ESS 10 of 42 samples, largest weight 0.10) while the demos' cost per "
