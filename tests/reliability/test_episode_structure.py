@@ -127,7 +127,7 @@ def test_missing_expert_for_an_unknown_env_id_says_gymnasium_does_not_know_it(tm
     with pytest.raises(FileNotFoundError, match="gymnasium does not know this id.*HalfCheetah-v5.*no expert in"):
         recipe_module("gail").main(["env=HalfCheeta-v5", f"log_dir={tmp_path}"])
     with pytest.raises(FileNotFoundError) as err:
-        recipe_module("gail").main(["env=Ant-v5", f"log_dir={tmp_path}"])
+        recipe_module("gail").main(["env=Pusher-v5", f"log_dir={tmp_path}"])  # no expert ships for it
     assert "gymnasium does not know" not in str(err.value) and "no expert in" in str(err.value)
 
 

@@ -234,9 +234,9 @@ def test_cli_debug_shows_the_traceback(tmp_path):
 
 
 def test_cli_missing_expert_exits_2_and_leaves_no_run_dir(tmp_path):
-    log_dir = tmp_path / "runs"  # created by the run: removed again, as nothing was saved
+    log_dir = tmp_path / "runs"  # created by the run: removed again, as nothing was saved (no expert ships for Pusher)
     out = subprocess.run(
-        [sys.executable, str(ROOT / "recipes/gail/train.py"), "env=Ant-v5", f"log_dir={log_dir}", "progress=false"],
+        [sys.executable, str(ROOT / "recipes/gail/train.py"), "env=Pusher-v5", f"log_dir={log_dir}", "progress=false"],
         capture_output=True,
         text=True,
         env={**os.environ, "PYTHONPATH": str(ROOT)},
