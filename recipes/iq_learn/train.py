@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> dict:
     loss = to_device(loss, device)
     optim = iq_optimizer(loss, critic_lr=c.critic_lr, actor_lr=c.actor_lr)
     target = SoftUpdate(loss, tau=c.tau) if c.use_target_network else None
-    update = IQLearnUpdate(loss, optim, target)
+    update = IQLearnUpdate(loss, optim, target, fast_path=c.fast_path)  # continuous: written out, tested equal
 
     # -- online only: the agent replay and TorchRL's Collector (built for the frames left after a resume) -------
     replay = make_collector = None

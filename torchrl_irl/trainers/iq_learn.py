@@ -20,6 +20,7 @@ from torchrl_irl.objectives.iq_learn import IQLearnLoss
 from torchrl_irl.rewards.artefact import REWARD_DIR, build_reward_network, export_reward, reward_network_spec
 from torchrl_irl.rewards.soft_q import IQ_REWARD_KEY
 from torchrl_irl.rewards.transform import LearnedReward
+from torchrl_irl.trainers.backprop_iq import WrittenOutIQLearn
 from torchrl_irl.trainers.base import Trainer, TrainerHooks, TrainerState, TrainResult
 from torchrl_irl.trainers.updates import NonFiniteGuard
 
@@ -129,9 +130,22 @@ class IQLearnUpdate:
         loss: the IQ-Learn loss (``reduction="mean"``).
         optimizer: over ``loss.parameters()``.
         target_update: the loss's ``SoftUpdate``, or ``None`` (``use_target_network=False``).
+
+    Keyword Args:
+        fast_path: step with :class:`~torchrl_irl.trainers.backprop_iq.WrittenOutIQLearn` (the same objective and
+            update on plain tensors, tested against ``IQLearnLoss`` on whole updates) where it covers the loss,
+            optimiser and updater (continuous actions, ``bc_coef=0``); elsewhere ``IQLearnLoss``, with one log line
+            saying why.
     """
 
-    def __init__(self, loss: IQLearnLoss, optimizer: torch.optim.Optimizer, target_update: SoftUpdate | None) -> None:
+    def __init__(
+        self,
+        loss: IQLearnLoss,
+        optimizer: torch.optim.Optimizer,
+        target_update: SoftUpdate | None,
+        *,
+        fast_path: bool = False,
+    ) -> None:
         if loss.reduction != "mean":
             raise ValueError(f"IQLearnUpdate: expected IQLearnLoss(reduction='mean'), got {loss.reduction!r}.")
         if loss.use_target_network and target_update is None:
@@ -140,8 +154,17 @@ class IQLearnUpdate:
             )
         self.loss, self.optimizer, self.target_update = loss, optimizer, target_update
         self.guard = NonFiniteGuard("IQ-Learn")
+        self.fast: WrittenOutIQLearn | None = None
+        if fast_path:
+            reason = WrittenOutIQLearn.unsupported(loss, optimizer, target_update)
+            if reason is None:
+                self.fast = WrittenOutIQLearn(loss, optimizer, target_update)
+            else:
+                logger.info("IQLearnUpdate: the written-out IQ-Learn step is off (%s); stepping IQLearnLoss.", reason)
 
     def step(self, batch: TensorDictBase) -> dict[str, float]:
+        if self.fast is not None:
+            return self._fast_step(batch)
         out = self.loss(batch)
         critic = sum(out[k] for k in CRITIC_TERMS)
         total = critic + sum(out[k] for k in ACTOR_TERMS if k in out.keys())
@@ -154,6 +177,14 @@ class IQLearnUpdate:
         metrics = {f"train/{k}": float(v.detach()) for k, v in out.items() if v.numel() == 1}
         metrics["train/loss_critic"] = float(critic.detach())
         return metrics
+
+    @torch.no_grad()
+    def _fast_step(self, batch: TensorDictBase) -> dict[str, float]:
+        total, diag = self.fast.compute(self.fast.batch_tensors(batch))
+        if self.guard.ok(total):
+            self.fast.apply()
+        values = torch.stack(list(diag.values())).tolist()  # one conversion for all the logged scalars
+        return {f"train/{k}": v for k, v in zip(diag, values, strict=True)}
 
     def state_dict(self) -> dict[str, int]:
         return self.guard.state_dict()
