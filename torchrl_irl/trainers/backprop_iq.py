@@ -5,10 +5,11 @@ One online IQ-Learn update (:class:`~torchrl_irl.trainers.iq_learn.IQLearnUpdate
 three actor passes (a sample for ``V(s)``, one for ``V(s')``, one for the actor loss) and four Q-network passes
 (``Q(s, a)``, ``Q(s, ã)``, the target's ``Q(s', a')``, the actor loss's ``Q(s, ã)`` on detached parameters), each
 through a TensorDict, ``to_module`` and a fresh ``TanhNormal``, then autograd, ``Adam`` (for-loop) and
-``SoftUpdate``. Profiled at those shapes on one thread (``benchmarks/results/iq_learn_speed.md``): matmuls are
-about 58 % of the time, ``torch.tanh`` 17 % (the critic's activations), the optimiser's step and ``zero_grad`` 6 %,
-the rest TensorDict, distribution and autograd bookkeeping. :class:`WrittenOutIQLearn` computes the same objective
-and its gradient by hand:
+``SoftUpdate``: 21 forward and 21 backward matmuls per update. ``benchmarks/iq_learn_speed.py`` profiles both paths
+at those shapes on one thread (``benchmarks/results/iq_learn_speed.md``): the matmuls are about 60 % of
+``IQLearnLoss``'s self CPU time, ``torch.tanh`` (the Q-network's activations) the next largest op, then the
+TensorDict, distribution, autograd and for-loop Adam bookkeeping around them. :class:`WrittenOutIQLearn` computes
+the same objective and its gradient by hand, in 19 matmuls:
 
 * the actor runs once on ``[s; s']`` (the ``V(s)`` sample and the actor-loss sample read the same ``loc, scale``):
   two actor passes' work instead of three;
