@@ -25,7 +25,7 @@ iq:  # The IQ-Learn objective (torchrl_irl.objectives.IQLearnLoss) and its optim
   critic_lr: 0.0003  # Adam step size of the Q-network
   actor_lr: 0.0003  # Adam step size of the SAC-style actor (continuous actions)
   hidden_sizes: [64,64]  # Q-network and actor MLP widths
-  fast_path: true  # continuous: the same IQLearnLoss step on plain tensors (tests/trainers check it equal; bc_coef > 0: off)
+  fast_path: true  # continuous: the same IQLearnLoss step on plain tensors (tests/trainers check it equal)
   log_interval: 100  # offline: gradient steps between logs (checkpoints fall on these)
 agent:  # The agent's side (online=true only): TorchRL Collector and replay.
   frames_per_batch: 200  # env steps per collected batch

@@ -58,12 +58,17 @@ def _max_diff(a: dict, b: dict) -> float:
     return worst
 
 
-def _run_both(steps: int, bound: float = 1.0, *, online: bool = True, swap_flags: bool = False, **kwargs):
+def _run_both(
+    steps: int, bound: float = 1.0, *, online: bool = True, swap_flags: bool = False, on_bound: bool = False, **kwargs
+):
     ref, fast = _update(bound, fast=False, **kwargs), _update(bound, fast=True, **kwargs)
     assert ref.fast is None and fast.fast is not None
     metrics = []
     for i in range(steps):
         batch = _batch(i, bound, online)
+        if on_bound:  # expert actions on the tanh bounds: clamped for log π (clamped_fraction > 0)
+            batch["expert", "action"][:5, 0] = bound
+            batch["expert", "action"][5:8, 1] = -bound
         torch.manual_seed(1000 + i)
         m_ref = ref.step(batch)
         if swap_flags:
@@ -91,6 +96,8 @@ CASES = [
     {"value_loss": "value", "regularizer": "all", "use_target_network": False},
     {"value_loss": "value_expert", "regularizer": "expert", "use_target_network": False},
     {"value_loss": "v0", "regularizer": "expert", "use_target_network": False, "regularizer_alpha": 0.1},
+    {"value_loss": "value", "regularizer": "all", "bc_coef": 0.5},
+    {"value_loss": "value_expert", "regularizer": "expert", "bc_coef": 2.0, "use_target_network": False},
 ]
 
 
@@ -107,14 +114,25 @@ def test_whole_updates_equal_iqlearnloss_adam_softupdate(kwargs):
 
 
 @pytest.mark.parametrize(
-    "bound,online,hidden",
-    [(2.0, True, HIDDEN), (1.0, False, HIDDEN), (1.0, True, (80, 72))],
-    ids=["affine-bounds", "offline", "wide"],
+    "bound,online,hidden,bc_coef",
+    [(2.0, True, HIDDEN, 0.0), (1.0, False, HIDDEN, 0.0), (1.0, True, (80, 72), 0.0), (2.0, True, HIDDEN, 1.0)],
+    ids=["affine-bounds", "offline", "wide", "bc-affine-bounds"],
 )
-def test_whole_updates_equal_on_other_bounds_offline_and_widths(bound, online, hidden):
-    kwargs = {"value_loss": "value" if online else "value_expert", "regularizer": "all"}
-    ref, fast, _ = _run_both(6, bound, online=online, hidden=hidden, **kwargs)
+def test_whole_updates_equal_on_other_bounds_offline_and_widths(bound, online, hidden, bc_coef):
+    kwargs = {"value_loss": "value" if online else "value_expert", "regularizer": "all", "bc_coef": bc_coef}
+    ref, fast, metrics = _run_both(6, bound, online=online, hidden=hidden, **kwargs)
     assert _max_diff(_states(ref), _states(fast)) < TOL
+    for m_ref, m_fast in metrics:
+        assert m_ref == pytest.approx(m_fast, rel=1e-4, abs=1e-5)
+
+
+def test_behavioural_cloning_with_expert_actions_on_the_bounds():
+    kwargs = {"value_loss": "value", "regularizer": "all", "bc_coef": 1.0}
+    ref, fast, metrics = _run_both(6, 2.0, on_bound=True, **kwargs)
+    assert _max_diff(_states(ref), _states(fast)) < TOL
+    for m_ref, m_fast in metrics:
+        assert m_ref["train/clamped_fraction"] == m_fast["train/clamped_fraction"] == pytest.approx(8 / 48)
+        assert m_fast["train/expert_log_prob"] == pytest.approx(m_ref["train/expert_log_prob"], rel=1e-4)
 
 
 def test_equality_test_sees_a_swapped_terminated_flag():
@@ -123,15 +141,17 @@ def test_equality_test_sees_a_swapped_terminated_flag():
 
 
 def test_unsupported_settings_fall_back_with_the_reason(caplog):
-    with caplog.at_level(logging.INFO, logger="torchrl_irl.trainers.iq_learn"):
-        update = _update(fast=True, value_loss="value", regularizer="all", bc_coef=0.5)
-    assert update.fast is None
-    assert any("bc_coef=0.5" in r.getMessage() and "IQLearnLoss" in r.getMessage() for r in caplog.records)
     loss = _update(fast=False, value_loss="value", regularizer="all").loss
+    sgd = torch.optim.SGD(loss.parameters(), lr=1e-3)
+    with caplog.at_level(logging.INFO, logger="torchrl_irl.trainers.iq_learn"):
+        update = IQLearnUpdate(loss, sgd, SoftUpdate(loss, tau=0.05), fast_path=True)
+    assert update.fast is None
+    assert any("SGD" in r.getMessage() and "stepping IQLearnLoss" in r.getMessage() for r in caplog.records)
+    update.step(_batch(0, 1.0, True))  # IQLearnLoss steps it
     assert WrittenOutIQLearn.unsupported(loss, iq_optimizer(loss, critic_lr=1e-3, actor_lr=1e-3), None) is not None
     assert "SGD" in WrittenOutIQLearn.unsupported(loss, torch.optim.SGD(loss.parameters(), lr=1.0), None)
     with pytest.raises(TypeError, match="WrittenOutIQLearn: "):
-        WrittenOutIQLearn(update.loss, update.optimizer, update.target_update)
+        WrittenOutIQLearn(update.loss, sgd, update.target_update)
 
 
 def test_discrete_soft_q_is_not_covered():

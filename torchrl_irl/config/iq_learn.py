@@ -37,7 +37,7 @@ class IQConfig:
     actor_lr: float = option(3.0e-4, "Adam step size of the SAC-style actor (continuous actions)")
     hidden_sizes: list[int] = option([64, 64], "Q-network and actor MLP widths")
     fast_path: bool = option(
-        True, "continuous: the same IQLearnLoss step on plain tensors (tests/trainers check it equal; bc_coef > 0: off)"
+        True, "continuous: the same IQLearnLoss step on plain tensors (tests/trainers check it equal)"
     )
     log_interval: int = option(100, "offline: gradient steps between logs (checkpoints fall on these)")
 

@@ -27,8 +27,8 @@ sample), so with the same generator state both paths sample the same actions;
 ``tests/trainers/test_backprop_iq.py`` checks whole updates (parameters, Adam state, target parameters, the logged
 metrics) against ``IQLearnLoss`` + ``Adam`` + ``SoftUpdate`` for every ``value_loss`` × ``regularizer``, with and
 without a target network, online and offline. Not covered (:meth:`WrittenOutIQLearn.unsupported` names it and
-:class:`~torchrl_irl.trainers.iq_learn.IQLearnUpdate` steps ``IQLearnLoss``): discrete actions, ``bc_coef > 0``,
-other network shapes and optimisers.
+:class:`~torchrl_irl.trainers.iq_learn.IQLearnUpdate` steps ``IQLearnLoss``): discrete actions, other network
+shapes and optimisers.
 
 Note:
     Per row ``r`` of ``N`` (``w_r = N/N_E`` on expert rows, 0 on agent rows), with ``reward = Q(s, a) − y``,
@@ -37,7 +37,9 @@ Note:
     ``w_r(1 − γ)/N`` (``value``, ``value_expert``, ``v0``); without a target network
     ``∂L/∂Q(s', a') = γ(1 − terminated)·(−∂L/∂Q(s, a) − {1, w_r, 0}/N)``. The actor loss
     ``E[α log π(ã|s) − Q(s, ã)]`` back-propagates through the reparameterised TanhNormal as in
-    :mod:`torchrl_irl.trainers.backprop_sac`'s note (one critic, row weight ``1/N``).
+    :mod:`torchrl_irl.trainers.backprop_sac`'s note (one critic, row weight ``1/N``). ``bc_coef > 0`` adds
+    ``−bc_coef·E_expert[log π(a_E|s)]`` with ``x_E = atanh(a_E)`` fixed and ``z = (x_E − loc)/σ``:
+    ``∂ log π/∂loc = z/σ`` and ``∂ log π/∂σ = (z² − 1)/σ``.
 """
 
 from __future__ import annotations
@@ -81,7 +83,7 @@ class WrittenOutIQLearn:
     parameters are the loss's, optimiser's and updater's own: a checkpoint is the same whichever path stepped it.
 
     Args:
-        loss: the continuous ``IQLearnLoss`` (``reduction="mean"``, ``bc_coef=0``).
+        loss: the continuous ``IQLearnLoss`` (``reduction="mean"``).
         optimizer: ``torch.optim.Adam`` over the loss's parameters (one group per network, or one for both);
             switched to ``fused=True`` (how Adam computes its step, not what it computes).
         target_update: the loss's ``SoftUpdate`` (``None`` without a target network).
@@ -129,6 +131,8 @@ class WrittenOutIQLearn:
         self.act_scale = ((high - low) / 2).to(device, dtype)
         self.log_act_scale_sum = self.act_scale.abs().log().sum() if self.affine else None
         self.gamma, self.alpha = loss.gamma, loss.alpha
+        self.bc_coef, self.action_bound_eps = loss.bc_coef, loss.action_bound_eps
+        self.act_low, self.act_high = low.to(device, dtype), high.to(device, dtype)
         self.tau = 1 - target_update.eps if self.use_target else None  # SoftUpdate: target.lerp_(source, 1 - eps)
         self.lim = 1.0 - torch.finfo(dtype).resolution
         self.log_sqrt_2pi = math.log(math.sqrt(2 * math.pi))
@@ -156,8 +160,6 @@ class WrittenOutIQLearn:
             return f"{type(loss).__name__} is not IQLearnLoss"
         if loss.discrete:
             return "discrete actions (the soft-Q policy has no actor; IQLearnLoss steps it)"
-        if loss.bc_coef > 0.0:
-            return f"bc_coef={loss.bc_coef} (the behavioural-cloning term is not written out)"
         if loss.reduction != "mean":
             return f"reduction={loss.reduction!r} (supported: 'mean')"
         keys = loss.tensor_keys
@@ -368,6 +370,29 @@ class WrittenOutIQLearn:
         d_t = d_action * self.act_scale if self.affine else d_action
         d_loc = d_t * (1 - t_pi.square()) + wa * (2.0 * t_pi)
         d_scale = eps[2 * n :] * d_loc - wa / scale2[:n]
+        bc_diag = {}
+        if self.bc_coef > 0.0:  # −bc_coef·E_expert[log π(a_E|s)], a_E clamped off the tanh bounds (clamp_to_bounds)
+            margin = self.action_bound_eps * (self.act_high - self.act_low)
+            lo, hi = self.act_low + margin, self.act_high - margin
+            a_e = action[:ne]
+            clamped = ((a_e < lo) | (a_e > hi)).any(-1)
+            a_e = torch.maximum(torch.minimum(a_e, hi), lo)
+            t_e = (a_e - self.act_loc) / self.act_scale if self.affine else a_e
+            x_e = t_e.clamp(-self.lim, self.lim).atanh()  # SafeTanhTransform's inverse
+            loc_e, scale_e = loc2[:ne], scale2[:ne]
+            z = (x_e - loc_e) / scale_e
+            lp_e = (-0.5 * z.square() - scale_e.log() - self.log_sqrt_2pi).sum(-1)
+            lp_e = lp_e - (2.0 * (math.log(2.0) - x_e - F.softplus(-2.0 * x_e))).sum(-1)
+            if self.affine:
+                lp_e = lp_e - self.log_act_scale_sum
+            c = self.bc_coef / ne  # ∂/∂log π(a_E|s) of each expert row is −c
+            d_loc[:ne] -= c * z / scale_e
+            d_scale[:ne] -= c * (z.square() - 1.0) / scale_e
+            bc_diag = {
+                "loss_bc": -self.bc_coef * lp_e.mean(),
+                "expert_log_prob": lp_e.mean(),
+                "clamped_fraction": clamped.to(q.dtype).mean(),
+            }
         d_out = torch.cat([d_loc, d_scale * sig2[:n]], -1)
         ga = self.grad_actor
         dz = d_out
@@ -378,13 +403,14 @@ class WrittenOutIQLearn:
             if i > 0:
                 dh = torch.mm(dz, p[2 * i], out=self._buf("actor_grad", i, h_in.shape, h_in))
                 dz = _act_backward_(dh, h_in, self.actor_act)
-        total = loss_critic + loss_actor
+        total = loss_critic + loss_actor + (bc_diag["loss_bc"] if bc_diag else 0.0)
         diag = {
             "loss_softq": loss_softq,
             "loss_value": loss_value,
             "loss_chi2": loss_chi2,
             "loss_actor": loss_actor,
             "entropy": -lp_pi.mean(),
+            **bc_diag,
             "expert_reward": reward[:ne].mean(),
             "expert_q": q[:ne].mean(),
         }

@@ -134,8 +134,7 @@ class IQLearnUpdate:
     Keyword Args:
         fast_path: step with :class:`~torchrl_irl.trainers.backprop_iq.WrittenOutIQLearn` (the same objective and
             update on plain tensors, tested against ``IQLearnLoss`` on whole updates) where it covers the loss,
-            optimiser and updater (continuous actions, ``bc_coef=0``); elsewhere ``IQLearnLoss``, with one log line
-            saying why.
+            optimiser and updater (continuous actions); elsewhere ``IQLearnLoss``, with one log line saying why.
     """
 
     def __init__(
