@@ -20,7 +20,7 @@ from pathlib import Path
 
 from _common import RESULTS, ROOT
 
-BLOCK = re.compile(r"<!-- results:([\w.-]+) -->\n(.*?)\n<!-- /results:\1 -->", flags=re.S)
+BLOCK = re.compile(r"<!-- results:([\w.-]+) -->\n(?:(.*?)\n)?<!-- /results:\1 -->", flags=re.S)  # empty: filled too
 README = ROOT / "README.md"
 
 # recipe -> its documentation page (README's headline table links each row there)

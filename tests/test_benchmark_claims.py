@@ -15,7 +15,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
-BLOCK = re.compile(r"<!-- results:([\w.-]+) -->\n(.*?)\n<!-- /results:\1 -->", flags=re.S)
+BLOCK = re.compile(r"<!-- results:([\w.-]+) -->\n(?:(.*?)\n)?<!-- /results:\1 -->", flags=re.S)  # empty: filled too
 BLOCKS = [(page, name, body) for page in PAGES for name, body in BLOCK.findall(page.read_text())]
 NAMES = sorted({name for _, name, _ in BLOCKS})
 
