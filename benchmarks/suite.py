@@ -73,12 +73,12 @@ BUDGET_KEYS = {
 }
 #: (recipe, env, seed) -> the cause of a miss, a refusal or a failure, as seen in that cell's log. Facts only.
 CAUSES: dict[tuple[str, str, int], str] = {
-    ("gcl", "CartPole-v1", 0): "not learning, not short of budget: the 10 evaluations every 40k frames fall from 0.09 "
-    "to 0.04 (return 77 to 53 of the expert's 500, policy entropy 0.27); the cost's IOC loss sits at 18.85 from the "
-    "second iteration on (importance-weight ESS 10 of 42 samples, largest weight 0.10) while the demos' cost per "
-    "step (-0.29) stays far below the samples' (-0.05). Every sampled trajectory terminates and is padded with "
-    "absorbing steps to 500; the demos never terminate. Derived budget (376k frames), gamma 0.98 and absorbing "
-    "state, Pendulum-tuned defaults otherwise; which part of GCL stalls is not isolated yet",
+    ("dac", "Hopper-v5", 0): "not converged in the derived budget, and unsteady: the 5-episode evaluations every "
+    "17k frames read "
+    "0.10, 0.11, 0.34, 0.60, 0.34, 0.26, the final 10 episodes 0.27 (return 817 ± 280 of the expert's 3004). The "
+    "derived budget is 104k frames (12,000 × 8.66 for 1000-step episodes and 3 action dims), 4 demos, absorbing state "
+    "(derived: Hopper terminates), one SAC update per frame; benchmarks/results/dac.md's longer Hopper cell (same "
+    "demos, 300k frames) read at most 0.20 by 77k frames",
 }
 #: env -> what the BC column says of a BC score below the expert's: its cause as the logs show it (compounding error: beside DAgger's row).
 BC_NOTES: dict[str, str] = {
