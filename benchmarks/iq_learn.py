@@ -2,15 +2,24 @@
 
     python benchmarks/iq_learn.py                                   # Pendulum-v1 and CartPole-v1, seeds 0 1 2
     python benchmarks/iq_learn.py --envs CartPole-v1 --methods iq-offline bc --seeds 0
+    python benchmarks/iq_learn.py --envs Hopper-v5 HalfCheetah-v5 Walker2d-v5 Ant-v5 --methods iq-online sqil dac
+    python benchmarks/iq_learn.py --envs Hopper-v5 --methods dac --seeds 1   # one MuJoCo cell
     python benchmarks/iq_learn.py --root ~/bench                    # keep everything elsewhere
-    python benchmarks/iq_learn.py --render-only                     # re-render the table from the finished cells
+    python benchmarks/iq_learn.py --render-only                     # re-render the tables from the finished cells
+
+The MuJoCo cells (second table) are the IQ-Learn paper's one-demonstration setting (Garg et al. 2021,
+arXiv:2106.12142, Table 3): online IQ-Learn, SQIL and DAC, 500k env steps each; without ``--seeds`` they run seeds
+0 1 2 on Hopper-v5 and HalfCheetah-v5 and seed 0 on Walker2d-v5 and Ant-v5 (``SEEDS``). The table puts the paper's
+returns beside ours as fractions of each side's own expert.
 
 Each env × method × seed is one cell (``benchmarks/_common.py``: ``Cells``), one command of ``recipes/iq_learn`` or
 ``recipes/bc`` (``COMMANDS``: the exact overrides), run in this process; a rerun of the same command skips the
 finished cells and resumes a stopped one from its checkpoint. Every run uses the first demonstration of the shipped
 expert's set only. The score is the mean of the run's final deterministic episodes on the env reward, 0 random and
-1 the shipped expert. Writes ``<root>/iq_learn.md`` (the table, with the commit, machine, load and wall time) and
-``<root>/iq_learn_raw.json`` (every cell's row, its command, the 1-minute load at its start).
+1 the shipped expert. Writes ``<root>/iq_learn.md`` (the tables, with the commit, machine, load and wall time) and
+``<root>/iq_learn_raw.json`` (every cell's row, its command, the 1-minute load at its start). The tables are rendered
+from the finished cells under the root and, for cells whose run directories are not there (``runs/`` is not kept in
+git), from the rows of the raw JSON already written.
 """
 
 from __future__ import annotations
@@ -24,7 +33,7 @@ import time
 
 from _common import Cells, add_root_argument, cell_id, load_recipe, results_root, stamp, stop_on_graceful, write_result
 
-from torchrl_irl.data import available_experts
+from torchrl_irl.data import available_experts, load_metadata
 
 NAME = "iq_learn"
 ENVS = ("Pendulum-v1", "CartPole-v1")
@@ -79,6 +88,89 @@ COMMANDS: dict[tuple[str, str], tuple[str, list[str]]] = {
         ["env=CartPole-v1", "num_demos=1", "num_steps=5000", "eval_interval=1000000", *_QUIET],
     ),
 }
+MUJOCO_ENVS = ("Hopper-v5", "HalfCheetah-v5", "Walker2d-v5", "Ant-v5")
+MUJOCO_METHODS = ("iq-online", "sqil", "dac")
+#: env frames of every MuJoCo cell (the paper's one-demonstration runs: 500k env steps)
+MUJOCO_FRAMES = 500_000
+#: the seeds a cell runs without ``--seeds``: 3 on Pendulum, CartPole, Hopper and HalfCheetah, 1 on Walker2d and Ant
+SEEDS: dict[str, tuple[int, ...]] = {
+    **dict.fromkeys(ENVS, (0, 1, 2)),
+    "Hopper-v5": (0, 1, 2),
+    "HalfCheetah-v5": (0, 1, 2),
+    "Walker2d-v5": (0,),
+    "Ant-v5": (0,),
+}
+# evaluations every 25k frames (5 episodes), final 10 episodes, a checkpoint every 25k; 10k uniform random frames
+# first (benchmarks/dac.py's MuJoCo warm-up); the paper's 1e6 replay holds every frame of a 500k run, as 500k does
+_MUJOCO = [
+    "num_demos=1",
+    "init_random_frames=10000",
+    f"buffer_size={MUJOCO_FRAMES}",
+    "eval_interval=25000",
+    "eval_episodes=5",
+    "final_eval_episodes=10",
+    "checkpoint_interval=25000",
+    "num_threads=1",
+]
+#: the paper's MuJoCo script (Div99/IQ-Learn scripts/run_mujoco.sh): method.loss (value on HalfCheetah and Ant, v0 on
+#: Hopper and Walker2d) and agent.init_temp (0.01, Ant 0.001), the SAC temperature (fixed here: ``alpha``)
+_IQ_MUJOCO = {
+    "Hopper-v5": ("v0", 0.01),
+    "HalfCheetah-v5": ("value", 0.01),
+    "Walker2d-v5": ("v0", 0.01),
+    "Ant-v5": ("value", 0.001),
+}
+for _env, (_loss, _alpha) in _IQ_MUJOCO.items():
+    # method.regularize=True: the chi2 term on expert and agent rows; 256x256 SAC networks, batch 256 (per side),
+    # critic lr 3e-4, actor lr 3e-5
+    COMMANDS[(_env, "iq-online")] = (
+        "iq_learn",
+        [
+            f"env={_env}",
+            "online=true",
+            f"value_loss={_loss}",
+            "regularizer=all",
+            f"alpha={_alpha}",
+            "actor_lr=3e-5",
+            "critic_lr=3e-4",
+            "hidden_sizes=[256,256]",
+            "batch_size=256",
+            f"num_steps={MUJOCO_FRAMES}",
+            *_MUJOCO,
+        ],
+    )
+    # SAC on the balanced replay: 256x256, lr 3e-4, batch 256 (the recipe's defaults are sized for Pendulum)
+    COMMANDS[(_env, "sqil")] = (
+        "sqil",
+        [
+            f"env={_env}",
+            "hidden_sizes=[256,256]",
+            "lr=3e-4",
+            "batch_size=256",
+            f"total_frames={MUJOCO_FRAMES}",
+            *_MUJOCO,
+        ],
+    )
+    # the recipe's defaults are DAC's MuJoCo ones (256x256 SAC, lr 3e-4, batch 256); the rest as benchmarks/dac.py
+    COMMANDS[(_env, "dac")] = (
+        "dac",
+        [
+            f"env={_env}",
+            "hidden_sizes=[256,256]",
+            "lr=3e-4",
+            "batch_size=256",
+            f"total_frames={MUJOCO_FRAMES}",
+            *_MUJOCO,
+        ],
+    )
+#: the IQ-Learn paper's Table 3, one demonstration: (its expert's return, {method: its return}); raw returns, as the
+#: paper reports them (SQIL has no number there)
+PAPER: dict[str, tuple[float, dict[str, float]]] = {
+    "Hopper-v5": (3533, {"iq-online": 3546, "dac": 3305}),
+    "HalfCheetah-v5": (5098, {"iq-online": 5077, "dac": 4081}),
+    "Walker2d-v5": (5275, {"iq-online": 5134, "dac": 4108}),
+    "Ant-v5": (4700, {"iq-online": 4363, "dac": 1438}),
+}
 #: why a row below 0.9 misses, as measured (rendered under the table; the numbers themselves come from the cells)
 CAUSES: dict[tuple[str, str], str] = {
     ("Pendulum-v1", "iq-offline"): (
@@ -124,9 +216,11 @@ def _run_cell(cells: Cells, cell: str, recipe, *, env: str, method: str, seed: i
         "num_demos": s["num_demos"],
         "demo_transitions": s["demo_transitions"],
         "normalized_score": s["normalized_score"],
-        "final_return_mean": s["final_return_mean"],
+        # iq_learn and bc name it final_return_mean, sqil and dac final_eval_return
+        "final_return_mean": s["final_return_mean"] if "final_return_mean" in s else s["final_eval_return"],
+        "expert_return_mean": s.get("expert_return_mean"),
         "env_steps": s["env_steps"],
-        "steps": s["steps"],
+        "steps": s["steps"] if "steps" in s else s["env_steps"],
         "eval_curve": s.get("eval_curve", []),
         "command": _command(env, method),
         "load_1min": load,
@@ -134,6 +228,27 @@ def _run_cell(cells: Cells, cell: str, recipe, *, env: str, method: str, seed: i
 
 
 def render(rows: list[dict], *, invocation_s: float | None) -> str:
+    """The tables: the Pendulum/CartPole one (``ENVS`` x ``METHODS``) from its rows, then the MuJoCo one-demo one
+    (``MUJOCO_ENVS`` x ``MUJOCO_METHODS``), whose cells not run yet are rows that say so."""
+    small = [r for r in rows if r["env"] in ENVS and r["method"] in METHODS]
+    mujoco = [r for r in rows if r["env"] in MUJOCO_ENVS and r["method"] in MUJOCO_METHODS]
+    text = _render_small(small, invocation_s=invocation_s) if small else ""
+    return text + ("\n" if text else "") + _render_mujoco(mujoco, invocation_s=invocation_s)
+
+
+def _footer(rows: list[dict], invocation_s: float | None) -> str:
+    commits = sorted({r["cell"]["commit"] for r in rows})
+    cpus = sorted({f"{r['cell']['machine']['cpu']}, {r['cell']['machine']['cores']} cores" for r in rows})
+    loads = [r["load_1min"] for r in rows]
+    spent = "" if invocation_s is None else f"; wall time of this invocation {invocation_s:.0f} s"
+    return (
+        f"Cells measured at commit(s) {', '.join(f'`{c}`' for c in commits)} on {'; '.join(cpus)}; 1-minute load "
+        f"at the start of the runs {min(loads):.1f}-{max(loads):.1f} (a shared 2-core machine: wall times are "
+        f"inflated by the load). Rendered at {stamp()}{spent}."
+    )
+
+
+def _render_small(rows: list[dict], *, invocation_s: float | None) -> str:
     lines = [
         "### IQ-Learn from one demonstration, online and offline, beside BC (expert-normalised final score)",
         "",
@@ -157,28 +272,107 @@ def render(rows: list[dict], *, invocation_s: float | None) -> str:
                 misses.append(f"- {env} {method} ({mean:.2f}): {CAUSES[(env, method)]}")
     if misses:
         lines += ["", "Below 0.9, as measured:", "", *misses]
-    commits = sorted({r["cell"]["commit"] for r in rows})
-    cpus = sorted({f"{r['cell']['machine']['cpu']}, {r['cell']['machine']['cores']} cores" for r in rows})
-    loads = [r["load_1min"] for r in rows]
-    spent = "" if invocation_s is None else f"; wall time of this invocation {invocation_s:.0f} s"
+    lines += ["", _footer(rows, invocation_s), ""]
+    return "\n".join(lines)
+
+
+def _expert_return(env: str, rows: list[dict]) -> float:
+    """The shipped expert's return that scored ``rows`` (the rows' own, else the shipped metadata's)."""
+    got = [r["expert_return_mean"] for r in rows if r.get("expert_return_mean") is not None]
+    return got[0] if got else float(load_metadata(env)["expert_return_mean"])
+
+
+def _render_mujoco(rows: list[dict], *, invocation_s: float | None) -> str:
+    lines = [
+        f"### Online IQ-Learn, SQIL and DAC from one demonstration on MuJoCo, {MUJOCO_FRAMES // 1000}k env steps, "
+        "beside the IQ-Learn paper",
+        "",
+        "| env | method | seeds | scores | mean | our expert's return | paper's return (its expert's) "
+        "| paper's fraction of its expert | env steps | wall time per run |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for env in MUJOCO_ENVS:
+        paper_expert, paper = PAPER[env]
+        for method in MUJOCO_METHODS:
+            got = sorted((r for r in rows if (r["env"], r["method"]) == (env, method)), key=lambda r: r["seed"])
+            expert = _expert_return(env, got)
+            theirs = paper.get(method)
+            paper_cols = (
+                f"{theirs:.0f} ({paper_expert:.0f}) | {theirs / paper_expert:.2f}" if theirs is not None else "— | —"
+            )
+            missing = [s for s in SEEDS[env] if s not in {r["seed"] for r in got}]
+            if not got:
+                seeds = ", ".join(str(s) for s in SEEDS[env])
+                lines.append(
+                    f"| {env} | {method} | {seeds} | not run yet | — | {expert:.0f} | {paper_cols} | "
+                    f"{MUJOCO_FRAMES} | — |"
+                )
+                continue
+            scores = [r["normalized_score"] for r in got]
+            seeds = ", ".join(str(r["seed"]) for r in got)
+            if missing:
+                seeds += f" ({', '.join(str(s) for s in missing)}: not run yet)"
+            wall = statistics.mean(r["cell"]["wall_time_s"] for r in got) / 60
+            lines.append(
+                f"| {env} | {method} | {seeds} | {', '.join(f'{s:.3f}' for s in scores)} | "
+                f"{statistics.mean(scores):.3f} | {expert:.0f} | {paper_cols} | "
+                f"{', '.join(sorted({str(r['env_steps']) for r in got}))} | {wall:.1f} min |"
+            )
     lines += [
         "",
-        f"Cells measured at commit(s) {', '.join(f'`{c}`' for c in commits)} on {'; '.join(cpus)}; 1-minute load "
-        f"at the start of the runs {min(loads):.1f}-{max(loads):.1f} (a shared 2-core machine: wall times are "
-        f"inflated by the load). Rendered at {stamp()}{spent}.",
+        "Our scores are expert-normalised (0 random, 1 the shipped expert, whose return is beside them). The paper "
+        "reports raw returns (Garg et al. 2021, arXiv:2106.12142, Table 3, one demonstration; its own SAC experts "
+        "on the v2 envs): its fraction is its return over its expert's return, not random-normalised, and it has "
+        "no SQIL number there. Target: 0.9 of the expert on every env.",
+        "",
+        "Commands (each cell adds `seed=<s>` and its run directory):",
         "",
     ]
+    for env in MUJOCO_ENVS:
+        for method in MUJOCO_METHODS:
+            lines.append(f"- {env} {method}: `{_command(env, method)}`")
+    lines += ["", _footer(rows, invocation_s) if rows else f"No cell run yet. Rendered at {stamp()}.", ""]
     return "\n".join(lines)
+
+
+def _pairs_error(envs: list[str], methods: list[str]) -> str | None:
+    """One line naming the (env, method) pairs asked for that have no command, or None."""
+    missing = [f"{e}/{m}" for e in envs for m in methods if (e, m) not in COMMANDS]
+    if not missing:
+        return None
+    return (
+        f"--envs/--methods: no command for {', '.join(missing)}; expected {'/'.join(ENVS)} with "
+        f"{'/'.join(METHODS)}, or {'/'.join(MUJOCO_ENVS)} with {'/'.join(MUJOCO_METHODS)}. Fix: run the two "
+        "groups as separate invocations."
+    )
+
+
+def _rows(cells: Cells, root) -> list[dict]:
+    """The finished cells' rows, and the raw JSON's rows of cells whose directories are not under the root."""
+    rows = cells.rows()
+    have = {r["cell"]["id"] for r in rows}
+    raw = root / f"{NAME}_raw.json"
+    if raw.exists():
+        rows += [r for r in json.loads(raw.read_text()) if r["cell"]["id"] not in have]
+    return sorted((r for r in rows if (r["env"], r["method"]) in COMMANDS), key=lambda r: r["cell"]["id"])
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--envs", nargs="+", choices=ENVS, default=list(ENVS))
-    p.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
-    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    p.add_argument("--render-only", action="store_true", help="re-render the table from the finished cells")
+    p.add_argument("--envs", nargs="+", choices=ENVS + MUJOCO_ENVS, default=list(ENVS))
+    p.add_argument("--methods", nargs="+", choices=METHODS + MUJOCO_METHODS[1:], default=list(METHODS))
+    p.add_argument(
+        "--seeds",
+        nargs="+",
+        type=int,
+        default=None,
+        help="default: SEEDS of each env (0 1 2; 0 on Walker2d-v5 and Ant-v5)",
+    )
+    p.add_argument("--render-only", action="store_true", help="re-render the tables from the finished cells")
     add_root_argument(p)
     a = p.parse_args(argv)
+    if not a.render_only and (error := _pairs_error(a.envs, a.methods)) is not None:
+        p.error(error)
     root = results_root(a.root)
     cells = Cells(NAME, root)
     t0 = time.perf_counter()
@@ -192,12 +386,12 @@ def main(argv: list[str] | None = None) -> int:
             for method in a.methods:
                 recipe = COMMANDS[(env, method)][0]
                 mod = recipes.setdefault(recipe, load_recipe(recipe))
-                for seed in a.seeds:
+                for seed in a.seeds if a.seeds is not None else SEEDS[env]:
                     cell = _cell(env, method, seed)
                     key = {"env": env, "method": method, "seed": seed}
                     row = cells.run(cell, lambda _, m=mod, k=key, c=cell: _run_cell(cells, c, m, **k), key=key)
                     logging.warning("%s %s seed %d: %.3f", env, method, seed, row["normalized_score"])
-    raw = [r for r in cells.rows() if (r["env"], r["method"]) in COMMANDS]
+    raw = _rows(cells, root)
     elapsed = None if a.render_only else time.perf_counter() - t0
     write_result(f"{NAME}.md", render(raw, invocation_s=elapsed), root)
     write_result(f"{NAME}_raw.json", json.dumps(raw, indent=1, default=float) + "\n", root)
