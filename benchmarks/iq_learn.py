@@ -360,7 +360,9 @@ def _rows(cells: Cells, root) -> list[dict]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--envs", nargs="+", choices=ENVS + MUJOCO_ENVS, default=list(ENVS))
-    p.add_argument("--methods", nargs="+", choices=METHODS + MUJOCO_METHODS[1:], default=list(METHODS))
+    p.add_argument(
+        "--methods", nargs="+", choices=tuple(dict.fromkeys(METHODS + MUJOCO_METHODS)), default=list(METHODS)
+    )
     p.add_argument(
         "--seeds",
         nargs="+",
