@@ -73,6 +73,12 @@ BUDGET_KEYS = {
 }
 #: (recipe, env, seed) -> the cause of a miss, a refusal or a failure, as seen in that cell's log. Facts only.
 CAUSES: dict[tuple[str, str, int], str] = {
+    ("gcl", "Hopper-v5", 0): "stopped by hand at 696k of its 1.3M frames, for memory, not learning: GCL's sample "
+    "bank keeps every past trajectory padded to the 1000-step horizon (its storage had grown to 116,928 rows of 1000 "
+    "steps by 417k frames, most of them falls within a few dozen steps), 8.1 GB resident and doubling, checkpoints "
+    "of 5.8-7.1 GB. The evaluations every 139k frames read -0.007, -0.007, -0.007, -0.007, 0.030 (returns 2-114: "
+    "the policy falls at once). Derived gamma 0.999 and absorbing state. Storing the bank in proportion to the "
+    "transitions (not padded rows) is the fix, not made yet",
     ("dac", "Hopper-v5", 0): "not converged in the derived budget, and unsteady: the 5-episode evaluations every "
     "17k frames read "
     "0.10, 0.11, 0.34, 0.60, 0.34, 0.26, the final 10 episodes 0.27 (return 817 ± 280 of the expert's 3004). The "
