@@ -52,14 +52,15 @@ import torch.nn.functional as F
 from tensordict import TensorDictBase
 from torch import nn
 
+from torchrl_irl.objectives.iq_learn import IQLearnLoss
 from torchrl_irl.trainers.backprop import FlatGrads
 from torchrl_irl.trainers.backprop_sac import (
     SAC_CHECKED_VERSIONS,
-    _act,
-    _act_backward_,
-    _mlp_layers,
-    _tanh_from_doubled_,
-    _weight_grad,
+    activate,
+    activation_backward_,
+    mlp_layers,
+    tanh_from_doubled_,
+    weight_grad,
 )
 
 logger = logging.getLogger(__name__)
@@ -100,12 +101,12 @@ class WrittenOutIQLearn:
         named = dict(loss.named_parameters())
         buffers = dict(loss.named_buffers())
         actor_net = loss.actor_network.module[0].module
-        self.actor_idx, self.actor_act = _mlp_layers(actor_net[0])
+        self.actor_idx, self.actor_act = mlp_layers(actor_net[0])
         self.actor_params = [named[f"{_ACTOR_PREFIX}{i}.{n}"] for i in self.actor_idx for n in ("weight", "bias")]
         extractor = actor_net[1]
         self.scale_bias = float(extractor.scale_mapping.bias)
         self.scale_min = float(extractor.scale_mapping.min_val)
-        self.q_idx, self.q_act = _mlp_layers(loss.qvalue_network.module)
+        self.q_idx, self.q_act = mlp_layers(loss.qvalue_network.module)
         self.q_params = [named[f"{_Q_PREFIX}{i}.{n}"] for i in self.q_idx for n in ("weight", "bias")]
         self.use_target = loss.use_target_network
         self.q_targets = (
@@ -148,8 +149,6 @@ class WrittenOutIQLearn:
         from torchrl.modules import TanhNormal
         from torchrl.objectives import SoftUpdate
 
-        from torchrl_irl.objectives.iq_learn import IQLearnLoss
-
         for name, mod in (("torch", torch), ("torchrl", torchrl)):
             if not mod.__version__.startswith(IQ_CHECKED_VERSIONS[name]):
                 return (
@@ -182,7 +181,7 @@ class WrittenOutIQLearn:
             return "the actor's scale mapping is not biased_softplus with min_val >= scale_lb"
         if net._forward_hooks or net._forward_pre_hooks or net[1]._forward_hooks:
             return "the actor has hooks"
-        layers = _mlp_layers(net[0])
+        layers = mlp_layers(net[0])
         if isinstance(layers, str):
             return f"actor: {layers}"
         q_net = loss.qvalue_network
@@ -194,7 +193,7 @@ class WrittenOutIQLearn:
             )
         if type(q_net.module).__name__ != "MLP":
             return f"the Q-network module {type(q_net.module).__name__} is not an MLP"
-        q_layers = _mlp_layers(q_net.module)
+        q_layers = mlp_layers(q_net.module)
         if isinstance(q_layers, str):
             return f"Q-network: {q_layers}"
         if q_net.module[q_layers[0][-1]].out_features != 1:
@@ -272,9 +271,9 @@ class WrittenOutIQLearn:
                 return torch.addmm(b.unsqueeze(1), w, h.t()).reshape(-1), inputs
             out = self._buf(name, i, (x.shape[0], w.shape[0]), x)
             if self.q_act == "tanh":  # 2z straight from the matmul (exact: a power of two)
-                h = _tanh_from_doubled_(torch.addmm(b, h, w.t(), beta=2.0, alpha=2.0, out=out))
+                h = tanh_from_doubled_(torch.addmm(b, h, w.t(), beta=2.0, alpha=2.0, out=out))
             else:
-                h = _act(torch.addmm(b, h, w.t(), out=out), self.q_act)
+                h = activate(torch.addmm(b, h, w.t(), out=out), self.q_act)
         raise AssertionError("unreachable")
 
     def compute(self, data: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -296,7 +295,7 @@ class WrittenOutIQLearn:
             actor_inputs.append(h)
             if i < last:
                 out = self._buf("actor", i, (h.shape[0], p[2 * i].shape[0]), h)
-                h = _act(torch.addmm(p[2 * i + 1], h, p[2 * i].t(), out=out), self.actor_act)
+                h = activate(torch.addmm(p[2 * i + 1], h, p[2 * i].t(), out=out), self.actor_act)
             else:  # the head (2·action units) as (W hᵀ)ᵀ: a matmul with 12 output columns is twice as slow
                 h = torch.addmm(p[2 * i + 1].unsqueeze(1), p[2 * i], h.t()).t()
         loc2, raw2 = h.chunk(2, -1)
@@ -355,13 +354,13 @@ class WrittenOutIQLearn:
         act_dim = a_pi.shape[-1]
         for i in range(len(qp) // 2 - 1, -1, -1):
             h_in = q_inputs[i]
-            _weight_grad(dz[:rows_w], h_in[:rows_w], gq[2 * i])
+            weight_grad(dz[:rows_w], h_in[:rows_w], gq[2 * i])
             torch.sum(dz[:rows_w], 0, out=gq[2 * i + 1])
             if i > 0:
                 w = qp[2 * i]
                 dh = self._buf("q_grad", i, h_in.shape, h_in)
                 torch.mul(dz, w, out=dh) if w.shape[0] == 1 else torch.mm(dz, w, out=dh)
-                dz = _act_backward_(dh, h_in, self.q_act)
+                dz = activation_backward_(dh, h_in, self.q_act)
         # (W_aᵀ dzᵀ)ᵀ: a matmul with 6 output columns is three times slower than its transpose
         d_action = torch.mm(qp[0][:, -act_dim:].t(), dz[-n:].t()).t()
         # -- actor backward (the actor-loss rows) --------------------------------------------------------------
@@ -398,11 +397,11 @@ class WrittenOutIQLearn:
         dz = d_out
         for i in range(last, -1, -1):
             h_in = actor_inputs[i][:n]
-            _weight_grad(dz, h_in, ga[2 * i])
+            weight_grad(dz, h_in, ga[2 * i])
             torch.sum(dz, 0, out=ga[2 * i + 1])
             if i > 0:
                 dh = torch.mm(dz, p[2 * i], out=self._buf("actor_grad", i, h_in.shape, h_in))
-                dz = _act_backward_(dh, h_in, self.actor_act)
+                dz = activation_backward_(dh, h_in, self.actor_act)
         total = loss_critic + loss_actor + (bc_diag["loss_bc"] if bc_diag else 0.0)
         diag = {
             "loss_softq": loss_softq,

@@ -56,7 +56,15 @@ from torch import nn
 from torchrl_irl.trainers.backprop import FlatGrads, FusedAdamStep
 from torchrl_irl.trainers.dac_data import AbsorbingQNet
 
-__all__ = ["SAC_CHECKED_VERSIONS", "WrittenOutSAC"]
+__all__ = [
+    "SAC_CHECKED_VERSIONS",
+    "WrittenOutSAC",
+    "activate",
+    "activation_backward_",
+    "mlp_layers",
+    "tanh_from_doubled_",
+    "weight_grad",
+]
 
 # releases this reproduces SACLoss on (tests/trainers/test_backprop_sac.py); elsewhere unsupported() says so
 SAC_CHECKED_VERSIONS = {"torch": ("2.13.",), "torchrl": ("0.15.",)}
@@ -64,7 +72,7 @@ SAC_CHECKED_VERSIONS = {"torch": ("2.13.",), "torchrl": ("0.15.",)}
 _ACTIVATIONS = {nn.ReLU: "relu", nn.Tanh: "tanh"}
 
 
-def _mlp_layers(net: nn.Module) -> tuple[list[int], str] | str:
+def mlp_layers(net: nn.Module) -> tuple[list[int], str] | str:
     """``(indices of the Linear layers, activation)`` of a ``Linear, act, ..., Linear`` Sequential, or why not."""
     if not isinstance(net, nn.Sequential):
         return f"expected an nn.Sequential MLP, got {type(net).__name__}"
@@ -84,7 +92,7 @@ def _mlp_layers(net: nn.Module) -> tuple[list[int], str] | str:
     return list(range(0, len(children), 2)), _ACTIVATIONS[acts.pop()] if acts else "tanh"
 
 
-def _act(h: torch.Tensor, kind: str) -> torch.Tensor:
+def activate(h: torch.Tensor, kind: str) -> torch.Tensor:
     """ReLU or tanh in place; tanh as ``2·sigmoid(2h) − 1`` (within 2e-7 of ``torch.tanh``, whose CPU kernel is
     about four times slower: at 256 units tanh would cost a third of the critics' matmul time)."""
     if kind == "relu":
@@ -92,7 +100,7 @@ def _act(h: torch.Tensor, kind: str) -> torch.Tensor:
     return torch.sigmoid_(h.mul_(2.0)).mul_(2.0).sub_(1.0)
 
 
-def _weight_grad(dz: torch.Tensor, h_in: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
+def weight_grad(dz: torch.Tensor, h_in: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
     """``dzᵀ h_in`` into ``out`` (``[..., out, in]``; batched over critics for 3-d inputs). A narrow input (the
     first layers: observation and action, 17-23 columns) as ``(h_inᵀ dz)ᵀ``, twice as fast at these shapes."""
     mm = torch.bmm if dz.dim() == 3 else torch.mm
@@ -101,12 +109,12 @@ def _weight_grad(dz: torch.Tensor, h_in: torch.Tensor, out: torch.Tensor) -> tor
     return out.copy_(mm(h_in.transpose(-1, -2), dz).transpose(-1, -2))
 
 
-def _tanh_from_doubled_(h2: torch.Tensor) -> torch.Tensor:
-    """``tanh z`` in place from ``h2 = 2z`` (:func:`_act`'s ``2·sigmoid(2z) − 1`` without its doubling pass)."""
+def tanh_from_doubled_(h2: torch.Tensor) -> torch.Tensor:
+    """``tanh z`` in place from ``h2 = 2z`` (:func:`activate`'s ``2·sigmoid(2z) − 1`` without its doubling pass)."""
     return torch.sigmoid_(h2).mul_(2.0).sub_(1.0)
 
 
-def _act_backward_(grad: torch.Tensor, out: torch.Tensor, kind: str) -> torch.Tensor:
+def activation_backward_(grad: torch.Tensor, out: torch.Tensor, kind: str) -> torch.Tensor:
     """``∂L/∂z`` from ``∂L/∂h`` (``grad``, overwritten) and the activation's output ``h``."""
     if kind == "relu":
         return torch.ops.aten.threshold_backward.grad_input(grad, out, 0.0, grad_input=grad)
@@ -142,14 +150,14 @@ class WrittenOutSAC:
         named = dict(loss.named_parameters())
         buffers = dict(loss.named_buffers())
         actor_net = loss.actor_network.module[0].module
-        self.actor_idx, self.actor_act = _mlp_layers(actor_net[0])
+        self.actor_idx, self.actor_act = mlp_layers(actor_net[0])
         prefix = "actor_network_params.module.0.module.0."
         self.actor_params = [named[f"{prefix}{i}.{n}"] for i in self.actor_idx for n in ("weight", "bias")]
         extractor = actor_net[1]
         self.scale_bias = float(extractor.scale_mapping.bias)
         self.scale_min = float(extractor.scale_mapping.min_val)
         self.q_prefix, q_mlp, self.absorbing_q = self._q_structure(loss.qvalue_network.module)
-        self.q_idx, self.q_act = _mlp_layers(q_mlp)
+        self.q_idx, self.q_act = mlp_layers(q_mlp)
         self.q_params = [
             named[f"qvalue_network_params.{self.q_prefix}{i}.{n}"] for i in self.q_idx for n in ("weight", "bias")
         ]
@@ -254,7 +262,7 @@ class WrittenOutSAC:
             return "the actor's scale mapping is not biased_softplus with min_val >= scale_lb"
         if net._forward_hooks or net._forward_pre_hooks or net[1]._forward_hooks:
             return "the actor has hooks"
-        layers = _mlp_layers(net[0])
+        layers = mlp_layers(net[0])
         if isinstance(layers, str):
             return f"actor: {layers}"
         # the critics: MLP(cat(obs, action)) or AbsorbingQNet, reading [observation key, action]
@@ -268,7 +276,7 @@ class WrittenOutSAC:
         prefix, q_mlp, _ = WrittenOutSAC._q_structure(q_net.module)
         if q_mlp is q_net.module and type(q_net.module).__name__ != "MLP":
             return f"the critic module {type(q_net.module).__name__} is not an MLP or AbsorbingQNet"
-        q_layers = _mlp_layers(q_mlp)
+        q_layers = mlp_layers(q_mlp)
         if isinstance(q_layers, str):
             return f"critic: {q_layers}"
         if q_mlp[q_layers[0][-1]].out_features != 1:
@@ -357,11 +365,11 @@ class WrittenOutSAC:
             out = self._buf(name, i, (k, x.shape[0], w.shape[1]), x) if i < last else None
             if i < last and self.q_act == "tanh":  # 2z straight from the matmul (exact: a power of two)
                 h = torch.baddbmm(params[2 * i + 1].unsqueeze(1), h, w.transpose(1, 2), beta=2.0, alpha=2.0, out=out)
-                h = _tanh_from_doubled_(h)
+                h = tanh_from_doubled_(h)
             else:
                 h = torch.baddbmm(params[2 * i + 1].unsqueeze(1), h, w.transpose(1, 2), out=out)
                 if i < last:
-                    h = _act(h, self.q_act)
+                    h = activate(h, self.q_act)
         return h, inputs
 
     def _q_action_grad(
@@ -386,7 +394,7 @@ class WrittenOutSAC:
                 weight = qp[2 * i][j]  # [out, in]
                 h = q_inputs[i][j].index_select(0, rows)
                 dh = dz * weight if weight.shape[0] == 1 else dz @ weight
-                dz = _act_backward_(dh, h, act)
+                dz = activation_backward_(dh, h, act)
             # (W_aᵀ dzᵀ)ᵀ: a matmul with 6 output columns is three times slower than its transpose
             torch.mm(qp[0][j][:, -action_dim:].t(), dz.t(), out=d_sorted_t[:, start : start + n])
             start += n
@@ -415,7 +423,7 @@ class WrittenOutSAC:
             actor_inputs.append(h)
             if i < last:
                 out = self._buf("actor", i, (h.shape[0], p[2 * i].shape[0]), h)
-                h = _act(torch.addmm(p[2 * i + 1], h, p[2 * i].t(), out=out), self.actor_act)
+                h = activate(torch.addmm(p[2 * i + 1], h, p[2 * i].t(), out=out), self.actor_act)
             else:  # the head (2·action units) as (W hᵀ)ᵀ: a matmul with 12 output columns is twice as slow
                 h = torch.addmm(p[2 * i + 1].unsqueeze(1), p[2 * i], h.t()).t()
         loc, raw = h.chunk(2, -1)
@@ -460,7 +468,7 @@ class WrittenOutSAC:
         dz = torch.mul(diff, 2.0 / b).unsqueeze(-1)  # [K, B, 1]
         for i in range(n_layers - 1, -1, -1):
             h_in = q_inputs[i][:, :b]
-            _weight_grad(dz, h_in, gq[2 * i])
+            weight_grad(dz, h_in, gq[2 * i])
             torch.sum(dz, 1, out=gq[2 * i + 1])
             if i > 0:  # the output layer (one unit) as a broadcast product: bmm with an inner size of 1 is slow
                 dh = self._buf("q_grad", i, h_in.shape, h_in)
@@ -468,7 +476,7 @@ class WrittenOutSAC:
                     torch.mul(dz, qp[2 * i], out=dh)
                 else:
                     torch.bmm(dz, qp[2 * i], out=dh)
-                dz = _act_backward_(dh, h_in, self.q_act)
+                dz = activation_backward_(dh, h_in, self.q_act)
         # -- ... and ∂/∂ã of the actor rows, each through the critic its min chose (the others' gradient is zero) --
         d_action = self._q_action_grad(q_inputs, argmin, w, b, action_new.shape[-1])
         if real_pi is not None:
@@ -484,11 +492,11 @@ class WrittenOutSAC:
         dz = d_out
         for i in range(last, -1, -1):
             h_in = actor_inputs[i][:b]
-            _weight_grad(dz, h_in, ga[2 * i])
+            weight_grad(dz, h_in, ga[2 * i])
             torch.sum(dz, 0, out=ga[2 * i + 1])
             if i > 0:
                 dh = torch.mm(dz, p[2 * i], out=self._buf("actor_grad", i, h_in.shape, h_in))
-                dz = _act_backward_(dh, h_in, self.actor_act)
+                dz = activation_backward_(dh, h_in, self.actor_act)
         self.grad_log_alpha.copy_(-((lp_cur + self.target_entropy) * w).sum())  # ∂loss_alpha/∂log α
         total = loss_actor + loss_qvalue + loss_alpha
         diag = {
