@@ -60,6 +60,7 @@ from torchrl_irl.trainers.backprop_sac import (
     activation_backward_,
     mlp_layers,
     tanh_from_doubled_,
+    tanh_normal_actor_layers,
     weight_grad,
 )
 
@@ -144,9 +145,6 @@ class WrittenOutIQLearn:
     def unsupported(loss: nn.Module, optimizer: torch.optim.Optimizer, target_update: object | None) -> str | None:
         """Why this ``IQLearnLoss``/optimiser/updater is not covered (``None`` if it is)."""
         import torchrl
-        from tensordict.nn import NormalParamExtractor
-        from tensordict.nn.utils import biased_softplus
-        from torchrl.modules import TanhNormal
         from torchrl.objectives import SoftUpdate
 
         for name, mod in (("torch", torch), ("torchrl", torchrl)):
@@ -165,27 +163,11 @@ class WrittenOutIQLearn:
         if keys.terminated != (keys.next, "terminated") and keys.terminated != ("next", "terminated"):
             return f"terminated key {keys.terminated!r} outside the next group"
         actor = loss.actor_network
-        mods = getattr(actor, "module", None)
-        if mods is None or len(mods) != 2 or len(mods[0].in_keys) != 1:
-            return "the actor is not ProbabilisticActor(TensorDictModule(net, [observation]), TanhNormal)"
-        prob = mods[1]
-        if prob.distribution_class is not TanhNormal or set(prob.distribution_kwargs) != {"low", "high"}:
-            return "the actor's distribution is not TanhNormal(low, high) with default options"
-        if list(mods[0].out_keys) != ["loc", "scale"] or list(prob.in_keys) != ["loc", "scale"]:
-            return "the actor does not map its network to (loc, scale)"
-        net = mods[0].module
-        if not (isinstance(net, nn.Sequential) and len(net) == 2 and type(net[1]) is NormalParamExtractor):
-            return "the actor network is not Sequential(MLP, NormalParamExtractor)"
-        mapping = net[1].scale_mapping
-        if type(mapping) is not biased_softplus or mapping.min_val < net[1].scale_lb:
-            return "the actor's scale mapping is not biased_softplus with min_val >= scale_lb"
-        if net._forward_hooks or net._forward_pre_hooks or net[1]._forward_hooks:
-            return "the actor has hooks"
-        layers = mlp_layers(net[0])
+        layers = tanh_normal_actor_layers(actor)
         if isinstance(layers, str):
-            return f"actor: {layers}"
+            return layers
         q_net = loss.qvalue_network
-        obs_key = mods[0].in_keys[0]
+        obs_key = actor.module[0].in_keys[0]
         if list(q_net.in_keys) != [obs_key, keys.action] or list(q_net.out_keys) != [keys.state_action_value]:
             return (
                 f"the Q-network reads {list(q_net.in_keys)} (expected [{obs_key!r}, {keys.action!r}], the actor's "

@@ -62,6 +62,7 @@ __all__ = [
     "activate",
     "activation_backward_",
     "mlp_layers",
+    "tanh_normal_actor_layers",
     "tanh_from_doubled_",
     "weight_grad",
 ]
@@ -90,6 +91,36 @@ def mlp_layers(net: nn.Module) -> tuple[list[int], str] | str:
         if m._forward_hooks or m._forward_pre_hooks or m._backward_hooks:
             return f"{type(m).__name__} has hooks"
     return list(range(0, len(children), 2)), _ACTIVATIONS[acts.pop()] if acts else "tanh"
+
+
+def tanh_normal_actor_layers(actor: nn.Module) -> tuple[list[int], str] | str:
+    """:func:`mlp_layers` of the MLP inside :func:`~torchrl_irl.networks.make_actor`'s continuous actor
+    (``ProbabilisticActor(TensorDictModule(Sequential(MLP, NormalParamExtractor), [obs] -> [loc, scale]),
+    TanhNormal(low, high))``, biased-softplus scale, no hooks), or why ``actor`` is not one."""
+    from tensordict.nn import NormalParamExtractor
+    from tensordict.nn.utils import biased_softplus
+    from torchrl.modules import TanhNormal
+
+    mods = getattr(actor, "module", None)
+    if mods is None or len(mods) != 2 or len(mods[0].in_keys) != 1:
+        return "the actor is not ProbabilisticActor(TensorDictModule(net, [observation]), TanhNormal)"
+    prob = mods[1]
+    if prob.distribution_class is not TanhNormal or set(prob.distribution_kwargs) != {"low", "high"}:
+        return "the actor's distribution is not TanhNormal(low, high) with default options"
+    if list(mods[0].out_keys) != ["loc", "scale"] or list(prob.in_keys) != ["loc", "scale"]:
+        return "the actor does not map its network to (loc, scale)"
+    net = mods[0].module
+    if not (isinstance(net, nn.Sequential) and len(net) == 2 and type(net[1]) is NormalParamExtractor):
+        return "the actor network is not Sequential(MLP, NormalParamExtractor)"
+    mapping = net[1].scale_mapping
+    if type(mapping) is not biased_softplus or mapping.min_val < net[1].scale_lb:
+        return "the actor's scale mapping is not biased_softplus with min_val >= scale_lb"
+    if net._forward_hooks or net._forward_pre_hooks or net[1]._forward_hooks:
+        return "the actor has hooks"
+    layers = mlp_layers(net[0])
+    if isinstance(layers, str):
+        return f"actor: {layers}"
+    return layers
 
 
 def activate(h: torch.Tensor, kind: str) -> torch.Tensor:
@@ -208,9 +239,6 @@ class WrittenOutSAC:
     def unsupported(loss: nn.Module, optimizer: torch.optim.Optimizer, target_update: object) -> str | None:
         """Why this ``SACLoss``/optimiser/updater is not covered (``None`` if it is)."""
         import torchrl
-        from tensordict.nn import NormalParamExtractor
-        from tensordict.nn.utils import biased_softplus
-        from torchrl.modules import TanhNormal
         from torchrl.objectives import SACLoss, SoftUpdate
         from torchrl.objectives.value import TD0Estimator
 
@@ -245,26 +273,9 @@ class WrittenOutSAC:
         if isinstance(keys.action, (tuple, list)) and len(keys.action) != 1 or isinstance(keys.log_prob, list):
             return "composite actions"
         # the actor: TensorDictModule(Sequential(MLP, NormalParamExtractor), [obs] -> [loc, scale]) -> TanhNormal
-        actor = loss.actor_network
-        mods = getattr(actor, "module", None)
-        if mods is None or len(mods) != 2 or len(mods[0].in_keys) != 1:
-            return "the actor is not ProbabilisticActor(TensorDictModule(net, [observation]), TanhNormal)"
-        prob = mods[1]
-        if prob.distribution_class is not TanhNormal or set(prob.distribution_kwargs) != {"low", "high"}:
-            return "the actor's distribution is not TanhNormal(low, high) with default options"
-        if list(mods[0].out_keys) != ["loc", "scale"] or list(prob.in_keys) != ["loc", "scale"]:
-            return "the actor does not map its network to (loc, scale)"
-        net = mods[0].module
-        if not (isinstance(net, nn.Sequential) and len(net) == 2 and type(net[1]) is NormalParamExtractor):
-            return "the actor network is not Sequential(MLP, NormalParamExtractor)"
-        mapping = net[1].scale_mapping
-        if type(mapping) is not biased_softplus or mapping.min_val < net[1].scale_lb:
-            return "the actor's scale mapping is not biased_softplus with min_val >= scale_lb"
-        if net._forward_hooks or net._forward_pre_hooks or net[1]._forward_hooks:
-            return "the actor has hooks"
-        layers = mlp_layers(net[0])
+        layers = tanh_normal_actor_layers(loss.actor_network)
         if isinstance(layers, str):
-            return f"actor: {layers}"
+            return layers
         # the critics: MLP(cat(obs, action)) or AbsorbingQNet, reading [observation key, action]
         q_net = loss.qvalue_network
         if (
