@@ -8,6 +8,8 @@ sampled it. This module holds
 * :func:`episodes_to_trajectories` -- a flat TED set with ``episode`` ids (the demos) → ``[N, H]``;
 * :class:`TrajectoryAssembler` -- collector batches ``[num_envs, T]`` → completed episodes ``[n, H]`` with the
   ``log q`` the collecting policy recorded (episodes spanning batches are carried over, never cut);
+* :class:`PackedTrajectories` -- ``[n, H]`` trajectories stored by their real steps only (memory in proportion to
+  the transitions, not to ``n·H``), given back in the padded layout on indexing;
 
 GCL's ``D_samp`` (:class:`~torchrl_irl.trainers.gcl_samples.SampleBank`: all past samples and their
 log-densities under every past policy) lives with GCL, in :mod:`torchrl_irl.trainers.gcl_samples`.
@@ -40,6 +42,8 @@ from typing import Any
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data.replay_buffers import RandomSampler
 
 from torchrl_irl.data.demos import EPISODE_KEY, STEP_KEY
 
@@ -48,6 +52,7 @@ logger = logging.getLogger(__name__)
 __all__ = [
     "ABSORBING_KEY",
     "MASK_KEY",
+    "PackedTrajectories",
     "TrajectoryAssembler",
     "TrajectoryInfo",
     "episodes_to_trajectories",
@@ -310,3 +315,215 @@ class TrajectoryAssembler:
             for e, s, n in zip(state["envs"], state["steps"], state["lengths"], strict=True)
         }
         self._partial_log_q = {int(e): float(q) for e, q in zip(state["envs"], state["log_q"], strict=True)}
+
+
+class PackedTrajectories:
+    r"""Trajectories ``[n, H]`` stored by their real steps: memory in proportion to the transitions, not ``n·H``.
+
+    A trajectory in the layout of this module is its ``L`` real steps followed by ``H − L`` steps that carry no
+    data: absorbing steps (``mask`` and ``absorbing`` true, every other key zero) after a termination, or padding
+    (``mask`` false, zeros). Only the real steps are kept -- in a TorchRL
+    :class:`~torchrl.data.TensorDictReplayBuffer` over a flat :class:`~torchrl.data.LazyTensorStorage` of steps,
+    doubled when full -- with each trajectory's first row, ``L`` and the kind of its tail; indexing gives back
+    the padded ``[n, H]`` TensorDict exactly. On a task whose episodes end early (a hopper that falls in 20 steps
+    of a 1000-step horizon) this is the difference between megabytes and gigabytes, in memory and checkpoints.
+
+    :meth:`extend` refuses (one line naming the trajectory or key) a trajectory it could not give back exactly: a
+    real step after a padding or absorbing one, a tail that mixes the two, or a non-zero value in the tail.
+
+    Args:
+        horizon: ``H``.
+
+    Keyword Args:
+        capacity: initial number of real steps the storage holds (doubled when full).
+
+    Examples:
+        >>> td = TensorDict({"observation": torch.arange(6.0).reshape(2, 3, 1),
+        ...                  "mask": torch.tensor([[True, True, True], [True, False, False]]),
+        ...                  "absorbing": torch.tensor([[False, True, True], [False, False, False]])}, [2, 3])
+        >>> td["observation"][0, 1:] = 0.0  # absorbing steps carry no data
+        >>> td["observation"][1, 1:] = 0.0  # nor does padding
+        >>> packed = PackedTrajectories(3, capacity=1)
+        >>> packed.extend(td)
+        >>> len(packed), packed.num_steps, packed.length.tolist()
+        (2, 2, [1, 1])
+        >>> bool((packed[torch.tensor([1, 0])] == td[torch.tensor([1, 0])]).all())
+        True
+    """
+
+    def __init__(self, horizon: int, *, capacity: int = 65_536) -> None:
+        if horizon < 1:
+            raise ValueError(f"horizon: expected a positive number of steps, got {horizon}.")
+        if capacity < 1:
+            raise ValueError(f"capacity: expected >= 1 steps, got {capacity}.")
+        self.horizon = int(horizon)
+        self._capacity = int(capacity)
+        self._rb = self._make_buffer(self._capacity)
+        self.start = torch.zeros(0, dtype=torch.int64)  # first storage row of each trajectory
+        self.length = torch.zeros(0, dtype=torch.int64)  # its real steps L
+        self.absorbing_tail = torch.zeros(0, dtype=torch.bool)  # H − L absorbing steps (else padding)
+        self._keys: list[NestedKey] | None = None
+
+    @staticmethod
+    def _make_buffer(capacity: int) -> TensorDictReplayBuffer:
+        return TensorDictReplayBuffer(storage=LazyTensorStorage(capacity), sampler=RandomSampler())
+
+    def __len__(self) -> int:
+        return int(self.length.numel())
+
+    @property
+    def num_steps(self) -> int:
+        """Real steps stored (the rows of the storage in use)."""
+        return len(self._rb)
+
+    @property
+    def capacity(self) -> int:
+        """Real steps the storage holds before it next doubles."""
+        return self._capacity
+
+    @property
+    def replay_buffer(self) -> TensorDictReplayBuffer:
+        """The TorchRL replay buffer holding the real steps, ``[num_steps]`` in order of :meth:`extend`."""
+        return self._rb
+
+    def _grow(self, needed: int) -> None:
+        if needed <= self._capacity:
+            return
+        capacity = self._capacity
+        while capacity < needed:
+            capacity *= 2
+        old = self._rb.storage[slice(0, self.num_steps)] if self.num_steps else None
+        self._rb = self._make_buffer(capacity)
+        self._capacity = capacity
+        if old is not None:
+            self._rb.extend(old)
+        logger.debug("PackedTrajectories: storage grown to %d steps.", capacity)
+
+    @torch.no_grad()
+    def extend(self, trajectories: TensorDictBase, *, where: str = "PackedTrajectories.extend") -> None:
+        """Append trajectories ``[n, H]`` (this module's layout, ``mask`` required, ``absorbing`` optional)."""
+        if trajectories.batch_dims != 2 or trajectories.shape[1] != self.horizon:
+            raise ValueError(
+                f"{where}: expected trajectories [n, {self.horizon}], got {tuple(trajectories.batch_size)}."
+            )
+        n = trajectories.shape[0]
+        if n == 0:
+            return
+        if MASK_KEY not in trajectories.keys():
+            raise KeyError(f"{where}: the trajectories lack {MASK_KEY!r} (episodes_to_trajectories writes it).")
+        keys = [k for k in trajectories.keys(True, True) if k not in (MASK_KEY, ABSORBING_KEY)]
+        if self._keys is not None and set(keys) != set(self._keys):
+            raise KeyError(f"{where}: the trajectories hold {sorted(map(str, keys))}, the stored ones "
+                           f"{sorted(map(str, self._keys))}.")  # fmt: skip
+        mask = trajectories.get(MASK_KEY).reshape(n, self.horizon).bool().cpu()
+        absorbing = trajectories.get(ABSORBING_KEY, None)
+        absorbing = torch.zeros_like(mask) if absorbing is None else absorbing.reshape(n, self.horizon).bool().cpu()
+        real = mask & ~absorbing
+        length = real.sum(1)
+        prefix = torch.arange(self.horizon) < length[:, None]
+        tail = ~prefix
+        bad = (real != prefix).any(1)
+        if bad.any():
+            i = int(bad.nonzero()[0])
+            raise ValueError(
+                f"{where}: trajectory {i} has a real step after a padding or absorbing one; real steps come first "
+                "(episodes_to_trajectories, TrajectoryAssembler)."
+            )
+        tail_absorbing = (tail & absorbing).any(1)
+        uniform = torch.where(
+            tail_absorbing, ((tail & mask & absorbing) == tail).all(1), ((tail & ~mask) == tail).all(1)
+        )
+        if not uniform.all():
+            i = int((~uniform).nonzero()[0])
+            raise ValueError(
+                f"{where}: trajectory {i} ends in a mix of absorbing and padding steps; its tail must be one or the "
+                "other."
+            )
+        flat_tail = tail.reshape(-1)
+        for key in keys:
+            value = trajectories.get(key)
+            value = value.reshape(n * self.horizon, *value.shape[2:])
+            if flat_tail.any() and bool((value[flat_tail.to(value.device)] != 0).any()):
+                raise ValueError(
+                    f"{where}: {key!r} is not zero on padding or absorbing steps; they carry no data (the padded "
+                    "layout of torchrl_irl.data.trajectories), so only real steps can be stored."
+                )
+        steps = trajectories.select(*keys)[prefix.to(trajectories.device)].cpu()
+        self._grow(self.num_steps + steps.shape[0])
+        start = self.num_steps + torch.cumsum(length, 0) - length
+        if steps.shape[0]:
+            self._rb.extend(steps)
+        self.start = torch.cat([self.start, start])
+        self.length = torch.cat([self.length, length])
+        self.absorbing_tail = torch.cat([self.absorbing_tail, tail_absorbing])
+        self._keys = keys if self._keys is None else self._keys
+
+    def _index(self, index: torch.Tensor | slice | None) -> torch.Tensor:
+        if index is None:
+            return torch.arange(len(self))
+        if isinstance(index, slice):
+            return torch.arange(len(self))[index]
+        return torch.as_tensor(index, dtype=torch.int64).reshape(-1).cpu()
+
+    def steps(self, index: torch.Tensor | slice | None = None) -> tuple[TensorDict, torch.Tensor]:
+        """The real steps of trajectories ``index`` (all by default), flat ``[ΣL]`` in order, and the position in
+        ``index`` of the trajectory each belongs to (int64 ``[ΣL]``)."""
+        idx = self._index(index)
+        length = self.length[idx]
+        owner = torch.repeat_interleave(torch.arange(idx.numel()), length)
+        if owner.numel() == 0:
+            return TensorDict({}, batch_size=[0]), owner
+        if index is None:  # every step, in storage order
+            rows: torch.Tensor | slice = slice(0, self.num_steps)
+        else:
+            offset = torch.arange(owner.numel()) - (torch.cumsum(length, 0) - length)[owner]  # step t of its own
+            rows = self.start[idx][owner] + offset
+        return self._rb.storage[rows].select(*self._keys), owner  # not the replay buffer's own "index"
+
+    def __getitem__(self, index: torch.Tensor | slice) -> TensorDict:
+        """Trajectories ``index`` in the padded layout ``[n, H]``, exactly as they were given to :meth:`extend`."""
+        idx = self._index(index)
+        n, h = idx.numel(), self.horizon
+        length = self.length[idx]
+        real = torch.arange(h) < length[:, None]
+        tail_absorbing = self.absorbing_tail[idx][:, None] & ~real
+        steps, _ = self.steps(idx)
+        out = TensorDict({}, batch_size=[n, h])
+        for key in self._keys or []:
+            value = steps.get(key)
+            padded = value.new_zeros((n, h, *value.shape[1:]))
+            padded[real] = value
+            out.set(key, padded)
+        out.set(MASK_KEY, real | tail_absorbing)
+        out.set(ABSORBING_KEY, tail_absorbing)
+        return out
+
+    # ------------------------------------------------------------------ checkpointing
+    def state_dict(self) -> dict[str, Any]:
+        """The real steps (``[num_steps]``, not ``[n, H]``), each trajectory's start, length and tail."""
+        return {
+            "capacity": self._capacity,
+            "steps": self.steps()[0].to_dict() if self.num_steps else {},
+            "num_steps": self.num_steps,
+            "start": self.start.clone(),
+            "length": self.length.clone(),
+            "absorbing_tail": self.absorbing_tail.clone(),
+            "keys": [list(k) if isinstance(k, tuple) else k for k in (self._keys or [])],
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        num_steps = int(state["num_steps"])
+        length = state["length"].to(torch.int64)
+        if int(length.sum()) != num_steps or state["start"].shape != length.shape:
+            raise ValueError(
+                f"PackedTrajectories: the checkpoint's lengths add up to {int(length.sum())} steps, its storage holds "
+                f"{num_steps}; the checkpoint is damaged."
+            )
+        self._capacity = max(int(state["capacity"]), num_steps, 1)
+        self._rb = self._make_buffer(self._capacity)
+        if num_steps:
+            self._rb.extend(TensorDict(state["steps"], batch_size=[num_steps]))
+        self.start = state["start"].clone()
+        self.length = length.clone()
+        self.absorbing_tail = state["absorbing_tail"].clone().bool()
+        self._keys = [tuple(k) if isinstance(k, list) else k for k in state["keys"]] or None

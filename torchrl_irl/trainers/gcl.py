@@ -382,7 +382,12 @@ def split_heldout(
     return select_episodes(demos, num_demos), heldout
 
 
+#: the most real steps :func:`sample_bank_capacity` reserves up front; a longer run's bank doubles as it fills
+SAMPLE_BANK_MAX_INITIAL_STEPS = 1 << 20
+
+
 def sample_bank_capacity(frames_per_batch: int, num_envs: int, total_frames: int, horizon: int) -> int:
-    """Trajectories ``D_samp`` can hold: what every batch of the run can complete (at least 64)."""
-    per_batch = max(frames_per_batch // horizon, 1) + num_envs
-    return max(64, per_batch * math.ceil(total_frames / frames_per_batch))
+    """Real steps ``D_samp`` reserves up front: every step the run collects (a stored trajectory holds at most the
+    steps collected for it), at least one horizon, at most :data:`SAMPLE_BANK_MAX_INITIAL_STEPS`."""
+    collected = frames_per_batch * math.ceil(total_frames / frames_per_batch) + num_envs * horizon
+    return max(horizon, min(collected, SAMPLE_BANK_MAX_INITIAL_STEPS))

@@ -1,8 +1,8 @@
 r"""``D_samp`` of Guided Cost Learning and the trajectory log-densities its importance weights need.
 
 Finn, Levine & Abbeel (2016), arXiv:1603.00448, Algorithms 1-2. :class:`SampleBank` keeps every sampled
-trajectory (a TorchRL replay buffer that grows, never overwrites) with its log-density under every past sampling
-policy and the demos', and draws the background batches of :class:`~torchrl_irl.objectives.gcl.GCLCostLoss`
+trajectory (by its real steps, :class:`~torchrl_irl.data.trajectories.PackedTrajectories`: a TorchRL replay buffer
+that grows, never overwrites) with its log-density under every past sampling policy and the demos', and draws the background batches of :class:`~torchrl_irl.objectives.gcl.GCLCostLoss`
 with the mixture ``log q`` of each; :func:`trajectory_log_prob` is ``log q(τ) = Σ_t log π(u_t|x_t)`` of whole
 trajectories (the layout of :mod:`torchrl_irl.data.trajectories`) under a policy.
 """
@@ -18,10 +18,9 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential
 from tensordict.utils import NestedKey
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.data.replay_buffers import RandomSampler
+from torchrl.data import TensorDictReplayBuffer
 
-from torchrl_irl.data.trajectories import ABSORBING_KEY, MASK_KEY, TrajectoryInfo
+from torchrl_irl.data.trajectories import ABSORBING_KEY, MASK_KEY, PackedTrajectories, TrajectoryInfo
 from torchrl_irl.devices import module_device, to_device
 from torchrl_irl.modules import TensorActor, clamp_to_bounds
 
@@ -92,13 +91,26 @@ def _trajectory_log_prob(
     if absorbing is not None:
         real = real & ~absorbing.reshape(n * h).bool()
     rows = real.nonzero().squeeze(-1)
-    step = torch.zeros(n * h, dtype=torch.float64)
+    return _steps_log_prob(evaluator, obs[rows], action[rows], rows.cpu() // h, n, chunk_size)
+
+
+def _steps_log_prob(
+    evaluator: _PolicyEvaluator,
+    obs: torch.Tensor,
+    action: torch.Tensor,
+    owner: torch.Tensor,
+    n: int,
+    chunk_size: int,
+) -> tuple[torch.Tensor, int]:
+    """``Σ_t log π(u_t|x_t)`` per trajectory of real steps ``[T]`` (``owner``: each step's trajectory in ``[0, n)``;
+    the padded and the packed layouts reach the same sums, in the same order)."""
+    total = torch.zeros(n, dtype=torch.float64)  # the bank's bookkeeping (log q tables) stays on the CPU
     clamped = 0
-    for part in rows.split(chunk_size):
-        lp, cl = evaluator.step_log_prob(obs[part], action[part])
-        step[part.cpu()] = lp.cpu()  # the bank's bookkeeping (log q tables) stays on the CPU
+    for rows in torch.arange(owner.numel()).split(chunk_size):
+        lp, cl = evaluator.step_log_prob(obs[rows], action[rows])
+        total.index_add_(0, owner[rows], lp.cpu())
         clamped += int(cl.sum())
-    return step.reshape(n, h).sum(-1), clamped
+    return total, clamped
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -132,6 +144,11 @@ class SampleBank:
     is scored under every past policy (snapshots are kept), incrementally -- each new policy scores the stored
     trajectories and the demos once, each new trajectory is scored under the past policies once.
 
+    Only the real steps of a trajectory are stored (:class:`~torchrl_irl.data.trajectories.PackedTrajectories`;
+    :meth:`trajectories` gives them back padded to ``H``), so memory, checkpoints and the scoring of stored
+    samples under a new policy grow with the transitions collected: a policy that falls after 20 of 1000 steps
+    stores 20 rows, not 1000.
+
     Variants:
 
     * ``demo_density=None``: the demos are scored under the sampler mixture alone (``z = Σ_κ (n_κ/N) q_κ``
@@ -151,7 +168,7 @@ class SampleBank:
     Keyword Args:
         proposal: ``"mixture"`` (default) or ``"own"``.
         demo_density: a probabilistic actor giving ``d̂(τ) = Π_t π̂(u_t|x_t)`` (e.g. BC on the demos), or ``None``.
-        capacity: initial number of trajectories the storage holds (doubled when full).
+        capacity: initial number of real steps the storage holds (doubled when full).
         action_key: the action key.
         action_bound_eps: relative tanh-bound clamp for the log-probabilities.
 
@@ -163,7 +180,7 @@ class SampleBank:
         ...     return TensorDict({"observation": torch.randn(n, h, 3), "action": torch.rand(n, h, 1) * 4 - 2,
         ...                        "mask": torch.ones(n, h, dtype=torch.bool),
         ...                        "absorbing": torch.zeros(n, h, dtype=torch.bool)}, [n, h])
-        >>> bank = SampleBank(actor, trajectories(3), capacity=8)
+        >>> bank = SampleBank(actor, trajectories(3), capacity=64)
         >>> bank.register_policy()  # the current actor becomes sampling policy 0
         0
         >>> new = trajectories(4)
@@ -181,14 +198,14 @@ class SampleBank:
         *,
         proposal: Literal["mixture", "own"] = "mixture",
         demo_density: ProbabilisticTensorDictSequential | None = None,
-        capacity: int = 1024,
+        capacity: int = 65_536,
         action_key: NestedKey = "action",
         action_bound_eps: float = 1e-6,
     ) -> None:
         if proposal not in ("mixture", "own"):
             raise ValueError(f"proposal: expected 'mixture' or 'own', got {proposal!r}.")
         if capacity < 1:
-            raise ValueError(f"capacity: expected >= 1 trajectories, got {capacity}.")
+            raise ValueError(f"capacity: expected >= 1 steps, got {capacity}.")
         if demo_trajectories.batch_dims != 2 or demo_trajectories.shape[0] < 1:
             raise ValueError(
                 f"demo_trajectories: expected [N_demo >= 1, H] trajectories, got {tuple(demo_trajectories.batch_size)}."
@@ -204,8 +221,7 @@ class SampleBank:
             p.requires_grad_(False)
         self._density = _PolicyEvaluator(demo_density, action_bound_eps) if demo_density is not None else None
         self.demos = demo_trajectories
-        self._capacity = int(capacity)
-        self._rb = self._make_buffer(self._capacity)
+        self._store = PackedTrajectories(self.horizon, capacity=int(capacity))
         self.snapshots: list[dict[str, torch.Tensor]] = []
         # per stored trajectory
         self.table = torch.zeros(0, 0, dtype=torch.float64)  # log q_κ(τ_j), [N, K] (mixture only)
@@ -227,25 +243,8 @@ class SampleBank:
         self.clamped_actions = 0
 
     # ------------------------------------------------------------------ storage
-    @staticmethod
-    def _make_buffer(capacity: int):
-        return TensorDictReplayBuffer(storage=LazyTensorStorage(capacity), sampler=RandomSampler())
-
-    def _grow(self, needed: int) -> None:
-        if needed <= self._capacity:
-            return
-        capacity = self._capacity
-        while capacity < needed:
-            capacity *= 2
-        old = self.trajectories() if len(self) else None
-        self._rb = self._make_buffer(capacity)
-        self._capacity = capacity
-        if old is not None:
-            self._rb.extend(old)
-        logger.info("SampleBank: storage grown to %d trajectories (all past samples are kept).", capacity)
-
     def __len__(self) -> int:
-        return len(self._rb)
+        return len(self._store)
 
     @property
     def num_policies(self) -> int:
@@ -257,19 +256,34 @@ class SampleBank:
         return torch.bincount(self.policy_of, minlength=self.num_policies)
 
     @property
-    def replay_buffer(self):
-        """The TorchRL replay buffer holding the trajectories."""
-        return self._rb
+    def num_steps(self) -> int:
+        """Real steps stored (what the memory and the checkpoints grow with)."""
+        return self._store.num_steps
+
+    @property
+    def replay_buffer(self) -> TensorDictReplayBuffer:
+        """The TorchRL replay buffer holding the trajectories' real steps (:class:`PackedTrajectories`)."""
+        return self._store.replay_buffer
 
     def trajectories(self, index: torch.Tensor | slice | None = None) -> TensorDict:
-        """Stored trajectories ``[n, H]`` (all by default)."""
-        if index is None:
-            index = slice(0, len(self))
-        return self._rb.storage[index]
+        """Stored trajectories ``[n, H]``, padded as they were given (all by default)."""
+        return self._store[slice(None) if index is None else index]
 
     # ------------------------------------------------------------------ Algorithm 1
     def _score(self, evaluator: _PolicyEvaluator, trajectories: TensorDictBase) -> torch.Tensor:
         value, clamped = _trajectory_log_prob(evaluator, trajectories, None, self.action_key, 262_144)
+        self.clamped_actions += clamped
+        return value
+
+    def _score_stored(self, evaluator: _PolicyEvaluator) -> torch.Tensor:
+        """``log q`` of every stored trajectory from its stored steps (no padding built)."""
+        steps, owner = self._store.steps()
+        if not len(self):
+            return torch.zeros(0, dtype=torch.float64)
+        if owner.numel() == 0:
+            return torch.zeros(len(self), dtype=torch.float64)
+        obs, action = steps.get(evaluator.tensor_actor.in_key), steps.get(self.action_key)
+        value, clamped = _steps_log_prob(evaluator, obs, action, owner, len(self), 262_144)
         self.clamped_actions += clamped
         return value
 
@@ -280,9 +294,7 @@ class SampleBank:
         self.snapshots.append(_plain_state(self._actor))
         self.demo_table = torch.cat([self.demo_table, self._score(self._policy, self.demos)[:, None]], 1)
         if self.proposal == "mixture":
-            column = (
-                self._score(self._policy, self.trajectories()) if len(self) else torch.zeros(0, dtype=torch.float64)
-            )
+            column = self._score_stored(self._policy)
             self.table = torch.cat([self.table, column[:, None]], 1)
         return self.num_policies - 1
 
@@ -312,8 +324,7 @@ class SampleBank:
         if missing:
             raise KeyError(f"SampleBank.extend: the trajectories lack {missing}, which the demos hold.")
         trajectories = trajectories.select(*keys)
-        self._grow(len(self) + n)
-        self._rb.extend(trajectories)
+        self._store.extend(trajectories, where="SampleBank.extend")
         k = self.num_policies - 1
         self.policy_of = torch.cat([self.policy_of, torch.full((n,), k, dtype=torch.int64)])
         self.info = TrajectoryInfo.cat([self.info, info])
@@ -371,6 +382,7 @@ class SampleBank:
         n = len(self)
         return {
             "samples/num_trajectories": float(n),
+            "samples/num_steps": float(self.num_steps),
             "samples/num_policies": float(self.num_policies),
             "samples/spanning_fraction": float(self.info.spanning.float().mean()) if n else 0.0,
             "samples/terminated_fraction": float(self.info.terminated.float().mean()) if n else 0.0,
@@ -379,11 +391,10 @@ class SampleBank:
 
     # ------------------------------------------------------------------ checkpointing
     def state_dict(self) -> dict[str, Any]:
-        n = len(self)
+        """Plain tensors, lists and numbers; the trajectories by their real steps (in proportion to them)."""
         return {
-            "capacity": self._capacity,
-            "num_trajectories": n,
-            "trajectories": self.trajectories().to_dict() if n else {},
+            "num_trajectories": len(self),
+            "storage": self._store.state_dict(),
             "snapshots": [dict(s) for s in self.snapshots],
             "table": self.table.clone(),
             "policy_of": self.policy_of.clone(),
@@ -404,10 +415,16 @@ class SampleBank:
                 f"SampleBank: the checkpoint scored {int(state['demo_table'].shape[0])} demonstrations, this run has "
                 f"{self.demos.shape[0]}; resume with the same num_demos."
             )
-        self._capacity = int(state["capacity"])
-        self._rb = self._make_buffer(self._capacity)
-        if n:
-            self._rb.extend(TensorDict(state["trajectories"], batch_size=[n, self.horizon]))
+        self._store = PackedTrajectories(self.horizon)
+        if "storage" in state:
+            self._store.load_state_dict(state["storage"])
+        elif n:  # a checkpoint written before the steps were packed: [n, H] padded trajectories
+            self._store.extend(TensorDict(state["trajectories"], batch_size=[n, self.horizon]), where="SampleBank")
+        if len(self._store) != n:
+            raise ValueError(
+                f"SampleBank: the checkpoint lists {n} trajectories, its storage holds {len(self._store)}; the "
+                "checkpoint is damaged."
+            )
         self.snapshots = [{k: v.clone() for k, v in s.items()} for s in state["snapshots"]]
         self.table = state["table"].clone()
         self.policy_of = state["policy_of"].clone()
