@@ -239,3 +239,16 @@ def test_gcl_ilqr_completes_terminations_with_absorbing_steps_by_default():
     assert load(cls, []).sampler.allow_variable_horizon is False  # Pendulum-v1 never terminates
     kept = load(cls, ["env=InvertedPendulum-v5", "allow_variable_horizon=false"])
     assert kept.sampler.allow_variable_horizon is False
+
+
+def test_dagger_rounds_sample_as_many_episodes_on_longer_episodes():
+    # a round of 1000 steps is five of Pendulum's episodes but one of a 1000-step task's: DAgger's round grows with
+    # the horizon (measured: finger-spin's one episode a round left DAgger at 0.70 of its expert); shorter episodes
+    # keep the declared round (more episodes per round there, never fewer than declared)
+    dagger = _config("dagger")
+    for env, frames in (("Pendulum-v1", 1000), ("Reacher-v5", 1000), ("CartPole-v1", 2500), ("Hopper-v5", 5000)):
+        assert load(dagger, [f"env={env}"]).collector.frames_per_round == frames, env
+    assert load(dagger, ["env=dm_control/finger-spin"]).collector.frames_per_round == 5000
+    assert load(dagger, ["env=Hopper-v5", "frames_per_round=1000"]).collector.frames_per_round == 1000  # given: kept
+    value, line = RULES["round"].derive(profile_env("Hopper-v5"), REFERENCE, 1000, {})
+    assert value == 5000 and "1000 × 1000/200" in line and "as many episodes (5)" in line

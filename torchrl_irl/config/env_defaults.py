@@ -212,6 +212,18 @@ def _demo_count(profile: EnvProfile, base: EnvProfile, default: Any, values: Map
     )
 
 
+def _round(profile: EnvProfile, base: EnvProfile, default: Any, values: Mapping[str, Any]) -> tuple[Any, str]:
+    h, hb = profile.horizon or REFERENCE.horizon, base.horizon or REFERENCE.horizon
+    if not isinstance(default, int) or h <= hb:
+        return default, f"the declared default (horizon {h}, not longer than {base.env_id}'s {hb})"
+    value = round(default * h / hb)
+    return value, (
+        f"{default} × {h}/{hb} (horizon from {base.env_id}, where the default is tuned): a round samples as many "
+        f"episodes ({default / hb:.3g}) for the expert to label; measured: on dm_control/finger-spin 1000 steps a "
+        "round (one episode) left DAgger at 0.70 of the expert after 6 rounds (docs/howto/own-env.md)"
+    )
+
+
 def _absorbing(profile: EnvProfile, base: EnvProfile, default: Any, values: Mapping[str, Any]) -> tuple[Any, str]:
     if profile.terminates:
         return True, f"the env can terminate ({profile.termination_evidence}): absorbing state after terminations"
@@ -264,6 +276,11 @@ RULES: dict[str, Rule] = {
         "transitions), capped at the episodes the expert's demo set holds; the declared default otherwise",
         _demo_count,
     ),
+    "round": Rule(
+        "env-derived: on a longer episode than the declared env's, the default × H / H_0 (as many episodes per "
+        "round for the expert to label); the declared default otherwise",
+        _round,
+    ),
     "absorbing": Rule("env-derived: true when the env can terminate (its spec or a seeded 300-step probe)", _absorbing),
     "collector": Rule("env-derived: auto is lean for gymnasium ids, torchrl for dm-control", _collector),
 }
@@ -304,6 +321,7 @@ RECIPE_RULES: dict[str, dict[str, str]] = {
         "discriminator_batch_size": "demo_batch",
     },
     "sqil": {"collector": "collector"},
+    "dagger": {"frames_per_round": "round"},
     # gcl_ilqr's allow_variable_horizon completes a terminated trajectory with absorbing steps of learned cost
     "gcl_ilqr": {"allow_variable_horizon": "absorbing"},
 }
