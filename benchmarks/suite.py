@@ -73,12 +73,14 @@ BUDGET_KEYS = {
 }
 #: (recipe, env, seed) -> the cause of a miss, a refusal or a failure, as seen in that cell's log. Facts only.
 CAUSES: dict[tuple[str, str, int], str] = {
-    ("gcl", "Hopper-v5", 0): "stopped by hand at 696k of its 1.3M frames, for memory, not learning: GCL's sample "
-    "bank keeps every past trajectory padded to the 1000-step horizon (its storage had grown to 116,928 rows of 1000 "
-    "steps by 417k frames, most of them falls within a few dozen steps), 8.1 GB resident and doubling, checkpoints "
-    "of 5.8-7.1 GB. The evaluations every 139k frames read -0.007, -0.007, -0.007, -0.007, 0.030 (returns 2-114: "
-    "the policy falls at once). Derived gamma 0.999 and absorbing state. Storing the bank in proportion to the "
-    "transitions (not padded rows) is the fix, not made yet",
+    ("gcl", "Hopper-v5", 0): "stopped by hand at 696k of its 1.3M frames, for memory: GCL's sample bank then kept "
+    "every past trajectory padded to the 1000-step horizon (116,928 rows of 1000 steps by 417k frames, most of them "
+    "falls within a few steps), 8.1 GB resident, checkpoints of 5.8-7.1 GB; the bank now stores real steps only "
+    "(PackedTrajectories), but the cell was not rerun. Its evaluations every 139k frames read -0.007, -0.007, "
+    "-0.007, -0.007, 0.030 (returns 2-114: the policy falls at once; derived gamma 0.999 and absorbing state). "
+    "Likely cause, not yet tested: 2 of the 10 demos it reads fall (episodes of 406 and 333 steps, 1261 absorbing "
+    "steps among the demos' 10,000), so the cost learns to price the absorbing state like an expert step; it waits "
+    "for the Hopper expert retrained without falls",
     ("dac", "Hopper-v5", 0): "not converged in the derived budget, and unsteady: the 5-episode evaluations every "
     "17k frames read "
     "0.10, 0.11, 0.34, 0.60, 0.34, 0.26, the final 10 episodes 0.27 (return 817 ± 280 of the expert's 3004). The "
@@ -89,7 +91,7 @@ CAUSES: dict[tuple[str, str, int], str] = {
 #: env -> what the BC column says of a BC score below the expert's: its cause as the logs show it (compounding error: beside DAgger's row).
 BC_NOTES: dict[str, str] = {
     "Hopper-v5": "the 5-episode evaluations during training read 0.96-1.05; some of the final 10 episodes fall "
-    "(2554 ± 930), as the expert's own do (3004 ± 510; its 25 demos average 724 steps of 1000)",
+    "(2554 ± 930), as the expert's own do (3004 ± 510; 4 of its 25 demos fall, after 333-406 steps)",
 }
 
 _ENV_DEFAULT = re.compile(r"env default: (\S+?)=(.*)$")
