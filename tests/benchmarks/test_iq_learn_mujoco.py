@@ -4,7 +4,6 @@ and the 500k budget, the paper's settings on the IQ-Learn ones, the default invo
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 from pathlib import Path
 
@@ -15,15 +14,8 @@ ENVS = ("Hopper-v5", "HalfCheetah-v5", "Walker2d-v5", "Ant-v5")
 
 
 @pytest.fixture(scope="module")
-def bench():
-    sys.path.insert(0, str(REPO / "benchmarks"))
-    try:
-        spec = importlib.util.spec_from_file_location("bench_iq_learn", REPO / "benchmarks" / "iq_learn.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        yield module
-    finally:
-        sys.path.remove(str(REPO / "benchmarks"))
+def bench(load_benchmark):
+    return load_benchmark("iq_learn")
 
 
 def _keys(overrides: list[str]) -> dict[str, str]:

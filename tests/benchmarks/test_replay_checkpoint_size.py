@@ -3,25 +3,11 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
-REPO = Path(__file__).resolve().parents[2]
 
-
-def _benchmark():
-    spec = importlib.util.spec_from_file_location(
-        "bench_replay_size", REPO / "benchmarks" / "replay_checkpoint_size.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_replay_bytes_grow_with_the_transitions_not_the_capacity(tmp_path):
-    bench = _benchmark()
+def test_replay_bytes_grow_with_the_transitions_not_the_capacity(tmp_path, load_benchmark):
+    bench = load_benchmark("replay_checkpoint_size")
     small = bench.main(["--transitions", "500", "--capacity", "20000", "--root", str(tmp_path / "a")])
     large = bench.main(["--transitions", "2000", "--capacity", "20000", "--root", str(tmp_path / "b")])
     roomy = bench.main(["--transitions", "500", "--capacity", "80000", "--root", str(tmp_path / "c")])

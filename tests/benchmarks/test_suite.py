@@ -4,7 +4,6 @@ table renders scores, misses with their cause and "no expert yet" rows. No train
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import sys
 from pathlib import Path
@@ -15,15 +14,8 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
-def suite():
-    sys.path.insert(0, str(REPO / "benchmarks"))
-    try:
-        spec = importlib.util.spec_from_file_location("bench_suite", REPO / "benchmarks" / "suite.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        yield module
-    finally:
-        sys.path.remove(str(REPO / "benchmarks"))
+def suite(load_benchmark):
+    return load_benchmark("suite")
 
 
 def test_a_cell_runs_the_default_command_with_only_env_seed_and_result_free_keys(suite, tmp_path):
