@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> dict:
     train = subsample(train, cfg.data.subsample_every, generator=gen)
     probe_env = make_env(cfg.env.id)
     check = {"env": probe_env, "max_episode_steps": time_limit(cfg.env.id)}
-    train = validate_demos(train, source=f"{cfg.env.id} demos", batch_size=cfg.optim.batch_size, **check)
+    train = validate_demos(train, source=f"{cfg.env.id} demos", batch_size=cfg.optim.batch_size, batch_key="batch_size", **check)
     if val is not None:  # every split is checked, not only the one trained on
         val = validate_demos(val, source=f"{cfg.env.id} validation demos", **check)
 

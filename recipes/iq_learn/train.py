@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> dict:
     gen = torch.Generator().manual_seed(cfg.env.seed)
     demos = subsample(select_episodes(all_demos, cfg.data.num_demos), cfg.data.subsample_every, generator=gen)
     probe_env = make_env(cfg.env.id)
-    check = {"env": probe_env, "max_episode_steps": time_limit(cfg.env.id), "batch_size": c.batch_size}
+    check = {"env": probe_env, "max_episode_steps": time_limit(cfg.env.id), "batch_size": c.batch_size, "batch_key": "batch_size"}
     demos = validate_demos(demos, source=f"{cfg.env.id} demos", **check)
     demos = to_device(demos.exclude(("next", "reward")), device)
 

@@ -252,3 +252,13 @@ def test_dagger_rounds_sample_as_many_episodes_on_longer_episodes():
     assert load(dagger, ["env=Hopper-v5", "frames_per_round=1000"]).collector.frames_per_round == 1000  # given: kept
     value, line = RULES["round"].derive(profile_env("Hopper-v5"), REFERENCE, 1000, {})
     assert value == 5000 and "1000 × 1000/200" in line and "as many episodes (5)" in line
+
+
+def test_iq_learn_batch_fits_a_short_demo_set():
+    # one demo episode of Pendulum's 200 steps cannot fill IQ-Learn's declared 256-row expert batch (tuned on
+    # CartPole's 500-step episodes): the whole set per step, rather than a refusal of the default command
+    iq = _config("iq_learn")
+    assert load(iq, ["env=Pendulum-v1"]).iq.batch_size == 200
+    assert load(iq, ["env=CartPole-v1"]).iq.batch_size == 256
+    assert load(iq, ["env=Pendulum-v1", "num_demos=2"]).iq.batch_size == 256
+    assert load(iq, ["env=Pendulum-v1", "batch_size=64"]).iq.batch_size == 64  # given: kept

@@ -158,7 +158,7 @@ def _demo_batch(profile: EnvProfile, base: EnvProfile, default: Any, values: Map
     if not isinstance(default, int) or not isinstance(n, int) or not isinstance(k, int) or k < 1 or not h:
         return default, "the declared default"
     held = n * math.ceil(h / k)
-    kept = f"{n} demo episodes of up to {h} steps" + (f", every {k}th kept," if k > 1 else "")
+    kept = f"{n} demo episode{'s' if n != 1 else ''} of up to {h} steps" + (f", every {k}th kept," if k > 1 else "")
     if held >= default:
         return default, f"the declared default ({kept} hold up to {held} transitions)"
     return held, (
@@ -322,6 +322,7 @@ RECIPE_RULES: dict[str, dict[str, str]] = {
     },
     "sqil": {"collector": "collector"},
     "dagger": {"frames_per_round": "round"},
+    "iq_learn": {"batch_size": "demo_batch"},
     # gcl_ilqr's allow_variable_horizon completes a terminated trajectory with absorbing steps of learned cost
     "gcl_ilqr": {"allow_variable_horizon": "absorbing"},
 }

@@ -63,3 +63,11 @@ def test_bc_recipe_rejects_unknown_override(recipe, tmp_path):
     mod = recipe("bc")
     with pytest.raises(ValueError, match="unknown config key.*num_demo"):
         mod.main(["num_demo=3", f"log_dir={tmp_path}"])
+
+
+def test_a_batch_larger_than_the_demos_is_refused_under_its_own_key(recipe, tmp_path):
+    from torchrl_irl.data.validate import DemoValidationError
+
+    args = [a for a in TINY if not a.startswith(("num_demos=", "batch_size="))]
+    with pytest.raises(DemoValidationError, match=r"^batch_size: 512 is larger .* Use batch_size<="):
+        recipe("bc").main([*args, "num_demos=1", "batch_size=512", f"log_dir={tmp_path}"])

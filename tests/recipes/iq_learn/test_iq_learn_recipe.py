@@ -104,3 +104,11 @@ def test_online_recipe_collects_learns_and_resumes(recipe, tmp_path, env):
     assert resumed["env_steps"] == 120 and resumed["gradient_steps"] == 50
     scalars = read_scalars(tmp_path / f"iq_learn_{env}_seed0")
     assert {"train/agent_reward", "train/expert_reward", "eval/return"} <= set(scalars)
+
+
+def test_a_batch_larger_than_the_demos_is_refused_under_its_own_key(recipe, tmp_path):
+    from torchrl_irl.data.validate import DemoValidationError
+
+    args = ["env=CartPole-v1", *(a for a in TINY if not a.startswith("batch_size=")), "batch_size=1500"]
+    with pytest.raises(DemoValidationError, match=r"^batch_size: 1500 is larger .* Use batch_size<=1000"):
+        recipe("iq_learn").main([*args, "num_steps=10", f"log_dir={tmp_path}"])
