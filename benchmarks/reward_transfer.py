@@ -6,13 +6,18 @@
     python benchmarks/reward_transfer.py --env HalfCheetah-v5 --dynamics gear:bthigh=0 --retrain-frames 1000000 \
         --sources "AIRL g(s)" GAIL "AIRL g(s, a)" --log-root runs/reward_transfer_hc \
         --out reward_transfer_halfcheetah                                 # back thigh disabled (AIRL's disabled ant)
+    python benchmarks/reward_transfer.py --env HalfCheetah-v5 --dynamics gear:bthigh=0 --retrain-frames 1000000 \
+        --sources "IQ-Learn r_Q" --source-run "IQ-Learn r_Q=<run dir>" --out reward_transfer_halfcheetah_iq
 
 For each seed: three IRL runs with the recipe defaults (AIRL ``state_only=true``: ``g(s)``; AIRL
 ``state_only=false``: ``g(s, a)``; GAIL: ``−log(1 − D(s, a))``), then, on the env as it was (re-use) and on the env
 with changed dynamics (``--dynamics``, transfer), a fresh policy trained from scratch on each reward *alone*
 (``recipes/reward_transfer/train.py reward_from=<run>``, AIRL's policy settings, MaxEnt RL with
 ``entropy_alpha=--alpha``; the AIRL ``g(s)`` reward also with plain RL, ``entropy_alpha=0``, the contrast), beside
-TRPO on the changed env's true reward (``recipes/trpo/train.py dynamics=...``).
+TRPO on the changed env's true reward (``recipes/trpo/train.py dynamics=...``). IQ-Learn's source is its own
+recipe (``r_Q(s, a) = Q(s, a) − γ E V(s')``, form ``f``) with the settings of ``benchmarks/iq_learn.py``'s online
+cells (one demonstration); ``--source-run NAME=<run dir>`` takes a source's reward from a finished run of the same
+recipe, env and seed instead of training it again (its summary.json is read and checked, and the row says so).
 
 Per-env settings (``ENV_SETTINGS``): Pendulum-v1 uses the recipe defaults (AIRL's Pendulum settings). On
 HalfCheetah-v5 the source runs take the adversarial benchmark's overrides (``benchmarks/adversarial.py``
@@ -43,6 +48,7 @@ from pathlib import Path
 
 from _common import Cells, add_root_argument, commit, load_recipe, machine, mean_std, results_root, stamp, write_result
 from adversarial import ENV_OVERRIDES
+from iq_learn import COMMANDS as IQ_COMMANDS
 
 from torchrl_irl.data import load_expert, load_metadata
 from torchrl_irl.envs import make_env
@@ -75,7 +81,49 @@ SOURCES = {  # name -> (recipe, overrides, reward form a fresh policy trains on)
     "AIRL g(s, a)": ("airl", ["state_only=false"], "g"),
     "GAIL": ("gail", [], "gail"),
     "DAC-AIRL g(s)": ("dac", DAC_AIRL, "g"),
+    "IQ-Learn r_Q": ("iq_learn", [], "f"),
 }
+#: the sources measured without --sources (the AIRL paper's table and DAC's row)
+DEFAULT_SOURCES = ["AIRL g(s)", "AIRL g(s, a)", "GAIL", "DAC-AIRL g(s)"]
+#: sources that bring their own per-env settings instead of ENV_SETTINGS' "source" (an adversarial run's keys)
+OWN_SETTINGS = {"IQ-Learn r_Q": "iq-online"}
+
+
+def source_overrides(name: str, env: str, env_settings: dict) -> list[str]:
+    """The overrides of source ``name``'s run on ``env`` (besides ``env=`` and ``seed=``)."""
+    recipe, overrides, _ = SOURCES[name]
+    if name not in OWN_SETTINGS:
+        return [*overrides, *env_settings["source"]]
+    _, own = IQ_COMMANDS[(env, OWN_SETTINGS[name])]
+    return [*overrides, *(o for o in own if not o.startswith("env="))]
+
+
+def final_return(summary: dict) -> float:
+    """A run's final evaluation return (IQ-Learn's summary names it ``final_return_mean``)."""
+    return summary["final_eval_return"] if "final_eval_return" in summary else summary["final_return_mean"]
+
+
+def parse_source_runs(values: list[str], env: str) -> dict[str, Path]:
+    """``--source-run NAME=DIR`` → {name: run dir}, each checked: a known source, a finished run of its recipe on
+    ``env`` (summary.json with algo and env)."""
+    runs: dict[str, Path] = {}
+    for value in values:
+        name, sep, path = value.partition("=")
+        if not sep or name not in SOURCES:
+            raise SystemExit(f"--source-run {value!r}: expected NAME=<run dir> with NAME one of {list(SOURCES)}.")
+        run = Path(path).expanduser()
+        summary_file = run / "summary.json"
+        if not summary_file.is_file():
+            raise SystemExit(f"--source-run {name}: {summary_file} not found; give a finished run's directory.")
+        summary = json.loads(summary_file.read_text())
+        recipe = SOURCES[name][0]
+        if summary.get("algo") != recipe or summary.get("env") != env:
+            raise SystemExit(
+                f"--source-run {name}: {run} is a {summary.get('algo')} run on {summary.get('env')}, expected "
+                f"{recipe} on {env}."
+            )
+        runs[name] = run
+    return runs
 
 
 def main() -> None:
@@ -92,7 +140,14 @@ def main() -> None:
         help="also keep runs of the layout before cells (<log-root>/<run>/<algo>_<env>_seed<seed>/summary.json)",
     )
     add_root_argument(parser)
-    parser.add_argument("--sources", nargs="+", default=list(SOURCES), choices=list(SOURCES), help="rewards measured")
+    parser.add_argument("--sources", nargs="+", default=DEFAULT_SOURCES, choices=list(SOURCES), help="rewards measured")
+    parser.add_argument(
+        "--source-run",
+        nargs="+",
+        default=[],
+        metavar="NAME=DIR",
+        help="take a source's reward from this finished run (same recipe, env and seed) instead of training it",
+    )
     parser.add_argument("--same-env-only", action="store_true", help="re-use only (no changed-dynamics column)")
     parser.add_argument("--out", default="reward_transfer")
     parser.add_argument(
@@ -110,6 +165,7 @@ def main() -> None:
         return (0.0, args.alpha) if plain else (args.alpha,)
 
     sources_measured = {name: SOURCES[name] for name in args.sources}
+    source_runs = parse_source_runs(args.source_run, args.env)
     logging.basicConfig(level=logging.WARNING)
     results = results_root(args.root)
     cells = Cells(args.out, results, directory=Path(args.log_root) if args.log_root else None)
@@ -192,11 +248,18 @@ def main() -> None:
         sources = {}
 
         for name, (recipe, overrides, _) in sources_measured.items():
-            tag = "dac_airl_state_only" if overrides is DAC_AIRL else ("_".join(overrides) or "default")
-            log_dir = root / f"src_{recipe}_{tag}_seed{seed}"
-            src_args = [f"env={args.env}", f"seed={seed}", *overrides, *env_settings["source"], "progress=false"]
-            summary = run(recipe, src_args, log_dir, recipe)
-            sources[name] = run_dir(log_dir)
+            given = source_runs.get(name)
+            if given is not None and json.loads((given / "summary.json").read_text()).get("seed") == seed:
+                summary = {**json.loads((given / "summary.json").read_text()), "reused_from": str(given)}
+                sources[name] = given
+            else:
+                tag = "dac_airl_state_only" if overrides is DAC_AIRL else ("_".join(overrides) or "default")
+                log_dir = root / f"src_{recipe}_{tag}_seed{seed}"
+                src_args = [
+                    f"env={args.env}", f"seed={seed}", *source_overrides(name, args.env, env_settings), "progress=false"
+                ]  # fmt: skip
+                summary = run(recipe, src_args, log_dir, recipe)
+                sources[name] = run_dir(log_dir)
             record(kind="source", source=name, seed=seed, summary=summary)
             for setting, dynamics in settings.items():
                 if dynamics:
@@ -244,7 +307,7 @@ def main() -> None:
         if r["kind"] == "expert"
     )
     source_scores = ", ".join(
-        f"{r['source']} seed {r['seed']} {normalized_score(r['summary']['final_eval_return'], expert, meta['random_return_mean']):.2f}"
+        f"{r['source']} seed {r['seed']} {normalized_score(final_return(r['summary']), expert, meta['random_return_mean']):.2f}"
         for r in rows
         if r["kind"] == "source"
     )
@@ -266,6 +329,17 @@ def main() -> None:
                 if "DAC-AIRL g(s)" in sources_measured
                 else ""
             )
+            + "".join(
+                f"({name}: `recipes/{SOURCES[name][0]}` with `{' '.join(source_overrides(name, args.env, env_settings))}`"
+                + "".join(
+                    f"; seed {r['seed']} reused from the finished run `{r['summary']['reused_from']}`"
+                    for r in rows
+                    if r["kind"] == "source" and r["source"] == name and "reused_from" in r["summary"]
+                )
+                + ") "
+                for name in sources_measured
+                if name in OWN_SETTINGS
+            )
             + "and trains a fresh TRPO policy alone (`recipes/reward_transfer`). Same env: 0 = random, 1 = the shipped "
             f"expert ({expert:.0f})."
             + (
@@ -281,6 +355,7 @@ def main() -> None:
             f"`python benchmarks/reward_transfer.py --env {args.env} --dynamics {args.dynamics} --seeds "
             f"{' '.join(map(str, args.seeds))} --alpha {args.alpha:g} --retrain-frames "
             f"{args.retrain_frames} --sources {' '.join(repr(n) for n in args.sources)}"
+            + "".join(f" --source-run {value!r}" for value in args.source_run)
             + (" --same-env-only" if args.same_env_only else "")
             + (" --true-same-env" if args.true_same_env else "")
             + f" --out {args.out}`; {stamp()}.",

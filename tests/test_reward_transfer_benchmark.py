@@ -87,3 +87,39 @@ def test_true_same_env_adds_one_reference(monkeypatch, tmp_path):
 def test_an_env_without_settings_is_refused(monkeypatch, tmp_path):
     with pytest.raises(SystemExit):
         _dry_run(monkeypatch, tmp_path, "--env", "Hopper-v5")
+
+
+def test_iq_learn_source_runs_its_own_one_demo_settings(monkeypatch, tmp_path):
+    args = ["--env", "HalfCheetah-v5", "--dynamics", "gear:bthigh=0", "--sources", "IQ-Learn r_Q"]
+    calls = _dry_run(monkeypatch, tmp_path, *args)
+    source = next(c for c in calls if c[0] == "iq_learn")
+    for override in ("online=true", "num_demos=1", "value_loss=value", "num_steps=500000", "seed=0"):
+        assert override in source, (override, source)
+    assert not any(o.startswith(("policy_optimizer=", "discriminator_batch_size=")) for o in source)  # not GAIL's
+    assert sum(o.startswith("env=") for o in source) == 1
+    fresh = [c for c in calls if c[0] == "reward_transfer"]
+    assert len(fresh) == 2 and all("reward_form=f" in c for c in fresh)
+
+
+def test_source_run_reuses_a_finished_run_of_the_same_recipe_env_and_seed(monkeypatch, tmp_path):
+    import json
+
+    run = tmp_path / "iq_run"
+    run.mkdir()
+    (run / "summary.json").write_text(
+        json.dumps({"algo": "iq_learn", "env": "HalfCheetah-v5", "seed": 0, "final_return_mean": 4000.0})
+    )
+    args = ["--env", "HalfCheetah-v5", "--dynamics", "gear:bthigh=0", "--sources", "IQ-Learn r_Q"]
+    calls = _dry_run(monkeypatch, tmp_path, *args, "--source-run", f"IQ-Learn r_Q={run}")
+    assert [c[0] for c in calls] == ["trpo", "reward_transfer", "reward_transfer"]  # nothing retrained
+    assert all(f"reward_from={run}" in c for c in calls[1:])
+    # another seed is trained: the given run is seed 0's
+    calls = _dry_run(monkeypatch, tmp_path / "s1", *args, "--seeds", "1", "--source-run", f"IQ-Learn r_Q={run}")
+    assert "iq_learn" in [c[0] for c in calls]
+    (run / "summary.json").write_text(json.dumps({"algo": "airl", "env": "HalfCheetah-v5", "seed": 0}))
+    with pytest.raises(SystemExit, match="is a airl run on HalfCheetah-v5, expected iq_learn"):
+        _dry_run(monkeypatch, tmp_path / "bad", *args, "--source-run", f"IQ-Learn r_Q={run}")
+    with pytest.raises(SystemExit, match="expected NAME=<run dir>"):
+        _dry_run(monkeypatch, tmp_path / "bad2", *args, "--source-run", f"IQ={run}")
+    with pytest.raises(SystemExit, match="summary.json not found"):
+        _dry_run(monkeypatch, tmp_path / "bad3", *args, "--source-run", f"IQ-Learn r_Q={tmp_path / 'none'}")

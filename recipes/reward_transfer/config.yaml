@@ -43,7 +43,7 @@ ppo:  # TorchRL's ClipPPOLoss and its minibatch loop (policy_optimizer=ppo).
   ppo_fast_path: true  # the same ClipPPOLoss objective on plain tensors (tested equal)
   ppo_compile: false  # torch.compile the fast path (one-off compilation)
 reward:  # The learned reward (required; never the env's) and MaxEnt RL on it.
-  reward_from: null  # a run directory of recipes/{gail,airl,dac,gcl}/train.py (or its reward/)
+  reward_from: null  # a run directory of recipes/{gail,airl,dac,gcl,iq_learn}/train.py (or its reward/)
   reward_form: null  # null: the form it was trained with | AIRL: airl (f - log pi of the new policy), g (transferable), f
   reward_normalize: artefact  # artefact: the mode it was trained with | none | standard | scale
   entropy_alpha: 0.0  # MaxEnt RL: train on r - alpha * log pi(a|s) (0: plain RL; form airl already holds alpha 1)

@@ -35,7 +35,7 @@ trpo:  # torchrl_irl's TRPOLoss (the constructor's names and defaults, except ma
   critic_minibatch_size: 64  # value-fit rows per step
   cg_residual_tol: 1e-10  # conjugate-gradient stop on the residual
 reward:  # A reward exported by an IRL run (LearnedReward.from_run); never the env's reward.
-  reward_from: null  # a run directory of recipes/{gail,airl,dac,gcl}/train.py (or its reward/)
+  reward_from: null  # a run directory of recipes/{gail,airl,dac,gcl,iq_learn}/train.py (or its reward/)
   reward_form: null  # null: the form it was trained with | AIRL: airl (f - log pi of the new policy), g (transferable), f
 eval:  # Deterministic evaluation on the env's true reward, normalised to the expert (never fed to a learner).
   interval: 50000  # [eval_interval] env steps (or updates) between evaluations

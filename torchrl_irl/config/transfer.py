@@ -31,7 +31,9 @@ class DynamicsEnvConfig(EnvConfig):
 class RewardSourceConfig:
     """A reward exported by an IRL run (LearnedReward.from_run); never the env's reward."""
 
-    reward_from: str | None = option(None, "a run directory of recipes/{gail,airl,dac,gcl}/train.py (or its reward/)")
+    reward_from: str | None = option(
+        None, "a run directory of recipes/{gail,airl,dac,gcl,iq_learn}/train.py (or its reward/)"
+    )
     reward_form: str | None = option(
         None, "null: the form it was trained with | AIRL: airl (f - log pi of the new policy), g (transferable), f"
     )

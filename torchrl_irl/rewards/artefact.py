@@ -309,7 +309,8 @@ def resolve_reward_dir(path: str | os.PathLike) -> Path:
             return candidate
     raise FileNotFoundError(
         f"no exported reward at {path} (expected {path / REWARD_DIR / SPEC_FILE} and {STATE_FILE}). The GAIL, AIRL, "
-        "DAC, GCL and MaxEnt recipes write it at each checkpoint and at the end of a run; pass that run directory."
+        "DAC, GCL, IQ-Learn and MaxEnt recipes write it at each checkpoint and at the end of a run; pass that run "
+        "directory."
     )
 
 
