@@ -16,8 +16,9 @@ Each env × method × seed is one cell (``benchmarks/_common.py``: ``Cells``), o
 ``recipes/bc`` (``COMMANDS``: the exact overrides), run in this process; a rerun of the same command skips the
 finished cells and resumes a stopped one from its checkpoint. Every run uses the first demonstration of the shipped
 expert's set only. The score is the mean of the run's final deterministic episodes on the env reward, 0 random and
-1 the shipped expert. Writes ``<root>/iq_learn.md`` (the tables, with the commit, machine, load and wall time) and
-``<root>/iq_learn_raw.json`` (every cell's row, its command, the 1-minute load at its start). The tables are rendered
+1 the shipped expert. Writes ``<root>/iq_learn.md`` (the tables, with the commit, machine, load and wall time),
+``<root>/iq_learn_mujoco.png`` (the MuJoCo cells' learning curves, once one has run) and ``<root>/iq_learn_raw.json``
+(every cell's row, its command, the 1-minute load at its start). The tables are rendered
 from the finished cells under the root and, for cells whose run directories are not there (``runs/`` is not kept in
 git), from the rows of the raw JSON already written.
 """
@@ -30,12 +31,25 @@ import logging
 import os
 import statistics
 import time
+from pathlib import Path
 
-from _common import Cells, add_root_argument, cell_id, load_recipe, results_root, stamp, stop_on_graceful, write_result
+from _common import (
+    Cells,
+    add_root_argument,
+    cell_id,
+    load_recipe,
+    results_root,
+    score_axes,
+    stamp,
+    stop_on_graceful,
+    write_result,
+)
 
 from torchrl_irl.data import available_experts, load_metadata
 
 NAME = "iq_learn"
+#: the MuJoCo cells' learning curves, beside the tables
+MUJOCO_PNG = f"{NAME}_mujoco.png"
 ENVS = ("Pendulum-v1", "CartPole-v1")
 METHODS = ("iq-offline", "iq-online", "bc")
 _QUIET = ["eval_episodes=5", "final_eval_episodes=10", "checkpoint_interval=100000", "num_threads=1"]
@@ -331,8 +345,40 @@ def _render_mujoco(rows: list[dict], *, invocation_s: float | None) -> str:
     for env in MUJOCO_ENVS:
         for method in MUJOCO_METHODS:
             lines.append(f"- {env} {method}: `{_command(env, method)}`")
+    if any(r.get("eval_curve") for r in rows):
+        lines += ["", f"![learning curves of the one-demonstration cells]({MUJOCO_PNG})"]
     lines += ["", _footer(rows, invocation_s) if rows else f"No cell run yet. Rendered at {stamp()}.", ""]
     return "\n".join(lines)
+
+
+def plot_mujoco(rows: list[dict], path: Path) -> Path | None:
+    """Expert-normalised evaluation score vs env steps of every MuJoCo cell that has a curve: one panel per env, one
+    colour per method, one line per seed. ``None`` without such a cell (or without matplotlib)."""
+    rows = [r for r in rows if r["env"] in MUJOCO_ENVS and r["method"] in MUJOCO_METHODS and r.get("eval_curve")]
+    if not rows:
+        return None
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        logging.warning("matplotlib not installed: no learning-curve plot (pip install matplotlib).")
+        return None
+    envs = [e for e in MUJOCO_ENVS if any(r["env"] == e for r in rows)]
+    fig, axes = plt.subplots(1, len(envs), figsize=(5 * len(envs), 4), squeeze=False)
+    for ax, env in zip(axes[0], envs, strict=True):
+        for i, method in enumerate(MUJOCO_METHODS):
+            runs = sorted((r for r in rows if (r["env"], r["method"]) == (env, method)), key=lambda r: r["seed"])
+            for j, r in enumerate(runs):
+                xs, _, ys = zip(*r["eval_curve"], strict=True)
+                label = f"{method} ({len(runs)} seed{'s' if len(runs) > 1 else ''})" if j == 0 else None
+                ax.plot(xs, ys, color=f"C{i}", lw=1.2, alpha=0.8, label=label)
+        score_axes(ax, f"{env}, 1 demonstration")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def _pairs_error(envs: list[str], methods: list[str]) -> str | None:
@@ -395,6 +441,7 @@ def main(argv: list[str] | None = None) -> int:
                     logging.warning("%s %s seed %d: %.3f", env, method, seed, row["normalized_score"])
     raw = _rows(cells, root)
     elapsed = None if a.render_only else time.perf_counter() - t0
+    plot_mujoco(raw, root / MUJOCO_PNG)
     write_result(f"{NAME}.md", render(raw, invocation_s=elapsed), root)
     write_result(f"{NAME}_raw.json", json.dumps(raw, indent=1, default=float) + "\n", root)
     return 0

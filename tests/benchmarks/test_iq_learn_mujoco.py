@@ -146,3 +146,16 @@ def test_render_keeps_the_small_table_apart(bench):
     assert "| CartPole-v1 | bc |" in first and "Walker2d-v5" not in first
     assert "mujoco0" not in first and "small00" not in second  # each table's footer names its own cells
     assert _table_row(second, "Walker2d-v5", "dac")[3] == "0.500"
+
+
+def test_learning_curves_are_drawn_once_a_cell_has_one(bench, tmp_path):
+    pytest.importorskip("matplotlib")
+    curve = [[25_000, 100.0, 0.1], [50_000, 3000.0, 0.8], [75_000, 4000.0, 1.0]]
+    rows = [{**_row("HalfCheetah-v5", "iq-online", 0, 0.97), "eval_curve": curve}, _row("Ant-v5", "dac", 0, 0.3)]
+    text = bench.render(rows, invocation_s=None)
+    assert f"]({bench.MUJOCO_PNG})" in text
+    png = bench.plot_mujoco(rows, tmp_path / bench.MUJOCO_PNG)
+    assert png is not None and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert bench.plot_mujoco([_row("Ant-v5", "dac", 0, 0.3)], tmp_path / "none.png") is None  # no curve yet
+    assert not (tmp_path / "none.png").exists()
+    assert f"]({bench.MUJOCO_PNG})" not in bench.render([_row("Ant-v5", "dac", 0, 0.3)], invocation_s=None)
