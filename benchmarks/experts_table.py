@@ -22,7 +22,7 @@ from pathlib import Path
 
 from _common import add_root_argument, commit, results_root, stamp, write_result
 
-from torchrl_irl.data import available_experts, load_metadata
+from torchrl_irl.data import available_experts, load_expert_demos, load_metadata, terminated_episode_lengths
 from torchrl_irl.data.experts import DEMOS_DIR, expert_dir, shipped_assets_dir
 from torchrl_irl.data.keys import METADATA_FILE
 from torchrl_irl.expert_quality import FAR_BELOW, judge_expert
@@ -92,6 +92,18 @@ def _reference(m: dict, notes: list[str]) -> str:
     return f"{r['return_mean']:g} ({r['algo']}, {r['measured_on']}{steps}) {mark}: {frac}"
 
 
+def _demos(env_id: str, m: dict) -> str:
+    """Demo episodes, and those that end in a termination (recorded at export; read from the demos for an expert
+    exported before that was recorded)."""
+    falls = m.get("demo_terminated_lengths")
+    if falls is None:
+        falls = terminated_episode_lengths(load_expert_demos(env_id, root=shipped_assets_dir())).tolist()
+    if not falls:
+        return f"{m['demo_episodes']}"
+    steps = f"{min(falls)}-{max(falls)}" if len(falls) > 1 else f"{falls[0]}"
+    return f"{m['demo_episodes']} ({len(falls)} terminate{'s' if len(falls) == 1 else ''}, after {steps} steps)"
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--judge-shipped", action="store_true", help="first write the judgement into shipped metadata")
@@ -115,14 +127,14 @@ def main(argv: list[str] | None = None) -> None:
         rows.append(
             f"| {env_id} | {m['algo']} | {m['frames']:,} | {m['expert_return_mean']:.1f} ± {m['expert_return_std']:.1f} "
             f"(n={m['expert_eval_episodes']}) | {m['random_return_mean']:.1f} | {floor if floor is not None else '-'} "
-            f"| {ok} | {_flat(m)} | {_reference(m, notes)} | {m['demo_episodes']} | {m['wall_time_s'] / 60:.0f} min "
+            f"| {ok} | {_flat(m)} | {_reference(m, notes)} | {_demos(env_id, m)} | {m['wall_time_s'] / 60:.0f} min "
             f"| `{reproducing_command(m['command'])}` |"
         )
     text = "\n".join(
         [
             "| env | algo | frames | expert return (deterministic episodes) | random return | floor | meets floor "
             "| evaluation curve flattened | published reference: expert's fraction of it (from random) "
-            "| demo episodes | train time | command |",
+            "| demo episodes (terminating ones) | train time | command |",
             "|---|---|---|---|---|---|---|---|---|---|---|---|",
             *rows,
             "",

@@ -4,6 +4,7 @@ import json
 
 import pytest
 import torch
+from tensordict import TensorDict
 
 from torchrl_irl.data import (
     EPISODE_KEY,
@@ -15,6 +16,7 @@ from torchrl_irl.data import (
     save_demos,
     select_episodes,
     subsample,
+    terminated_episode_lengths,
 )
 from torchrl_irl.envs import NORM_KEY, ObsNormStats
 
@@ -132,3 +134,14 @@ def test_save_demos_refuses_an_env_whose_id_it_cannot_tell(tmp_path, demos):
 
     with pytest.raises(ValueError, match="cannot tell the env id"):
         save_demos(demos, tmp_path / "x", env=Anonymous())
+
+
+def test_terminated_episode_lengths_counts_falls_not_time_limits():
+    lengths, ends = [5, 3, 4, 2], [False, True, False, True]  # episodes 1 and 3 terminate, 0 and 2 are cut
+    episode = torch.repeat_interleave(torch.arange(4), torch.tensor(lengths))
+    last = torch.cat([torch.arange(k) == k - 1 for k in lengths])
+    terminated = last & torch.repeat_interleave(torch.tensor(ends), torch.tensor(lengths))
+    demos = TensorDict({"episode": episode, ("next", "terminated"): terminated[:, None]}, [sum(lengths)])
+    assert terminated_episode_lengths(demos).tolist() == [3, 2]
+    demos["next", "terminated"].zero_()
+    assert terminated_episode_lengths(demos).tolist() == []

@@ -12,6 +12,7 @@ from torchrl_irl.data.demos import (
     save_demos,
     select_episodes,
     subsample,
+    terminated_episode_lengths,
     to_demos,
 )
 from torchrl_irl.data.experts import (
@@ -48,6 +49,7 @@ __all__ = [
     "collect_demos",
     "demo_replay_buffer",
     "episode_returns",
+    "terminated_episode_lengths",
     "expert_dir",
     "expert_roots",
     "export_expert",

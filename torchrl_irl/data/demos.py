@@ -62,6 +62,7 @@ __all__ = [
     "check_scoring_returns",
     "collect_demos",
     "episode_returns",
+    "terminated_episode_lengths",
     "load_demos",
     "num_episodes",
     "save_demos",
@@ -139,6 +140,16 @@ def episode_returns(demos: TensorDictBase) -> torch.Tensor:
     out = torch.zeros(ids.numel(), dtype=torch.float64)
     out.index_add_(0, inverse, demos["next", "reward"].reshape(-1).to(torch.float64))
     return out
+
+
+def terminated_episode_lengths(demos: TensorDictBase) -> torch.Tensor:
+    """The length of each demonstration episode that ends in a termination (a fall, not a time limit), int64, in
+    episode order; empty when none does (for reporting: whether the expert's own episodes terminate)."""
+    ep = demos[EPISODE_KEY].reshape(-1)
+    ids, inverse, counts = torch.unique(ep, return_inverse=True, return_counts=True)
+    ended = torch.zeros(ids.numel(), dtype=torch.bool)
+    ended[inverse[demos["next", "terminated"].reshape(-1).bool()]] = True
+    return counts[ended].to(torch.int64)
 
 
 def check_scoring_returns(meta: dict, where: str, *, fix: str) -> None:

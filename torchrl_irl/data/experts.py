@@ -41,6 +41,7 @@ from torchrl_irl.data.demos import (
     load_demo_spec,
     load_demos,
     save_demos,
+    terminated_episode_lengths,
 )
 from torchrl_irl.data.keys import METADATA_FILE
 from torchrl_irl.data.validate import DemoValidationError, spec_summary
@@ -131,7 +132,9 @@ def load_metadata(env_id: str, root: str | os.PathLike | None = None, *, scoring
 
     Keys: ``expert_return_mean`` / ``expert_return_std`` (deterministic episodes) and ``random_return_mean``
     (the 1 and 0 of :func:`~torchrl_irl.eval.normalized_score`), ``demo_episodes``, ``demo_transitions``,
-    ``demo_return_mean``, ``spec`` (observation / action specs), ``arch``, ``algo``, ``seed``, ``frames``,
+    ``demo_return_mean``, ``demo_terminated_episodes`` and ``demo_terminated_lengths`` (demo episodes that end in a
+    termination, e.g. a fall; experts exported before they were recorded lack them), ``spec`` (observation / action
+    specs), ``arch``, ``algo``, ``seed``, ``frames``,
     ``command`` (reproduces the expert), ``versions``, ``wall_time_s``; the judgement of the expert
     (:func:`~torchrl_irl.expert_quality.judge_expert`): ``eval_curve``, ``convergence`` (had its evaluation curve
     flattened), ``reference`` (a published return, its source, the expert's fraction of it) and
@@ -359,6 +362,7 @@ def export_expert(
     spec = spec_summary(env)
     save_demos(demos, out / DEMOS_DIR, spec={"env_id": env_id, **spec})
     demo_ret = episode_returns(demos)
+    falls = terminated_episode_lengths(demos)
     fd, tmp = tempfile.mkstemp(dir=out, prefix=".policy.")
     os.close(fd)
     torch.save(actor.state_dict(), tmp)
@@ -382,11 +386,23 @@ def export_expert(
         "demo_transitions": int(demos.shape[0]),
         "demo_return_mean": float(demo_ret.mean()),
         "demo_return_std": float(demo_ret.std(unbiased=False)),
+        "demo_terminated_episodes": int(falls.numel()),
+        "demo_terminated_lengths": falls.tolist(),
         "eval_curve": [[int(f), float(r)] for f, r, *_ in eval_curve] if eval_curve is not None else None,
         **judge_expert(env_id, res.mean_return, rnd.mean_return, eval_curve),
     }
     for concern in meta["judgement_warnings"]:
         logger.warning("exported expert %s: %s", env_id, concern)
+    if falls.numel():
+        logger.warning(
+            "exported expert %s: %d of its %d demo episodes terminate (after %s steps): a learner with an absorbing "
+            "state (GAIL, AIRL, DAC, GCL) sees terminations among the expert's own steps and can learn to end "
+            "episodes early; train the expert longer for demos that do not terminate.",
+            env_id,
+            falls.numel(),
+            meta["demo_episodes"],
+            ", ".join(map(str, falls.tolist())),
+        )
     if meta["convergence"]["flattened"] is None:
         logger.warning(
             "exported expert %s: whether its evaluation curve had flattened is unknown (%s); scores normalised to it "

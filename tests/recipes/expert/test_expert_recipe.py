@@ -105,6 +105,7 @@ def test_expert_exports_where_the_recipes_look(recipe, tmp_path, monkeypatch):
     gail_args = [*ADV_TINY, "discriminator_hidden_sizes=[16]", "total_frames=256", f"log_dir={tmp_path}"]  # 2 demos
     meta_file = root / "Pendulum-v1" / "metadata.json"
     meta = json.loads(meta_file.read_text())
+    assert meta["demo_terminated_episodes"] == 0 and meta["demo_terminated_lengths"] == []  # Pendulum never ends
 
     def set_random_return(value: float) -> None:
         meta["random_return_mean"] = value
