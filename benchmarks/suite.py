@@ -87,6 +87,13 @@ CAUSES: dict[tuple[str, str, int], str] = {
     "derived budget is 104k frames (12,000 × 8.66 for 1000-step episodes and 3 action dims), 4 demos, absorbing state "
     "(derived: Hopper terminates), one SAC update per frame; benchmarks/results/dac.md's longer Hopper cell (same "
     "demos, 300k frames) read at most 0.20 by 77k frames",
+    ("gail", "dm_control/finger-spin", 0): "the budget, before the imitation: the derived 870k frames (122,880 × "
+    "7.07 for 1000-step episodes and 2 action dims) are too few for the on-policy learner itself. TRPO on the TRUE "
+    "reward with GAIL's policy settings and the same 870k frames (recipes/trpo, gamma 0.99, gae_lambda 0.95, "
+    "max_kl 0.02, 8 envs, 64x64 tanh) reads 236, 287, 255, 459, 449 at 145k-727k and 533 at the end (0.59 of the "
+    "expert's 909, its final 10 episodes). GAIL follows it more slowly: 0.0, 0.6, 28, 83, 217 at the same points, "
+    "234 at 870k and 226 over its final 10 episodes; its "
+    "discriminator tells expert from agent at 0.97 accuracy on both sides throughout",
 }
 #: env -> what the BC column says of a BC score below the expert's: its cause as the logs show it (compounding error: beside DAgger's row).
 BC_NOTES: dict[str, str] = {
