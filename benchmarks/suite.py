@@ -93,7 +93,9 @@ CAUSES: dict[tuple[str, str, int], str] = {
     "max_kl 0.02, 8 envs, 64x64 tanh) reads 236, 287, 255, 459, 449 at 145k-727k and 533 at the end (0.59 of the "
     "expert's 909, its final 10 episodes). GAIL follows it more slowly: 0.0, 0.6, 28, 83, 217 at the same points, "
     "234 at 870k and 226 over its final 10 episodes; its "
-    "discriminator tells expert from agent at 0.97 accuracy on both sides throughout",
+    "discriminator tells expert from agent at 0.97 accuracy on both sides throughout. A gradient penalty "
+    "(gradient_penalty_coeff=10, GAIL's lever on HalfCheetah-v5) did worse: return 0.0 at every evaluation to 582k "
+    "(stopped there)",
 }
 #: env -> what the BC column says of a BC score below the expert's: its cause as the logs show it (compounding error: beside DAgger's row).
 BC_NOTES: dict[str, str] = {
