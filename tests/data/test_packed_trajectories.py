@@ -44,6 +44,8 @@ def test_round_trip_is_exact_and_storage_holds_only_real_steps():
     idx = torch.tensor([3, 0, 3, 5, 1])
     assert (packed[idx] == td[idx]).all()
     assert (packed[slice(None)] == td).all() and (packed[1:3] == td[1:3]).all()
+    empty = packed[torch.zeros(0, dtype=torch.int64)]
+    assert empty.shape == (0, H) and set(empty.keys(True, True)) == set(td.keys(True, True))
     steps, owner = packed.steps(torch.tensor([1, 2]))
     assert steps.shape == (4,) and owner.tolist() == [0, 0, 0, 1]
     torch.testing.assert_close(steps["observation"], td["observation"][1:3][td["mask"][1:3] & ~td["absorbing"][1:3]])
@@ -72,6 +74,10 @@ def test_state_dict_holds_steps_not_n_times_h_and_round_trips():
     other.extend(td[:1])  # and it keeps growing after a resume
     assert (other[torch.tensor([3])] == td[:1]).all()
     state["length"] = state["length"] + 1
+    with pytest.raises(ValueError, match="damaged"):
+        PackedTrajectories(H).load_state_dict(state)
+    state = packed.state_dict()
+    state["start"] = state["start"].flip(0)  # lengths add up, starts do not follow them
     with pytest.raises(ValueError, match="damaged"):
         PackedTrajectories(H).load_state_dict(state)
 

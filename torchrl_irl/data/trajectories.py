@@ -472,7 +472,8 @@ class PackedTrajectories:
         length = self.length[idx]
         owner = torch.repeat_interleave(torch.arange(idx.numel()), length)
         if owner.numel() == 0:
-            return TensorDict({}, batch_size=[0]), owner
+            none = torch.zeros(0, dtype=torch.int64)
+            return (self._rb.storage[none].select(*self._keys) if self.num_steps else TensorDict({}, [0])), owner
         if index is None:  # every step, in storage order
             rows: torch.Tensor | slice = slice(0, self.num_steps)
         else:
@@ -514,7 +515,8 @@ class PackedTrajectories:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         num_steps = int(state["num_steps"])
         length = state["length"].to(torch.int64)
-        if int(length.sum()) != num_steps or state["start"].shape != length.shape:
+        starts = torch.cumsum(length, 0) - length  # extend() stores the trajectories back to back
+        if int(length.sum()) != num_steps or not torch.equal(state["start"].to(torch.int64), starts):
             raise ValueError(
                 f"PackedTrajectories: the checkpoint's lengths add up to {int(length.sum())} steps, its storage holds "
                 f"{num_steps}; the checkpoint is damaged."
@@ -523,7 +525,7 @@ class PackedTrajectories:
         self._rb = self._make_buffer(self._capacity)
         if num_steps:
             self._rb.extend(TensorDict(state["steps"], batch_size=[num_steps]))
-        self.start = state["start"].clone()
+        self.start = starts
         self.length = length.clone()
         self.absorbing_tail = state["absorbing_tail"].clone().bool()
         self._keys = [tuple(k) if isinstance(k, list) else k for k in state["keys"]] or None
