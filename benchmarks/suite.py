@@ -73,14 +73,17 @@ BUDGET_KEYS = {
 }
 #: (recipe, env, seed) -> the cause of a miss, a refusal or a failure, as seen in that cell's log. Facts only.
 CAUSES: dict[tuple[str, str, int], str] = {
-    ("gcl", "Hopper-v5", 0): "stopped by hand at 696k of its 1.3M frames, for memory: GCL's sample bank then kept "
-    "every past trajectory padded to the 1000-step horizon (116,928 rows of 1000 steps by 417k frames, most of them "
-    "falls within a few steps), 8.1 GB resident, checkpoints of 5.8-7.1 GB; the bank now stores real steps only "
-    "(PackedTrajectories), but the cell was not rerun. Its evaluations every 139k frames read -0.007, -0.007, "
-    "-0.007, -0.007, 0.030 (returns 2-114: the policy falls at once; derived gamma 0.999 and absorbing state). "
-    "Likely cause, not yet tested: 2 of the 10 demos it reads fall (episodes of 406 and 333 steps, 1261 absorbing "
-    "steps among the demos' 10,000), so the cost learns to price the absorbing state like an expert step; it waits "
-    "for the Hopper expert retrained without falls",
+    ("gcl", "Hopper-v5", 0): "the sampler learns to fall at once, and nothing in the cost update stops it; the "
+    "cell was stopped by hand after its 696k evaluation, for memory (GCL's sample bank then kept every trajectory "
+    "padded to the 1000-step horizon: 8.1 GB resident, 5.8-7.1 GB checkpoints; it now stores real steps only, "
+    "PackedTrajectories, and was not rerun). Its evaluations every 139k frames read -0.007 four times, then 0.030 "
+    "(returns 2-114). Its own logs say why: the importance weight of the demonstrations in the partition estimate "
+    "(cost/demo_weight) is 1.00 from 160k frames on, so the sampled trajectories carry no weight and their cost is "
+    "never raised; a sampled step after a fall (absorbing) costs 0.05, its initial value, while a real step of the "
+    "agent costs 2.4-3.0 (reward/raw_running_mean), so ending the episode at once is the sampler's optimum "
+    "(gamma 0.999 and the absorbing state are derived). Not the demos' own falls (4 of the 25 end early): with "
+    "only non-terminating demos (demo_path=, 10 of the 21) the run is the same, returns 2.0 and 1.8 at 51k and "
+    "101k, demo_weight 1.00, absorbing step cost 0.05, real step 2.3",
     ("dac", "Hopper-v5", 0): "not converged in the derived budget, and unsteady: the 5-episode evaluations every "
     "17k frames read "
     "0.10, 0.11, 0.34, 0.60, 0.34, 0.26, the final 10 episodes 0.27 (return 817 ± 280 of the expert's 3004). The "
