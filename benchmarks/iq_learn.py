@@ -4,13 +4,16 @@
     python benchmarks/iq_learn.py --envs CartPole-v1 --methods iq-offline bc --seeds 0
     python benchmarks/iq_learn.py --envs Hopper-v5 HalfCheetah-v5 Walker2d-v5 Ant-v5 --methods iq-online sqil dac
     python benchmarks/iq_learn.py --envs Hopper-v5 --methods dac --seeds 1   # one MuJoCo cell
+    python benchmarks/iq_learn.py --envs Hopper-v5 HalfCheetah-v5 Walker2d-v5 Ant-v5 --methods iq-offline bc --offline
     python benchmarks/iq_learn.py --root ~/bench                    # keep everything elsewhere
     python benchmarks/iq_learn.py --render-only                     # re-render the tables from the finished cells
 
 The MuJoCo cells (second table) are the IQ-Learn paper's one-demonstration setting (Garg et al. 2021,
 arXiv:2106.12142, Table 3): online IQ-Learn, SQIL and DAC, 500k env steps each; without ``--seeds`` they run seeds
 0 1 2 on Hopper-v5 and HalfCheetah-v5 and seed 0 on Walker2d-v5 and Ant-v5 (``SEEDS``). The table puts the paper's
-returns beside ours as fractions of each side's own expert.
+returns beside ours as fractions of each side's own expert. With ``--offline`` the MuJoCo cells are the third table:
+offline IQ-Learn beside BC from the same 1, 4 and 25 demonstrations (``--demos``; ``OFFLINE_COMMANDS``, seed 0
+without ``--seeds``), the target being IQ-Learn above BC wherever BC is below 0.9.
 
 Each env × method × seed is one cell (``benchmarks/_common.py``: ``Cells``), one command of ``recipes/iq_learn`` or
 ``recipes/bc`` (``COMMANDS``: the exact overrides), run in this process; a rerun of the same command skips the
@@ -177,6 +180,52 @@ for _env, (_loss, _alpha) in _IQ_MUJOCO.items():
             *_MUJOCO,
         ],
     )
+#: offline MuJoCo cells: IQ-Learn from the demonstrations alone beside BC from the same ones
+OFFLINE_METHODS = ("iq-offline", "bc")
+OFFLINE_DEMOS = (1, 4, 25)
+#: gradient steps of an offline IQ-Learn cell (BC: 10k, benchmarks/bc.py's MuJoCo setting)
+OFFLINE_STEPS = 100_000
+#: the seeds an offline cell runs without ``--seeds``
+OFFLINE_SEEDS = (0,)
+#: (env, method, demos) -> (recipe, overrides besides seed and the run keys)
+OFFLINE_COMMANDS: dict[tuple[str, str, int], tuple[str, list[str]]] = {}
+for _env, (_loss, _alpha) in _IQ_MUJOCO.items():
+    for _n in OFFLINE_DEMOS:
+        # the online cells' networks, rates and temperature; the value term over expert states (the paper's offline
+        # value_expert), the chi2 term on them; an evaluation every 10k gradient steps
+        OFFLINE_COMMANDS[(_env, "iq-offline", _n)] = (
+            "iq_learn",
+            [
+                f"env={_env}",
+                f"num_demos={_n}",
+                "online=false",
+                "value_loss=value_expert",
+                "regularizer=expert",
+                f"alpha={_alpha}",
+                "actor_lr=3e-5",
+                "critic_lr=3e-4",
+                "hidden_sizes=[256,256]",
+                "batch_size=256",
+                f"num_steps={OFFLINE_STEPS}",
+                "log_interval=1000",
+                "eval_interval=10000",
+                "eval_episodes=5",
+                "final_eval_episodes=10",
+                "checkpoint_interval=10000",
+                "num_threads=1",
+            ],
+        )
+        OFFLINE_COMMANDS[(_env, "bc", _n)] = (
+            "bc",
+            [
+                f"env={_env}",
+                f"num_demos={_n}",
+                "num_steps=10000",
+                "eval_interval=1000000",
+                "final_eval_episodes=10",
+                "num_threads=1",
+            ],
+        )
 #: the IQ-Learn paper's Table 3, one demonstration: (its expert's return, {method: its return}); raw returns, as the
 #: paper reports them (SQIL has no number there)
 PAPER: dict[str, tuple[float, dict[str, float]]] = {
@@ -209,19 +258,24 @@ CAUSES: dict[tuple[str, str], str] = {
 }
 
 
-def _cell(env: str, method: str, seed: int) -> str:
-    return cell_id(NAME, env, method, "1demo", f"seed{seed}")
+def _cell(env: str, method: str, seed: int, demos: int = 1) -> str:
+    return cell_id(NAME, env, method, f"{demos}demo", f"seed{seed}")
 
 
-def _command(env: str, method: str) -> str:
-    recipe, overrides = COMMANDS[(env, method)]
+def _spec(env: str, method: str, demos: int | None = None) -> tuple[str, list[str]]:
+    """(recipe, overrides) of a cell: the offline MuJoCo table's when ``demos`` is given, else the one-demo ones."""
+    return OFFLINE_COMMANDS[(env, method, demos)] if demos is not None else COMMANDS[(env, method)]
+
+
+def _command(env: str, method: str, demos: int | None = None) -> str:
+    recipe, overrides = _spec(env, method, demos)
     return f"python recipes/{recipe}/train.py " + " ".join(overrides)
 
 
-def _run_cell(cells: Cells, cell: str, recipe, *, env: str, method: str, seed: int) -> dict:
+def _run_cell(cells: Cells, cell: str, recipe, *, env: str, method: str, seed: int, demos: int | None = None) -> dict:
     """One cell: the recipe's run in the cell's directory (resumed from its checkpoint if it has one), its row."""
     load = os.getloadavg()[0]
-    overrides = [*COMMANDS[(env, method)][1], f"seed={seed}", "progress=false", *cells.recipe_args(cell)]
+    overrides = [*_spec(env, method, demos)[1], f"seed={seed}", "progress=false", *cells.recipe_args(cell)]
     s = stop_on_graceful(lambda: recipe.main(overrides))
     return {
         "env": env,
@@ -236,7 +290,8 @@ def _run_cell(cells: Cells, cell: str, recipe, *, env: str, method: str, seed: i
         "env_steps": s["env_steps"],
         "steps": s["steps"] if "steps" in s else s["env_steps"],
         "eval_curve": s.get("eval_curve", []),
-        "command": _command(env, method),
+        "command": _command(env, method, demos),
+        "table": "offline" if demos is not None else "one-demo",
         "load_1min": load,
     }
 
@@ -244,10 +299,61 @@ def _run_cell(cells: Cells, cell: str, recipe, *, env: str, method: str, seed: i
 def render(rows: list[dict], *, invocation_s: float | None) -> str:
     """The tables: the Pendulum/CartPole one (``ENVS`` x ``METHODS``) from its rows, then the MuJoCo one-demo one
     (``MUJOCO_ENVS`` x ``MUJOCO_METHODS``), whose cells not run yet are rows that say so."""
+    offline = [r for r in rows if _is_offline(r)]
+    rows = [r for r in rows if not _is_offline(r)]
     small = [r for r in rows if r["env"] in ENVS and r["method"] in METHODS]
     mujoco = [r for r in rows if r["env"] in MUJOCO_ENVS and r["method"] in MUJOCO_METHODS]
     text = _render_small(small, invocation_s=invocation_s) if small else ""
-    return text + ("\n" if text else "") + _render_mujoco(mujoco, invocation_s=invocation_s)
+    text += ("\n" if text else "") + _render_mujoco(mujoco, invocation_s=invocation_s)
+    return text + "\n" + _render_offline(offline, invocation_s=invocation_s)
+
+
+def _scores(rows: list[dict]) -> str:
+    return ", ".join(f"{r['normalized_score']:.3f}" for r in rows)
+
+
+def _is_offline(row: dict) -> bool:
+    return row.get("table") == "offline"
+
+
+def _render_offline(rows: list[dict], *, invocation_s: float | None) -> str:
+    """Offline IQ-Learn beside BC from the same 1, 4 and 25 demonstrations; cells not run yet say so."""
+    lines = [
+        "### Offline IQ-Learn beside BC on MuJoCo, from the same 1, 4 and 25 demonstrations",
+        "",
+        "| env | demos | BC | offline IQ-Learn | IQ-Learn above BC | our expert's return |",
+        "|---|---|---|---|---|---|",
+    ]
+    for env in MUJOCO_ENVS:
+        for n in OFFLINE_DEMOS:
+            got = {
+                m: sorted((r for r in rows if (r["env"], r["method"], r["num_demos"]) == (env, m, n)),
+                          key=lambda r: r["seed"])
+                for m in OFFLINE_METHODS
+            }  # fmt: skip
+            means = {m: statistics.mean(r["normalized_score"] for r in v) if v else None for m, v in got.items()}
+            cells = ["not run yet" if not v else f"{means[m]:.3f} ({_scores(v)})" for m, v in got.items()]
+            bc, iq = means["bc"], means["iq-offline"]
+            verdict = "—" if bc is None or iq is None else ("yes" if iq > bc else "**no**")
+            if verdict == "**no**" and bc >= 0.9:
+                verdict = "no (BC ≥ 0.9: no target)"
+            expert = _expert_return(env, [r for v in got.values() for r in v])
+            lines.append(f"| {env} | {n} | {cells[1]} | {cells[0]} | {verdict} | {expert:.0f} |")
+    lines += [
+        "",
+        "Expert-normalised final scores (10 deterministic episodes; 0 random, 1 the shipped expert), mean (per seed). "
+        f"Target: offline IQ-Learn above BC in every cell where BC is below 0.9. Seeds {', '.join(map(str, OFFLINE_SEEDS))}"
+        f" unless the row lists more; offline IQ-Learn {OFFLINE_STEPS // 1000}k gradient steps, BC 10k. Commands (each "
+        "cell adds `seed=<s>` and its run directory), for every env and demo count `<n>`:",
+        "",
+    ]
+    for method in OFFLINE_METHODS:
+        example = " ".join(_spec("Hopper-v5", method, 1)[1]).replace("env=Hopper-v5", "env=<env>")
+        lines.append(f"- {method}: `python recipes/{_spec('Hopper-v5', method, 1)[0]}/train.py "
+                     f"{example.replace('num_demos=1', 'num_demos=<n>')}`")  # fmt: skip
+    lines.append("  (IQ-Learn's `alpha` is the online cells': 0.001 on Ant-v5, else 0.01)")
+    lines += ["", _footer(rows, invocation_s) if rows else f"No cell run yet. Rendered at {stamp()}.", ""]
+    return "\n".join(lines)
 
 
 def _footer(rows: list[dict], invocation_s: float | None) -> str:
@@ -381,15 +487,23 @@ def plot_mujoco(rows: list[dict], path: Path) -> Path | None:
     return path
 
 
-def _pairs_error(envs: list[str], methods: list[str]) -> str | None:
+def _pairs_error(envs: list[str], methods: list[str], offline: bool = False) -> str | None:
     """One line naming the (env, method) pairs asked for that have no command, or None."""
+    if offline:
+        missing = [f"{e}/{m}" for e in envs for m in methods if (e, m, OFFLINE_DEMOS[0]) not in OFFLINE_COMMANDS]
+        if not missing:
+            return None
+        return (
+            f"--offline: no command for {', '.join(missing)}; expected {'/'.join(MUJOCO_ENVS)} with "
+            f"{'/'.join(OFFLINE_METHODS)}."
+        )
     missing = [f"{e}/{m}" for e in envs for m in methods if (e, m) not in COMMANDS]
     if not missing:
         return None
     return (
         f"--envs/--methods: no command for {', '.join(missing)}; expected {'/'.join(ENVS)} with "
-        f"{'/'.join(METHODS)}, or {'/'.join(MUJOCO_ENVS)} with {'/'.join(MUJOCO_METHODS)}. Fix: run the two "
-        "groups as separate invocations."
+        f"{'/'.join(METHODS)}, or {'/'.join(MUJOCO_ENVS)} with {'/'.join(MUJOCO_METHODS)} (with --offline: "
+        f"{'/'.join(OFFLINE_METHODS)}). Fix: run the groups as separate invocations."
     )
 
 
@@ -400,7 +514,12 @@ def _rows(cells: Cells, root) -> list[dict]:
     raw = root / f"{NAME}_raw.json"
     if raw.exists():
         rows += [r for r in json.loads(raw.read_text()) if r["cell"]["id"] not in have]
-    return sorted((r for r in rows if (r["env"], r["method"]) in COMMANDS), key=lambda r: r["cell"]["id"])
+    known = [
+        r for r in rows
+        if ((r["env"], r["method"], r["num_demos"]) in OFFLINE_COMMANDS if _is_offline(r)
+            else (r["env"], r["method"]) in COMMANDS)
+    ]  # fmt: skip
+    return sorted(known, key=lambda r: r["cell"]["id"])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -416,10 +535,16 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="default: SEEDS of each env (0 1 2; 0 on Walker2d-v5 and Ant-v5)",
     )
+    p.add_argument(
+        "--offline",
+        action="store_true",
+        help=f"the offline MuJoCo table: --methods {' '.join(OFFLINE_METHODS)} on MuJoCo envs, from --demos",
+    )
+    p.add_argument("--demos", nargs="+", type=int, choices=OFFLINE_DEMOS, default=list(OFFLINE_DEMOS))
     p.add_argument("--render-only", action="store_true", help="re-render the tables from the finished cells")
     add_root_argument(p)
     a = p.parse_args(argv)
-    if not a.render_only and (error := _pairs_error(a.envs, a.methods)) is not None:
+    if not a.render_only and (error := _pairs_error(a.envs, a.methods, a.offline)) is not None:
         p.error(error)
     root = results_root(a.root)
     cells = Cells(NAME, root)
@@ -432,13 +557,15 @@ def main(argv: list[str] | None = None) -> int:
                 logging.warning("skipping %s: no shipped expert", env)
                 continue
             for method in a.methods:
-                recipe = COMMANDS[(env, method)][0]
-                mod = recipes.setdefault(recipe, load_recipe(recipe))
-                for seed in a.seeds if a.seeds is not None else SEEDS[env]:
-                    cell = _cell(env, method, seed)
-                    key = {"env": env, "method": method, "seed": seed}
-                    row = cells.run(cell, lambda _, m=mod, k=key, c=cell: _run_cell(cells, c, m, **k), key=key)
-                    logging.warning("%s %s seed %d: %.3f", env, method, seed, row["normalized_score"])
+                for demos in a.demos if a.offline else [None]:
+                    recipe = _spec(env, method, demos)[0]
+                    mod = recipes.setdefault(recipe, load_recipe(recipe))
+                    seeds = a.seeds if a.seeds is not None else (OFFLINE_SEEDS if a.offline else SEEDS[env])
+                    for seed in seeds:
+                        cell = _cell(env, method, seed, demos or 1)
+                        key = {"env": env, "method": method, "seed": seed, **({"demos": demos} if demos else {})}
+                        row = cells.run(cell, lambda _, m=mod, k=key, c=cell: _run_cell(cells, c, m, **k), key=key)
+                        logging.warning("%s %s seed %d: %.3f", cell, method, seed, row["normalized_score"])
     raw = _rows(cells, root)
     elapsed = None if a.render_only else time.perf_counter() - t0
     plot_mujoco(raw, root / MUJOCO_PNG)

@@ -159,3 +159,55 @@ def test_learning_curves_are_drawn_once_a_cell_has_one(bench, tmp_path):
     assert bench.plot_mujoco([_row("Ant-v5", "dac", 0, 0.3)], tmp_path / "none.png") is None  # no curve yet
     assert not (tmp_path / "none.png").exists()
     assert f"]({bench.MUJOCO_PNG})" not in bench.render([_row("Ant-v5", "dac", 0, 0.3)], invocation_s=None)
+
+
+def test_every_offline_cell_has_a_command_the_recipe_knows(bench):
+    assert bench.OFFLINE_DEMOS == (1, 4, 25) and bench.OFFLINE_METHODS == ("iq-offline", "bc")
+    known = {r: _help_keys(r) for r in ("iq_learn", "bc")}
+    for env in ENVS:
+        online = _keys(bench.COMMANDS[(env, "iq-online")][1])
+        for n in bench.OFFLINE_DEMOS:
+            recipe, overrides = bench.OFFLINE_COMMANDS[(env, "iq-offline", n)]
+            keys = _keys(overrides)
+            assert recipe == "iq_learn" and set(keys) <= known[recipe], set(keys) - known[recipe]
+            assert (keys["env"], keys["num_demos"], keys["online"]) == (env, str(n), "false")
+            assert keys["value_loss"] == "value_expert"  # expert states only: no agent rows offline
+            for same in ("alpha", "actor_lr", "critic_lr", "hidden_sizes", "batch_size"):
+                assert keys[same] == online[same], same  # the online cells' settings
+            assert int(keys["num_steps"]) == bench.OFFLINE_STEPS
+            recipe, overrides = bench.OFFLINE_COMMANDS[(env, "bc", n)]
+            keys = _keys(overrides)
+            assert recipe == "bc" and set(keys) <= known[recipe], set(keys) - known[recipe]
+            assert (keys["env"], keys["num_demos"]) == (env, str(n))
+    assert bench._pairs_error(list(ENVS), ["iq-offline", "bc"], offline=True) is None
+    assert "Hopper-v5/dac" in bench._pairs_error(["Hopper-v5"], ["dac"], offline=True)
+
+
+def test_offline_table_puts_iq_learn_beside_bc_per_demo_count(bench):
+    def offline(env, method, n, score, seed=0):
+        row = _row(env, method, seed, score)
+        return {**row, "num_demos": n, "table": "offline", "cell": {**row["cell"], "id": f"{env}{method}{n}{seed}"}}
+
+    rows = [
+        offline("Hopper-v5", "bc", 4, 0.58),
+        offline("Hopper-v5", "iq-offline", 4, 0.70),
+        offline("HalfCheetah-v5", "bc", 25, 0.97),
+        offline("HalfCheetah-v5", "iq-offline", 25, 0.50),
+        offline("Ant-v5", "bc", 1, 0.30),
+        offline("Ant-v5", "iq-offline", 1, 0.10),
+        _row("Hopper-v5", "iq-online", 0, 0.95),  # the one-demo table's row stays there
+    ]
+    text = bench.render(rows, invocation_s=None)
+    _, table = text.split("### Offline IQ-Learn beside BC")
+
+    def line(env, n):
+        found = [x for x in table.splitlines() if x.startswith(f"| {env} | {n} |")]
+        assert len(found) == 1, found
+        return [c.strip() for c in found[0].strip("|").split("|")]
+
+    assert line("Hopper-v5", 4)[2:5] == ["0.580 (0.580)", "0.700 (0.700)", "yes"]
+    assert line("HalfCheetah-v5", 25)[4] == "no (BC ≥ 0.9: no target)"
+    assert line("Ant-v5", 1)[4] == "**no**"
+    assert line("Walker2d-v5", 4)[2:5] == ["not run yet", "not run yet", "—"]
+    assert "iq-online" not in table and "| Hopper-v5 | iq-online |" in text
+    assert "python recipes/iq_learn/train.py env=<env> num_demos=<n> online=false" in table
