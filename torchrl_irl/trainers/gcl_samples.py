@@ -2,9 +2,10 @@ r"""``D_samp`` of Guided Cost Learning and the trajectory log-densities its impo
 
 Finn, Levine & Abbeel (2016), arXiv:1603.00448, Algorithms 1-2. :class:`SampleBank` keeps every sampled
 trajectory (by its real steps, :class:`~torchrl_irl.data.trajectories.PackedTrajectories`: a TorchRL replay buffer
-that grows, never overwrites) with its log-density under every past sampling policy and the demos', and draws the background batches of :class:`~torchrl_irl.objectives.gcl.GCLCostLoss`
-with the mixture ``log q`` of each; :func:`trajectory_log_prob` is ``log q(τ) = Σ_t log π(u_t|x_t)`` of whole
-trajectories (the layout of :mod:`torchrl_irl.data.trajectories`) under a policy.
+that grows, never overwrites) with its log-density under every past sampling policy and the demos', and draws the
+background batches of :class:`~torchrl_irl.objectives.gcl.GCLCostLoss` with the mixture ``log q`` of each;
+:func:`trajectory_log_prob` is ``log q(τ) = Σ_t log π(u_t|x_t)`` of whole trajectories (the layout of
+:mod:`torchrl_irl.data.trajectories`) under a policy.
 """
 
 from __future__ import annotations
@@ -277,11 +278,9 @@ class SampleBank:
 
     def _score_stored(self, evaluator: _PolicyEvaluator) -> torch.Tensor:
         """``log q`` of every stored trajectory from its stored steps (no padding built)."""
-        steps, owner = self._store.steps()
         if not len(self):
             return torch.zeros(0, dtype=torch.float64)
-        if owner.numel() == 0:
-            return torch.zeros(len(self), dtype=torch.float64)
+        steps, owner = self._store.steps()
         obs, action = steps.get(evaluator.tensor_actor.in_key), steps.get(self.action_key)
         value, clamped = _steps_log_prob(evaluator, obs, action, owner, len(self), 262_144)
         self.clamped_actions += clamped
