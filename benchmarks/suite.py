@@ -99,6 +99,10 @@ CAUSES: dict[tuple[str, str, int], str] = {
     "discriminator tells expert from agent at 0.97 accuracy on both sides throughout. A gradient penalty "
     "(gradient_penalty_coeff=10, GAIL's lever on HalfCheetah-v5) did worse: return 0.0 at every evaluation to 582k "
     "(stopped there)",
+    ("airl", "dm_control/finger-spin", 0): "the budget, as for GAIL: the evaluations read 0.00, 0.00, 0.20, 0.48, "
+    "0.81 at 145k-727k frames, 0.78 at 870k and 0.76 over the final 10 episodes (692 of the expert's 909). The "
+    "derived 870k frames are too few for the on-policy learner itself: TRPO on the TRUE reward with the same policy "
+    "settings and budget reaches 0.59 (533), below AIRL's own",
 }
 #: env -> what the BC column says of a BC score below the expert's: its cause as the logs show it (compounding error: beside DAgger's row).
 BC_NOTES: dict[str, str] = {
