@@ -31,11 +31,11 @@ def test_a_dm_control_run_logs_its_info_lines(tmp_path):
     root = Path(__file__).resolve().parents[1]
     env = {**os.environ, "PYTHONPATH": str(root), "TORCHRL_IRL_ASSETS": str(tmp_path / "none")}
     proc = subprocess.run(
-        [sys.executable, str(root / "recipes/gail/train.py"), "env=dm_control/finger-spin", f"log_dir={tmp_path}"],
+        [sys.executable, str(root / "recipes/gail/train.py"), "env=dm_control/walker-walk", f"log_dir={tmp_path}"],
         capture_output=True, text=True, env=env, timeout=300, cwd=tmp_path,
     )  # fmt: skip
-    assert proc.returncode == 2, proc.stderr  # no expert for finger-spin: refused after the config is loaded
+    assert proc.returncode == 2, proc.stderr  # no expert for walker-walk: refused after the config is loaded
     err = proc.stderr
     assert err.count("env default: gamma=0.99: effective horizon") == 1, err
-    assert "env profile: dm_control/finger-spin" in err and "absl INFO" not in err, err
+    assert "env profile: dm_control/walker-walk" in err and "absl INFO" not in err, err
     assert not any(tmp_path.glob("gail_*")), "the failed start left its run directory"
