@@ -103,6 +103,10 @@ CAUSES: dict[tuple[str, str, int], str] = {
     "0.81 at 145k-727k frames, 0.78 at 870k and 0.76 over the final 10 episodes (692 of the expert's 909). The "
     "derived 870k frames are too few for the on-policy learner itself: TRPO on the TRUE reward with the same policy "
     "settings and budget reaches 0.59 (533), below AIRL's own",
+    ("dagger", "dm_control/ball_in_cup-catch", 0): "0.894, just below 0.9, and still improving at the last round: "
+    "the rounds' validation returns read 0, 574, 394, 736, 583, 972 and the agreement with the expert 0.01, 0.02, "
+    "0.36, 0.12, 0.54, 0.94 (5 rounds of 5000 frames, derived). The final 10 episodes read 876 ± 292, as nine "
+    "catches at the expert's ~973 and one miss would; more rounds (num_rounds=) not measured",
 }
 #: env -> what the BC column says of a BC score below the expert's: its cause as the logs show it (compounding error: beside DAgger's row).
 BC_NOTES: dict[str, str] = {
